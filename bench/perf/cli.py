@@ -1,0 +1,23 @@
+"""`hilbench perf TARGET`: benchmarks that print figures (never timed assertions)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+# target -> "module:function"; each function takes the parsed args and returns an exit code.
+TARGETS: dict[str, str] = {
+    "fmu": "bench.perf.fmu:main",
+}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("perf", help="run a benchmark and print its figures")
+    p.add_argument("target", choices=sorted(TARGETS), help="what to measure")
+    p.add_argument("--seconds", type=float, default=None, help="how long to measure")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    module, func = TARGETS[args.target].split(":")
+    return int(importlib.import_module(module).__dict__[func](args) or 0)
