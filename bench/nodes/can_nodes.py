@@ -1,0 +1,174 @@
+"""The bench's CAN side: the joystick, the power module, and a monitor that puts every
+frame on the Zenoh bus. All encoding goes through the DBC (bench.protocol.can_codec)."""
+
+from __future__ import annotations
+
+import queue
+from typing import Any
+
+import can
+
+from bench import bus as keys
+from bench.nodes.base import Node, RunContext
+from bench.protocol.can_codec import CounterCheck, CounterSender, WheelchairCan
+
+#: DESIGN 4.1: no valid MOTOR_COMMAND for this long and the power module brakes.
+LINK_LOSS_S = 0.100
+
+
+class JoystickNode(Node):
+    """Sends the driver's latest demand as JOYSTICK_DEMAND every 20 ms."""
+
+    name = "joystick"
+    period = 0.02
+
+    def start(self, ctx: RunContext) -> None:
+        super().start(ctx)
+        self.codec = WheelchairCan()
+        self.counter = CounterSender()
+        self.demand = ctx.bus.latest(keys.DRIVER_DEMAND)
+        self.can_bus = ctx.can.bus(ctx.can_channel)
+        self.silenced = False  # set by faults ("joystick going silent")
+
+    def step(self, t: float) -> None:
+        if self.silenced:
+            return
+        d = self.demand.get() or {"v_d": 0.0, "w_d": 0.0}
+        frame_id, data = self.codec.encode(
+            "JOYSTICK_DEMAND", {"v_d": d["v_d"], "w_d": d["w_d"]}, self.counter.next()
+        )
+        self.can_bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+
+    def stop(self) -> None:
+        b = getattr(self, "can_bus", None)
+        if b is not None:
+            b.shutdown()
+
+
+class PowerModuleNode(Node):
+    """Plays the chair's power module (DESIGN 4.1).
+
+    Applies the last valid MOTOR_COMMAND to the plant, brakes after 100 ms
+    without one, and sends ODOMETRY every 20 ms. A frame with a bad CRC or a
+    repeated counter is not valid. The reversal-brake rule lives in the FMU,
+    which models the drive electronics.
+    """
+
+    name = "power_module"
+    period = 0.01
+
+    def start(self, ctx: RunContext) -> None:
+        super().start(ctx)
+        self.codec = WheelchairCan()
+        self.check = CounterCheck()
+        self.odo_counter = CounterSender()
+        self.state = ctx.bus.latest(keys.PLANT_STATE)
+        self.can_bus = ctx.can.bus(ctx.can_channel)
+        self.command_id = self.codec.frame_id("MOTOR_COMMAND")
+        self.last_valid_t: float | None = None
+        self.v_cmd = 0.0
+        self.w_cmd = 0.0
+        self.rejected = 0
+        self._tick = 0
+
+    def _drain(self, t: float) -> None:
+        while True:
+            msg = self.can_bus.recv(timeout=0.0)
+            if msg is None:
+                return
+            if msg.arbitration_id != self.command_id or msg.is_error_frame:
+                continue
+            frame = self.codec.decode(msg.arbitration_id, bytes(msg.data))
+            if frame is None or not frame.crc_ok or not self.check.accept(frame.counter):
+                self.rejected += 1
+                continue
+            self.v_cmd = frame.signals["v_cmd"]
+            self.w_cmd = frame.signals["w_cmd"]
+            self.last_valid_t = t
+
+    def step(self, t: float) -> None:
+        self._drain(t)
+        linked = self.last_valid_t is not None and t - self.last_valid_t <= LINK_LOSS_S
+        v, w = (self.v_cmd, self.w_cmd) if linked else (0.0, 0.0)
+        self.ctx.bus.put(
+            keys.PLANT_CMD, {"t": round(t, 6), "v_cmd": v, "w_cmd": w, "link": linked,
+                             "rejected": self.rejected}
+        )
+        self._tick += 1
+        if self._tick % 2 == 0:
+            s = self.state.get() or {"v": 0.0, "w": 0.0}
+            frame_id, data = self.codec.encode(
+                "ODOMETRY", {"v": s["v"], "w": s["w"]}, self.odo_counter.next()
+            )
+            self.can_bus.send(
+                can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+            )
+
+    def stop(self) -> None:
+        b = getattr(self, "can_bus", None)
+        if b is not None:
+            b.shutdown()
+
+
+class CanMonitorNode(Node):
+    """Listens to every frame on the interface, decodes it and publishes it on the bus.
+
+    Frames are timestamped by the receiving socket; a listener thread only
+    queues them, the step publishes them in order.
+    """
+
+    name = "can_monitor"
+    period = 0.01
+
+    def start(self, ctx: RunContext) -> None:
+        super().start(ctx)
+        self.codec = WheelchairCan()
+        self.frames: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
+        self.can_bus = ctx.can.bus(ctx.can_channel)
+        self.listeners: list[can.Listener] = [_QueueListener(self.frames)]
+        log_path = ctx.run_dir / "can.log"
+        self.log_writer = can.CanutilsLogWriter(str(log_path), channel=ctx.can_channel)
+        self.listeners.append(self.log_writer)
+        self.notifier = can.Notifier(self.can_bus, self.listeners, timeout=0.05)
+        self.clock = ctx.options["clock"]
+
+    def step(self, t: float) -> None:
+        while not self.frames.empty():
+            msg = self.frames.get()
+            self.ctx.bus.put(keys.CAN_FRAME.format(name=self._name(msg)), self._sample(msg))
+
+    def _name(self, msg: can.Message) -> str:
+        if msg.is_error_frame:
+            return "ERROR"
+        try:
+            return self.codec.db.get_message_by_frame_id(msg.arbitration_id).name
+        except KeyError:
+            return f"0x{msg.arbitration_id:03X}"
+
+    def _sample(self, msg: can.Message) -> dict[str, Any]:
+        sample: dict[str, Any] = {
+            "t": round(self.clock.epoch_to_sim(msg.timestamp), 6),
+            "id": msg.arbitration_id,
+            "data": bytes(msg.data).hex(),
+        }
+        frame = self.codec.decode(msg.arbitration_id, bytes(msg.data))
+        if frame is not None:
+            sample.update(signals=frame.signals, counter=frame.counter, crc_ok=frame.crc_ok)
+        return sample
+
+    def stop(self) -> None:
+        notifier = getattr(self, "notifier", None)
+        if notifier is not None:
+            notifier.stop()
+            self.step(0.0)
+            self.log_writer.stop()
+            self.can_bus.shutdown()
+            self.notifier = None
+
+
+class _QueueListener(can.Listener):
+    def __init__(self, q: queue.SimpleQueue[can.Message]) -> None:
+        self.q = q
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.q.put(msg)

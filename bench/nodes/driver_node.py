@@ -1,0 +1,31 @@
+"""Driver node: the person at the joystick, a seeded model from bench.drivers."""
+
+from __future__ import annotations
+
+from bench import bus as keys
+from bench.drivers import make_driver
+from bench.drivers.base import DriverView, Limits
+from bench.nodes.base import Node, RunContext
+
+
+class DriverNode(Node):
+    """Asks the driver model for a demand every 20 ms and publishes it."""
+
+    name = "driver"
+    period = 0.02
+
+    def start(self, ctx: RunContext) -> None:
+        super().start(ctx)
+        limits: Limits = ctx.options.get("limits") or Limits()
+        self.driver = make_driver(ctx.scenario.driver, seed=ctx.seed, limits=limits)
+        self.state = ctx.bus.latest(keys.PLANT_STATE)
+        self.world = ctx.options.get("world")
+        self.override: dict | None = None  # driver faults replace or add to the demand
+
+    def step(self, t: float) -> None:
+        s = self.state.get() or {"x": 0.0, "y": 0.0, "heading": 0.0, "v": 0.0, "w": 0.0}
+        obstacles = self.world.obstacles if self.world is not None else ()
+        view = DriverView(t=t, x=s["x"], y=s["y"], heading=s["heading"], v=s["v"], w=s["w"],
+                          obstacles=obstacles)
+        v_d, w_d = self.driver.demand(view)
+        self.ctx.bus.put(keys.DRIVER_DEMAND, {"t": round(t, 6), "v_d": v_d, "w_d": w_d})

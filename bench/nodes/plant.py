@@ -1,0 +1,49 @@
+"""Plant node: the chair's physics, the FMU through fmpy, stepped every 10 ms."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+from bench import bus as keys
+from bench.nodes.base import Node, RunContext
+from bench.plant.fmu import ChairModel
+
+
+class PlantNode(Node):
+    """Applies the power module's command to the FMU and publishes the chair's state."""
+
+    name = "plant"
+    period = 0.01
+
+    def start(self, ctx: RunContext) -> None:
+        super().start(ctx)
+        chair = ctx.scenario.chair
+        params = {"x0": chair.x, "y0": chair.y, "heading0": chair.heading}
+        params.update(chair.parameters)
+        self.model = ChairModel(parameters=params, instance_name=f"chair-{ctx.scenario.name}")
+        self.cmd = ctx.bus.latest(keys.PLANT_CMD)
+        self.param_changes = ctx.bus.queue("plant/parameter")
+        self.slope = 0.0
+        self._publish(0.0, self.model.state())
+
+    def step(self, t: float) -> None:
+        while not self.param_changes.empty():  # mid-run changes (faults): slope, time constants
+            _key, change = self.param_changes.get()
+            if change.get("name") == "slope":
+                self.slope = float(change["value"])
+            else:
+                self.model.set_parameter(str(change["name"]), float(change["value"]))
+        cmd = self.cmd.get() or {"v_cmd": 0.0, "w_cmd": 0.0}
+        self.model.set_inputs(float(cmd["v_cmd"]), float(cmd["w_cmd"]), self.slope)
+        state = self.model.do_step(self.period)
+        self._publish(t + self.period, state)
+
+    def _publish(self, t: float, state) -> None:
+        sample = asdict(state)
+        sample["t"] = round(t, 6)
+        self.ctx.bus.put(keys.PLANT_STATE, sample)
+
+    def stop(self) -> None:
+        model = getattr(self, "model", None)
+        if model is not None:
+            model.terminate()

@@ -1,0 +1,63 @@
+"""Ultrasonic emulator: the sensor ring ray-cast against the world, written as the
+Arduino's MAVLink stream (DESIGN 4.2) to the DUT's serial port (a pty)."""
+
+from __future__ import annotations
+
+import math
+import os
+
+from bench import bus as keys
+from bench.nodes.base import Node, RunContext
+from bench.protocol.ultrasonic import UltrasonicEncoder
+from bench.world.geometry import World
+from bench.world.ring import default_ring
+from bench.world.sonar import SonarRing
+
+SCAN_PERIOD_S = 0.05  # 20 Hz, as in the paper
+HEARTBEAT_PERIOD_S = 1.0
+
+
+class UltrasonicNode(Node):
+    """Scans every 50 ms and sends a heartbeat every second."""
+
+    name = "ultrasonic"
+    period = SCAN_PERIOD_S
+
+    def start(self, ctx: RunContext) -> None:
+        super().start(ctx)
+        chair = ctx.scenario.chair
+        self.ring = default_ring(length=chair.length, width=chair.width)
+        self.sonar = SonarRing(self.ring)
+        self.world: World = ctx.options.setdefault("world", World(ctx.scenario.obstacles))
+        self.encoder = UltrasonicEncoder(self.ring)
+        self.state = ctx.bus.latest(keys.PLANT_STATE)
+        self.fd = ctx.pty_master
+        self.next_heartbeat = 0.0
+        self.bytes_written = 0
+        self.dropped_bytes = 0
+
+    def _write(self, data: bytes) -> None:
+        if self.fd is None:
+            return
+        try:
+            self.bytes_written += os.write(self.fd, data)
+        except BlockingIOError:
+            # The DUT is not reading: a real UART drops bytes rather than waiting.
+            self.dropped_bytes += len(data)
+        except OSError:
+            self.dropped_bytes += len(data)
+
+    def step(self, t: float) -> None:
+        if t >= self.next_heartbeat:
+            self._write(self.encoder.heartbeat())
+            self.next_heartbeat += HEARTBEAT_PERIOD_S
+        s = self.state.get()
+        if s is None:
+            return
+        distances = self.sonar.scan(self.world, s["x"], s["y"], s["heading"])
+        readings = [None if math.isinf(d) else float(d) for d in distances]
+        self._write(self.encoder.scan(int(round(t * 1000)), readings))
+        self.ctx.bus.put(
+            keys.SONAR_SCAN, {"t": round(t, 6), "d": [None if r is None else round(r, 4)
+                                                      for r in readings]}
+        )

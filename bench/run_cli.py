@@ -1,0 +1,120 @@
+"""`hilbench run` and `hilbench list` (DESIGN 4.4)."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+from rich.console import Console
+
+from bench.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput
+from bench.scenario import BUILTIN_DIR, ScenarioError, builtin_scenarios, discover, load_scenario
+
+DEFAULT_OUT = Path("out")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from bench.nodes.dut import REFERENCE_DUT
+
+    p = sub.add_parser("run", help="run scenario files or folders against a DUT")
+    p.add_argument("paths", nargs="+", metavar="PATH", help="scenario files or folders")
+    p.add_argument("--controller", default=REFERENCE_DUT, metavar="CMD|external",
+                   help="DUT command template with {can}, {ultrasonic}, {baud}; "
+                        "'external' starts nothing (default: the reference controller)")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+                   help="where results.json, junit.xml and recordings go (default: out)")
+    p.add_argument("--junit", type=Path, default=None, metavar="FILE",
+                   help="also write the JUnit XML here")
+    p.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
+    p.add_argument("--can-backend", choices=("auto", "kernel", "userspace"), default="auto")
+    p.add_argument("--can", default=None, metavar="IFACE",
+                   help="CAN interface name (default: vcan0 in a private namespace)")
+    p.add_argument("--ultrasonic", default="emulated", metavar="emulated|serial:DEV[@BAUD]")
+    p.add_argument("--baud", type=int, default=230400)
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                   help="let other processes join this run's Zenoh bus, e.g. tcp/127.0.0.1:7447")
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument("--remote-node", action="append", default=[], metavar="NAME",
+                   help="a node that another process runs (`hilbench node NAME`)")
+    p.add_argument("--run-id", default=None, help="fix the run's Zenoh key prefix hil/<id>")
+    p.set_defaults(func=cmd_run)
+
+    lp = sub.add_parser("list", help="print the built-in scenarios")
+    lp.set_defaults(func=cmd_list)
+
+
+def _parse_ultrasonic(value: str) -> tuple[str, int | None]:
+    if value == "emulated":
+        return value, None
+    m = re.fullmatch(r"serial:([^@]+)(?:@(\d+))?", value)
+    if not m:
+        raise BadInput(f"--ultrasonic {value!r}: expected 'emulated' or 'serial:DEV[@BAUD]'")
+    return value, int(m.group(2)) if m.group(2) else None
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from bench.nodes.dut import DutCommandError, render_command
+    from bench.reports.junit import write_junit
+    from bench.reports.results import reproduce_command, write_results
+    from bench.runner import RunOptions, run_scenario
+
+    try:
+        scenarios = [load_scenario(p) for p in discover(args.paths)]
+    except ScenarioError as exc:
+        raise BadInput(str(exc)) from None
+    if not scenarios:
+        raise BadInput(f"{' '.join(args.paths)}: no scenario files (*.toml) found")
+    ultrasonic, _ = _parse_ultrasonic(args.ultrasonic)
+    if ultrasonic != "emulated":
+        raise BadInput("--ultrasonic serial:...: the real-Arduino passthrough is not built yet "
+                       "(issue 'Fault injection on every channel, and the real Arduino')")
+    controller = None if args.controller == "external" else args.controller
+    if controller is not None:
+        try:
+            render_command(controller, "vcan0", "/dev/null", args.baud)
+        except DutCommandError as exc:
+            raise BadInput(str(exc)) from None
+
+    console = Console(stderr=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    records = []
+    for i, scenario in enumerate(scenarios, 1):
+        opts = RunOptions(controller=controller, out_dir=args.out, seed=args.seed,
+                          can_backend=args.can_backend, can_channel=args.can,
+                          baud=args.baud, zenoh_listen=args.zenoh_listen,
+                          zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
+                          run_id=args.run_id)
+        with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:
+            def progress(t: float, s=scenario, st=status, i=i) -> None:
+                st.update(f"[{i}/{len(scenarios)}] {s.name}: t = {t:5.1f} / {s.duration:.0f} s")
+            result = run_scenario(scenario, opts, progress)
+        record = result.as_record()
+        records.append(record)
+        write_results(args.out / "results.json", records)  # after every run: nothing lost
+        mark = "[green]PASS[/]" if result.passed else "[red]FAIL[/]"
+        console.print(f"{mark} {scenario.name} (seed {result.seed}, {result.wall_s:.1f} s)")
+        for v in result.verdicts:
+            if not v.passed:
+                console.print(f"     [red]{v.name}[/]: {v.detail}")
+        if not result.passed:
+            console.print(f"     reproduce: {reproduce_command(record)}")
+    write_junit(args.out / "junit.xml", records)
+    if args.junit is not None:
+        write_junit(args.junit, records)
+    failed = sum(1 for r in records if not r["passed"])
+    console.print(f"{len(records) - failed} passed, {failed} failed; results in "
+                  f"{args.out / 'results.json'}")
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    for path in builtin_scenarios():
+        try:
+            s = load_scenario(path)
+            print(f"{path.relative_to(BUILTIN_DIR)}\t{s.description}")
+        except ScenarioError as exc:
+            print(f"{path.relative_to(BUILTIN_DIR)}\tINVALID: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    return EXIT_OK

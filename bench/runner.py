@@ -1,0 +1,201 @@
+"""The runner: one run = one scenario + one DUT + one seed (DESIGN 2).
+
+It owns the clock, wires the nodes to the run's own Zenoh prefix, CAN
+interface and pty, steps the nodes on sim time, and judges the run. Nothing
+here knows what a node does; nodes know nothing of each other but the bus.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+import tty
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from bench import bus as keys
+from bench.bus import RunBus, run_prefix, zenoh_config
+from bench.clock import RealTimeClock
+from bench.drivers.base import Limits
+from bench.nodes.base import Node, RunContext
+from bench.nodes.can_nodes import CanMonitorNode, JoystickNode, PowerModuleNode
+from bench.nodes.driver_node import DriverNode
+from bench.nodes.dut import DutNode
+from bench.nodes.plant import PlantNode
+from bench.nodes.recorder import RecorderNode
+from bench.nodes.ultrasonic import UltrasonicNode
+from bench.nodes.world_node import WorldNode
+from bench.oracles import Verdict, judge, metrics
+from bench.plant.fmu import ChairModel
+from bench.scenario import Scenario
+from bench.vcan.backend import open_can
+from bench.world.geometry import World
+
+TICK_S = 0.01
+#: Step lateness beyond which a real-time run's figures cannot be trusted.
+DEGRADED_P99_MS = 20.0
+DEGRADED_MAX_MS = 150.0
+#: After the DUT exits, keep recording this long so the aftermath is on record.
+AFTER_EXIT_S = 0.2
+
+#: Node names, in the order they are stepped within one instant.
+NODE_ORDER = ("dut", "driver", "joystick", "power_module", "plant", "world", "ultrasonic",
+              "can_monitor", "recorder")
+
+
+@dataclass
+class RunOptions:
+    controller: str | None  # DUT command template (DESIGN 4.3); None for an external DUT
+    out_dir: Path
+    seed: int | None = None
+    can_backend: str = "auto"
+    can_channel: str | None = None  # None: a private name per run
+    ultrasonic: str = "emulated"
+    baud: int = 230400
+    zenoh_listen: Sequence[str] = ()
+    zenoh_connect: Sequence[str] = ()
+    remote_nodes: Sequence[str] = ()  # nodes that another process runs (`hilbench node`)
+    run_id: str | None = None
+
+
+@dataclass
+class RunResult:
+    scenario: str
+    scenario_path: str
+    seed: int
+    dut: str
+    run_id: str
+    run_dir: str
+    verdicts: list[Verdict]
+    metrics: dict[str, Any]
+    timing: dict[str, Any]
+    wall_s: float
+    sim_s: float
+    passed: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.passed = all(v.passed for v in self.verdicts)
+
+    def as_record(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["verdicts"] = [v.as_dict() for v in self.verdicts]
+        return d
+
+
+def make_nodes(names: Sequence[str], dut_template: str | None) -> list[Node]:
+    """The nodes this process runs, in stepping order."""
+    factories: dict[str, Callable[[], Node]] = {
+        "dut": lambda: DutNode(dut_template),
+        "driver": DriverNode,
+        "joystick": JoystickNode,
+        "power_module": PowerModuleNode,
+        "plant": PlantNode,
+        "world": WorldNode,
+        "ultrasonic": UltrasonicNode,
+        "can_monitor": CanMonitorNode,
+        "recorder": RecorderNode,
+    }
+    return [factories[n]() for n in NODE_ORDER if n in names]
+
+
+def chair_limits(scenario: Scenario) -> Limits:
+    """The admissible ellipse the driver models see: the FMU's defaults plus overrides."""
+    defaults = ChairModel.default_parameters()
+    params = {**defaults, **scenario.chair.parameters}
+    return Limits(v_max=params["v_max"], w_max=params["w_max"])
+
+
+def _open_pty(baud: int) -> tuple[int, int, str]:
+    master, slave = os.openpty()
+    tty.setraw(master)
+    os.set_blocking(master, False)
+    return master, slave, os.ttyname(slave)
+
+
+def run_scenario(
+    scenario: Scenario, opts: RunOptions, progress: Callable[[float], None] | None = None
+) -> RunResult:
+    """Run one scenario against the DUT in real time and judge it."""
+    seed = scenario.seed if opts.seed is None else opts.seed
+    run_id = opts.run_id or f"{scenario.name}-s{seed}-{uuid.uuid4().hex[:8]}"
+    run_dir = opts.out_dir / "runs" / f"{scenario.name}-seed{seed}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    channel = opts.can_channel or "vcan0"
+    clock = RealTimeClock()
+    names = [n for n in NODE_ORDER if n not in opts.remote_nodes]
+    nodes = make_nodes(names, opts.controller)
+    wall0 = time.monotonic()
+    with contextlib.ExitStack() as stack:
+        can_setup = stack.enter_context(open_can(opts.can_backend, [channel],
+                                                 directory=run_dir / "vcan"))
+        master, slave, slave_path = _open_pty(opts.baud)
+        stack.callback(os.close, master)
+        stack.callback(os.close, slave)
+        session = stack.enter_context(zenoh.open(zenoh_config(opts.zenoh_listen,
+                                                              opts.zenoh_connect)))
+        bus = RunBus(session, run_prefix(run_id))
+        stack.callback(bus.close)
+        ctx = RunContext(bus=bus, run_dir=run_dir, scenario=scenario, seed=seed,
+                         can_channel=channel, can=can_setup, pty_master=master, baud=opts.baud,
+                         options={"clock": clock, "limits": chair_limits(scenario),
+                                  "world": World(scenario.obstacles),
+                                  "pty_path": slave_path})
+        dut = next((n for n in nodes if isinstance(n, DutNode)), None)
+        started: list[Node] = []
+        try:
+            for node in nodes:
+                node.start(ctx)
+                started.append(node)
+            bus.put(keys.RUN_EVENT, {"t": 0.0, "event": "start", "scenario": scenario.name,
+                                     "seed": seed})
+            sim_end = _step_loop(nodes, clock, scenario.duration, dut, bus, progress)
+        finally:
+            for node in reversed(started):
+                with contextlib.suppress(Exception):
+                    node.stop()
+        recorder = next(n for n in nodes if isinstance(n, RecorderNode))
+        series = dict(recorder.series)
+    verdicts = judge(series, scenario)
+    timing = {node: asdict(stats) for node, stats in clock.lateness().items()}
+    degraded = [n for n, s in timing.items()
+                if s["p99_ms"] > DEGRADED_P99_MS or s["max_ms"] > DEGRADED_MAX_MS]
+    if degraded:
+        verdicts.append(Verdict("timing", False,
+                                f"TIMING_DEGRADED: the bench fell behind real time in "
+                                f"{', '.join(degraded)}", {"nodes": degraded}))
+    return RunResult(
+        scenario=scenario.name, scenario_path=str(scenario.path), seed=seed,
+        dut=opts.controller or "external",
+        run_id=run_id, run_dir=str(run_dir), verdicts=verdicts, metrics=metrics(series),
+        timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded)},
+        wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3),
+    )
+
+
+def _step_loop(nodes: Sequence[Node], clock: RealTimeClock, duration: float,
+               dut: DutNode | None, bus: RunBus,
+               progress: Callable[[float], None] | None) -> float:
+    """Step every node on its period until `duration` (or shortly after the DUT exits)."""
+    ticks = int(round(duration / TICK_S))
+    every = {n.name: max(1, int(round(n.period / TICK_S))) for n in nodes}
+    clock.start()
+    t = 0.0
+    for k in range(ticks + 1):
+        t = k * TICK_S
+        clock.wait_until(t)
+        bus.put(keys.CLOCK, {"t": round(t, 6)})
+        for node in nodes:
+            if k % every[node.name] == 0:
+                clock.note_step(node.name, t)
+                node.step(t)
+        if dut is not None and dut.exited_at is not None and t >= dut.exited_at + AFTER_EXIT_S:
+            break
+        if progress is not None and k % 10 == 0:
+            progress(t)
+    return t
