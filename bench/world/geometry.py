@@ -1,0 +1,575 @@
+"""Obstacles, the chair's outline, and exact outline-to-obstacle distances (DESIGN 6).
+
+World frame: metres, x and y in the floor plane, headings counter-clockwise
+from +x, radians.
+
+Every obstacle is a *rounded core*: a core set (a point, a segment or a
+solid polygon) grown by a radius.
+
+* ``Circle``: a point core grown by ``radius`` (the paper's cylinders).
+* ``Segment``: a wall. ``thickness`` is its full width and makes it a
+  *capsule* (the segment grown by ``thickness / 2``, so its ends are
+  rounded); a wall of thickness 0 is the bare segment.
+* ``Polygon``: a solid polygon, convex or not (simple: no self-crossing
+  edges). The chair inside a polygon collides with it; build rooms from
+  ``Segment`` walls.
+
+Signed distance between the (convex) outline and an obstacle: the gap
+between them when apart; when they overlap, minus the penetration depth,
+the length of the shortest translation of the chair that separates them.
+Both are exact for circles, walls and convex polygons (computed on the
+Minkowski difference of the outline and the obstacle's core). For a
+non-convex polygon the gap is exact; the depth is the largest depth over
+the triangles of its ear-clipping triangulation, a lower bound of the true
+depth (the sign, and so ``collides``, is exact).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from bench.world.ring import CHAIR_LENGTH_M, CHAIR_WIDTH_M
+
+#: Distances below this are treated as touching (floating-point slack for the signs).
+EPS = 1e-12
+
+
+def _finite(value: float, field: str, shape: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{shape}.{field} must be a number, got {value!r}") from None
+    if not math.isfinite(number):
+        raise ValueError(f"{shape}.{field} must be finite, got {value!r}")
+    return number
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A vertical cylinder seen from above: centre (x, y), radius in metres."""
+
+    x: float
+    y: float
+    radius: float
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "x", _finite(self.x, "x", "Circle"))
+        object.__setattr__(self, "y", _finite(self.y, "y", "Circle"))
+        radius = _finite(self.radius, "radius", "Circle")
+        if radius <= 0.0:
+            raise ValueError(f"Circle.radius must be > 0 m, got {radius}")
+        object.__setattr__(self, "radius", radius)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A wall from (x0, y0) to (x1, y1); ``thickness`` > 0 makes it a capsule that wide."""
+
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+    thickness: float = 0.0
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        for field in ("x0", "y0", "x1", "y1"):
+            object.__setattr__(self, field, _finite(getattr(self, field), field, "Segment"))
+        thickness = _finite(self.thickness, "thickness", "Segment")
+        if thickness < 0.0:
+            raise ValueError(f"Segment.thickness must be >= 0 m, got {thickness}")
+        object.__setattr__(self, "thickness", thickness)
+        if math.hypot(self.x1 - self.x0, self.y1 - self.y0) <= 1e-9:
+            raise ValueError(
+                "Segment has zero length: (x0, y0) equals (x1, y1); use a Circle for a post"
+            )
+
+
+@dataclass(frozen=True)
+class Polygon:
+    """A solid polygon, its vertices in order (either winding); closed implicitly."""
+
+    points: tuple[tuple[float, float], ...]
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        try:
+            raw = list(self.points)
+        except TypeError:
+            raise ValueError("Polygon.points must be a sequence of (x, y) pairs") from None
+        points = []
+        for k, point in enumerate(raw):
+            try:
+                px, py = point
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"Polygon.points[{k}] must be an (x, y) pair, got {point!r}"
+                ) from None
+            points.append((_finite(px, f"points[{k}].x", "Polygon"),
+                           _finite(py, f"points[{k}].y", "Polygon")))
+        if len(points) >= 2 and points[0] == points[-1]:
+            points.pop()  # an explicitly closed ring repeats its first vertex
+        if len(points) < 3:
+            raise ValueError(f"Polygon.points needs at least 3 vertices, got {len(points)}")
+        object.__setattr__(self, "points", tuple(points))
+        area = _signed_area(np.asarray(points))
+        if abs(area) <= 1e-12:
+            raise ValueError("Polygon.points encloses no area (collinear vertices)")
+        crossing = _self_crossing(np.asarray(points))
+        if crossing is not None:
+            i, j = crossing
+            raise ValueError(
+                f"Polygon.points edges {i} and {j} cross; a polygon must be simple "
+                "(split it into several polygons)"
+            )
+
+
+Obstacle = Circle | Segment | Polygon
+
+
+@dataclass
+class Contact:
+    """The nearest pair of points between the chair's outline and one obstacle.
+
+    ``distance`` > 0 is the gap; <= 0 means touching or overlapping (minus the
+    penetration depth). ``point_chair - point_obstacle == distance * normal``,
+    with ``normal`` the unit direction in which moving the chair increases the
+    distance fastest.
+    """
+
+    obstacle_index: int
+    distance: float
+    point_chair: tuple[float, float]
+    point_obstacle: tuple[float, float]
+    normal: tuple[float, float] = (0.0, 0.0)
+
+
+def chair_outline(
+    x: float,
+    y: float,
+    heading: float,
+    length: float = CHAIR_LENGTH_M,
+    width: float = CHAIR_WIDTH_M,
+) -> np.ndarray:
+    """The chair's rectangular outline: (4, 2) corners counter-clockwise, centred at (x, y).
+
+    Order: front-right, front-left, rear-left, rear-right.
+    """
+    if not (length > 0.0 and width > 0.0):
+        raise ValueError(f"chair length and width must be > 0 m, got {length} x {width}")
+    half_l, half_w = 0.5 * length, 0.5 * width
+    body = np.array([[half_l, -half_w], [half_l, half_w], [-half_l, half_w], [-half_l, -half_w]])
+    c, s = math.cos(heading), math.sin(heading)
+    rot = np.array([[c, s], [-s, c]])  # row vectors: p @ rot == R p
+    return body @ rot + np.array([x, y])
+
+
+# --- small polygon helpers -------------------------------------------------
+
+
+def _signed_area(points: np.ndarray) -> float:
+    x, y = points[:, 0], points[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (
+        b[..., 0] - o[..., 0]
+    )
+
+
+def _segments_intersect(p0, p1, q0, q1) -> bool:
+    d1, d2 = _cross(q0, q1, p0), _cross(q0, q1, p1)
+    d3, d4 = _cross(p0, p1, q0), _cross(p0, p1, q1)
+    if ((d1 > 0) != (d2 > 0)) and ((d3 > 0) != (d4 > 0)) and d1 * d2 < 0 and d3 * d4 < 0:
+        return True
+    # Collinear or touching: any endpoint on the other segment.
+    for a, b, c in ((q0, q1, p0), (q0, q1, p1), (p0, p1, q0), (p0, p1, q1)):
+        if abs(float(_cross(a, b, c))) <= 1e-12 and _on_box(a, b, c):
+            return True
+    return False
+
+
+def _on_box(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> bool:
+    return bool(
+        min(a[0], b[0]) - 1e-12 <= c[0] <= max(a[0], b[0]) + 1e-12
+        and min(a[1], b[1]) - 1e-12 <= c[1] <= max(a[1], b[1]) + 1e-12
+    )
+
+
+def _self_crossing(points: np.ndarray) -> tuple[int, int] | None:
+    n = len(points)
+    for i in range(n):
+        for j in range(i + 1, n):
+            if j == i + 1 or (i == 0 and j == n - 1):
+                continue  # neighbours share a vertex by construction
+            if _segments_intersect(points[i], points[(i + 1) % n], points[j], points[(j + 1) % n]):
+                return i, j
+    return None
+
+
+def is_convex(points: np.ndarray) -> bool:
+    """True if the closed polygon (either winding) turns the same way at every vertex."""
+    turns = _cross(points, np.roll(points, -1, axis=0), np.roll(points, -2, axis=0))
+    return bool(np.all(turns >= -1e-12) or np.all(turns <= 1e-12))
+
+
+def _ccw(points: np.ndarray) -> np.ndarray:
+    return points if _signed_area(points) > 0 else points[::-1].copy()
+
+
+def _ear_clip(points: np.ndarray) -> list[np.ndarray]:
+    """Triangles of a simple CCW polygon."""
+    remaining = list(range(len(points)))
+    triangles: list[np.ndarray] = []
+    while len(remaining) > 3:
+        n = len(remaining)
+        for k in range(n):
+            ia, ib, ic = remaining[k - 1], remaining[k], remaining[(k + 1) % n]
+            a, b, c = points[ia], points[ib], points[ic]
+            if float(_cross(a, b, c)) <= 1e-12:
+                continue  # reflex or flat corner: not an ear
+            others = [points[m] for m in remaining if m not in (ia, ib, ic)]
+            if others:
+                o = np.array(others)
+                inside = (_cross(a, b, o) >= -1e-12) & (_cross(b, c, o) >= -1e-12) & (
+                    _cross(c, a, o) >= -1e-12
+                )
+                if inside.any():
+                    continue
+            triangles.append(np.array([a, b, c]))
+            del remaining[k]
+            break
+        else:  # numerically degenerate remainder: fan it rather than loop forever
+            break
+    if len(remaining) >= 3:
+        rest = points[remaining]
+        triangles.extend(np.array([rest[0], rest[k], rest[k + 1]]) for k in range(1, len(rest) - 1))
+    return triangles
+
+
+# --- per-obstacle exact distance -------------------------------------------
+
+
+def core_of(obstacle: Obstacle) -> tuple[np.ndarray, bool, float]:
+    """The obstacle as (core vertices (K, 2), closed polygon?, radius)."""
+    if isinstance(obstacle, Circle):
+        return np.array([[obstacle.x, obstacle.y]]), False, obstacle.radius
+    if isinstance(obstacle, Segment):
+        return (
+            np.array([[obstacle.x0, obstacle.y0], [obstacle.x1, obstacle.y1]]),
+            False,
+            0.5 * obstacle.thickness,
+        )
+    if isinstance(obstacle, Polygon):
+        return _ccw(np.array(obstacle.points, dtype=float)), True, 0.0
+    raise TypeError(f"not an obstacle: {obstacle!r} (expected Circle, Segment or Polygon)")
+
+
+@functools.lru_cache(maxsize=4096)
+def _convex_pieces(obstacle: Obstacle) -> tuple[np.ndarray, ...]:
+    core, closed, _ = core_of(obstacle)
+    if closed and not is_convex(core):
+        return tuple(_ear_clip(core))
+    return (core,)
+
+
+def _hull_with_labels(points: np.ndarray, labels: list[tuple[int, int]]):
+    """Convex hull (monotone chain, CCW, collinear points dropped) keeping each vertex's label."""
+    order = sorted(range(len(points)), key=lambda k: (points[k, 0], points[k, 1]))
+
+    def build(seq: Iterable[int]) -> list[int]:
+        chain: list[int] = []
+        for k in seq:
+            while len(chain) >= 2 and float(
+                _cross(points[chain[-2]], points[chain[-1]], points[k])
+            ) <= 1e-15:
+                chain.pop()
+            chain.append(k)
+        return chain
+
+    lower, upper = build(order), build(reversed(order))
+    hull = lower[:-1] + upper[:-1]
+    return points[hull], [labels[k] for k in hull]
+
+
+def _convex_contact(outline: np.ndarray, piece: np.ndarray):
+    """(signed core distance, point on outline, point on piece, normal) for convex sets."""
+    labels = [(i, j) for i in range(len(outline)) for j in range(len(piece))]
+    diffs = np.array([outline[i] - piece[j] for i, j in labels])
+    hull, hull_labels = _hull_with_labels(diffs, labels)
+    start, end = hull, np.roll(hull, -1, axis=0)
+    edge = end - start
+    length = np.hypot(edge[:, 0], edge[:, 1])
+    outward = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / length[:, None]
+    side = -np.einsum("ij,ij->i", outward, start)  # outward . (origin - start)
+    if np.all(side <= 0.0):  # origin inside the Minkowski difference: overlap
+        k = int(np.argmax(side))
+        foot = -side[k] * outward[k]  # origin pushed onto edge k's line
+        lam = float(np.dot(foot - start[k], edge[k]) / length[k] ** 2)
+        signed = float(side[k])
+        normal = -outward[k]
+    else:
+        lam_all = np.clip(-np.einsum("ij,ij->i", start, edge) / length**2, 0.0, 1.0)
+        feet = start + lam_all[:, None] * edge
+        dist = np.hypot(feet[:, 0], feet[:, 1])
+        k = int(np.argmin(dist))
+        lam, signed = float(lam_all[k]), float(dist[k])
+        normal = feet[k] / signed if signed > EPS else -outward[k]
+    (i0, j0), (i1, j1) = hull_labels[k], hull_labels[(k + 1) % len(hull_labels)]
+    point_chair = outline[i0] + lam * (outline[i1] - outline[i0])
+    point_core = piece[j0] + lam * (piece[j1] - piece[j0])
+    return signed, point_chair, point_core, normal
+
+
+def _check_outline(outline: np.ndarray) -> np.ndarray:
+    outline = np.asarray(outline, dtype=float)
+    if outline.ndim != 2 or outline.shape[1] != 2 or outline.shape[0] < 3:
+        raise ValueError(
+            f"outline must be an (N >= 3, 2) array of corners, got shape {outline.shape}; "
+            "build it with chair_outline()"
+        )
+    if not np.all(np.isfinite(outline)):
+        raise ValueError("outline has non-finite corners (NaN or inf in the chair pose?)")
+    return outline
+
+
+def obstacle_contact(outline: np.ndarray, obstacle: Obstacle, index: int = 0) -> Contact:
+    """Exact nearest points between a convex outline and one obstacle (see module doc)."""
+    outline = _ccw(_check_outline(outline))
+    if not is_convex(outline):
+        raise ValueError("outline must be convex (the chair is a rectangle: chair_outline())")
+    _, _, radius = core_of(obstacle)
+    best = None
+    for piece in _convex_pieces(obstacle):
+        found = _convex_contact(outline, piece)
+        if best is None or found[0] < best[0]:
+            best = found
+    assert best is not None
+    signed, point_chair, point_core, normal = best
+    point_obstacle = point_core + radius * normal
+    return Contact(
+        obstacle_index=index,
+        distance=signed - radius,
+        point_chair=(float(point_chair[0]), float(point_chair[1])),
+        point_obstacle=(float(point_obstacle[0]), float(point_obstacle[1])),
+        normal=(float(normal[0]), float(normal[1])),
+    )
+
+
+# --- the world -------------------------------------------------------------
+
+
+class _Packed:
+    """All obstacles flattened into arrays for the vectorised screens."""
+
+    def __init__(self, obstacles: Sequence[Obstacle]) -> None:
+        self.source = tuple(obstacles)
+        count = len(self.source)
+        verts, v_owner, e0, e1, e_owner, e_poly = [], [], [], [], [], []
+        radius = np.zeros(count)
+        seg_p0, seg_p1, seg_r, poly_owner = [], [], [], []
+        for k, obstacle in enumerate(self.source):
+            core, closed, r = core_of(obstacle)
+            radius[k] = r
+            verts.append(core)
+            v_owner += [k] * len(core)
+            if closed:
+                starts, ends = core, np.roll(core, -1, axis=0)
+            else:
+                starts, ends = core[:-1], core[1:]
+            e0.append(starts)
+            e1.append(ends)
+            e_owner += [k] * len(starts)
+            e_poly += [closed] * len(starts)
+            # Sonar primitives: rounded segments (a circle is a zero-length one).
+            if isinstance(obstacle, Circle):
+                seg_p0.append(core)
+                seg_p1.append(core)
+                seg_r.append([r])
+            else:
+                seg_p0.append(starts)
+                seg_p1.append(ends)
+                seg_r.append([r] * len(starts))
+            if closed:
+                poly_owner += [k] * len(starts)
+
+        def stack(parts: list[np.ndarray]) -> np.ndarray:
+            return np.concatenate(parts) if parts else np.zeros((0, 2))
+
+        self.radius = radius
+        self.verts = stack(verts)
+        self.e0, self.e1 = stack(e0), stack(e1)
+        self.e_poly = np.array(e_poly, dtype=bool)
+        v_owner_a = np.array(v_owner, dtype=np.intp)
+        e_owner_a = np.array(e_owner, dtype=np.intp)
+        # Candidates [vertex..., edge...] regrouped by owner so reduceat can take
+        # per-obstacle minima; every obstacle has at least one vertex, so no group is empty.
+        owners = np.concatenate([v_owner_a, e_owner_a])
+        self.perm = np.argsort(owners, kind="stable")
+        sorted_owner = owners[self.perm]
+        self.group_start = (
+            np.searchsorted(sorted_owner, np.arange(count)) if count else np.zeros(0, np.intp)
+        )
+        self.seg_p0, self.seg_p1 = stack(seg_p0), stack(seg_p1)
+        self.seg_r = np.concatenate([np.asarray(r, float) for r in seg_r]) if seg_r else np.zeros(0)
+        poly_mask = self.e_poly
+        self.poly_e0, self.poly_e1 = self.e0[poly_mask], self.e1[poly_mask]
+        poly_owner_a = np.array(poly_owner, dtype=np.intp)
+        self.poly_ids, self.poly_start = (
+            np.unique(poly_owner_a, return_index=True) if len(poly_owner_a) else
+            (np.zeros(0, np.intp), np.zeros(0, np.intp))
+        )
+        lo = np.full((count, 2), np.inf)
+        hi = np.full((count, 2), -np.inf)
+        if count:
+            np.minimum.at(lo, v_owner_a, self.verts)
+            np.maximum.at(hi, v_owner_a, self.verts)
+        self.lo = lo - radius[:, None]
+        self.hi = hi + radius[:, None]
+
+    def is_current(self, obstacles: Sequence[Obstacle]) -> bool:
+        # Obstacles are frozen, so any change replaces a list element: identity suffices.
+        return len(obstacles) == len(self.source) and all(
+            a is b for a, b in zip(obstacles, self.source, strict=True)
+        )
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances from points p (..., 2) to segments a-b (..., 2), broadcasting."""
+    ab = b - a
+    ap = p - a
+    denom = np.einsum("...i,...i->...", ab, ab)
+    t = np.clip(
+        np.einsum("...i,...i->...", ap, ab) / np.where(denom > 0, denom, 1.0), 0.0, 1.0
+    )
+    d = ap - t[..., None] * ab
+    return np.sqrt(np.einsum("...i,...i->...", d, d))
+
+
+def crossing_parity(points: np.ndarray, e0: np.ndarray, e1: np.ndarray) -> np.ndarray:
+    """Per (point, edge): does a +x ray from the point cross the edge? (M, E) bool."""
+    px, py = points[:, None, 0], points[:, None, 1]
+    y0, y1 = e0[None, :, 1], e1[None, :, 1]
+    straddle = (y0 > py) != (y1 > py)
+    dy = np.where(straddle, y1 - y0, 1.0)
+    x_at = e0[None, :, 0] + (py - y0) * (e1[None, :, 0] - e0[None, :, 0]) / dy
+    return straddle & (px < x_at)
+
+
+class World:
+    """The obstacles around the chair; mutable mid-run (pop-ups, walking people).
+
+    ``obstacles`` is a plain list: ``add``/``move``/``remove`` are the intended
+    edits, but replacing elements directly works too (obstacles are immutable,
+    so the vectorised cache notices any replacement).
+    """
+
+    def __init__(self, obstacles: Sequence[Obstacle] = ()) -> None:
+        self.obstacles: list[Obstacle] = []
+        for obstacle in obstacles:
+            self.add(obstacle)
+        self._packed: _Packed | None = None
+
+    def add(self, obstacle: Obstacle) -> int:
+        """Add an obstacle; returns its index."""
+        core_of(obstacle)  # rejects anything that is not an obstacle, naming it
+        self.obstacles.append(obstacle)
+        return len(self.obstacles) - 1
+
+    def move(self, index: int, obstacle: Obstacle) -> None:
+        """Replace obstacle ``index`` (a moved or reshaped obstacle)."""
+        self._check_index(index)
+        core_of(obstacle)
+        self.obstacles[index] = obstacle
+
+    def remove(self, index: int) -> Obstacle:
+        """Remove obstacle ``index`` like ``list.pop``: later indices shift down by one."""
+        self._check_index(index)
+        return self.obstacles.pop(index)
+
+    def _check_index(self, index: int) -> None:
+        if not 0 <= index < len(self.obstacles):
+            raise IndexError(
+                f"obstacle index {index} out of range: the world has {len(self.obstacles)}"
+            )
+
+    def packed(self) -> _Packed:
+        """The obstacles as arrays, rebuilt only after a change."""
+        if self._packed is None or not self._packed.is_current(self.obstacles):
+            self._packed = _Packed(self.obstacles)
+        return self._packed
+
+    def distances(self, outline: np.ndarray) -> np.ndarray:
+        """Signed distance from the convex outline to every obstacle, shape (len(obstacles),)."""
+        outline = _check_outline(outline)
+        pack = self.packed()
+        count = len(pack.source)
+        if count == 0:
+            return np.zeros(0)
+        a0 = outline
+        a1 = np.roll(outline, -1, axis=0)
+        # Obstacle vertices to the outline's edges, and whether they sit inside it.
+        v = pack.verts[:, None, :]
+        d_vert = _point_segment_distance(v, a0[None], a1[None]).min(axis=1)
+        turn = _cross(a0[None], a1[None], v)
+        area = _signed_area(outline)
+        inside_outline = np.all(turn >= 0, axis=1) if area > 0 else np.all(turn <= 0, axis=1)
+        # Outline corners to the obstacles' edges, and proper edge crossings.
+        if len(pack.e0):
+            d_edge = _point_segment_distance(
+                outline[:, None, :], pack.e0[None], pack.e1[None]
+            ).min(axis=0)
+            c1 = _cross(pack.e0[None], pack.e1[None], a0[:, None])
+            c2 = _cross(pack.e0[None], pack.e1[None], a1[:, None])
+            c3 = _cross(a0[:, None], a1[:, None], pack.e0[None])
+            c4 = _cross(a0[:, None], a1[:, None], pack.e1[None])
+            crossed = ((c1 * c2) < 0) & ((c3 * c4) < 0)
+            edge_hit = crossed.any(axis=0)
+            # A corner inside a solid polygon (the chair wholly inside it, no edge crossing).
+            corner_in = crossing_parity(outline[:1], pack.e0, pack.e1)[0] & pack.e_poly
+        else:
+            d_edge = np.zeros(0)
+            edge_hit = corner_in = np.zeros(0, dtype=bool)
+        cand_d = np.concatenate([d_vert, d_edge])[pack.perm]
+        d_core = np.minimum.reduceat(cand_d, pack.group_start)
+        overlap = np.logical_or.reduceat(
+            np.concatenate([inside_outline, edge_hit])[pack.perm], pack.group_start
+        )
+        parity = np.add.reduceat(
+            np.concatenate([np.zeros(len(d_vert), np.intp), corner_in.astype(np.intp)])[pack.perm],
+            pack.group_start,
+        )
+        overlap |= (parity % 2) == 1
+        signed = d_core - pack.radius
+        for k in np.flatnonzero(overlap):
+            # The core overlaps the outline: the depth needs the exact (slower) path.
+            signed[k] = obstacle_contact(outline, pack.source[k], int(k)).distance
+        return signed
+
+    def clearance(self, outline: np.ndarray) -> Contact | None:
+        """The obstacle nearest the outline with the exact points; None for an empty world."""
+        signed = self.distances(outline)
+        if len(signed) == 0:
+            return None
+        k = int(np.argmin(signed))
+        return obstacle_contact(outline, self.obstacles[k], k)
+
+    def collides(self, outline: np.ndarray) -> bool:
+        """True if the outline touches or overlaps any obstacle."""
+        signed = self.distances(outline)
+        return bool(len(signed) and signed.min() <= 0.0)
+
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) around every obstacle; (0, 0, 0, 0) for an empty world."""
+        pack = self.packed()
+        if len(pack.source) == 0:
+            return (0.0, 0.0, 0.0, 0.0)
+        lo, hi = pack.lo.min(axis=0), pack.hi.max(axis=0)
+        return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))

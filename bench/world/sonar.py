@@ -1,0 +1,174 @@
+"""The ultrasonic ring's readings against the world (DESIGN 4.2, 6).
+
+A reading is the distance from the sensor's mounting point to the nearest
+obstacle surface inside its beam cone (a planar sector of the sensor's
+``fov``), clipped to [min_range, max_range], ``inf`` when nothing is within
+max_range. The chair's own body is ignored.
+
+The default ``method="exact"`` needs no fan of rays. Every obstacle is a
+union of *rounded segments* (a circle is a zero-length one; a wall a
+capsule; a polygon its edges), each convex. For a convex set S and a
+convex cone C with apex s outside S, the nearest point of S inside C is
+either S's unconstrained nearest point to s (if that lies in C) or the
+first hit of one of C's two edge rays (otherwise the minimum lies on the
+cone's boundary, and along a ray from the apex the first entry is nearest).
+So the reading is the minimum over primitives of those three candidates,
+which also means a thin post inside the cone is never missed. An apex
+inside an obstacle reads 0 (then min_range).
+
+``method="rays"`` is the classic alternative kept for comparison: a fan of
+``rays_per_beam`` rays evenly across the cone plus, so that a thin post
+between two rays is not missed, the exact nearest point of every circle
+whose nearest point lies in the cone. It misses wall corners and polygon
+vertices between rays, so it reads too far, never too near.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from bench.world.geometry import World, crossing_parity
+from bench.world.ring import MAX_RANGE_M, MIN_RANGE_M, SensorSpec, default_ring
+
+_METHODS = ("exact", "rays")
+
+
+def _ray_hits(
+    origin: np.ndarray, direction: np.ndarray, p0: np.ndarray, p1: np.ndarray, radius: np.ndarray
+) -> np.ndarray:
+    """Distance along each ray (R) to each rounded segment (P): (R, P), inf for a miss."""
+    o = origin[:, None, :]
+    u = direction[:, None, :]
+    best = np.full((len(origin), len(p0)), np.inf)
+    # The two end discs.
+    for centre in (p0, p1):
+        w = o - centre[None]
+        b = np.einsum("rpi,rpi->rp", w, np.broadcast_to(u, w.shape))
+        c = np.einsum("rpi,rpi->rp", w, w) - radius[None] ** 2
+        disc = b * b - c
+        t = -b - np.sqrt(np.where(disc >= 0, disc, 0.0))
+        ok = (disc >= 0) & (t >= 0) & (radius[None] > 0)
+        best = np.where(ok & (t < best), t, best)
+    # The two straight sides, offset by +/- radius (both are the segment when radius is 0).
+    edge = p1 - p0
+    length = np.hypot(edge[:, 0], edge[:, 1])
+    has_length = length > 0
+    normal = np.zeros_like(edge)
+    normal[has_length] = np.stack([-edge[has_length, 1], edge[has_length, 0]], axis=1) / length[
+        has_length, None
+    ]
+    ex, ey = edge[None, :, 0], edge[None, :, 1]
+    ux, uy = u[..., 0], u[..., 1]
+    den = ux * ey - uy * ex
+    safe = np.where(np.abs(den) > 1e-15, den, 1.0)
+    for sign in (1.0, -1.0):
+        q0 = p0 + sign * radius[:, None] * normal
+        wx = q0[None, :, 0] - o[..., 0]
+        wy = q0[None, :, 1] - o[..., 1]
+        t = (wx * ey - wy * ex) / safe
+        lam = (wx * uy - wy * ux) / safe
+        ok = (np.abs(den) > 1e-15) & has_length[None] & (t >= 0) & (lam >= 0) & (lam <= 1)
+        best = np.where(ok & (t < best), t, best)
+    return best
+
+
+class SonarRing:
+    """The ring of ultrasonic sensors, ray-cast against a World with numpy."""
+
+    def __init__(
+        self,
+        ring: Sequence[SensorSpec] | None = None,
+        min_range: float = MIN_RANGE_M,
+        max_range: float = MAX_RANGE_M,
+        rays_per_beam: int = 9,
+        method: str = "exact",
+    ) -> None:
+        self.ring: list[SensorSpec] = list(default_ring() if ring is None else ring)
+        if not self.ring:
+            raise ValueError(
+                "ring is empty: give at least one SensorSpec (or None for the default)"
+            )
+        if not (0.0 <= min_range < max_range and math.isfinite(max_range)):
+            raise ValueError(
+                f"need 0 <= min_range < max_range < inf, got min_range={min_range}, "
+                f"max_range={max_range}"
+            )
+        if method not in _METHODS:
+            raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
+        if method == "rays" and rays_per_beam < 1:
+            raise ValueError(f"rays_per_beam must be >= 1, got {rays_per_beam}")
+        for spec in self.ring:
+            if not 0.0 < spec.fov < math.pi:
+                raise ValueError(
+                    f"sensor {spec.index}: fov must be in (0, pi) rad, got {spec.fov}"
+                )
+        self.min_range = float(min_range)
+        self.max_range = float(max_range)
+        self.rays_per_beam = int(rays_per_beam)
+        self.method = method
+        self._mount = np.array([[s.x, s.y] for s in self.ring], dtype=float)
+        self._bearing = np.array([s.bearing for s in self.ring], dtype=float)
+        self._half = 0.5 * np.array([s.fov for s in self.ring], dtype=float)
+        self._cos_half = np.cos(self._half)
+        if method == "rays":
+            spread = np.linspace(-1.0, 1.0, self.rays_per_beam) if self.rays_per_beam > 1 else (
+                np.zeros(1)
+            )
+            self._ray_offsets = spread[None, :] * self._half[:, None]  # (N, K)
+        else:
+            self._ray_offsets = np.stack([-self._half, self._half], axis=1)  # the cone's edges
+
+    def poses(self, x: float, y: float, heading: float) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame sensor mounting points (N, 2) and beam bearings (N,) for a chair pose."""
+        c, s = math.cos(heading), math.sin(heading)
+        mx, my = self._mount[:, 0], self._mount[:, 1]
+        apex = np.stack([x + c * mx - s * my, y + s * mx + c * my], axis=1)
+        return apex, self._bearing + heading
+
+    def scan(self, world: World, x: float, y: float, heading: float) -> np.ndarray:
+        """Readings (N,) in metres for the chair at (x, y, heading); inf where nothing in range."""
+        apex, bearing = self.poses(x, y, heading)
+        nearest = self._nearest(world, apex, bearing)
+        out = np.clip(nearest, self.min_range, self.max_range)
+        out[nearest > self.max_range] = np.inf
+        return out
+
+    def _nearest(self, world: World, apex: np.ndarray, bearing: np.ndarray) -> np.ndarray:
+        pack = world.packed()
+        n = len(apex)
+        if len(pack.seg_p0) == 0:
+            return np.full(n, np.inf)
+        p0, p1, radius = pack.seg_p0, pack.seg_p1, pack.seg_r
+        beam = np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
+        # Each primitive's nearest point to each apex: a point on the core segment, then minus r.
+        edge = p1 - p0
+        denom = np.einsum("pi,pi->p", edge, edge)
+        rel = apex[:, None, :] - p0[None]
+        t = np.clip(
+            np.einsum("npi,pi->np", rel, edge) / np.where(denom > 0, denom, 1.0)[None], 0.0, 1.0
+        )
+        to_core = p0[None] + t[..., None] * edge[None] - apex[:, None, :]  # (N, P, 2)
+        core_dist = np.sqrt(np.einsum("npi,npi->np", to_core, to_core))
+        surface = core_dist - radius[None]
+        inside = surface <= 0.0
+        along = np.einsum("npi,ni->np", to_core, beam)
+        in_cone = along >= core_dist * self._cos_half[:, None] - 1e-12
+        if self.method == "rays":
+            in_cone &= (denom == 0)[None]  # only circles get the exact nearest point
+        best = np.where(in_cone | inside, np.maximum(surface, 0.0), np.inf).min(axis=1)
+        # The rays: the cone's two edges (exact) or the fan (rays).
+        angles = bearing[:, None] + self._ray_offsets  # (N, K)
+        k = angles.shape[1]
+        origins = np.repeat(apex, k, axis=0)
+        dirs = np.stack([np.cos(angles.ravel()), np.sin(angles.ravel())], axis=1)
+        hits = _ray_hits(origins, dirs, p0, p1, radius).min(axis=1).reshape(n, k).min(axis=1)
+        best = np.minimum(best, hits)
+        # An apex inside a solid polygon is inside an obstacle: the reading is 0.
+        if len(pack.poly_e0):
+            crossings = crossing_parity(apex, pack.poly_e0, pack.poly_e1).astype(np.intp)
+            odd = (np.add.reduceat(crossings, pack.poly_start, axis=1) % 2 == 1).any(axis=1)
+            best = np.where(odd, 0.0, best)
+        return best
