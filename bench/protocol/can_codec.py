@@ -1,0 +1,257 @@
+"""The CAN wire contract (DESIGN 4.1): encode and decode through `protocols/wheelchair.dbc`.
+
+Every frame is 8 bytes and ends with an alive counter (byte 6) and a CRC-8/SAE-J1850 over
+bytes 0..6 (byte 7). The packing is cantools', from the DBC; this module only adds the
+counter/CRC rules the DBC cannot express.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import cantools
+from cantools.database.can import Database, Message, Signal
+
+from bench import REPO_ROOT
+
+#: The two trailer signals every message in the contract carries.
+COUNTER_SIGNAL = "counter"
+CRC_SIGNAL = "crc"
+FRAME_LENGTH = 8
+#: Bytes covered by the CRC: all but the CRC byte itself.
+CRC_COVERED_BYTES = 7
+
+_CRC8_POLY = 0x1D
+_CRC8_INIT = 0xFF
+_CRC8_XOROUT = 0xFF
+
+
+def _crc8_table() -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        crc = byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ _CRC8_POLY) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+        table.append(crc)
+    return tuple(table)
+
+
+_CRC8_TABLE = _crc8_table()
+
+
+def crc8_sae_j1850(data: bytes) -> int:
+    """CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, xorout 0xFF, no reflection); b"123456789" -> 0x4B."""
+    crc = _CRC8_INIT
+    for byte in data:
+        crc = _CRC8_TABLE[crc ^ byte]
+    return crc ^ _CRC8_XOROUT
+
+
+def dbc_path() -> Path:
+    """Path of the contract's DBC file, `protocols/wheelchair.dbc` in the checkout."""
+    return REPO_ROOT / "protocols" / "wheelchair.dbc"
+
+
+@dataclass
+class DecodedFrame:
+    """One received frame: its payload signals (physical units) and its trailer's verdict."""
+
+    name: str
+    frame_id: int
+    signals: dict[str, float]
+    counter: int
+    crc_ok: bool
+
+
+class WheelchairCan:
+    """Encoder/decoder for the four messages of the contract, backed by the cantools database."""
+
+    def __init__(self, dbc: Path | None = None) -> None:
+        path = Path(dbc) if dbc is not None else dbc_path()
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"CAN database not found at {path}; pass dbc= the path of wheelchair.dbc"
+            )
+        self.db: Database = cantools.database.load_file(str(path))
+        self._by_name: dict[str, Message] = {m.name: m for m in self.db.messages}
+        self._by_id: dict[int, Message] = {m.frame_id: m for m in self.db.messages}
+        for message in self.db.messages:
+            names = {s.name for s in message.signals}
+            if message.length != FRAME_LENGTH or not {COUNTER_SIGNAL, CRC_SIGNAL} <= names:
+                raise ValueError(
+                    f"{path}: message {message.name} must be {FRAME_LENGTH} bytes with "
+                    f"'{COUNTER_SIGNAL}' and '{CRC_SIGNAL}' signals (DESIGN 4.1)"
+                )
+
+    @property
+    def message_names(self) -> list[str]:
+        """Names of the messages in the database."""
+        return list(self._by_name)
+
+    def payload_signals(self, name: str) -> list[str]:
+        """The signals a caller supplies for `name` (all but counter and crc)."""
+        message = self._message(name)
+        return [s.name for s in message.signals if s.name not in (COUNTER_SIGNAL, CRC_SIGNAL)]
+
+    def frame_id(self, name: str) -> int:
+        """Arbitration id of the message called `name`."""
+        return self._message(name).frame_id
+
+    def name_of(self, frame_id: int) -> str | None:
+        """Message name for an arbitration id, None if the contract has no such id."""
+        message = self._by_id.get(frame_id)
+        return message.name if message is not None else None
+
+    def encode(self, name: str, signals: dict[str, float], counter: int) -> tuple[int, bytes]:
+        """Pack `signals` of message `name` with `counter` and the CRC; returns (id, 8 bytes).
+
+        Values are rounded to the signal's resolution and clipped to its DBC range (a 40 m/s
+        demand goes out as 32.767 m/s, not as a wrapped negative). Reserved bytes are 0.
+        """
+        message = self._message(name)
+        payload = set(self.payload_signals(name))
+        missing = sorted(payload - signals.keys())
+        if missing:
+            raise ValueError(
+                f"{name}: missing signal(s) {', '.join(missing)}; supply every one of "
+                f"{', '.join(sorted(payload))}"
+            )
+        unknown = sorted(signals.keys() - payload)
+        if unknown:
+            raise ValueError(
+                f"{name}: unknown signal(s) {', '.join(unknown)}; the message carries "
+                f"{', '.join(sorted(payload))} (counter and crc are added by encode)"
+            )
+        if not 0 <= int(counter) <= 255 or int(counter) != counter:
+            raise ValueError(f"{name}: counter must be an integer 0..255, got {counter!r}")
+        raw: dict[str, int] = {}
+        for signal in message.signals:
+            if signal.name in payload:
+                raw[signal.name] = _to_raw(signal, float(signals[signal.name]), name)
+        raw[COUNTER_SIGNAL] = int(counter)
+        raw[CRC_SIGNAL] = 0
+        body = message.encode(raw, scaling=False, padding=False, strict=True)
+        raw[CRC_SIGNAL] = crc8_sae_j1850(body[:CRC_COVERED_BYTES])
+        return message.frame_id, bytes(message.encode(raw, scaling=False, strict=True))
+
+    def decode(self, frame_id: int, data: bytes) -> DecodedFrame | None:
+        """Unpack a received frame; None for an id outside the contract or a length other than 8.
+
+        A frame whose CRC does not match is still decoded (crc_ok False) so callers can log
+        what arrived; it is not valid and must not be acted on.
+        """
+        message = self._by_id.get(frame_id)
+        if message is None or len(data) != FRAME_LENGTH:
+            return None
+        values = message.decode(bytes(data), decode_choices=False, scaling=True)
+        counter = int(values.pop(COUNTER_SIGNAL))
+        crc = int(values.pop(CRC_SIGNAL))
+        return DecodedFrame(
+            name=message.name,
+            frame_id=frame_id,
+            signals={k: float(v) for k, v in values.items()},
+            counter=counter,
+            crc_ok=crc == crc8_sae_j1850(bytes(data[:CRC_COVERED_BYTES])),
+        )
+
+    def _message(self, name: str) -> Message:
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise ValueError(
+                f"unknown CAN message {name!r}; the contract has {', '.join(self._by_name)}"
+            ) from None
+
+
+def _to_raw(signal: Signal, value: float, message_name: str) -> int:
+    """Physical value -> raw integer, rounded to the resolution and clipped to the DBC range."""
+    if math.isnan(value):  # NaN has no sensible raw value; refuse rather than send garbage.
+        raise ValueError(f"{message_name}.{signal.name}: value is NaN; supply a number")
+    scale, offset = float(signal.scale), float(signal.offset)
+    bits = signal.length
+    if signal.is_signed:
+        lo_raw, hi_raw = -(1 << (bits - 1)), (1 << (bits - 1)) - 1
+    else:
+        lo_raw, hi_raw = 0, (1 << bits) - 1
+    # The DBC range may be narrower than the bit field (state is 0..3 in 8 bits): honour both.
+    # Its limits are printed decimals (-32.768 / 0.001 is not exactly an integer): snap them.
+    if signal.minimum is not None:
+        lo_raw = max(lo_raw, math.ceil((signal.minimum - offset) / scale - _SNAP))
+    if signal.maximum is not None:
+        hi_raw = min(hi_raw, math.floor((signal.maximum - offset) / scale + _SNAP))
+    if math.isinf(value):
+        return hi_raw if value > 0 else lo_raw
+    return min(max(round((value - offset) / scale), lo_raw), hi_raw)
+
+
+_SNAP = 1e-6
+
+
+class CounterSender:
+    """The alive counter of one sending id: 0, 1, ..., 255, 0, ..."""
+
+    def __init__(self, start: int = 0) -> None:
+        if not 0 <= start <= 255:
+            raise ValueError(f"counter start must be 0..255, got {start}")
+        self._next = start
+
+    def next(self) -> int:
+        """The counter for the next frame."""
+        value = self._next
+        self._next = (self._next + 1) & 0xFF
+        return value
+
+
+class CounterCheck:
+    """Receiver side of one id's alive counter.
+
+    A counter equal to the previous frame's is a frozen sender (or a replayed frame): the
+    frame is rejected. Any other value is accepted; a step other than +1 (mod 256) means
+    frames were lost in between, which is counted in `lost` and `jumps` but does not by
+    itself make the frame invalid (the frame is fresh and its CRC vouches for it).
+    """
+
+    def __init__(self) -> None:
+        self.last: int | None = None
+        self.repeats = 0
+        self.jumps = 0
+        self.lost = 0
+
+    def accept(self, counter: int) -> bool:
+        """True for a fresh counter, False for a repeat of the last one."""
+        counter &= 0xFF
+        if self.last is not None:
+            step = (counter - self.last) & 0xFF
+            if step == 0:
+                self.repeats += 1
+                return False
+            if step != 1:
+                self.jumps += 1
+                self.lost += step - 1
+        self.last = counter
+        return True
+
+
+class FrameValidator:
+    """DESIGN 4.1 validity of received frames: good CRC and a counter that is not a repeat.
+
+    Keeps one CounterCheck per frame id; frames with a bad CRC do not advance the counter.
+    """
+
+    def __init__(self) -> None:
+        self.counters: dict[int, CounterCheck] = {}
+        self.crc_errors = 0
+
+    def accept(self, frame: DecodedFrame) -> bool:
+        """True if `frame` may be acted on."""
+        if not frame.crc_ok:
+            self.crc_errors += 1
+            return False
+        return self.counters.setdefault(frame.frame_id, CounterCheck()).accept(frame.counter)
+
+    @property
+    def repeats(self) -> int:
+        """Frames rejected for a repeated counter, over all ids."""
+        return sum(c.repeats for c in self.counters.values())
