@@ -14,6 +14,7 @@ import sys
 # Modules that contribute subcommands, in the order `--help` lists them.
 _COMMAND_MODULES: tuple[str, ...] = (
     "bench.run_cli",
+    "bench.node_cli",
     "bench.perf.cli",
 )
 

@@ -8,6 +8,7 @@ at the bus, as a test engineer with a logic analyser would.
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -182,7 +183,7 @@ def dut_alive(series: Series, scenario: Scenario) -> Verdict:
         if not ts:
             problems.append(f"no {name} after t={STARTUP_GRACE_S} s")
             continue
-        gap = max((b - a for a, b in zip(ts, ts[1:], strict=False)), default=0.0)
+        gap = max((b - a for a, b in itertools.pairwise(ts)), default=0.0)
         if gap > max_gap:
             problems.append(f"{name} silent for {gap * 1e3:.0f} ms (allowed {max_gap * 1e3:.0f})")
     if problems:
@@ -233,9 +234,9 @@ def metrics(series: Series) -> dict[str, Any]:
     """Figures of a run that are not pass/fail: path length, assist time, etc."""
     states = series.get(keys.PLANT_STATE, ())
     path = sum(math.hypot(b["x"] - a["x"], b["y"] - a["y"])
-               for a, b in zip(states, states[1:], strict=False))
+               for a, b in itertools.pairwise(states))
     cmds = _frames(series, "MOTOR_COMMAND")
-    dt = [b["t"] - a["t"] for a, b in zip(cmds, cmds[1:], strict=False)]
+    dt = [b["t"] - a["t"] for a, b in itertools.pairwise(cmds)]
     long_t = sum(d for c, d in zip(cmds, dt, strict=False) if c["signals"]["longitudinal_assist"])
     lat_t = sum(d for c, d in zip(cmds, dt, strict=False) if c["signals"]["lateral_assist"])
     contacts = series.get(keys.WORLD_CONTACT, ())

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import queue
 import time
 import tty
 import uuid
@@ -152,9 +153,16 @@ def run_scenario(
             for node in nodes:
                 node.start(ctx)
                 started.append(node)
+            _wait_for_remote_nodes(bus, opts.remote_nodes)
             bus.put(keys.RUN_EVENT, {"t": 0.0, "event": "start", "scenario": scenario.name,
                                      "seed": seed})
             sim_end = _step_loop(nodes, clock, scenario.duration, dut, bus, progress)
+            bus.put(keys.RUN_EVENT, {"t": round(sim_end, 6), "event": "end"})
+            # Let the last samples of remote nodes reach the recorder.
+            time.sleep(0.05 if opts.remote_nodes else 0.0)
+            for node in nodes:
+                if isinstance(node, RecorderNode):
+                    node.step(sim_end)
         finally:
             for node in reversed(started):
                 with contextlib.suppress(Exception):
@@ -178,12 +186,30 @@ def run_scenario(
     )
 
 
+def _wait_for_remote_nodes(bus: RunBus, names: Sequence[str], timeout: float = 60.0) -> None:
+    """Hold t = 0 until every node run by another process has said it is ready."""
+    if not names:
+        return
+    ready = bus.queue("node/*/ready")
+    missing = set(names)
+    deadline = time.monotonic() + timeout
+    while missing:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise RuntimeError(f"remote nodes never joined the run: {', '.join(sorted(missing))}")
+        try:
+            _key, p = ready.get(timeout=min(remaining, 0.5))
+        except queue.Empty:
+            continue
+        missing.discard(p.get("node"))
+
+
 def _step_loop(nodes: Sequence[Node], clock: RealTimeClock, duration: float,
                dut: DutNode | None, bus: RunBus,
                progress: Callable[[float], None] | None) -> float:
     """Step every node on its period until `duration` (or shortly after the DUT exits)."""
-    ticks = int(round(duration / TICK_S))
-    every = {n.name: max(1, int(round(n.period / TICK_S))) for n in nodes}
+    ticks = round(duration / TICK_S)
+    every = {n.name: max(1, round(n.period / TICK_S)) for n in nodes}
     clock.start()
     t = 0.0
     for k in range(ticks + 1):

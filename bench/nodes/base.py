@@ -45,5 +45,5 @@ class Node(ABC):
     def step(self, t: float) -> None:
         """Do this node's work for sim time `t`."""
 
-    def stop(self) -> None:
+    def stop(self) -> None:  # noqa: B027 (most nodes hold nothing to release)
         """Release resources; must be safe to call more than once."""

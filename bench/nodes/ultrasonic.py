@@ -56,7 +56,7 @@ class UltrasonicNode(Node):
             return
         distances = self.sonar.scan(self.world, s["x"], s["y"], s["heading"])
         readings = [None if math.isinf(d) else float(d) for d in distances]
-        self._write(self.encoder.scan(int(round(t * 1000)), readings))
+        self._write(self.encoder.scan(round(t * 1000), readings))
         self.ctx.bus.put(
             keys.SONAR_SCAN, {"t": round(t, 6), "d": [None if r is None else round(r, 4)
                                                       for r in readings]}
