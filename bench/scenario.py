@@ -183,6 +183,17 @@ def _obstacle(path: Path, table: Any, where: str) -> Obstacle:
     return obstacle
 
 
+def _check_driver(path: Path, spec: Mapping[str, Any]) -> None:
+    # Build the driver once now so a bad spec fails at load time (exit 2), not mid-run.
+    from bench.drivers import DriverSpecError, make_driver
+    from bench.drivers.base import Limits
+
+    try:
+        make_driver(spec, seed=0, limits=Limits(), where="driver")
+    except DriverSpecError as exc:
+        raise ScenarioError(path, "", str(exc)) from None
+
+
 def load_scenario(path: Path | str) -> Scenario:
     """Read and validate one scenario file; raises ScenarioError naming the field."""
     path = Path(path)
@@ -223,6 +234,7 @@ def load_scenario(path: Path | str) -> Scenario:
     driver = raw.get("driver")
     if not isinstance(driver, Mapping):
         raise ScenarioError(path, "driver", 'is required: a table such as {model = "keypress"}')
+    _check_driver(path, driver)
 
     e = top.sub("expect")
     stop = e.sub("stop_clearance")
