@@ -118,9 +118,6 @@ class Polygon:
         if len(points) < 3:
             raise ValueError(f"Polygon.points needs at least 3 vertices, got {len(points)}")
         object.__setattr__(self, "points", tuple(points))
-        area = _signed_area(np.asarray(points))
-        if abs(area) <= 1e-12:
-            raise ValueError("Polygon.points encloses no area (collinear vertices)")
         crossing = _self_crossing(np.asarray(points))
         if crossing is not None:
             i, j = crossing
@@ -128,6 +125,9 @@ class Polygon:
                 f"Polygon.points edges {i} and {j} cross; a polygon must be simple "
                 "(split it into several polygons)"
             )
+        area = _signed_area(np.asarray(points))
+        if abs(area) <= 1e-12:
+            raise ValueError("Polygon.points encloses no area (collinear vertices)")
 
 
 Obstacle = Circle | Segment | Polygon
