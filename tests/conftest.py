@@ -1,0 +1,41 @@
+"""Shared fixtures: the built C parts the end-to-end tests need."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from bench import REPO_ROOT
+
+
+def _make(directory: str) -> None:
+    subprocess.run(["make", "-s", "-C", str(REPO_ROOT / directory)], check=True)
+
+
+@pytest.fixture(scope="session")
+def fmu_built() -> Path:
+    """The chair FMU, built if needed."""
+    _make("fmu")
+    return REPO_ROOT / "fmu" / "build" / "wheelchair.fmu"
+
+
+@pytest.fixture(scope="session")
+def firmware_built() -> Path:
+    """The firmware build folder (reference controller and test DUTs), built if needed."""
+    _make("firmware_stub")
+    return REPO_ROOT / "firmware_stub" / "build"
+
+
+@pytest.fixture(scope="session")
+def vcan_built() -> Path:
+    """The userspace SocketCAN (hub + preload), built if needed."""
+    _make("bench/vcan")
+    return REPO_ROOT / "bench" / "vcan" / "build"
+
+
+@pytest.fixture(scope="session")
+def bench_built(fmu_built: Path, firmware_built: Path, vcan_built: Path) -> Path:
+    """Everything an end-to-end run needs."""
+    return firmware_built

@@ -1,0 +1,141 @@
+"""End to end: the real controller binary, the real FMU, userspace CAN, ptys, Zenoh.
+
+These are real-time runs (tens of seconds each); they are what the bench is for.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bench import REPO_ROOT
+from bench.scenario import BUILTIN_DIR
+
+SAFETY = BUILTIN_DIR / "safety"
+HILBENCH = [sys.executable, "-m", "bench.cli"]
+pytestmark = pytest.mark.slow
+
+
+def hilbench(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*HILBENCH, *args], capture_output=True, text=True, timeout=timeout,
+                          cwd=REPO_ROOT)
+
+
+def results(out: Path) -> list[dict]:
+    return json.loads((out / "results.json").read_text())["runs"]
+
+
+def verdicts(run: dict) -> dict[str, bool]:
+    return {v["name"]: v["passed"] for v in run["verdicts"]}
+
+
+def test_reference_controller_passes_all_six_safety_scenarios(bench_built, tmp_path) -> None:
+    out = tmp_path / "out"
+    proc = hilbench("run", str(SAFETY), "--out", str(out), "--junit", str(tmp_path / "j.xml"))
+    runs = results(out)
+    assert len(runs) == 6, proc.stderr
+    failing = {r["scenario"]: [v for v in r["verdicts"] if not v["passed"]]
+               for r in runs if not r["passed"]}
+    assert not failing, f"{failing}\n{proc.stderr}"
+    assert proc.returncode == 0, proc.stderr
+    for r in runs:
+        # The chair really drove toward the cylinder and the controller really assisted.
+        assert r["metrics"]["path_length_m"] > 0.5, r["scenario"]
+        assert r["metrics"]["longitudinal_assist_s"] + r["metrics"]["lateral_assist_s"] > 0
+        assert (Path(r["run_dir"]) / "can.log").stat().st_size > 0
+    assert (tmp_path / "j.xml").read_text().count("<testcase") == 6
+
+
+def test_passthrough_controller_collides(bench_built, tmp_path) -> None:
+    passthrough = bench_built / "passthrough-dut"
+    out = tmp_path / "out"
+    proc = hilbench("run", str(SAFETY / "ahead.toml"), str(SAFETY / "behind.toml"),
+                    "--out", str(out), "--controller",
+                    f"{passthrough} --can {{can}} --ultrasonic {{ultrasonic}} --baud {{baud}}")
+    assert proc.returncode == 1, proc.stderr
+    for r in results(out):
+        assert verdicts(r)["collision"] is False, r
+        collision = next(v for v in r["verdicts"] if v["name"] == "collision")
+        assert collision["data"]["speed"] > 0.05  # it drove into the cylinder
+        assert "COLLISION" in collision["detail"]
+
+
+def test_dut_that_exits_mid_run_gives_dut_exited(bench_built, tmp_path) -> None:
+    out = tmp_path / "out"
+    dying = f"{sys.executable} -c \"import time; time.sleep(2.0); raise SystemExit(3)\""
+    proc = hilbench("run", str(SAFETY / "ahead.toml"), "--out", str(out), "--controller", dying)
+    assert proc.returncode == 1, proc.stderr
+    (run,) = results(out)
+    exited = next(v for v in run["verdicts"] if v["name"] == "DUT_EXITED")
+    assert exited["passed"] is False
+    assert "exit status 3" in exited["detail"]
+    assert 1.5 <= exited["data"]["t"] <= 4.0
+    assert run["sim_s"] < 10.0  # the run ended shortly after the DUT died
+
+
+def test_missing_dut_command_exits_2(tmp_path) -> None:
+    proc = hilbench("run", str(SAFETY / "ahead.toml"), "--out", str(tmp_path),
+                    "--controller", "/nonexistent/controller --can {can}")
+    assert proc.returncode == 2
+    assert "/nonexistent/controller" in proc.stderr and "not found" in proc.stderr
+
+
+def test_invalid_scenario_exits_2_naming_the_field(tmp_path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('duration = 5\n[driver]\nmodel = "keypress"\n[world]\n'
+                   'obstacles = [{ type = "circle", x = 1, y = 0, radius = -2 }]\n')
+    proc = hilbench("run", str(bad), "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2
+    assert str(bad) in proc.stderr and "world.obstacles[0].radius" in proc.stderr
+
+
+def test_same_scenario_twice_side_by_side(bench_built, tmp_path) -> None:
+    procs = [subprocess.Popen([*HILBENCH, "run", str(SAFETY / "ahead.toml"), "--out",
+                               str(tmp_path / f"o{i}")], cwd=REPO_ROOT,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for i in range(2)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    for i, p in enumerate(procs):
+        assert p.returncode == 0, outs[i][1]
+    a, b = (results(tmp_path / f"o{i}")[0] for i in range(2))
+    assert a["run_id"] != b["run_id"]
+    assert verdicts(a) == verdicts(b)
+    # Each run saw only its own traffic: one joystick stream, about 50 frames a second.
+    for r in (a, b):
+        joy = (Path(r["run_dir"]) / "can.log").read_text().count(" 101#")
+        assert 0.8 * 50 * r["sim_s"] <= joy <= 1.2 * 50 * r["sim_s"], joy
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_nodes_split_across_two_processes_give_the_same_verdicts(bench_built, tmp_path) -> None:
+    scenario = SAFETY / "ahead.toml"
+    single = hilbench("run", str(scenario), "--out", str(tmp_path / "single"))
+    assert single.returncode == 0, single.stderr
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    run_id = f"split-{os.getpid()}"
+    runner = subprocess.Popen(
+        [*HILBENCH, "run", str(scenario), "--out", str(tmp_path / "split"),
+         "--zenoh-listen", endpoint, "--remote-node", "plant", "--run-id", run_id],
+        cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.0)
+    node = subprocess.Popen(
+        [*HILBENCH, "node", "plant", "--scenario", str(scenario), "--run-id", run_id,
+         "--connect", endpoint, "--out", str(tmp_path / "node")],
+        cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _r_out, r_err = runner.communicate(timeout=600)
+    _n_out, n_err = node.communicate(timeout=60)
+    assert node.returncode == 0, n_err
+    assert runner.returncode == 0, r_err
+    assert verdicts(results(tmp_path / "split")[0]) == verdicts(results(tmp_path / "single")[0])
