@@ -4,6 +4,7 @@ frame on the Zenoh bus. All encoding goes through the DBC (bench.protocol.can_co
 from __future__ import annotations
 
 import queue
+import threading
 from typing import Any
 
 import can
@@ -27,7 +28,9 @@ class JoystickNode(Node):
         self.codec = WheelchairCan()
         self.counter = CounterSender()
         self.demand = ctx.bus.latest(keys.DRIVER_DEMAND)
-        self.can_bus = ctx.can.bus(ctx.can_channel)
+        # Send-only: a filter on an ID nobody uses keeps the receive queue empty.
+        self.can_bus = ctx.can.bus(ctx.can_channel, can_filters=[
+            {"can_id": 0x7FF, "can_mask": 0x7FF, "extended": False}])
         self.silenced = False  # set by faults ("joystick going silent")
 
     def step(self, t: float) -> None:
@@ -50,8 +53,10 @@ class PowerModuleNode(Node):
 
     Applies the last valid MOTOR_COMMAND to the plant, brakes after 100 ms
     without one, and sends ODOMETRY every 20 ms. A frame with a bad CRC or a
-    repeated counter is not valid. The reversal-brake rule lives in the FMU,
-    which models the drive electronics.
+    repeated counter is not valid. Commands are taken as they arrive (a
+    listener thread validates and stores them) so the bench adds no polling
+    delay to the control loop; the plant picks up the latest at its step. The
+    reversal-brake rule lives in the FMU, which models the drive electronics.
     """
 
     name = "power_module"
@@ -62,40 +67,49 @@ class PowerModuleNode(Node):
         self.codec = WheelchairCan()
         self.check = CounterCheck()
         self.odo_counter = CounterSender()
+        self.clock = ctx.options["clock"]
         self.state = ctx.bus.latest(keys.PLANT_STATE)
-        self.can_bus = ctx.can.bus(ctx.can_channel)
         self.command_id = self.codec.frame_id("MOTOR_COMMAND")
+        self.can_bus = ctx.can.bus(ctx.can_channel, can_filters=[
+            {"can_id": self.command_id, "can_mask": 0x7FF, "extended": False}])
+        self._lock = threading.Lock()
         self.last_valid_t: float | None = None
         self.v_cmd = 0.0
         self.w_cmd = 0.0
         self.rejected = 0
+        self.accepted = 0
+        #: receipt latency of each accepted command: socket timestamp -> in our hands (s)
+        self.receipt_latency: list[float] = []
         self._tick = 0
+        self.notifier = can.Notifier(self.can_bus, [self._on_frame], timeout=0.05)
 
-    def _drain(self, t: float) -> None:
-        while True:
-            msg = self.can_bus.recv(timeout=0.0)
-            if msg is None:
-                return
-            if msg.arbitration_id != self.command_id or msg.is_error_frame:
-                continue
-            frame = self.codec.decode(msg.arbitration_id, bytes(msg.data))
+    def _on_frame(self, msg: can.Message) -> None:
+        if msg.arbitration_id != self.command_id or msg.is_error_frame:
+            return
+        frame = self.codec.decode(msg.arbitration_id, bytes(msg.data))
+        now = self.clock.now()
+        with self._lock:
             if frame is None or not frame.crc_ok or not self.check.accept(frame.counter):
                 self.rejected += 1
-                continue
+                return
             self.v_cmd = frame.signals["v_cmd"]
             self.w_cmd = frame.signals["w_cmd"]
-            self.last_valid_t = t
+            self.last_valid_t = now
+            self.accepted += 1
+            if msg.timestamp:
+                self.receipt_latency.append(now - self.clock.epoch_to_sim(msg.timestamp))
 
     def step(self, t: float) -> None:
-        self._drain(t)
-        linked = self.last_valid_t is not None and t - self.last_valid_t <= LINK_LOSS_S
-        v, w = (self.v_cmd, self.w_cmd) if linked else (0.0, 0.0)
+        with self._lock:
+            linked = self.last_valid_t is not None and t - self.last_valid_t <= LINK_LOSS_S
+            v, w = (self.v_cmd, self.w_cmd) if linked else (0.0, 0.0)
+            rejected = self.rejected
         self.ctx.bus.put(
             keys.PLANT_CMD, {"t": round(t, 6), "v_cmd": v, "w_cmd": w, "link": linked,
-                             "rejected": self.rejected}
+                             "rejected": rejected}
         )
         self._tick += 1
-        if self._tick % 2 == 0:
+        if self._tick % 2 == 1:
             s = self.state.get() or {"v": 0.0, "w": 0.0}
             frame_id, data = self.codec.encode(
                 "ODOMETRY", {"v": s["v"], "w": s["w"]}, self.odo_counter.next()
@@ -105,9 +119,11 @@ class PowerModuleNode(Node):
             )
 
     def stop(self) -> None:
-        b = getattr(self, "can_bus", None)
-        if b is not None:
-            b.shutdown()
+        notifier = getattr(self, "notifier", None)
+        if notifier is not None:
+            notifier.stop()
+            self.notifier = None
+            self.can_bus.shutdown()
 
 
 class CanMonitorNode(Node):
