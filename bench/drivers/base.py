@@ -53,11 +53,11 @@ class Limits:
 
         Radial scaling keeps the ratio w/v, i.e. the path curvature the driver asked for.
         """
-        r = self.norm(v, w)
-        if r <= 1.0:
+        if self.contains(v, w):
             return v, w
-        # A hair inside so float rounding can never put the result outside.
-        scale = (1.0 - 1e-12) / r
+        # A hair inside so float rounding can never put the result outside; the max() is for
+        # points whose hypot rounds to 1 while the sum of squares rounds above it.
+        scale = (1.0 - 1e-12) / max(self.norm(v, w), 1.0)
         return v * scale, w * scale
 
     def from_deflection(self, a_v: float, a_w: float) -> tuple[float, float]:

@@ -61,15 +61,43 @@ def _closest_on_obstacle(px: float, py: float, obstacle: object) -> tuple[float,
     )
 
 
+def _inside_polygon(px: float, py: float, points: Sequence[Sequence[float]]) -> bool:
+    inside = False
+    n = len(points)
+    for i in range(n):
+        (ax, ay), (bx, by) = points[i], points[(i + 1) % n]
+        if (ay > py) != (by > py) and px < ax + (py - ay) * (bx - ax) / (by - ay):
+            inside = not inside
+    return inside
+
+
+def _skin(obstacle: object) -> float:
+    """How far the surface lies outside the obstacle's core: a wall's half thickness."""
+    if hasattr(obstacle, "x0"):
+        return 0.5 * float(getattr(obstacle, "thickness", 0.0) or 0.0)
+    return 0.0
+
+
 def nearest_point(x: float, y: float, obstacles: Iterable[object]) -> NearestPoint | None:
-    """The obstacle surface point nearest to (x, y), or None when there are no obstacles."""
+    """The obstacle surface point nearest to (x, y), or None when there are no obstacles.
+
+    Distance 0 means (x, y) is inside an obstacle (a circle, a thick wall or a polygon).
+    """
     best: NearestPoint | None = None
     for obstacle in obstacles:
         qx, qy = _closest_on_obstacle(x, y, obstacle)
         d = math.hypot(qx - x, qy - y)
-        if hasattr(obstacle, "radius") and math.hypot(
-            x - float(obstacle.x), y - float(obstacle.y)
-        ) < float(obstacle.radius):
+        skin = _skin(obstacle)
+        if skin > 0.0 and d > 0.0:
+            # The capsule's surface is `skin` nearer along the same line.
+            share = min(skin, d) / d
+            qx, qy, d = qx + (x - qx) * share, qy + (y - qy) * share, max(0.0, d - skin)
+        elif skin > 0.0:
+            d = 0.0
+        if hasattr(obstacle, "radius"):
+            if math.hypot(x - float(obstacle.x), y - float(obstacle.y)) < float(obstacle.radius):
+                d = 0.0
+        elif hasattr(obstacle, "points") and _inside_polygon(x, y, obstacle.points):
             d = 0.0
         if best is None or d < best.distance:
             best = NearestPoint(qx, qy, d)
@@ -103,7 +131,9 @@ def nearest_ahead(
 
     The cone is `half_angle` (rad, at most pi/2) either side of `heading`; each edge is
     clipped to it, so a wall running across the cone counts where it crosses, not only
-    where its own nearest point happens to lie.
+    where its own nearest point happens to lie. A thick wall counts from its surface
+    (its core's distance less half the thickness, slightly conservative near the cone's
+    edges).
     """
     if not 0.0 < half_angle <= math.pi / 2:
         raise ValueError(f"half_angle must be in (0, pi/2] (got {half_angle})")
@@ -134,5 +164,5 @@ def nearest_ahead(
             qx, qy = _closest_on_segment(
                 x, y, x0 + lo * dx, y0 + lo * dy, x0 + hi * dx, y0 + hi * dy
             )
-            best = min(best, math.hypot(qx - x, qy - y))
+            best = min(best, max(0.0, math.hypot(qx - x, qy - y) - _skin(obstacle)))
     return best
