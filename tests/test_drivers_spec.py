@@ -92,9 +92,18 @@ def test_defaults_are_documented_values() -> None:
     assert tremor.params["base"] == {"model": "blind", "hold_min": 0.5, "hold_max": 2.0}
 
 
+def test_defaults_follow_the_bound_they_depend_on() -> None:
+    blind = make_driver({"model": "blind", "hold_min": 3.0}, seed=0, limits=LIMITS)
+    assert blind.params["hold_max"] == 3.0
+    expert = make_driver({"model": "expert", "waypoints": ROUTE, "stop_distance": 2.0},
+                         seed=0, limits=LIMITS)
+    assert expert.params["slow_distance"] == 2.5
+
+
 BAD = [
     ({"model": "blind", "hold_min": -1}, "driver.hold_min", "must be > 0 (got -1)"),
-    ({"model": "blind", "hold_min": 2.0, "hold_max": 1.0}, "driver.hold_max", ">= 2"),
+    ({"model": "blind", "hold_min": 2.0, "hold_max": 1.0}, "driver.hold_max",
+     "must be >= hold_min (2) (got 1)"),
     ({"model": "blind", "hold_min": True}, "driver.hold_min", "finite number"),
     ({"model": "blind", "hold": 1.0}, "driver.hold", "valid: hold_min, hold_max"),
     ({"model": "wheelie"}, "driver.model", "valid: blind, expert, keypress"),
@@ -117,8 +126,8 @@ BAD = [
      "driver.waypoints[1]", "[x, y] pair"),
     ({"model": "operator", "waypoints": ROUTE, "speed": 0}, "driver.speed", "> 0"),
     ({"model": "novice", "waypoints": ROUTE, "overshoot": 1.0}, "driver.overshoot", "< 1"),
-    ({"model": "expert", "waypoints": ROUTE, "stop_distance": 2.0}, "driver.slow_distance",
-     "> 2"),
+    ({"model": "expert", "waypoints": ROUTE, "stop_distance": 2.0, "slow_distance": 1.0},
+     "driver.slow_distance", "must be > stop_distance (2)"),
     ({"model": "tremor"}, "driver.base", "is required"),
     ({"model": "tremor", "base": {"model": "blind", "hold_max": -2}}, "driver.base.hold_max",
      ">="),

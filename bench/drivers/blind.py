@@ -55,6 +55,7 @@ class BlindDriver(Driver):
 def build(reader: SpecReader, *, seed: int, limits: Limits) -> BlindDriver:
     """A blind driver from its spec."""
     hold_min = reader.number("hold_min", 0.5, gt=0, unit="s")
-    hold_max = reader.number("hold_max", 2.0, ge=hold_min, unit="s")
+    hold_max = reader.number("hold_max", max(2.0, hold_min), ge=hold_min, unit="s",
+                             bound_name="hold_min")
     params = reader.finish("blind")
     return BlindDriver(np.random.default_rng(seed), limits, hold_min, hold_max, params)

@@ -34,7 +34,10 @@ def read_caution(
 ) -> Caution:
     """The obstacle-caution parameters, validated."""
     stop_distance = reader.number("stop_distance", stop, ge=0, unit="m")
-    slow_distance = reader.number("slow_distance", slow, gt=stop_distance, unit="m")
+    slow_distance = reader.number(
+        "slow_distance", max(slow, stop_distance + 0.5), gt=stop_distance, unit="m",
+        bound_name="stop_distance",
+    )
     ahead_angle = reader.number("ahead_angle", ahead, gt=0, le=90, unit="deg")
     return Caution(slow_distance, stop_distance, ahead_angle)
 

@@ -58,8 +58,12 @@ class SpecReader:
         lt: float | None = None,
         le: float | None = None,
         unit: str = "",
+        bound_name: str = "",
     ) -> float:
-        """A finite number within the given bounds; `default` None makes it required."""
+        """A finite number within the given bounds; `default` None makes it required.
+
+        `bound_name` names the other field a bound comes from, for the error message.
+        """
         raw = self._take(name)
         if raw is None:
             if default is None:
@@ -76,7 +80,8 @@ class SpecReader:
             (le, lambda b: value <= b, "<="),
         ):
             if bound is not None and not ok(bound):
-                raise self.error(name, f"must be {word} {bound:g} (got {value:g})")
+                limit = f"{bound_name} ({bound:g})" if bound_name else f"{bound:g}"
+                raise self.error(name, f"must be {word} {limit} (got {value:g})")
         self.params[name] = value
         return value
 
