@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import queue
+import resource
 import time
 import tty
 import uuid
@@ -132,6 +133,7 @@ def run_scenario(
     names = [n for n in NODE_ORDER if n not in opts.remote_nodes]
     nodes = make_nodes(names, opts.controller)
     wall0 = time.monotonic()
+    cpu0 = _cpu_now()
     with contextlib.ExitStack() as stack:
         can_setup = stack.enter_context(open_can(opts.can_backend, [channel],
                                                  directory=run_dir / "vcan"))
@@ -169,6 +171,7 @@ def run_scenario(
                     node.stop()
         recorder = next(n for n in nodes if isinstance(n, RecorderNode))
         series = dict(recorder.series)
+        node_figures = {n.name: f for n in started if (f := n.figures())}
     verdicts = judge(series, scenario)
     timing = {node: asdict(stats) for node, stats in clock.lateness().items()}
     degraded = [n for n, s in timing.items()
@@ -181,9 +184,16 @@ def run_scenario(
         scenario=scenario.name, scenario_path=str(scenario.path), seed=seed,
         dut=opts.controller or "external",
         run_id=run_id, run_dir=str(run_dir), verdicts=verdicts, metrics=metrics(series),
-        timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded)},
+        timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded),
+                "nodes": node_figures, "bench_cpu_s": round(_cpu_now() - cpu0, 3)},
         wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3),
     )
+
+
+def _cpu_now() -> float:
+    """CPU seconds used by this process (all its threads), not its children."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
 
 
 def _wait_for_remote_nodes(bus: RunBus, names: Sequence[str], timeout: float = 60.0) -> None:

@@ -45,5 +45,9 @@ class Node(ABC):
     def step(self, t: float) -> None:
         """Do this node's work for sim time `t`."""
 
+    def figures(self) -> dict[str, Any]:
+        """Performance figures of this node for results.json (empty by default)."""
+        return {}
+
     def stop(self) -> None:  # noqa: B027 (most nodes hold nothing to release)
         """Release resources; must be safe to call more than once."""

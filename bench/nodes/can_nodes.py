@@ -118,6 +118,12 @@ class PowerModuleNode(Node):
                 can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
             )
 
+    def figures(self) -> dict[str, Any]:
+        with self._lock:
+            lat = sorted(self.receipt_latency)
+        return {"accepted": self.accepted, "rejected": self.rejected,
+                "receipt_latency_ms": percentiles_ms(lat)}
+
     def stop(self) -> None:
         notifier = getattr(self, "notifier", None)
         if notifier is not None:
@@ -180,6 +186,18 @@ class CanMonitorNode(Node):
             self.log_writer.stop()
             self.can_bus.shutdown()
             self.notifier = None
+
+
+def percentiles_ms(values: list[float]) -> dict[str, float] | None:
+    """p50/p99/max of a list of seconds, in milliseconds (None when empty)."""
+    if not values:
+        return None
+    v = sorted(values)
+
+    def pick(q: float) -> float:
+        return round(v[min(len(v) - 1, int(q * len(v)))] * 1e3, 4)
+
+    return {"p50": pick(0.5), "p99": pick(0.99), "max": round(v[-1] * 1e3, 4), "n": len(v)}
 
 
 class _QueueListener(can.Listener):

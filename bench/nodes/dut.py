@@ -12,6 +12,7 @@ import shutil
 import signal
 import subprocess
 from pathlib import Path
+from typing import Any
 
 from bench import REPO_ROOT
 from bench import bus as keys
@@ -71,6 +72,8 @@ class DutNode(Node):
         self.exited_at: float | None = None
         self.exit_description: str | None = None
         self.returncode: int | None = None
+        self.cpu_s: float | None = None
+        self.pid: int | None = None
 
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
@@ -99,10 +102,24 @@ class DutNode(Node):
                                               "returncode": rc,
                                               "description": self.exit_description})
 
+    def _cpu_seconds(self) -> float | None:
+        # utime + stime of the DUT process, from /proc (Linux), in seconds.
+        try:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, IndexError, ValueError, AttributeError):
+            return None
+
+    def figures(self) -> dict[str, Any]:
+        return {"cpu_s": self.cpu_s, "pid": self.pid}
+
     def stop(self) -> None:
-        proc, self.proc = self.proc, None
+        proc = self.proc
         if proc is None:
             return
+        self.cpu_s = self._cpu_seconds()
+        self.pid = proc.pid
+        self.proc = None
         if proc.poll() is None:
             proc.send_signal(signal.SIGTERM)
             try:

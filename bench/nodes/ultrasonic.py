@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import math
 import os
+from typing import Any
 
 from bench import bus as keys
 from bench.nodes.base import Node, RunContext
+from bench.nodes.can_nodes import percentiles_ms
 from bench.protocol.ultrasonic import UltrasonicEncoder
 from bench.world.geometry import World
 from bench.world.ring import default_ring
@@ -35,6 +37,8 @@ class UltrasonicNode(Node):
         self.next_heartbeat = 0.0
         self.bytes_written = 0
         self.dropped_bytes = 0
+        self.clock = ctx.options.get("clock")
+        self.scan_sent_at: list[float] = []  # when each scan's bytes left for the pty
 
     def _write(self, data: bytes) -> None:
         if self.fd is None:
@@ -46,6 +50,12 @@ class UltrasonicNode(Node):
             self.dropped_bytes += len(data)
         except OSError:
             self.dropped_bytes += len(data)
+
+    def figures(self) -> dict[str, Any]:
+        gaps = [abs(b - a - SCAN_PERIOD_S)
+                for a, b in zip(self.scan_sent_at, self.scan_sent_at[1:], strict=False)]
+        return {"bytes_written": self.bytes_written, "dropped_bytes": self.dropped_bytes,
+                "scan_jitter_ms": percentiles_ms(gaps)}
 
     def step(self, t: float) -> None:
         if t >= self.next_heartbeat:
