@@ -8,6 +8,7 @@ import importlib
 # target -> "module:function"; each function takes the parsed args and returns an exit code.
 TARGETS: dict[str, str] = {
     "fmu": "bench.perf.fmu:main",
+    "loop": "bench.perf.loop:main",
 }
 
 
