@@ -1,0 +1,132 @@
+/*
+ * Wire protocol between the userspace SocketCAN hub and its clients (the
+ * LD_PRELOAD library and the python-can plugin, bench/vcan/protocol.py,
+ * which mirrors every struct here; keep the two in step).
+ *
+ * Transport: AF_UNIX SOCK_SEQPACKET connections to <dir>/hub.sock, so one
+ * packet is one message and the client's fd behaves like a CAN_RAW socket
+ * for poll/select/epoll.
+ *
+ * A connection's first packet says what it is:
+ *   HV_OP_BIND   -> a CAN socket. Hub answers hv_bind_reply, then the
+ *                   connection carries frames: client->hub a bare can_frame
+ *                   (16 bytes) or canfd_frame (72 bytes) for the bound
+ *                   interface, or hv_sendto_hdr + frame for an explicit
+ *                   interface; hub->client frame + hv_rx_trailer.
+ *   anything else -> a one-shot request (list, up, down, setopt, status,
+ *                   inject, shutdown) answered by one reply packet.
+ */
+#ifndef HILVCAN_PROTO_H
+#define HILVCAN_PROTO_H
+
+#include <linux/can.h>
+#include <stdint.h>
+
+#define HV_MAGIC 0x31435648u /* "HVC1" little-endian */
+#define HV_SOCK_NAME "hub.sock"
+#define HV_PID_NAME "hub.pid"
+#define HV_LOCK_NAME "hub.lock"
+#define HV_DEFAULT_BITRATE 500000u
+#define HV_MAX_FILTERS 512
+#define HV_MAX_IFACES 64
+/* Interface indices live far above the kernel's so they never collide. */
+#define HV_IFINDEX_BASE 0x4c430000
+
+enum hv_op {
+	HV_OP_BIND = 1,
+	HV_OP_SETOPT = 2,
+	HV_OP_LIST = 3,
+	HV_OP_UP = 4,
+	HV_OP_DOWN = 5,
+	HV_OP_SHUTDOWN = 6,
+	HV_OP_INJECT = 7,
+	HV_OP_REPLY = 100,
+};
+
+/* hv_sockopts.flags */
+#define HV_OPT_LOOPBACK 0x1u
+#define HV_OPT_RECV_OWN 0x2u
+#define HV_OPT_FD_FRAMES 0x4u
+#define HV_OPT_JOIN_FILTERS 0x8u
+
+struct hv_hdr {
+	uint32_t magic;
+	uint32_t op;
+};
+
+/* Socket options the hub needs for routing; filters follow as can_filter[]. */
+struct hv_sockopts {
+	uint32_t flags;
+	uint32_t err_mask;
+	uint32_t nfilters;
+	uint32_t pad;
+};
+
+struct hv_bind_req {
+	struct hv_hdr hdr;
+	int32_t ifindex; /* 0 = all interfaces */
+	uint32_t pad;
+	struct hv_sockopts opts;
+	/* struct can_filter filters[opts.nfilters]; */
+};
+
+struct hv_setopt_req {
+	struct hv_hdr hdr;
+	uint64_t token;
+	struct hv_sockopts opts;
+	/* struct can_filter filters[opts.nfilters]; */
+};
+
+struct hv_reply {
+	struct hv_hdr hdr; /* op = HV_OP_REPLY */
+	int32_t err;       /* 0 or a positive errno */
+	int32_t ifindex;
+	uint32_t mtu;
+	uint32_t pad;
+	uint64_t token;
+};
+
+/* HV_OP_UP / HV_OP_DOWN */
+struct hv_iface_req {
+	struct hv_hdr hdr;
+	char name[16];
+	uint32_t mtu;     /* CAN_MTU or CANFD_MTU; 0 = CANFD_MTU */
+	uint32_t bitrate; /* 0 = hub default */
+};
+
+/* HV_OP_INJECT: a frame "from the wire" (no local sender). */
+struct hv_inject_req {
+	struct hv_hdr hdr;
+	int32_t ifindex;
+	uint32_t pad;
+	/* frame follows: can_frame or canfd_frame */
+};
+
+/* One entry of the HV_OP_LIST reply (after a struct hv_reply whose
+ * ifindex field holds the entry count). */
+struct hv_iface_info {
+	char name[16];
+	int32_t ifindex;
+	uint32_t mtu;
+	uint32_t bitrate;
+	uint32_t clients;
+	uint64_t frames;
+	uint64_t bits;
+	uint64_t drops;
+	uint64_t recent_bits; /* bits in the load window ending now */
+	uint64_t window_ns;   /* length of that window */
+};
+
+struct hv_sendto_hdr {
+	int32_t ifindex;
+	uint32_t magic; /* HV_MAGIC, guards against stray writes */
+};
+
+/* Appended to every frame the hub delivers to a client. */
+struct hv_rx_trailer {
+	uint64_t ts_ns;  /* CLOCK_REALTIME when the hub routed the frame */
+	int32_t ifindex; /* interface the frame was seen on */
+	uint32_t flags;  /* MSG_DONTROUTE | MSG_CONFIRM as the kernel sets them */
+};
+
+#endif
