@@ -366,8 +366,11 @@ def obstacle_contact(outline: np.ndarray, obstacle: Obstacle, index: int = 0) ->
 # --- the world -------------------------------------------------------------
 
 
-class _Packed:
-    """All obstacles flattened into arrays for the vectorised screens."""
+class PackedWorld:
+    """All obstacles flattened into arrays for the vectorised kernels (clearance, sonar).
+
+    Built by ``World.packed()`` and rebuilt only when the obstacles change.
+    """
 
     def __init__(self, obstacles: Sequence[Obstacle]) -> None:
         self.source = tuple(obstacles)
@@ -419,6 +422,7 @@ class _Packed:
         )
         self.seg_p0, self.seg_p1 = stack(seg_p0), stack(seg_p1)
         self.seg_r = np.concatenate([np.asarray(r, float) for r in seg_r]) if seg_r else np.zeros(0)
+        self._pack_ray_targets()
         poly_mask = self.e_poly
         self.poly_e0, self.poly_e1 = self.e0[poly_mask], self.e1[poly_mask]
         poly_owner_a = np.array(poly_owner, dtype=np.intp)
@@ -426,6 +430,14 @@ class _Packed:
             np.unique(poly_owner_a, return_index=True) if len(poly_owner_a) else
             (np.zeros(0, np.intp), np.zeros(0, np.intp))
         )
+        # Components apart: elementwise arithmetic on tiny arrays beats einsum here.
+        self.v_owner = v_owner_a
+        self.e_owner = e_owner_a
+        self.vx, self.vy = self.verts[:, 0].copy(), self.verts[:, 1].copy()
+        self.e0x, self.e0y = self.e0[:, 0].copy(), self.e0[:, 1].copy()
+        self.edx, self.edy = self.e1[:, 0] - self.e0x, self.e1[:, 1] - self.e0y
+        self.e_inv = 1.0 / (self.edx**2 + self.edy**2) if len(self.e0) else np.zeros(0)
+        self.poly_edges = np.flatnonzero(self.e_poly)
         lo = np.full((count, 2), np.inf)
         hi = np.full((count, 2), -np.inf)
         if count:
@@ -434,6 +446,35 @@ class _Packed:
         self.lo = lo - radius[:, None]
         self.hi = hi + radius[:, None]
 
+    def _pack_ray_targets(self) -> None:
+        """What a ray can hit: rounded ends as discs, straight sides as bare segments."""
+        p0, p1, r = self.seg_p0, self.seg_p1, self.seg_r
+        rounded = r > 0
+        has_length = np.any(p0 != p1, axis=1)
+        is_circle = ~has_length
+        # Discs: every circle, and both ends of every capsule (walls with thickness).
+        ends = rounded & has_length
+        centres = np.concatenate([p0[is_circle], p0[ends], p1[ends]])
+        self.disc_x, self.disc_y = centres[:, 0].copy(), centres[:, 1].copy()
+        self.disc_r = np.concatenate([r[is_circle], r[ends], r[ends]])
+        # Sides: bare edges as they are, capsules' two sides offset by the radius.
+        edge = p1 - p0
+        length = np.hypot(edge[:, 0], edge[:, 1])
+        bare = has_length & ~rounded
+        normal = np.zeros_like(edge)
+        normal[ends] = np.stack([-edge[ends, 1], edge[ends, 0]], axis=1) / length[ends, None]
+        offset = r[ends, None] * normal[ends]
+        starts = np.concatenate([p0[bare], p0[ends] + offset, p0[ends] - offset])
+        deltas = np.concatenate([edge[bare], edge[ends], edge[ends]])
+        self.side_x, self.side_y = starts[:, 0].copy(), starts[:, 1].copy()
+        self.side_dx, self.side_dy = deltas[:, 0].copy(), deltas[:, 1].copy()
+        # Nearest-point primitives, by component.
+        self.seg_x, self.seg_y = p0[:, 0].copy(), p0[:, 1].copy()
+        self.seg_dx, self.seg_dy = edge[:, 0].copy(), edge[:, 1].copy()
+        denom = edge[:, 0] ** 2 + edge[:, 1] ** 2
+        self.seg_inv = np.where(denom > 0, 1.0 / np.where(denom > 0, denom, 1.0), 0.0)
+        self.seg_is_circle = is_circle
+
     def is_current(self, obstacles: Sequence[Obstacle]) -> bool:
         # Obstacles are frozen, so any change replaces a list element: identity suffices.
         return len(obstacles) == len(self.source) and all(
@@ -441,16 +482,9 @@ class _Packed:
         )
 
 
-def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances from points p (..., 2) to segments a-b (..., 2), broadcasting."""
-    ab = b - a
-    ap = p - a
-    denom = np.einsum("...i,...i->...", ab, ab)
-    t = np.clip(
-        np.einsum("...i,...i->...", ap, ab) / np.where(denom > 0, denom, 1.0), 0.0, 1.0
-    )
-    d = ap - t[..., None] * ab
-    return np.sqrt(np.einsum("...i,...i->...", d, d))
+@functools.lru_cache(maxsize=32)
+def _next_index(n: int) -> np.ndarray:
+    return np.roll(np.arange(n), -1)
 
 
 def crossing_parity(points: np.ndarray, e0: np.ndarray, e1: np.ndarray) -> np.ndarray:
@@ -475,7 +509,7 @@ class World:
         self.obstacles: list[Obstacle] = []
         for obstacle in obstacles:
             self.add(obstacle)
-        self._packed: _Packed | None = None
+        self._packed: PackedWorld | None = None
 
     def add(self, obstacle: Obstacle) -> int:
         """Add an obstacle; returns its index."""
@@ -500,65 +534,127 @@ class World:
                 f"obstacle index {index} out of range: the world has {len(self.obstacles)}"
             )
 
-    def packed(self) -> _Packed:
+    def packed(self) -> PackedWorld:
         """The obstacles as arrays, rebuilt only after a change."""
         if self._packed is None or not self._packed.is_current(self.obstacles):
-            self._packed = _Packed(self.obstacles)
+            self._packed = PackedWorld(self.obstacles)
         return self._packed
 
     def distances(self, outline: np.ndarray) -> np.ndarray:
         """Signed distance from the convex outline to every obstacle, shape (len(obstacles),)."""
-        outline = _check_outline(outline)
+        return self._screen(_check_outline(outline))[0]
+
+    def _screen(self, outline: np.ndarray):
+        """Per-obstacle signed distances by vectorised vertex/edge tests.
+
+        Apart, the gap between two polygonal cores is attained at a vertex of
+        one and an edge of the other, so (obstacle vertices x outline edges) and
+        (outline corners x obstacle edges) cover it; overlaps are found by edge
+        crossings and containment, and only those go to the exact path.
+        """
         pack = self.packed()
         count = len(pack.source)
         if count == 0:
-            return np.zeros(0)
-        a0 = outline
-        a1 = np.roll(outline, -1, axis=0)
-        # Obstacle vertices to the outline's edges, and whether they sit inside it.
-        v = pack.verts[:, None, :]
-        d_vert = _point_segment_distance(v, a0[None], a1[None]).min(axis=1)
-        turn = _cross(a0[None], a1[None], v)
-        area = _signed_area(outline)
-        inside_outline = np.all(turn >= 0, axis=1) if area > 0 else np.all(turn <= 0, axis=1)
-        # Outline corners to the obstacles' edges, and proper edge crossings.
-        if len(pack.e0):
-            d_edge = _point_segment_distance(
-                outline[:, None, :], pack.e0[None], pack.e1[None]
-            ).min(axis=0)
-            c1 = _cross(pack.e0[None], pack.e1[None], a0[:, None])
-            c2 = _cross(pack.e0[None], pack.e1[None], a1[:, None])
-            c3 = _cross(a0[:, None], a1[:, None], pack.e0[None])
-            c4 = _cross(a0[:, None], a1[:, None], pack.e1[None])
-            crossed = ((c1 * c2) < 0) & ((c3 * c4) < 0)
-            edge_hit = crossed.any(axis=0)
-            # A corner inside a solid polygon (the chair wholly inside it, no edge crossing).
-            corner_in = crossing_parity(outline[:1], pack.e0, pack.e1)[0] & pack.e_poly
+            return np.zeros(0), None
+        ox, oy = outline[:, 0], outline[:, 1]
+        nxt = _next_index(len(outline))
+        adx, ady = ox[nxt] - ox, oy[nxt] - oy
+        area2 = float(np.dot(ox, oy[nxt]) - np.dot(ox[nxt], oy))
+        turns = adx * ady[nxt] - ady * adx[nxt]
+        if not (np.all(turns >= -1e-12) or np.all(turns <= 1e-12)):
+            raise ValueError("outline must be convex (the chair is a rectangle: chair_outline())")
+        a_inv = 1.0 / (adx**2 + ady**2)
+        # Obstacle vertices (rows) against the outline's edges (columns).
+        rx = pack.vx[:, None] - ox[None]
+        ry = pack.vy[:, None] - oy[None]
+        tv = np.clip((rx * adx + ry * ady) * a_inv, 0.0, 1.0)
+        d2v = (rx - tv * adx) ** 2 + (ry - tv * ady) ** 2
+        vert_edge = np.argmin(d2v, axis=1)
+        d_vert = np.sqrt(d2v[np.arange(len(d2v)), vert_edge])
+        turn = adx * ry - ady * rx
+        inside = np.all(turn >= 0, axis=1) if area2 > 0 else np.all(turn <= 0, axis=1)
+        d_vert = np.where(inside, -1.0, d_vert)  # flag: this core reaches into the chair
+        if len(pack.e0x):
+            # Outline corners (rows) against the obstacles' edges (columns).
+            qx = ox[:, None] - pack.e0x[None]
+            qy = oy[:, None] - pack.e0y[None]
+            te = np.clip((qx * pack.edx + qy * pack.edy) * pack.e_inv, 0.0, 1.0)
+            d2e = (qx - te * pack.edx) ** 2 + (qy - te * pack.edy) ** 2
+            edge_corner = np.argmin(d2e, axis=0)
+            d_edge = np.sqrt(d2e[edge_corner, np.arange(d2e.shape[1])])
+            # Proper crossings of outline edge i (corner i -> i+1) with obstacle edges.
+            side = pack.edx * qy - pack.edy * qx  # which side of each obstacle edge each corner is
+            s_start = adx[:, None] * (pack.e0y[None] - oy[:, None]) - ady[:, None] * (
+                pack.e0x[None] - ox[:, None]
+            )
+            e1x, e1y = pack.e0x + pack.edx, pack.e0y + pack.edy
+            s_end = adx[:, None] * (e1y[None] - oy[:, None]) - ady[:, None] * (
+                e1x[None] - ox[:, None]
+            )
+            crossed = ((side * side[nxt]) < 0) & ((s_start * s_end) < 0)
+            d_edge = np.where(crossed.any(axis=0), -1.0, d_edge)
         else:
             d_edge = np.zeros(0)
-            edge_hit = corner_in = np.zeros(0, dtype=bool)
-        cand_d = np.concatenate([d_vert, d_edge])[pack.perm]
-        d_core = np.minimum.reduceat(cand_d, pack.group_start)
-        overlap = np.logical_or.reduceat(
-            np.concatenate([inside_outline, edge_hit])[pack.perm], pack.group_start
-        )
-        parity = np.add.reduceat(
-            np.concatenate([np.zeros(len(d_vert), np.intp), corner_in.astype(np.intp)])[pack.perm],
-            pack.group_start,
-        )
-        overlap |= (parity % 2) == 1
+            te = edge_corner = None
+        cand = np.concatenate([d_vert, d_edge])[pack.perm]
+        d_core = np.minimum.reduceat(cand, pack.group_start)
+        overlap = d_core < 0.0
+        if len(pack.poly_edges):
+            # The chair wholly inside a solid polygon crosses nothing: test one corner.
+            py = oy[0]
+            y0 = pack.e0y[pack.poly_edges]
+            y1 = y0 + pack.edy[pack.poly_edges]
+            straddle = (y0 > py) != (y1 > py)
+            dy = np.where(straddle, pack.edy[pack.poly_edges], 1.0)
+            x_at = pack.e0x[pack.poly_edges] + (py - y0) * pack.edx[pack.poly_edges] / dy
+            hit = (straddle & (ox[0] < x_at)).astype(np.intp)
+            odd = np.add.reduceat(hit, pack.poly_start) % 2 == 1
+            overlap[pack.poly_ids[odd]] = True
         signed = d_core - pack.radius
         for k in np.flatnonzero(overlap):
             # The core overlaps the outline: the depth needs the exact (slower) path.
             signed[k] = obstacle_contact(outline, pack.source[k], int(k)).distance
-        return signed
+        return signed, (overlap, cand, vert_edge, tv, edge_corner, te)
 
     def clearance(self, outline: np.ndarray) -> Contact | None:
         """The obstacle nearest the outline with the exact points; None for an empty world."""
-        signed = self.distances(outline)
+        outline = _check_outline(outline)
+        signed, screen = self._screen(outline)
         if len(signed) == 0:
             return None
         k = int(np.argmin(signed))
+        overlap, cand, vert_edge, tv, edge_corner, te = screen
+        pack = self.packed()
+        if not overlap[k]:
+            # Apart: rebuild the closest pair from the winning vertex-edge candidate.
+            lo = pack.group_start[k]
+            hi = pack.group_start[k + 1] if k + 1 < len(pack.group_start) else len(cand)
+            which = int(pack.perm[lo + int(np.argmin(cand[lo:hi]))])
+            nv = len(pack.vx)
+            if which < nv:
+                j = int(vert_edge[which])
+                t = float(tv[which, j])
+                core = pack.verts[which]
+                chair = outline[j] + t * (outline[(j + 1) % len(outline)] - outline[j])
+            else:
+                e = which - nv
+                i = int(edge_corner[e])
+                t = float(te[i, e])
+                chair = outline[i]
+                core = pack.e0[e] + t * (pack.e1[e] - pack.e0[e])
+            gap = chair - core
+            length = float(np.hypot(gap[0], gap[1]))
+            if length > 1e-9:
+                normal = gap / length
+                point_obstacle = core + pack.radius[k] * normal
+                return Contact(
+                    obstacle_index=k,
+                    distance=float(signed[k]),
+                    point_chair=(float(chair[0]), float(chair[1])),
+                    point_obstacle=(float(point_obstacle[0]), float(point_obstacle[1])),
+                    normal=(float(normal[0]), float(normal[1])),
+                )
+        # Overlapping, or cores touching (no direction from the gap): the exact path.
         return obstacle_contact(outline, self.obstacles[k], k)
 
     def collides(self, outline: np.ndarray) -> bool:

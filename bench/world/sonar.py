@@ -30,48 +30,35 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from bench.world.geometry import World, crossing_parity
+from bench.world.geometry import PackedWorld, World, crossing_parity
 from bench.world.ring import MAX_RANGE_M, MIN_RANGE_M, SensorSpec, default_ring
 
 _METHODS = ("exact", "rays")
 
 
 def _ray_hits(
-    origin: np.ndarray, direction: np.ndarray, p0: np.ndarray, p1: np.ndarray, radius: np.ndarray
+    ox: np.ndarray, oy: np.ndarray, ux: np.ndarray, uy: np.ndarray, pack: PackedWorld
 ) -> np.ndarray:
-    """Distance along each ray (R) to each rounded segment (P): (R, P), inf for a miss."""
-    o = origin[:, None, :]
-    u = direction[:, None, :]
-    best = np.full((len(origin), len(p0)), np.inf)
-    # The two end discs.
-    for centre in (p0, p1):
-        w = o - centre[None]
-        b = np.einsum("rpi,rpi->rp", w, np.broadcast_to(u, w.shape))
-        c = np.einsum("rpi,rpi->rp", w, w) - radius[None] ** 2
-        disc = b * b - c
-        t = -b - np.sqrt(np.where(disc >= 0, disc, 0.0))
-        ok = (disc >= 0) & (t >= 0) & (radius[None] > 0)
-        best = np.where(ok & (t < best), t, best)
-    # The two straight sides, offset by +/- radius (both are the segment when radius is 0).
-    edge = p1 - p0
-    length = np.hypot(edge[:, 0], edge[:, 1])
-    has_length = length > 0
-    normal = np.zeros_like(edge)
-    normal[has_length] = np.stack([-edge[has_length, 1], edge[has_length, 0]], axis=1) / length[
-        has_length, None
-    ]
-    ex, ey = edge[None, :, 0], edge[None, :, 1]
-    ux, uy = u[..., 0], u[..., 1]
-    den = ux * ey - uy * ex
-    safe = np.where(np.abs(den) > 1e-15, den, 1.0)
-    for sign in (1.0, -1.0):
-        q0 = p0 + sign * radius[:, None] * normal
-        wx = q0[None, :, 0] - o[..., 0]
-        wy = q0[None, :, 1] - o[..., 1]
-        t = (wx * ey - wy * ex) / safe
-        lam = (wx * uy - wy * ux) / safe
-        ok = (np.abs(den) > 1e-15) & has_length[None] & (t >= 0) & (lam >= 0) & (lam <= 1)
-        best = np.where(ok & (t < best), t, best)
+    """Distance along each ray (origins ox, oy; unit directions ux, uy) to the first surface."""
+    best = np.full(len(ox), np.inf)
+    if len(pack.disc_x):
+        wx = ox[:, None] - pack.disc_x[None]
+        wy = oy[:, None] - pack.disc_y[None]
+        b = wx * ux[:, None] + wy * uy[:, None]
+        disc = b * b - (wx * wx + wy * wy - pack.disc_r[None] ** 2)
+        t = -b - np.sqrt(np.maximum(disc, 0.0))
+        best = np.minimum(best, np.where((disc >= 0) & (t >= 0), t, np.inf).min(axis=1))
+    if len(pack.side_x):
+        ex, ey = pack.side_dx[None], pack.side_dy[None]
+        den = ux[:, None] * ey - uy[:, None] * ex
+        parallel = np.abs(den) <= 1e-15
+        den = np.where(parallel, 1.0, den)
+        wx = pack.side_x[None] - ox[:, None]
+        wy = pack.side_y[None] - oy[:, None]
+        t = (wx * ey - wy * ex) / den
+        lam = (wx * uy[:, None] - wy * ux[:, None]) / den
+        ok = ~parallel & (t >= 0) & (lam >= 0) & (lam <= 1)
+        best = np.minimum(best, np.where(ok, t, np.inf).min(axis=1))
     return best
 
 
@@ -139,33 +126,30 @@ class SonarRing:
     def _nearest(self, world: World, apex: np.ndarray, bearing: np.ndarray) -> np.ndarray:
         pack = world.packed()
         n = len(apex)
-        if len(pack.seg_p0) == 0:
+        if len(pack.seg_x) == 0:
             return np.full(n, np.inf)
-        p0, p1, radius = pack.seg_p0, pack.seg_p1, pack.seg_r
-        beam = np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
-        # Each primitive's nearest point to each apex: a point on the core segment, then minus r.
-        edge = p1 - p0
-        denom = np.einsum("pi,pi->p", edge, edge)
-        rel = apex[:, None, :] - p0[None]
-        t = np.clip(
-            np.einsum("npi,pi->np", rel, edge) / np.where(denom > 0, denom, 1.0)[None], 0.0, 1.0
-        )
-        to_core = p0[None] + t[..., None] * edge[None] - apex[:, None, :]  # (N, P, 2)
-        core_dist = np.sqrt(np.einsum("npi,npi->np", to_core, to_core))
-        surface = core_dist - radius[None]
+        ax, ay = apex[:, 0:1], apex[:, 1:2]
+        bx, by = np.cos(bearing)[:, None], np.sin(bearing)[:, None]
+        # Each primitive's nearest point to each apex: a point of its core segment, minus r.
+        rx, ry = ax - pack.seg_x[None], ay - pack.seg_y[None]
+        t = np.clip((rx * pack.seg_dx + ry * pack.seg_dy) * pack.seg_inv, 0.0, 1.0)
+        cx = t * pack.seg_dx - rx  # apex -> nearest core point
+        cy = t * pack.seg_dy - ry
+        core_dist = np.sqrt(cx * cx + cy * cy)
+        surface = core_dist - pack.seg_r[None]
         inside = surface <= 0.0
-        along = np.einsum("npi,ni->np", to_core, beam)
-        in_cone = along >= core_dist * self._cos_half[:, None] - 1e-12
+        in_cone = cx * bx + cy * by >= core_dist * self._cos_half[:, None] - 1e-12
         if self.method == "rays":
-            in_cone &= (denom == 0)[None]  # only circles get the exact nearest point
+            in_cone &= pack.seg_is_circle[None]  # only circles get the exact nearest point
         best = np.where(in_cone | inside, np.maximum(surface, 0.0), np.inf).min(axis=1)
         # The rays: the cone's two edges (exact) or the fan (rays).
         angles = bearing[:, None] + self._ray_offsets  # (N, K)
         k = angles.shape[1]
-        origins = np.repeat(apex, k, axis=0)
-        dirs = np.stack([np.cos(angles.ravel()), np.sin(angles.ravel())], axis=1)
-        hits = _ray_hits(origins, dirs, p0, p1, radius).min(axis=1).reshape(n, k).min(axis=1)
-        best = np.minimum(best, hits)
+        hits = _ray_hits(
+            np.repeat(apex[:, 0], k), np.repeat(apex[:, 1], k),
+            np.cos(angles).ravel(), np.sin(angles).ravel(), pack,
+        )
+        best = np.minimum(best, hits.reshape(n, k).min(axis=1))
         # An apex inside a solid polygon is inside an obstacle: the reading is 0.
         if len(pack.poly_e0):
             crossings = crossing_parity(apex, pack.poly_e0, pack.poly_e1).astype(np.intp)
