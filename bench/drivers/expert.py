@@ -23,7 +23,8 @@ class Caution:
     def speed_cap(self, view: DriverView, speed: float) -> float:
         """`speed` scaled down linearly from `slow_distance` to 0 at `stop_distance`."""
         d = nearest_ahead(
-            view.x, view.y, view.heading, view.obstacles, math.radians(self.ahead_angle)
+            view.x, view.y, view.heading, view.obstacles, math.radians(self.ahead_angle),
+            max_range=self.slow_distance,
         )
         share = (d - self.stop_distance) / (self.slow_distance - self.stop_distance)
         return speed * min(1.0, max(0.0, share))

@@ -105,6 +105,7 @@ def nearest_point(x: float, y: float, obstacles: Iterable[object]) -> NearestPoi
 
 
 _CIRCLE_SIDES = 24
+_PROUD = 1.0 / math.cos(math.pi / _CIRCLE_SIDES) - 1.0
 
 
 def _edges(obstacle: object) -> list[tuple[float, float, float, float]]:
@@ -125,7 +126,12 @@ def _edges(obstacle: object) -> list[tuple[float, float, float, float]]:
 
 
 def nearest_ahead(
-    x: float, y: float, heading: float, obstacles: Iterable[object], half_angle: float
+    x: float,
+    y: float,
+    heading: float,
+    obstacles: Iterable[object],
+    half_angle: float,
+    max_range: float = math.inf,
 ) -> float:
     """Distance to the nearest obstacle surface inside the forward cone (inf if none).
 
@@ -133,7 +139,8 @@ def nearest_ahead(
     clipped to it, so a wall running across the cone counts where it crosses, not only
     where its own nearest point happens to lie. A thick wall counts from its surface
     (its core's distance less half the thickness, slightly conservative near the cone's
-    edges).
+    edges). Obstacles wholly beyond `max_range` are skipped (the answer is then inf), which
+    is what keeps this cheap in a big world.
     """
     if not 0.0 < half_angle <= math.pi / 2:
         raise ValueError(f"half_angle must be in (0, pi/2] (got {half_angle})")
@@ -144,6 +151,11 @@ def nearest_ahead(
     ]
     best = math.inf
     for obstacle in obstacles:
+        qx, qy = _closest_on_obstacle(x, y, obstacle)
+        # The circumscribed polygon stands proud of a circle by this much at its corners.
+        proud = float(obstacle.radius) * _PROUD if hasattr(obstacle, "radius") else 0.0
+        if math.hypot(qx - x, qy - y) - _skin(obstacle) - proud >= min(max_range, best):
+            continue  # no point of it can be nearer than its nearest point
         for x0, y0, x1, y1 in _edges(obstacle):
             lo, hi = 0.0, 1.0
             ax, ay, dx, dy = x0 - x, y0 - y, x1 - x0, y1 - y0

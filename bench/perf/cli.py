@@ -9,6 +9,7 @@ import importlib
 TARGETS: dict[str, str] = {
     "fmu": "bench.perf.fmu:main",
     "loop": "bench.perf.loop:main",
+    "drivers": "bench.drivers.perf:main",
 }
 
 
