@@ -5,8 +5,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # can-utils: real candump/cansend in tests; gcc-avr/avr-libc: the ATmega2560
-# builds; clang + compiler-rt: libFuzzer for the firmware input paths.
-APT_PACKAGES=(can-utils gcc-avr avr-libc clang libclang-rt-14-dev)
+# builds; clang + compiler-rt: libFuzzer for the firmware input paths;
+# chromium: the headless check of report.html.
+APT_PACKAGES=(can-utils gcc-avr avr-libc clang libclang-rt-14-dev chromium)
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
