@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.bus import RunBus
+from bench.faults.base import Channels
 from bench.scenario import Scenario
 
 
@@ -25,6 +26,7 @@ class RunContext:
     pty_master: int | None = None  # the ultrasonic emulator's side of the DUT's serial port
     baud: int = 230400
     options: dict[str, Any] = field(default_factory=dict)
+    faults: Channels = field(default_factory=Channels)
 
     def rng(self, node: str) -> random.Random:
         """A per-node random stream: the same seed gives the same run whatever the node order."""

@@ -3,6 +3,7 @@ frame on the Zenoh bus. All encoding goes through the DBC (bench.protocol.can_co
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import threading
 from typing import Any
@@ -10,11 +11,44 @@ from typing import Any
 import can
 
 from bench import bus as keys
+from bench.faults.base import CanFrameOut, Channels
 from bench.nodes.base import Node, RunContext
 from bench.protocol.can_codec import CounterCheck, CounterSender, WheelchairCan
 
 #: DESIGN 4.1: no valid MOTOR_COMMAND for this long and the power module brakes.
 LINK_LOSS_S = 0.100
+
+
+class FaultableSender:
+    """Sends a node's frames through the fault hooks, holding delayed ones until due."""
+
+    def __init__(self, sender: str, can_bus: can.BusABC, faults: Channels) -> None:
+        self.sender, self.can_bus, self.faults = sender, can_bus, faults
+        self.pending: list[tuple[float, CanFrameOut]] = []
+
+    def send(self, name: str, frame_id: int, data: bytes, t: float) -> None:
+        if self.faults.sender_silent(self.sender, t):
+            return
+        for out in self.faults.can_tx(self.sender, name, frame_id, data, t):
+            if out.delay > 0:
+                self.pending.append((t + out.delay, out))
+            else:
+                self._put(out)
+
+    def flush(self, t: float) -> None:
+        """Send the delayed frames that are due at `t`, in due order."""
+        if not self.pending:
+            return
+        self.pending.sort(key=lambda p: p[0])
+        while self.pending and self.pending[0][0] <= t + 1e-9:
+            self._put(self.pending.pop(0)[1])
+
+    def _put(self, out: CanFrameOut) -> None:
+        msg = can.Message(arbitration_id=out.frame_id, data=out.data, is_extended_id=False,
+                          is_error_frame=out.is_error_frame)
+        # A full or erroring bus drops the frame, as a real controller's would.
+        with contextlib.suppress(can.CanError):
+            self.can_bus.send(msg)
 
 
 class JoystickNode(Node):
@@ -31,16 +65,15 @@ class JoystickNode(Node):
         # Send-only: a filter on an ID nobody uses keeps the receive queue empty.
         self.can_bus = ctx.can.bus(ctx.can_channel, can_filters=[
             {"can_id": 0x7FF, "can_mask": 0x7FF, "extended": False}])
-        self.silenced = False  # set by faults ("joystick going silent")
+        self.sender = FaultableSender(self.name, self.can_bus, ctx.faults)
 
     def step(self, t: float) -> None:
-        if self.silenced:
-            return
+        self.sender.flush(t)
         d = self.demand.get() or {"v_d": 0.0, "w_d": 0.0}
         frame_id, data = self.codec.encode(
             "JOYSTICK_DEMAND", {"v_d": d["v_d"], "w_d": d["w_d"]}, self.counter.next()
         )
-        self.can_bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+        self.sender.send("JOYSTICK_DEMAND", frame_id, data, t)
 
     def stop(self) -> None:
         b = getattr(self, "can_bus", None)
@@ -81,6 +114,7 @@ class PowerModuleNode(Node):
         #: receipt latency of each accepted command: socket timestamp -> in our hands (s)
         self.receipt_latency: list[float] = []
         self._tick = 0
+        self.sender = FaultableSender(self.name, self.can_bus, ctx.faults)
         self.notifier = can.Notifier(self.can_bus, [self._on_frame], timeout=0.05)
 
     def _on_frame(self, msg: can.Message) -> None:
@@ -109,14 +143,13 @@ class PowerModuleNode(Node):
                              "rejected": rejected}
         )
         self._tick += 1
+        self.sender.flush(t)
         if self._tick % 2 == 1:
             s = self.state.get() or {"v": 0.0, "w": 0.0}
             frame_id, data = self.codec.encode(
                 "ODOMETRY", {"v": s["v"], "w": s["w"]}, self.odo_counter.next()
             )
-            self.can_bus.send(
-                can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
-            )
+            self.sender.send("ODOMETRY", frame_id, data, t)
 
     def figures(self) -> dict[str, Any]:
         with self._lock:

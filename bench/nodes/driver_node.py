@@ -20,12 +20,11 @@ class DriverNode(Node):
         self.driver = make_driver(ctx.scenario.driver, seed=ctx.seed, limits=limits)
         self.state = ctx.bus.latest(keys.PLANT_STATE)
         self.world = ctx.options.get("world")
-        self.override: dict | None = None  # driver faults replace or add to the demand
 
     def step(self, t: float) -> None:
         s = self.state.get() or {"x": 0.0, "y": 0.0, "heading": 0.0, "v": 0.0, "w": 0.0}
         obstacles = self.world.obstacles if self.world is not None else ()
         view = DriverView(t=t, x=s["x"], y=s["y"], heading=s["heading"], v=s["v"], w=s["w"],
                           obstacles=obstacles)
-        v_d, w_d = self.driver.demand(view)
+        v_d, w_d = self.ctx.faults.driver_demand(t, *self.driver.demand(view))
         self.ctx.bus.put(keys.DRIVER_DEMAND, {"t": round(t, 6), "v_d": v_d, "w_d": w_d})

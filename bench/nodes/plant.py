@@ -33,6 +33,9 @@ class PlantNode(Node):
                 self.slope = float(change["value"])
             else:
                 self.model.set_parameter(str(change["name"]), float(change["value"]))
+        extra = self.ctx.faults.plant_step(t, self.model)
+        if "slope" in extra:
+            self.slope = float(extra["slope"])
         cmd = self.cmd.get() or {"v_cmd": 0.0, "w_cmd": 0.0}
         self.model.set_inputs(float(cmd["v_cmd"]), float(cmd["w_cmd"]), self.slope)
         state = self.model.do_step(self.period)

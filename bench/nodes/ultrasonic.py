@@ -40,8 +40,11 @@ class UltrasonicNode(Node):
         self.clock = ctx.options.get("clock")
         self.scan_sent_at: list[float] = []  # when each scan's bytes left for the pty
 
-    def _write(self, data: bytes) -> None:
+    def _write(self, data: bytes, t: float) -> None:
         if self.fd is None:
+            return
+        data = self.ctx.faults.ultrasonic_bytes(t, data)
+        if not data:
             return
         try:
             self.bytes_written += os.write(self.fd, data)
@@ -58,16 +61,21 @@ class UltrasonicNode(Node):
                 "scan_jitter_ms": percentiles_ms(gaps)}
 
     def step(self, t: float) -> None:
+        if not self.ctx.faults.ultrasonic_plugged(t):
+            return
         if t >= self.next_heartbeat:
-            self._write(self.encoder.heartbeat())
+            self._write(self.encoder.heartbeat(), t)
             self.next_heartbeat += HEARTBEAT_PERIOD_S
         s = self.state.get()
         if s is None:
             return
         distances = self.sonar.scan(self.world, s["x"], s["y"], s["heading"])
-        readings = [None if math.isinf(d) else float(d) for d in distances]
-        self._write(self.encoder.scan(round(t * 1000), readings))
-        self.ctx.bus.put(
-            keys.SONAR_SCAN, {"t": round(t, 6), "d": [None if r is None else round(r, 4)
-                                                      for r in readings]}
-        )
+        readings, quality = self.ctx.faults.ultrasonic_readings(
+            t, [None if math.isinf(d) else float(d) for d in distances], [100] * len(distances))
+        self._write(self.encoder.scan(round(t * 1000), readings, quality), t)
+        self.ctx.bus.put(keys.SONAR_SCAN, {
+            "t": round(t, 6),
+            "d": [None if r is None else round(r, 4) for r in readings],  # as reported
+            "q": quality,
+            "truth": [None if math.isinf(d) else round(float(d), 4) for d in distances],
+        })
