@@ -73,6 +73,8 @@ class UltrasonicNode(Node):
         readings, quality = self.ctx.faults.ultrasonic_readings(
             t, [None if math.isinf(d) else float(d) for d in distances], [100] * len(distances))
         self._write(self.encoder.scan(round(t * 1000), readings, quality), t)
+        if self.clock is not None:
+            self.scan_sent_at.append(self.clock.now())
         self.ctx.bus.put(keys.SONAR_SCAN, {
             "t": round(t, 6),
             "d": [None if r is None else round(r, 4) for r in readings],  # as reported
