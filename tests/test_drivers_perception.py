@@ -35,8 +35,8 @@ def test_unknown_obstacle_type_is_named() -> None:
 
 def test_cone_sees_a_circle_ahead_but_not_behind() -> None:
     ahead = nearest_ahead(0.0, 0.0, 0.0, [Circle(3.0, 0.0, 0.5)], CONE)
-    # The circle is tracked as a circumscribed 24-gon: never farther, at most 0.5 % nearer.
-    assert 2.5 * 0.995 <= ahead <= 2.5
+    # The circle is tracked as a circumscribed 24-gon: never farther, < 0.9 % of r nearer.
+    assert 2.5 - 0.009 * 0.5 <= ahead <= 2.5
     assert nearest_ahead(0.0, 0.0, math.pi, [Circle(3.0, 0.0, 0.5)], CONE) == math.inf
     # A circle whose nearest point is outside the cone but whose body pokes into it.
     grazing = nearest_ahead(0.0, 0.0, 0.0, [Circle(2.0, 1.6, 0.6)], CONE)

@@ -162,3 +162,16 @@ def test_tremor_over_a_blind_driver_still_peaks_at_its_frequency() -> None:
     freqs = np.fft.rfftfreq(len(v), d=0.02)
     band = (freqs >= 3.0) & (freqs <= 12.0)
     assert freqs[band][np.argmax(amplitude[band])] == pytest.approx(5.0, abs=0.05)
+
+
+def test_blind_demands_depend_on_sim_time_not_on_how_often_it_is_asked() -> None:
+    fine = make_driver({"model": "blind"}, seed=5, limits=LIMITS)
+    coarse = make_driver({"model": "blind"}, seed=5, limits=LIMITS)
+
+    def view(t: float) -> DriverView:
+        return DriverView(t, 0.0, 0.0, 0.0, 0.0, 0.0, ())
+
+    at_fine = {k: fine.demand(view(k * 0.02)) for k in range(3000)}
+    # Asked every 0.34 s, several holds start and end between calls: it must skip them.
+    for k in range(0, 3000, 17):
+        assert coarse.demand(view(k * 0.02)) == at_fine[k]
