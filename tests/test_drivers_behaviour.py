@@ -266,6 +266,15 @@ def test_novice_noise_has_the_stated_spread() -> None:
     assert noisy.x[-1] > 0.7 * 0.27 * 40.0
 
 
+def test_novice_arrives_and_lets_go() -> None:
+    driver = make_driver({"model": "novice", "waypoints": [[3.0, 0.0], [3.0, 2.0]],
+                          "noise": 0.1}, seed=2, limits=LIMITS)
+    trace = simulate(driver, 60.0, lag=0.3)
+    assert driver.arrived
+    assert math.hypot(trace.x[-1] - 3.0, trace.y[-1] - 2.0) < 0.5
+    assert trace.v_d[-100:] == [0.0] * 100 and trace.w_d[-100:] == [0.0] * 100
+
+
 # --- every model, adversarially -----------------------------------------------------------
 
 ROUTE = [[4.0, 0.0], [4.0, 4.0], [0.0, 4.0]]

@@ -34,7 +34,8 @@ SPECS = {
     "blind": {"model": "blind", "hold_min": 0.5, "hold_max": 2.0},
     "naughty_child": {"model": "naughty_child"},
     "expert": {"model": "expert", "waypoints": ROUTE},
-    "novice": {"model": "novice", "waypoints": ROUTE},
+    # Longer than it can drive in the 30 s sampled: once arrived it lets go, seed or not.
+    "novice": {"model": "novice", "waypoints": [*ROUTE, [12.0, 3.0]]},
     "operator": {"model": "operator", "waypoints": ROUTE},
     "tremor": {"model": "tremor", "base": {"model": "blind"}, "frequency": 5.0,
                "amplitude": 0.2},

@@ -23,7 +23,8 @@ class NoviceDriver(Driver):
        Hz) whose step response overshoots by `overshoot` (a fraction);
     3. noise: an Ornstein-Uhlenbeck wobble on each axis, standard deviation `noise`
        (fraction of full deflection) and correlation time `noise_time`.
-    The result is clipped onto the ellipse, as the joystick's gate would.
+    The result is clipped onto the ellipse, as the joystick's gate would. Once its
+    arrival has reached the hand it lets go of the stick: (0, 0) from then on.
     """
 
     def __init__(
@@ -76,6 +77,10 @@ class NoviceDriver(Driver):
         v, w = self.follower.command(view, speed_cap=cap)
         self._intentions.append((view.t, (v / self.limits.v_max, w / self.limits.w_max)))
         target = self._delayed_intention(view.t)
+        if self.follower.arrived and target == (0.0, 0.0):
+            # Arrived, and the hand knows it: it lets go and the stick springs to centre.
+            self._hand = [[0.0, 0.0], [0.0, 0.0]]
+            return 0.0, 0.0
         if dt > 0.0:
             for axis in range(2):
                 pos, vel = self._hand[axis]
