@@ -14,7 +14,7 @@ import resource
 import time
 import tty
 import uuid
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +25,7 @@ from bench import bus as keys
 from bench.bus import RunBus, run_prefix, zenoh_config
 from bench.clock import RealTimeClock
 from bench.drivers.base import Limits
+from bench.faults.base import Channels
 from bench.nodes.base import Node, RunContext
 from bench.nodes.can_nodes import CanMonitorNode, JoystickNode, PowerModuleNode
 from bench.nodes.driver_node import DriverNode
@@ -64,6 +65,7 @@ class RunOptions:
     zenoh_connect: Sequence[str] = ()
     remote_nodes: Sequence[str] = ()  # nodes that another process runs (`hilbench node`)
     run_id: str | None = None
+    faults: Sequence[Mapping[str, Any]] = ()  # extra faults (the CLI's --fault), as tables
 
 
 @dataclass
@@ -106,6 +108,15 @@ def make_nodes(names: Sequence[str], dut_template: str | None) -> list[Node]:
     return [factories[n]() for n in NODE_ORDER if n in names]
 
 
+def fault_channels(specs: Sequence[Mapping[str, Any]], seed: int) -> Channels:
+    """The run's fault hooks: pass-through without faults, the injector with them."""
+    if not specs:
+        return Channels()
+    from bench.faults.injector import make_channels
+
+    return make_channels(specs, seed)
+
+
 def chair_limits(scenario: Scenario) -> Limits:
     """The admissible ellipse the driver models see: the FMU's defaults plus overrides."""
     defaults = ChairModel.default_parameters()
@@ -144,7 +155,9 @@ def run_scenario(
                                                               opts.zenoh_connect)))
         bus = RunBus(session, run_prefix(run_id))
         stack.callback(bus.close)
+        fault_specs = [*scenario.faults, *opts.faults]
         ctx = RunContext(bus=bus, run_dir=run_dir, scenario=scenario, seed=seed,
+                         faults=fault_channels(fault_specs, seed),
                          can_channel=channel, can=can_setup, pty_master=master, baud=opts.baud,
                          options={"clock": clock, "limits": chair_limits(scenario),
                                   "world": World(scenario.obstacles),
@@ -173,6 +186,10 @@ def run_scenario(
         series = dict(recorder.series)
         node_figures = {n.name: f for n in started if (f := n.figures())}
     verdicts = judge(series, scenario)
+    if fault_specs:
+        from bench.faults.oracles import fault_verdicts
+
+        verdicts += fault_verdicts(series, scenario, fault_specs)
     timing = {node: asdict(stats) for node, stats in clock.lateness().items()}
     degraded = [n for n, s in timing.items()
                 if s["p99_ms"] > DEGRADED_P99_MS or s["max_ms"] > DEGRADED_MAX_MS]
