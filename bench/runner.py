@@ -146,8 +146,8 @@ def run_scenario(
     wall0 = time.monotonic()
     cpu0 = _cpu_now()
     with contextlib.ExitStack() as stack:
-        can_setup = stack.enter_context(open_can(opts.can_backend, [channel],
-                                                 directory=run_dir / "vcan"))
+        # A private namespace per run (a short /tmp path: AF_UNIX paths are limited).
+        can_setup = stack.enter_context(open_can(opts.can_backend, [channel]))
         master, slave, slave_path = _open_pty(opts.baud)
         stack.callback(os.close, master)
         stack.callback(os.close, slave)
