@@ -10,6 +10,7 @@ TARGETS: dict[str, str] = {
     "fmu": "bench.perf.fmu:main",
     "loop": "bench.perf.loop:main",
     "drivers": "bench.drivers.perf:main",
+    "world": "bench.perf.world:main",
 }
 
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -173,9 +173,18 @@ def chair_outline(
 # --- small polygon helpers -------------------------------------------------
 
 
+@functools.lru_cache(maxsize=32)
+def _next_index(n: int) -> np.ndarray:
+    """[1, 2, ..., n-1, 0]: each vertex's successor around a closed polygon."""
+    nxt = np.roll(np.arange(n), -1)
+    nxt.flags.writeable = False  # shared by the cache
+    return nxt
+
+
 def _signed_area(points: np.ndarray) -> float:
     x, y = points[:, 0], points[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    nxt = _next_index(len(points))
+    return 0.5 * float(np.dot(x, y[nxt]) - np.dot(x[nxt], y))
 
 
 def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -216,7 +225,8 @@ def _self_crossing(points: np.ndarray) -> tuple[int, int] | None:
 
 def is_convex(points: np.ndarray) -> bool:
     """True if the closed polygon (either winding) turns the same way at every vertex."""
-    turns = _cross(points, np.roll(points, -1, axis=0), np.roll(points, -2, axis=0))
+    nxt = _next_index(len(points))
+    turns = _cross(points, points[nxt], points[nxt[nxt]])
     return bool(np.all(turns >= -1e-12) or np.all(turns <= 1e-12))
 
 
@@ -280,31 +290,42 @@ def _convex_pieces(obstacle: Obstacle) -> tuple[np.ndarray, ...]:
     return (core,)
 
 
-def _hull_with_labels(points: np.ndarray, labels: list[tuple[int, int]]):
-    """Convex hull (monotone chain, CCW, collinear points dropped) keeping each vertex's label."""
-    order = sorted(range(len(points)), key=lambda k: (points[k, 0], points[k, 1]))
+def _lowest(points: np.ndarray) -> int:
+    """Index of the lowest vertex (leftmost among ties), where a CCW edge walk starts at angle 0."""
+    return int(np.lexsort((points[:, 0], points[:, 1]))[0])
 
-    def build(seq: Iterable[int]) -> list[int]:
-        chain: list[int] = []
-        for k in seq:
-            while len(chain) >= 2 and float(
-                _cross(points[chain[-2]], points[chain[-1]], points[k])
-            ) <= 1e-15:
-                chain.pop()
-            chain.append(k)
-        return chain
 
-    lower, upper = build(order), build(reversed(order))
-    hull = lower[:-1] + upper[:-1]
-    return points[hull], [labels[k] for k in hull]
+def _minkowski_difference(a: np.ndarray, b: np.ndarray):
+    """A - B for convex CCW A and B (B may be one point or a segment's two ends).
+
+    Returns the CCW vertices of A - B and, per vertex, the indices (i, j) with
+    vertex == a[i] - b[j]: the convex-polygon edge merge, by edge angle.
+    """
+    n = len(a)
+    if len(b) == 1:
+        return a - b[0], np.arange(n), np.zeros(n, dtype=np.intp)
+    c = -b  # still CCW: negation is a half turn
+    m = len(c)
+    i0, j0 = _lowest(a), _lowest(c)
+    a_order = (i0 + np.arange(n)) % n
+    c_order = (j0 + np.arange(m)) % m
+    a_edges = a[a_order[_next_index(n)]] - a[a_order]
+    c_edges = c[c_order[_next_index(m)]] - c[c_order]
+    two_pi = 2.0 * math.pi
+    a_angle = np.mod(np.arctan2(a_edges[:, 1], a_edges[:, 0]), two_pi)
+    c_angle = np.mod(np.arctan2(c_edges[:, 1], c_edges[:, 0]), two_pi)
+    from_a = np.argsort(np.concatenate([a_angle, c_angle]), kind="stable") < n
+    steps_a = np.concatenate([[0], np.cumsum(from_a)[:-1]])
+    steps_c = np.arange(n + m) - steps_a
+    i_idx = (i0 + steps_a) % n
+    j_idx = (j0 + steps_c) % m
+    return a[i_idx] + c[j_idx], i_idx, j_idx
 
 
 def _convex_contact(outline: np.ndarray, piece: np.ndarray):
     """(signed core distance, point on outline, point on piece, normal) for convex sets."""
-    labels = [(i, j) for i in range(len(outline)) for j in range(len(piece))]
-    diffs = np.array([outline[i] - piece[j] for i, j in labels])
-    hull, hull_labels = _hull_with_labels(diffs, labels)
-    start, end = hull, np.roll(hull, -1, axis=0)
+    hull, i_idx, j_idx = _minkowski_difference(outline, piece)
+    start, end = hull, hull[_next_index(len(hull))]
     edge = end - start
     length = np.hypot(edge[:, 0], edge[:, 1])
     outward = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / length[:, None]
@@ -322,7 +343,8 @@ def _convex_contact(outline: np.ndarray, piece: np.ndarray):
         k = int(np.argmin(dist))
         lam, signed = float(lam_all[k]), float(dist[k])
         normal = feet[k] / signed if signed > EPS else -outward[k]
-    (i0, j0), (i1, j1) = hull_labels[k], hull_labels[(k + 1) % len(hull_labels)]
+    k1 = (k + 1) % len(hull)
+    i0, j0, i1, j1 = i_idx[k], j_idx[k], i_idx[k1], j_idx[k1]
     point_chair = outline[i0] + lam * (outline[i1] - outline[i0])
     point_core = piece[j0] + lam * (piece[j1] - piece[j0])
     return signed, point_chair, point_core, normal
@@ -482,11 +504,6 @@ class PackedWorld:
         )
 
 
-@functools.lru_cache(maxsize=32)
-def _next_index(n: int) -> np.ndarray:
-    return np.roll(np.arange(n), -1)
-
-
 def crossing_parity(points: np.ndarray, e0: np.ndarray, e1: np.ndarray) -> np.ndarray:
     """Per (point, edge): does a +x ray from the point cross the edge? (M, E) bool."""
     px, py = points[:, None, 0], points[:, None, 1]
@@ -544,7 +561,7 @@ class World:
         """Signed distance from the convex outline to every obstacle, shape (len(obstacles),)."""
         return self._screen(_check_outline(outline))[0]
 
-    def _screen(self, outline: np.ndarray):
+    def _screen(self, outline: np.ndarray, depths: bool = True):
         """Per-obstacle signed distances by vectorised vertex/edge tests.
 
         Apart, the gap between two polygonal cores is attained at a vertex of
@@ -611,10 +628,15 @@ class World:
             odd = np.add.reduceat(hit, pack.poly_start) % 2 == 1
             overlap[pack.poly_ids[odd]] = True
         signed = d_core - pack.radius
-        for k in np.flatnonzero(overlap):
-            # The core overlaps the outline: the depth needs the exact (slower) path.
-            signed[k] = obstacle_contact(outline, pack.source[k], int(k)).distance
-        return signed, (overlap, cand, vert_edge, tv, edge_corner, te)
+        exact: dict[int, Contact] = {}
+        if depths:
+            for k in np.flatnonzero(overlap):
+                # The core overlaps the outline: the depth needs the exact (slower) path.
+                exact[int(k)] = obstacle_contact(outline, pack.source[k], int(k))
+                signed[k] = exact[int(k)].distance
+        else:
+            signed[overlap] = -np.inf  # only the sign is wanted (collides)
+        return signed, (exact, cand, vert_edge, tv, edge_corner, te)
 
     def clearance(self, outline: np.ndarray) -> Contact | None:
         """The obstacle nearest the outline with the exact points; None for an empty world."""
@@ -623,43 +645,44 @@ class World:
         if len(signed) == 0:
             return None
         k = int(np.argmin(signed))
-        overlap, cand, vert_edge, tv, edge_corner, te = screen
+        exact, cand, vert_edge, tv, edge_corner, te = screen
+        if k in exact:
+            return exact[k]
         pack = self.packed()
-        if not overlap[k]:
-            # Apart: rebuild the closest pair from the winning vertex-edge candidate.
-            lo = pack.group_start[k]
-            hi = pack.group_start[k + 1] if k + 1 < len(pack.group_start) else len(cand)
-            which = int(pack.perm[lo + int(np.argmin(cand[lo:hi]))])
-            nv = len(pack.vx)
-            if which < nv:
-                j = int(vert_edge[which])
-                t = float(tv[which, j])
-                core = pack.verts[which]
-                chair = outline[j] + t * (outline[(j + 1) % len(outline)] - outline[j])
-            else:
-                e = which - nv
-                i = int(edge_corner[e])
-                t = float(te[i, e])
-                chair = outline[i]
-                core = pack.e0[e] + t * (pack.e1[e] - pack.e0[e])
-            gap = chair - core
-            length = float(np.hypot(gap[0], gap[1]))
-            if length > 1e-9:
-                normal = gap / length
-                point_obstacle = core + pack.radius[k] * normal
-                return Contact(
-                    obstacle_index=k,
-                    distance=float(signed[k]),
-                    point_chair=(float(chair[0]), float(chair[1])),
-                    point_obstacle=(float(point_obstacle[0]), float(point_obstacle[1])),
-                    normal=(float(normal[0]), float(normal[1])),
-                )
-        # Overlapping, or cores touching (no direction from the gap): the exact path.
+        # Apart: rebuild the closest pair from the winning vertex-edge candidate.
+        lo = pack.group_start[k]
+        hi = pack.group_start[k + 1] if k + 1 < len(pack.group_start) else len(cand)
+        which = int(pack.perm[lo + int(np.argmin(cand[lo:hi]))])
+        nv = len(pack.vx)
+        if which < nv:
+            j = int(vert_edge[which])
+            t = float(tv[which, j])
+            core = pack.verts[which]
+            chair = outline[j] + t * (outline[(j + 1) % len(outline)] - outline[j])
+        else:
+            e = which - nv
+            i = int(edge_corner[e])
+            t = float(te[i, e])
+            chair = outline[i]
+            core = pack.e0[e] + t * (pack.e1[e] - pack.e0[e])
+        gap = chair - core
+        length = float(np.hypot(gap[0], gap[1]))
+        if length > 1e-9:
+            normal = gap / length
+            point_obstacle = core + pack.radius[k] * normal
+            return Contact(
+                obstacle_index=k,
+                distance=float(signed[k]),
+                point_chair=(float(chair[0]), float(chair[1])),
+                point_obstacle=(float(point_obstacle[0]), float(point_obstacle[1])),
+                normal=(float(normal[0]), float(normal[1])),
+            )
+        # Cores touching (no direction from a zero gap): the exact path.
         return obstacle_contact(outline, self.obstacles[k], k)
 
     def collides(self, outline: np.ndarray) -> bool:
         """True if the outline touches or overlaps any obstacle."""
-        signed = self.distances(outline)
+        signed = self._screen(_check_outline(outline), depths=False)[0]
         return bool(len(signed) and signed.min() <= 0.0)
 
     def bounds(self) -> tuple[float, float, float, float]:
