@@ -41,7 +41,7 @@ HEADERS := $(wildcard src/*.h)
 LOGIC_OBJ := $(patsubst src/%.c,$(OBJ)/%.o,$(LOGIC_SRC)) $(OBJ)/wheelchair.o
 LINUX_OBJ := $(patsubst src/%.c,$(OBJ)/%.o,$(LINUX_SRC))
 
-.PHONY: all gen check fuzz avr clean
+.PHONY: all gen check fuzz avr clean clean-avr
 
 all: $(BUILD)/wheelchair-assist $(BUILD)/passthrough-dut
 	@if [ -f arduino/Makefile ]; then $(MAKE) -C arduino; fi
@@ -84,7 +84,7 @@ check: $(BUILD)/test_firmware
 	./$(BUILD)/test_firmware
 
 # libFuzzer harnesses, built with ASan+UBSan from the same sources.
-FUZZ_FLAGS := -std=c11 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined $(INCLUDES)
+FUZZ_FLAGS := $(WARN) -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined $(INCLUDES)
 FUZZ_TARGETS := fuzz_mavlink fuzz_can fuzz_controller
 
 $(BUILD)/fuzz/%: fuzz/%.c fuzz/fuzz_common.h $(LOGIC_SRC) $(CANTOOLS_C) $(HEADERS) $(GENERATED)
@@ -127,3 +127,6 @@ avr: $(AVR_CORE_ELF) $(AVR_LOGIC_ELF)
 
 clean:
 	rm -rf $(BUILD)
+
+clean-avr:
+	rm -rf $(BUILD)/avr
