@@ -16,6 +16,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "bench.run_cli",
     "bench.node_cli",
     "bench.perf.cli",
+    "bench.vcan.cli",
 )
 
 EXIT_OK = 0

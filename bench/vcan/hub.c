@@ -515,6 +515,8 @@ static bool handle_request(struct client *c, const char *buf, size_t len)
 		}
 		struct canfd_frame f;
 		memcpy(&f, q + 1, fsize);
+		if (fsize == CANFD_MTU)
+			f.flags |= CANFD_FDF;
 		route(it, &f, fsize, NULL);
 		reply(c->fd, 0, it->ifindex, 0, 0);
 		return false;
@@ -550,6 +552,8 @@ static void handle_frame(struct client *c, const char *buf, size_t len)
 		return;
 	struct canfd_frame f;
 	memcpy(&f, buf, len);
+	if (len == CANFD_MTU)
+		f.flags |= CANFD_FDF; /* as can_send() marks every CAN FD frame since Linux 6.2 */
 	route(it, &f, len, c);
 }
 
