@@ -247,6 +247,7 @@ def test_mutation_errors_name_the_problem():
         (lambda: Polygon(((0, 0), (1, 1), (2, 2))), "no area"),
         (lambda: Polygon(((0, 0), (1, 1), (1, 0), (0, 1))), "cross"),
         (lambda: Polygon(((0, 0), (1,), (1, 0))), r"points\[1\]"),
+        (lambda: Polygon(((0, 0), (1, 0), (1, 0), (1, 1))), r"points\[2\] repeats"),
     ],
 )
 def test_bad_shapes_are_rejected(make, message):

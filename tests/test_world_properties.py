@@ -194,22 +194,25 @@ def overlapping_cases(count: int):
     return cases
 
 
-@pytest.mark.parametrize(("kind", "outline", "ob", "depth"), overlapping_cases(24))
+@pytest.mark.parametrize(("kind", "outline", "ob", "depth"), overlapping_cases(40))
 def test_penetration_depth_is_the_shortest_separating_push(kind, outline, ob, depth):
     world = World([ob])
     c = world.clearance(outline)
     normal = np.asarray(c.normal)
+    assert c.distance == pytest.approx(-depth)
+    np.testing.assert_allclose(np.subtract(c.point_chair, c.point_obstacle),
+                               c.distance * normal, atol=1e-9)
+    assert dist_to_outline(outline, np.array([c.point_chair]))[0] == pytest.approx(0, abs=1e-9)
+    assert np.linalg.norm(surface_samples(ob) - c.point_obstacle, axis=1).min() <= SPACING
     delta = 0.004
-    # Pushed a little less than the depth in any direction, the chair still overlaps
-    # (the depth never overstates; for non-convex polygons it is a lower bound).
+    # Pushed a little less than the depth in any direction, the chair still overlaps...
     for angle in np.linspace(0, 2 * math.pi, 16, endpoint=False):
         push = (depth - delta) * np.array([math.cos(angle), math.sin(angle)])
         assert brute_overlap(outline + push, ob), (angle, depth)
-    if kind != "star":
-        # For convex obstacles the depth is exact: the push along the normal separates them.
-        moved = outline + (depth + delta) * normal
-        assert not brute_overlap(moved, ob)
-        assert brute_gap(moved, ob) == pytest.approx(delta, abs=2 * SPACING)
+    # ...and pushed a little more along the normal, it is clear by that little more.
+    moved = outline + (depth + delta) * normal
+    assert not brute_overlap(moved, ob)
+    assert brute_gap(moved, ob) == pytest.approx(delta, abs=2 * SPACING)
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -18,10 +18,12 @@ Signed distance between the (convex) outline and an obstacle: the gap
 between them when apart; when they overlap, minus the penetration depth,
 the length of the shortest translation of the chair that separates them.
 Both are exact for circles, walls and convex polygons (computed on the
-Minkowski difference of the outline and the obstacle's core). For a
-non-convex polygon the gap is exact; the depth is the largest depth over
-the triangles of its ear-clipping triangulation, a lower bound of the true
-depth (the sign, and so ``collides``, is exact).
+Minkowski difference of the outline and the obstacle's core). A
+non-convex polygon is split into the triangles of an ear-clipping
+triangulation: its gap is the least gap to a triangle, and its depth the
+distance to the boundary of the union of the triangles' Minkowski
+differences, so it is exact too, and the contact points lie on the
+polygon's real edges, never on a diagonal.
 """
 
 from __future__ import annotations
@@ -117,6 +119,11 @@ class Polygon:
             points.pop()  # an explicitly closed ring repeats its first vertex
         if len(points) < 3:
             raise ValueError(f"Polygon.points needs at least 3 vertices, got {len(points)}")
+        for k in range(len(points)):
+            if points[k] == points[k - 1]:
+                raise ValueError(
+                    f"Polygon.points[{k}] repeats the vertex before it; drop the duplicate"
+                )
         object.__setattr__(self, "points", tuple(points))
         crossing = _self_crossing(np.asarray(points))
         if crossing is not None:
@@ -362,6 +369,77 @@ def _check_outline(outline: np.ndarray) -> np.ndarray:
     return outline
 
 
+def _uncovered_nearest(lam: float, covered: list[tuple[float, float]]) -> float | None:
+    """The parameter in [0, 1] nearest lam outside every open interval in covered."""
+    merged: list[list[float]] = []
+    for lo, hi in sorted(covered):
+        if merged and lo <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], hi)
+        else:
+            merged.append([lo, hi])
+    for lo, hi in merged:
+        if lo < lam < hi:
+            # Distance along a segment is convex in the parameter: the nearest free
+            # parameters are this interval's ends, if they are on the segment.
+            options = [t for t in (lo, hi) if 0.0 <= t <= 1.0]
+            if not options:
+                return None
+            return min(options, key=lambda t: abs(t - lam))
+    return lam
+
+
+def _union_depth_contact(outline: np.ndarray, pieces: Sequence[np.ndarray]):
+    """Exact depth for a core that is a union of convex pieces (a non-convex polygon).
+
+    The origin lies inside the union U of the pieces' Minkowski differences; the
+    shortest separating push is the nearest point of U's boundary: of each
+    piece's boundary, the parts no other piece's interior covers.
+    """
+    diffs = [_minkowski_difference(outline, piece) for piece in pieces]
+    best: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+    for pi, (verts, i_idx, j_idx) in enumerate(diffs):
+        nxt = _next_index(len(verts))
+        start, delta = verts, verts[nxt] - verts
+        length2 = delta[:, 0] ** 2 + delta[:, 1] ** 2
+        covered: list[list[tuple[float, float]]] = [[] for _ in range(len(verts))]
+        for pj, (other, _, _) in enumerate(diffs):
+            if pj == pi:
+                continue
+            # Cyrus-Beck: each edge's parameter interval strictly inside the other piece.
+            o_edge = other[_next_index(len(other))] - other
+            o_len = np.hypot(o_edge[:, 0], o_edge[:, 1])
+            outward = np.stack([o_edge[:, 1], -o_edge[:, 0]], axis=1) / o_len[:, None]
+            num = np.einsum("kd,ekd->ek", outward, other[None] - start[:, None])  # (E, K)
+            den = delta @ outward.T  # (E, K)
+            tol = 1e-12
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = num / den
+            lower = np.where(den < 0, ratio, -np.inf).max(axis=1)
+            upper = np.where(den > 0, ratio, np.inf).min(axis=1)
+            blocked = np.any((np.abs(den) <= 1e-15) & (num <= tol), axis=1)
+            lo, hi = np.maximum(lower, 0.0), np.minimum(upper, 1.0)
+            for e in np.flatnonzero(~blocked & (hi - lo > tol)):
+                covered[e].append((float(lower[e]), float(upper[e])))
+        for e in range(len(verts)):
+            lam = float(np.clip(-np.dot(start[e], delta[e]) / length2[e], 0.0, 1.0))
+            free = _uncovered_nearest(lam, covered[e]) if covered[e] else lam
+            if free is None:
+                continue
+            foot = start[e] + free * delta[e]
+            dist = float(np.hypot(foot[0], foot[1]))
+            if best is None or dist < best[0]:
+                e1 = nxt[e]
+                a = outline[i_idx[e]] + free * (outline[i_idx[e1]] - outline[i_idx[e]])
+                piece = pieces[pi]
+                b = piece[j_idx[e]] + free * (piece[j_idx[e1]] - piece[j_idx[e]])
+                edge_out = np.array([delta[e, 1], -delta[e, 0]]) / math.sqrt(length2[e])
+                normal = -foot / dist if dist > EPS else -edge_out
+                best = (dist, a, b, normal)
+    assert best is not None, "a union of pieces containing the origin has a boundary"
+    dist, a, b, normal = best
+    return -dist, a, b, normal
+
+
 def obstacle_contact(outline: np.ndarray, obstacle: Obstacle, index: int = 0) -> Contact:
     """Exact nearest points between a convex outline and one obstacle (see module doc)."""
     outline = _ccw(_check_outline(outline))
@@ -369,11 +447,14 @@ def obstacle_contact(outline: np.ndarray, obstacle: Obstacle, index: int = 0) ->
         raise ValueError("outline must be convex (the chair is a rectangle: chair_outline())")
     _, _, radius = core_of(obstacle)
     best = None
-    for piece in _convex_pieces(obstacle):
+    pieces = _convex_pieces(obstacle)
+    for piece in pieces:
         found = _convex_contact(outline, piece)
         if best is None or found[0] < best[0]:
             best = found
     assert best is not None
+    if best[0] < 0.0 and len(pieces) > 1:
+        best = _union_depth_contact(outline, pieces)
     signed, point_chair, point_core, normal = best
     point_obstacle = point_core + radius * normal
     return Contact(
