@@ -535,3 +535,15 @@ def test_wrapper_errors_name_the_field_and_the_fix(chair_fmu: Path, tmp_path: Pa
         model.set_inputs(0.2, 0.0)
         s = model.do_step(0.01)
     assert s.t == pytest.approx(0.01) and s.v > 0
+
+
+def test_perf_fmu_prints_its_figures(chair_fmu: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from argparse import Namespace
+
+    from bench.perf.fmu import main
+
+    assert main(Namespace(seconds=0.05)) == 0
+    out = capsys.readouterr().out
+    for label in ("fmpy", "ctypes", "ChairModel.do_step", "median us", "p99 us",
+                  "sim s / wall s", "fmpy / bare ctypes"):
+        assert label in out

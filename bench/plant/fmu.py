@@ -33,6 +33,8 @@ from fmpy.fmi2 import (
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
+    fmi2Real,
+    fmi2ValueReference,
 )
 
 from bench import REPO_ROOT
@@ -125,7 +127,12 @@ class ChairModel:
         for name in self._initial_parameters:
             self._check_parameter_name(name)
 
-        self._state_vrs = [self._variables[n].valueReference for n in ("time", *OUTPUT_NAMES)]
+        # Preallocated ctypes arrays: the bench reads the state every 10 ms.
+        state_names = ("time", *OUTPUT_NAMES)
+        self._state_vrs = (fmi2ValueReference * len(state_names))(
+            *(self._variables[n].valueReference for n in state_names)
+        )
+        self._state_values = (fmi2Real * len(state_names))()
         self._input_vrs = [self._variables[n].valueReference for n in INPUT_NAMES]
         self._log: deque[str] = deque(maxlen=1000)
         self._callbacks = self._make_callbacks()
@@ -183,7 +190,8 @@ class ChairModel:
     def state(self) -> ChairState:
         """The current state (time and outputs)."""
         self._require_alive()
-        values = self._fmu.getReal(self._state_vrs)
+        values = self._state_values
+        self._fmu.fmi2GetReal(self._fmu.component, self._state_vrs, len(values), values)
         self._time = values[0]
         return ChairState(*values)
 
