@@ -532,6 +532,10 @@ def test_wrapper_errors_name_the_field_and_the_fix(chair_fmu: Path, tmp_path: Pa
             model.set_parameter("heading0", 1.0)
         with pytest.raises(ValueError, match="communicationStepSize"):
             model.do_step(-0.01)
+        with pytest.raises(ValueError, match="'tau_v' must be a number"):
+            model.set_parameter("tau_v", "fast")  # type: ignore[arg-type]
+        with pytest.raises(ValueError, match="'holding_brake' is a Boolean"):
+            model.set_parameter("holding_brake", math.nan)
         model.set_inputs(0.2, 0.0)
         s = model.do_step(0.01)
     assert s.t == pytest.approx(0.01) and s.v > 0

@@ -269,12 +269,24 @@ class ChairModel:
         self.state()
 
     def _set_parameter(self, variable: Any, value: float) -> None:
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{self.instance_name}: parameter {variable.name!r} must be a number, "
+                f"got {value!r}"
+            ) from None
         if variable.type == "Boolean":
+            if number not in (0.0, 1.0):
+                raise ValueError(
+                    f"{self.instance_name}: parameter {variable.name!r} is a Boolean: "
+                    f"pass 0/1 or False/True, got {value!r}"
+                )
             self._call(f"parameter {variable.name}", self._fmu.setBoolean,
-                       [variable.valueReference], [bool(value)])
+                       [variable.valueReference], [number != 0.0])
         else:
             self._call(f"parameter {variable.name}", self._fmu.setReal,
-                       [variable.valueReference], [float(value)])
+                       [variable.valueReference], [number])
 
     def _check_parameter_name(self, name: str) -> Any:
         variable = self._variables.get(name)
@@ -290,8 +302,9 @@ class ChairModel:
             return function(*args)
         except FMICallException as exc:
             raise ValueError(f"{self.instance_name}: {what} refused: {self._last_log()}") from exc
-        except ctypes.ArgumentError as exc:
-            raise ValueError(f"{self.instance_name}: {what}: not a number: {exc}") from exc
+        except (ctypes.ArgumentError, TypeError) as exc:
+            message = f"{self.instance_name}: {what}: expected numbers, got {args!r}"
+            raise ValueError(message) from exc
 
     def _require_alive(self) -> None:
         if not self._alive:
