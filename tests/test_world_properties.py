@@ -274,3 +274,25 @@ def test_sonar_matches_dense_sampling(world, pose):
     # The fan of rays never reads nearer than the exact cone.
     fan = SonarRing(method="rays").scan(world, *pose)
     assert np.all(fan >= got - 1e-9)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_non_convex_polygons_split_into_convex_pieces_that_tile_them(seed):
+    from bench.world.geometry import _convex_pieces, is_convex
+
+    rng = np.random.default_rng(300 + seed)
+    while True:
+        try:
+            star = random_obstacle(rng, "star")
+            break
+        except ValueError:
+            continue
+    pieces = _convex_pieces(star)
+
+    def area(p: np.ndarray) -> float:
+        x, y = p[:, 0], p[:, 1]
+        return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+    assert all(is_convex(p) and area(p) > 0 for p in pieces)
+    assert sum(area(p) for p in pieces) == pytest.approx(abs(area(np.asarray(star.points))))
+    assert len(pieces) <= max(1, len(star.points) - 2)

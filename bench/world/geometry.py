@@ -241,10 +241,10 @@ def _ccw(points: np.ndarray) -> np.ndarray:
     return points if _signed_area(points) > 0 else points[::-1].copy()
 
 
-def _ear_clip(points: np.ndarray) -> list[np.ndarray]:
-    """Triangles of a simple CCW polygon."""
+def _ear_clip(points: np.ndarray) -> list[list[int]]:
+    """Triangles (vertex index triples, CCW) of a simple CCW polygon."""
     remaining = list(range(len(points)))
-    triangles: list[np.ndarray] = []
+    triangles: list[list[int]] = []
     while len(remaining) > 3:
         n = len(remaining)
         for k in range(n):
@@ -260,15 +260,49 @@ def _ear_clip(points: np.ndarray) -> list[np.ndarray]:
                 )
                 if inside.any():
                     continue
-            triangles.append(np.array([a, b, c]))
+            triangles.append([ia, ib, ic])
             del remaining[k]
             break
         else:  # numerically degenerate remainder: fan it rather than loop forever
             break
     if len(remaining) >= 3:
-        rest = points[remaining]
-        triangles.extend(np.array([rest[0], rest[k], rest[k + 1]]) for k in range(1, len(rest) - 1))
+        triangles.extend([remaining[0], remaining[k], remaining[k + 1]]
+                         for k in range(1, len(remaining) - 1))
     return triangles
+
+
+def _merge_convex(points: np.ndarray, pieces: list[list[int]]) -> list[list[int]]:
+    """Hertel-Mehlhorn: drop diagonals while the merged neighbours stay convex.
+
+    Fewer pieces make the exact depth of a non-convex polygon cheaper.
+    """
+    merged = True
+    while merged:
+        merged = False
+        for p in range(len(pieces)):
+            for q in range(p + 1, len(pieces)):
+                joined = _join(pieces[p], pieces[q])
+                if joined is not None and is_convex(points[joined]):
+                    pieces[p] = joined
+                    del pieces[q]
+                    merged = True
+                    break
+            if merged:
+                break
+    return pieces
+
+
+def _join(p: list[int], q: list[int]) -> list[int] | None:
+    """The CCW union of two CCW index rings that share an edge (u, v) in p, (v, u) in q."""
+    for i in range(len(p)):
+        u, v = p[i], p[(i + 1) % len(p)]
+        for j in range(len(q)):
+            if q[j] == v and q[(j + 1) % len(q)] == u:
+                # p from v round to u, then q's vertices strictly between u and v.
+                ring_p = [p[(i + 1 + k) % len(p)] for k in range(len(p))]  # starts at v, ends at u
+                inner_q = [q[(j + 2 + k) % len(q)] for k in range(len(q) - 2)]
+                return ring_p + inner_q
+    return None
 
 
 # --- per-obstacle exact distance -------------------------------------------
@@ -293,7 +327,7 @@ def core_of(obstacle: Obstacle) -> tuple[np.ndarray, bool, float]:
 def _convex_pieces(obstacle: Obstacle) -> tuple[np.ndarray, ...]:
     core, closed, _ = core_of(obstacle)
     if closed and not is_convex(core):
-        return tuple(_ear_clip(core))
+        return tuple(core[piece] for piece in _merge_convex(core, _ear_clip(core)))
     return (core,)
 
 
@@ -329,9 +363,12 @@ def _minkowski_difference(a: np.ndarray, b: np.ndarray):
     return a[i_idx] + c[j_idx], i_idx, j_idx
 
 
-def _convex_contact(outline: np.ndarray, piece: np.ndarray):
-    """(signed core distance, point on outline, point on piece, normal) for convex sets."""
-    hull, i_idx, j_idx = _minkowski_difference(outline, piece)
+def _convex_contact(outline: np.ndarray, piece: np.ndarray, diff):
+    """(signed core distance, point on outline, point on piece, normal) for convex sets.
+
+    ``diff`` is ``_minkowski_difference(outline, piece)``.
+    """
+    hull, i_idx, j_idx = diff
     start, end = hull, hull[_next_index(len(hull))]
     edge = end - start
     length = np.hypot(edge[:, 0], edge[:, 1])
@@ -369,75 +406,71 @@ def _check_outline(outline: np.ndarray) -> np.ndarray:
     return outline
 
 
-def _uncovered_nearest(lam: float, covered: list[tuple[float, float]]) -> float | None:
-    """The parameter in [0, 1] nearest lam outside every open interval in covered."""
-    merged: list[list[float]] = []
-    for lo, hi in sorted(covered):
-        if merged and lo <= merged[-1][1]:
-            merged[-1][1] = max(merged[-1][1], hi)
-        else:
-            merged.append([lo, hi])
-    for lo, hi in merged:
-        if lo < lam < hi:
-            # Distance along a segment is convex in the parameter: the nearest free
-            # parameters are this interval's ends, if they are on the segment.
-            options = [t for t in (lo, hi) if 0.0 <= t <= 1.0]
-            if not options:
-                return None
-            return min(options, key=lambda t: abs(t - lam))
-    return lam
-
-
-def _union_depth_contact(outline: np.ndarray, pieces: Sequence[np.ndarray]):
+def _union_depth_contact(outline: np.ndarray, pieces: Sequence[np.ndarray], diffs: list):
     """Exact depth for a core that is a union of convex pieces (a non-convex polygon).
 
     The origin lies inside the union U of the pieces' Minkowski differences; the
     shortest separating push is the nearest point of U's boundary: of each
     piece's boundary, the parts no other piece's interior covers.
     """
-    diffs = [_minkowski_difference(outline, piece) for piece in pieces]
-    best: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
-    for pi, (verts, i_idx, j_idx) in enumerate(diffs):
-        nxt = _next_index(len(verts))
-        start, delta = verts, verts[nxt] - verts
-        length2 = delta[:, 0] ** 2 + delta[:, 1] ** 2
-        covered: list[list[tuple[float, float]]] = [[] for _ in range(len(verts))]
-        for pj, (other, _, _) in enumerate(diffs):
-            if pj == pi:
-                continue
-            # Cyrus-Beck: each edge's parameter interval strictly inside the other piece.
-            o_edge = other[_next_index(len(other))] - other
-            o_len = np.hypot(o_edge[:, 0], o_edge[:, 1])
-            outward = np.stack([o_edge[:, 1], -o_edge[:, 0]], axis=1) / o_len[:, None]
-            num = np.einsum("kd,ekd->ek", outward, other[None] - start[:, None])  # (E, K)
-            den = delta @ outward.T  # (E, K)
-            tol = 1e-12
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = num / den
-            lower = np.where(den < 0, ratio, -np.inf).max(axis=1)
-            upper = np.where(den > 0, ratio, np.inf).min(axis=1)
-            blocked = np.any((np.abs(den) <= 1e-15) & (num <= tol), axis=1)
-            lo, hi = np.maximum(lower, 0.0), np.minimum(upper, 1.0)
-            for e in np.flatnonzero(~blocked & (hi - lo > tol)):
-                covered[e].append((float(lower[e]), float(upper[e])))
-        for e in range(len(verts)):
-            lam = float(np.clip(-np.dot(start[e], delta[e]) / length2[e], 0.0, 1.0))
-            free = _uncovered_nearest(lam, covered[e]) if covered[e] else lam
-            if free is None:
-                continue
-            foot = start[e] + free * delta[e]
-            dist = float(np.hypot(foot[0], foot[1]))
-            if best is None or dist < best[0]:
-                e1 = nxt[e]
-                a = outline[i_idx[e]] + free * (outline[i_idx[e1]] - outline[i_idx[e]])
-                piece = pieces[pi]
-                b = piece[j_idx[e]] + free * (piece[j_idx[e1]] - piece[j_idx[e]])
-                edge_out = np.array([delta[e, 1], -delta[e, 0]]) / math.sqrt(length2[e])
-                normal = -foot / dist if dist > EPS else -edge_out
-                best = (dist, a, b, normal)
-    assert best is not None, "a union of pieces containing the origin has a boundary"
-    dist, a, b, normal = best
-    return -dist, a, b, normal
+    counts = [len(d[0]) for d in diffs]
+    kmax = max(counts)
+    # Every piece's edges, flattened: start, delta, owning piece.
+    start = np.concatenate([d[0] for d in diffs])
+    delta = np.concatenate([d[0][_next_index(len(d[0]))] - d[0] for d in diffs])
+    owner = np.repeat(np.arange(len(diffs)), counts)
+    # Every piece's half-planes, padded to kmax with copies of its first one.
+    normals = np.zeros((len(diffs), kmax, 2))
+    anchors = np.zeros((len(diffs), kmax, 2))
+    for p, (verts, _, _) in enumerate(diffs):
+        edge = verts[_next_index(len(verts))] - verts
+        length = np.hypot(edge[:, 0], edge[:, 1])
+        out = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / length[:, None]
+        pad = kmax - len(verts)
+        normals[p] = np.concatenate([out, np.repeat(out[:1], pad, axis=0)])
+        anchors[p] = np.concatenate([verts, np.repeat(verts[:1], pad, axis=0)])
+    # Cyrus-Beck, all edges (E) against all pieces (P) at once: the open parameter
+    # interval of each edge strictly inside each piece.
+    num = np.einsum("pkd,epkd->epk", normals, anchors[None] - start[:, None, None, :])
+    den = np.einsum("pkd,ed->epk", normals, delta)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = num / den
+    lower = np.where(den < 0, ratio, -np.inf).max(axis=2)  # (E, P)
+    upper = np.where(den > 0, ratio, np.inf).min(axis=2)
+    never = np.any((np.abs(den) <= 1e-15) & (num <= 1e-12), axis=2)
+    never |= owner[:, None] == np.arange(len(diffs))[None]  # an edge is not inside its own piece
+    lower = np.where(never, np.inf, lower)
+    upper = np.where(never, -np.inf, upper)
+    # Along an edge the distance to the origin is convex in the parameter, so the
+    # nearest uncovered point is the projection or an end of some covered interval.
+    length2 = delta[:, 0] ** 2 + delta[:, 1] ** 2
+    proj = np.clip(-np.einsum("ed,ed->e", start, delta) / length2, 0.0, 1.0)
+    cand = np.concatenate(
+        [proj[:, None], np.zeros((len(start), 1)), np.ones((len(start), 1)), lower, upper], axis=1
+    )
+    cand = np.clip(np.nan_to_num(cand, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+    covered = ((lower[:, None, :] < cand[..., None]) & (cand[..., None] < upper[:, None, :])).any(
+        axis=2
+    )
+    feet = start[:, None, :] + cand[..., None] * delta[:, None, :]
+    dist = np.where(covered, np.inf, np.hypot(feet[..., 0], feet[..., 1]))
+    e, c = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    assert np.isfinite(dist[e, c]), "a union of pieces around the origin has a boundary"
+    p = int(owner[e])
+    local = e - int(np.sum(counts[:p]))
+    verts, i_idx, j_idx = diffs[p]
+    nxt = (local + 1) % len(verts)
+    t = float(cand[e, c])
+    a = outline[i_idx[local]] + t * (outline[i_idx[nxt]] - outline[i_idx[local]])
+    piece = pieces[p]
+    b = piece[j_idx[local]] + t * (piece[j_idx[nxt]] - piece[j_idx[local]])
+    foot = feet[e, c]
+    depth = float(dist[e, c])
+    if depth > EPS:
+        normal = -foot / depth
+    else:
+        normal = -np.array([delta[e, 1], -delta[e, 0]]) / math.sqrt(length2[e])
+    return -depth, a, b, normal
 
 
 def obstacle_contact(outline: np.ndarray, obstacle: Obstacle, index: int = 0) -> Contact:
@@ -448,13 +481,14 @@ def obstacle_contact(outline: np.ndarray, obstacle: Obstacle, index: int = 0) ->
     _, _, radius = core_of(obstacle)
     best = None
     pieces = _convex_pieces(obstacle)
-    for piece in pieces:
-        found = _convex_contact(outline, piece)
+    diffs = [_minkowski_difference(outline, piece) for piece in pieces]
+    for piece, diff in zip(pieces, diffs, strict=True):
+        found = _convex_contact(outline, piece, diff)
         if best is None or found[0] < best[0]:
             best = found
     assert best is not None
     if best[0] < 0.0 and len(pieces) > 1:
-        best = _union_depth_contact(outline, pieces)
+        best = _union_depth_contact(outline, pieces, diffs)
     signed, point_chair, point_core, normal = best
     point_obstacle = point_core + radius * normal
     return Contact(
