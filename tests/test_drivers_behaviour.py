@@ -199,7 +199,7 @@ def test_naughty_child_without_obstacles_goes_flat_out() -> None:
 # --- expert -----------------------------------------------------------------------------
 
 
-def test_expert_slows_for_an_obstacle_ahead_and_never_reaches_it() -> None:
+def test_expert_slows_for_an_obstacle_in_its_way_and_never_reaches_it() -> None:
     blocked = (Circle(6.0, 0.0, 0.5),)
     spec = {"model": "expert", "waypoints": [[12.0, 0.0]]}
     free = simulate(make_driver(spec, seed=0, limits=LIMITS), 30.0, lag=0.3)
@@ -207,19 +207,57 @@ def test_expert_slows_for_an_obstacle_ahead_and_never_reaches_it() -> None:
                       obstacles=blocked)
     cruise = 0.7 * LIMITS.v_max
     assert max(free.v_d) == pytest.approx(cruise, rel=0.02)
-    x = slowed.array("x")
-    gap = 6.0 - 0.5 - x
-    # Full speed while far, slowing inside slow_distance, standing off outside stop_distance.
-    assert max(v for v, g in zip(slowed.v_d, gap, strict=True) if g > 1.6) > 0.95 * cruise
+    gap = 6.0 - 0.5 - slowed.array("x")
+    # Head-on the free run is the gap less the 0.45 m corridor: full speed beyond
+    # 1.5 + 0.45 m, standstill at 0.3 + 0.45 m.
+    v_d = slowed.array("v_d")
+    assert v_d[gap > 2.1].max() > 0.95 * cruise
+    assert np.all(v_d[gap < 1.5] < 0.8 * cruise)
     assert gap.min() > 0.75 - 0.1
-    assert slowed.v_d[-1] < 0.01
+    assert v_d[-1] < 0.01
 
 
-def test_expert_ignores_obstacles_outside_its_cone() -> None:
+def test_expert_does_not_slow_for_walls_alongside() -> None:
     beside = (Segment(0.0, 0.9, 12.0, 0.9), Segment(0.0, -0.9, 12.0, -0.9))
     spec = {"model": "expert", "waypoints": [[12.0, 0.0]]}
     trace = simulate(make_driver(spec, seed=0, limits=LIMITS), 20.0, obstacles=beside)
     assert max(trace.v_d) == pytest.approx(0.7 * LIMITS.v_max, rel=0.02)
+
+
+CYLINDERS = tuple(Circle(4.0 * (i + 1), 0.0, 0.5) for i in range(4))
+# Round the four cylinders left, right, left, right, 0.8 m off each surface.
+WEAVE = [[2.5, 0.0], [4.0, 1.3], [5.5, 0.0], [8.0, -1.3], [10.5, 0.0], [12.0, 1.3],
+         [13.5, 0.0], [16.0, -1.3], [18.5, 0.0], [19.0, 0.0]]
+
+
+@pytest.mark.parametrize("model", ["expert", "novice"])
+def test_careful_drivers_weave_past_obstacles_without_touching(model: str) -> None:
+    spec = {"model": model, "waypoints": WEAVE}
+    if model == "novice":
+        spec["noise"] = 0.0
+    driver = make_driver(spec, seed=0, limits=LIMITS)
+    trace = simulate(driver, 150.0, lag=0.3, obstacles=CYLINDERS)
+    assert driver.arrived
+    x, y = trace.array("x"), trace.array("y")
+    surface = np.min([np.hypot(x - c.x, y - c.y) - c.radius for c in CYLINDERS], axis=0)
+    assert surface.min() > 0.33  # the chair's half-width: its sides never touch
+    # And each cylinder is passed on the side the route says.
+    for c, side in zip(CYLINDERS, (1, -1, 1, -1), strict=True):
+        alongside = np.abs(x - c.x) < 0.1
+        assert np.all(np.sign(y[alongside]) == side)
+
+
+def test_blocked_expert_pivots_toward_its_aim() -> None:
+    # A wall across the way 0.6 m ahead; the route leads off to the left along it.
+    wall = (Segment(0.6, -3.0, 0.6, 3.0),)
+    spec = {"model": "expert", "waypoints": [[0.1, 2.0]], "smoothing": 0.0}
+    driver = make_driver(spec, seed=0, limits=LIMITS)
+    v, w = driver.demand(DriverView(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, wall))
+    assert v == 0.0 and w == pytest.approx(0.5 * LIMITS.w_max)
+    # Without the wall the same pose gets a forward, turning demand.
+    free = make_driver(spec, seed=0, limits=LIMITS)
+    v, w = free.demand(DriverView(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ()))
+    assert v > 0.0 and w > 0.0
 
 
 def test_expert_is_smoother_than_the_operator() -> None:
@@ -284,7 +322,7 @@ EVERY_MODEL = {
         {"t": 6.0, "keys": "up"}, {"t": 9.0, "keys": "right"}]},
     "blind": {"model": "blind", "hold_min": 0.1, "hold_max": 0.5},
     "naughty_child": {"model": "naughty_child", "reverse": True},
-    "expert": {"model": "expert", "waypoints": ROUTE, "speed": 0.54},
+    "expert": {"model": "expert", "waypoints": ROUTE, "speed": 0.54, "smoothing": 0.0},
     "novice": {"model": "novice", "waypoints": ROUTE, "speed": 0.54, "noise": 0.5,
                "overshoot": 0.9},
     "operator": {"model": "operator", "waypoints": ROUTE, "speed": 0.54, "lookahead": 0.2},

@@ -1,4 +1,4 @@
-"""What the obstacle-aware drivers perceive: nearest surface points and the forward cone."""
+"""What the obstacle-aware drivers perceive: nearest surface points, free run along an arc."""
 
 from __future__ import annotations
 
@@ -7,10 +7,8 @@ from types import SimpleNamespace
 
 import pytest
 
-from bench.drivers.perception import nearest_ahead, nearest_point
+from bench.drivers.perception import arc_point, free_run, nearest_point
 from bench.world.geometry import Circle, Polygon, Segment
-
-CONE = math.radians(30)
 
 
 def test_nearest_point_of_each_shape() -> None:
@@ -33,33 +31,46 @@ def test_unknown_obstacle_type_is_named() -> None:
         nearest_point(0.0, 0.0, [SimpleNamespace(a=1)])
 
 
-def test_cone_sees_a_circle_ahead_but_not_behind() -> None:
-    ahead = nearest_ahead(0.0, 0.0, 0.0, [Circle(3.0, 0.0, 0.5)], CONE)
-    # The circle is tracked as a circumscribed 24-gon: never farther, < 0.9 % of r nearer.
-    assert 2.5 - 0.009 * 0.5 <= ahead <= 2.5
-    assert nearest_ahead(0.0, 0.0, math.pi, [Circle(3.0, 0.0, 0.5)], CONE) == math.inf
-    # A circle whose nearest point is outside the cone but whose body pokes into it.
-    grazing = nearest_ahead(0.0, 0.0, 0.0, [Circle(2.0, 1.6, 0.6)], CONE)
-    assert math.isfinite(grazing) and grazing > math.hypot(2.0, 1.6) - 0.6
+def test_arc_point_follows_the_circle_of_its_curvature() -> None:
+    x, y, heading = arc_point(0.0, 0.0, 0.0, 1.0, math.pi / 2)  # a quarter of a 1 m circle
+    assert (x, y, heading) == pytest.approx((1.0, 1.0, math.pi / 2))
+    assert arc_point(1.0, 2.0, math.pi, 0.0, 3.0) == pytest.approx((-2.0, 2.0, math.pi))
 
 
-def test_cone_clips_a_wall_that_crosses_it() -> None:
-    across = Segment(-3.0, 1.0, 3.0, 1.0)
-    # Nearest point (0, 1) is beside the chair; inside the cone the wall starts at 30 deg.
-    assert nearest_ahead(0.0, 0.0, 0.0, [across], CONE) == pytest.approx(2.0)
-    assert nearest_ahead(0.0, 0.0, 0.0, [Segment(2.0, -5.0, 2.0, 5.0, thickness=0.2)],
-                         CONE) == pytest.approx(1.9)
-    assert nearest_ahead(0.0, 0.0, math.pi / 2, [across], CONE) == pytest.approx(1.0)
+def test_free_run_stops_at_an_obstacle_across_the_way() -> None:
+    wall = Segment(3.0, -5.0, 3.0, 5.0, thickness=0.2)
+    # Straight at it: the band's edge reaches the surface (x = 2.9) at s = 2.9 - 0.45.
+    run = free_run(0.0, 0.0, 0.0, 0.0, [wall], corridor=0.45, horizon=4.0, step=0.05)
+    assert run == pytest.approx(2.45, abs=0.05)
+    assert free_run(0.0, 0.0, math.pi, 0.0, [wall], corridor=0.45, horizon=4.0) == math.inf
+    # Beyond the horizon counts as free.
+    assert free_run(0.0, 0.0, 0.0, 0.0, [wall], corridor=0.45, horizon=2.0) == math.inf
 
 
-def test_max_range_skips_far_obstacles_without_changing_near_answers() -> None:
-    world = [Circle(3.0, 0.0, 0.5), Segment(6.0, -5.0, 6.0, 5.0)]
-    assert nearest_ahead(0.0, 0.0, 0.0, world, CONE, max_range=2.0) == math.inf
-    assert nearest_ahead(0.0, 0.0, 0.0, world, CONE, max_range=3.0) == nearest_ahead(
-        0.0, 0.0, 0.0, world, CONE
-    )
+def test_free_run_ignores_walls_alongside_but_not_a_cylinder_in_the_band() -> None:
+    lane = [Segment(-1.0, 0.4, 9.0, 0.4), Segment(-1.0, -0.4, 9.0, -0.4)]
+    assert free_run(0.0, 0.0, 0.0, 0.0, lane, corridor=0.45, horizon=5.0) == math.inf
+    offset = Circle(3.0, 0.5, 0.3)  # its edge is 0.2 m off the centre line: in the band
+    run = free_run(0.0, 0.0, 0.0, 0.0, [*lane, offset], corridor=0.45, horizon=5.0)
+    assert 2.0 < run < 3.0
+    clear = Circle(3.0, 1.2, 0.3)  # 0.9 m off the line: not in the way
+    assert free_run(0.0, 0.0, 0.0, 0.0, [clear], corridor=0.45, horizon=5.0) == math.inf
 
 
-def test_cone_wider_than_a_half_plane_is_refused() -> None:
-    with pytest.raises(ValueError, match="half_angle"):
-        nearest_ahead(0.0, 0.0, 0.0, [], math.radians(100))
+def test_free_run_follows_the_arc() -> None:
+    # Turning left (radius 2 m about (0, 2)): a cylinder on that circle, a quarter turn
+    # (pi m) on, is in the way from 0.75 m (surface 0.3 + corridor 0.45) before it; one
+    # straight ahead is not.
+    on_arc = Circle(2.0, 2.0, 0.3)
+    ahead = Circle(3.0, 0.0, 0.3)
+    run = free_run(0.0, 0.0, 0.0, 0.5, [on_arc, ahead], corridor=0.45, horizon=5.0)
+    assert run == pytest.approx(math.pi - 0.75, abs=0.15)
+    assert free_run(0.0, 0.0, 0.0, 0.0, [on_arc, ahead], corridor=0.45,
+                    horizon=5.0) == pytest.approx(3.0 - 0.3 - 0.45, abs=0.1)
+
+
+def test_free_run_from_inside_an_obstacle_is_zero() -> None:
+    assert free_run(0.0, 0.0, 0.0, 0.0, [Circle(0.1, 0.0, 0.5)], corridor=0.45,
+                    horizon=2.0) == 0.0
+    with pytest.raises(ValueError, match="corridor"):
+        free_run(0.0, 0.0, 0.0, 0.0, [], corridor=0.0, horizon=2.0)

@@ -175,3 +175,15 @@ def test_blind_demands_depend_on_sim_time_not_on_how_often_it_is_asked() -> None
     # Asked every 0.34 s, several holds start and end between calls: it must skip them.
     for k in range(0, 3000, 17):
         assert coarse.demand(view(k * 0.02)) == at_fine[k]
+
+
+def test_tremor_leaves_a_released_stick_alone_unless_asked() -> None:
+    base = {"model": "keypress", "v_key": 0.3,
+            "timeline": [{"t": 0.0, "keys": "up"}, {"t": 5.0, "keys": ""}]}
+    v, _ = tremor_signal({"model": "tremor", "base": base})
+    released = v[round(5.0 / 0.02):]
+    assert np.all(released == 0.0)
+    assert np.ptp(v[: round(5.0 / 0.02)]) > 0.2 * LIMITS.v_max
+    v, _ = tremor_signal({"model": "tremor", "base": base, "while_released": True})
+    peak, _ = spectrum_peak(v[round(5.0 / 0.02):])
+    assert peak == pytest.approx(5.0, abs=0.1)

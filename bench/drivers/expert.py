@@ -1,4 +1,4 @@
-"""The expert: follows a route with a smooth hand and slows for what is ahead."""
+"""The expert: follows a route with a smooth hand and slows for what is in its way."""
 
 from __future__ import annotations
 
@@ -7,49 +7,73 @@ from dataclasses import dataclass
 from typing import Any
 
 from bench.drivers.base import Driver, DriverView, Limits, SimTime
-from bench.drivers.perception import nearest_ahead
+from bench.drivers.perception import free_run
 from bench.drivers.route import FollowSettings, RouteFollower, read_follow_settings
 from bench.drivers.spec import SpecReader
+
+#: Aim point this far off the heading while blocked: pivot toward it to find a free arc.
+_PIVOT_WHEN_BLOCKED = math.radians(5.0)
 
 
 @dataclass(frozen=True)
 class Caution:
-    """Speed cap from the nearest obstacle inside the forward cone (centre-to-surface)."""
+    """Speed from the free run along the arc the chair is about to drive (see free_run)."""
 
-    slow_distance: float  # m: full speed beyond this
-    stop_distance: float  # m: standstill at or inside this
-    ahead_angle: float  # deg: cone half-angle about the heading
+    corridor: float  # m: half-width of the band that must stay clear
+    stop_distance: float  # m of free run: standstill at or below this
+    slow_distance: float  # m of free run: full speed beyond this
 
-    def speed_cap(self, view: DriverView, speed: float) -> float:
+    def speed_cap(self, view: DriverView, curvature: float, speed: float) -> float:
         """`speed` scaled down linearly from `slow_distance` to 0 at `stop_distance`."""
-        d = nearest_ahead(
-            view.x, view.y, view.heading, view.obstacles, math.radians(self.ahead_angle),
-            max_range=self.slow_distance,
+        run = free_run(
+            view.x, view.y, view.heading, curvature, view.obstacles,
+            corridor=self.corridor, horizon=self.slow_distance,
         )
-        share = (d - self.stop_distance) / (self.slow_distance - self.stop_distance)
+        share = (run - self.stop_distance) / (self.slow_distance - self.stop_distance)
         return speed * min(1.0, max(0.0, share))
 
 
-def read_caution(
-    reader: SpecReader, *, slow: float, stop: float, ahead: float
-) -> Caution:
+def read_caution(reader: SpecReader, *, corridor: float, stop: float, slow: float) -> Caution:
     """The obstacle-caution parameters, validated."""
+    corridor_m = reader.number("corridor", corridor, gt=0, unit="m")
     stop_distance = reader.number("stop_distance", stop, ge=0, unit="m")
     slow_distance = reader.number(
         "slow_distance", max(slow, stop_distance + 0.5), gt=stop_distance, unit="m",
         bound_name="stop_distance",
     )
-    ahead_angle = reader.number("ahead_angle", ahead, gt=0, le=90, unit="deg")
-    return Caution(slow_distance, stop_distance, ahead_angle)
+    return Caution(corridor_m, stop_distance, slow_distance)
+
+
+def cautious_command(
+    follower: RouteFollower, caution: Caution, view: DriverView
+) -> tuple[float, float]:
+    """The route follower's demand, slowed (keeping its arc) for what is in the way.
+
+    Blocked with the aim point off to one side, it pivots toward it: the straighter arc
+    may be free, and a careful driver looks for the way round rather than freezing.
+    """
+    v, w = follower.command(view)
+    if v <= 0.0:
+        return v, w  # pivoting or arrived: nothing to run into
+    cap = caution.speed_cap(view, w / v, follower.settings.speed)
+    if v <= cap:
+        return v, w
+    if cap == 0.0:
+        aim = follower.last_aim
+        if aim is not None and abs(aim.bearing) > _PIVOT_WHEN_BLOCKED:
+            return 0.0, math.copysign(follower.settings.turn_rate, aim.bearing)
+        return 0.0, 0.0
+    scale = cap / v
+    return v * scale, w * scale
 
 
 class ExpertDriver(Driver):
-    """Pure pursuit of the route, capped by `Caution`, through a first-order hand.
+    """Pure pursuit of the route, slowed by `Caution`, through a first-order hand.
 
     `smoothing` is the hand's time constant: the stick moves toward the intended
-    deflection as a first-order lag (exact in sim time, so any query rate gives the same
-    path). Defaults assume the chair's centre: 0.75 m stop distance leaves 0.2 m in front
-    of a 1.10 m-long chair; the 30 deg cone covers the chair's swept width a metre out.
+    deflection as a first-order lag (exact in sim time). Defaults: a 0.45 m corridor is
+    the 0.66 m chair's half-width plus 0.12 m; a 0.3 m stop distance leaves the centre
+    0.75 m from a wall head-on, 0.2 m in front of a 1.10 m chair's bumper.
     """
 
     def __init__(
@@ -74,10 +98,9 @@ class ExpertDriver(Driver):
         return self.follower.arrived
 
     def demand(self, view: DriverView) -> tuple[float, float]:
-        """The smoothed, obstacle-capped pursuit demand."""
+        """The smoothed, obstacle-aware pursuit demand."""
         dt = self._clock.step(view.t)
-        cap = self.caution.speed_cap(view, self.follower.settings.speed)
-        v, w = self.follower.command(view, speed_cap=cap)
+        v, w = cautious_command(self.follower, self.caution, view)
         target = (v / self.limits.v_max, w / self.limits.w_max)
         gain = 1.0 if self.smoothing == 0.0 else 1.0 - math.exp(-dt / self.smoothing)
         self._stick = tuple(s + gain * (g - s) for s, g in zip(self._stick, target, strict=True))
@@ -88,6 +111,6 @@ def build(reader: SpecReader, *, seed: int, limits: Limits) -> ExpertDriver:
     """An expert from its spec (deterministic: the seed is unused)."""
     del seed
     settings = read_follow_settings(reader, limits, speed=0.7 * limits.v_max)
-    caution = read_caution(reader, slow=1.5, stop=0.75, ahead=30.0)
+    caution = read_caution(reader, corridor=0.45, stop=0.3, slow=1.5)
     smoothing = reader.number("smoothing", 0.3, ge=0, unit="s")
     return ExpertDriver(settings, caution, smoothing, limits, reader.finish("expert"))

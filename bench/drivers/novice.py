@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from bench.drivers.base import Driver, DriverView, Limits, SimTime
-from bench.drivers.expert import Caution, read_caution
+from bench.drivers.expert import Caution, cautious_command, read_caution
 from bench.drivers.route import FollowSettings, RouteFollower, read_follow_settings
 from bench.drivers.spec import SpecReader
 from bench.drivers.stick_dynamics import damping_for_overshoot, second_order_step
@@ -73,8 +73,7 @@ class NoviceDriver(Driver):
     def demand(self, view: DriverView) -> tuple[float, float]:
         """The late, overshooting, noisy version of the route-following demand."""
         dt = self._clock.step(view.t)
-        cap = self.caution.speed_cap(view, self.follower.settings.speed)
-        v, w = self.follower.command(view, speed_cap=cap)
+        v, w = cautious_command(self.follower, self.caution, view)
         self._intentions.append((view.t, (v / self.limits.v_max, w / self.limits.w_max)))
         target = self._delayed_intention(view.t)
         if self.follower.arrived and target == (0.0, 0.0):
@@ -99,7 +98,7 @@ class NoviceDriver(Driver):
 def build(reader: SpecReader, *, seed: int, limits: Limits) -> NoviceDriver:
     """A novice from its spec."""
     settings = read_follow_settings(reader, limits, speed=0.5 * limits.v_max)
-    caution = read_caution(reader, slow=1.2, stop=0.6, ahead=30.0)
+    caution = read_caution(reader, corridor=0.4, stop=0.2, slow=1.2)
     reaction_time = reader.number("reaction_time", 0.6, ge=0, unit="s")
     overshoot = reader.number("overshoot", 0.3, ge=0, lt=1, unit="fraction")
     hand_frequency = reader.number("hand_frequency", 1.0, gt=0, unit="Hz")

@@ -78,6 +78,25 @@ def _skin(obstacle: object) -> float:
     return 0.0
 
 
+def surface_point(x: float, y: float, obstacle: object) -> NearestPoint:
+    """The point of one obstacle's surface nearest to (x, y); distance 0 when inside it."""
+    qx, qy = _closest_on_obstacle(x, y, obstacle)
+    d = math.hypot(qx - x, qy - y)
+    skin = _skin(obstacle)
+    if skin > 0.0 and d > 0.0:
+        # The capsule's surface is `skin` nearer along the same line.
+        share = min(skin, d) / d
+        qx, qy, d = qx + (x - qx) * share, qy + (y - qy) * share, max(0.0, d - skin)
+    elif skin > 0.0:
+        d = 0.0
+    if hasattr(obstacle, "radius"):
+        if math.hypot(x - float(obstacle.x), y - float(obstacle.y)) < float(obstacle.radius):
+            d = 0.0
+    elif hasattr(obstacle, "points") and _inside_polygon(x, y, obstacle.points):
+        d = 0.0
+    return NearestPoint(qx, qy, d)
+
+
 def nearest_point(x: float, y: float, obstacles: Iterable[object]) -> NearestPoint | None:
     """The obstacle surface point nearest to (x, y), or None when there are no obstacles.
 
@@ -85,96 +104,68 @@ def nearest_point(x: float, y: float, obstacles: Iterable[object]) -> NearestPoi
     """
     best: NearestPoint | None = None
     for obstacle in obstacles:
-        qx, qy = _closest_on_obstacle(x, y, obstacle)
-        d = math.hypot(qx - x, qy - y)
-        skin = _skin(obstacle)
-        if skin > 0.0 and d > 0.0:
-            # The capsule's surface is `skin` nearer along the same line.
-            share = min(skin, d) / d
-            qx, qy, d = qx + (x - qx) * share, qy + (y - qy) * share, max(0.0, d - skin)
-        elif skin > 0.0:
-            d = 0.0
-        if hasattr(obstacle, "radius"):
-            if math.hypot(x - float(obstacle.x), y - float(obstacle.y)) < float(obstacle.radius):
-                d = 0.0
-        elif hasattr(obstacle, "points") and _inside_polygon(x, y, obstacle.points):
-            d = 0.0
-        if best is None or d < best.distance:
-            best = NearestPoint(qx, qy, d)
+        point = surface_point(x, y, obstacle)
+        if best is None or point.distance < best.distance:
+            best = point
     return best
 
 
-_CIRCLE_SIDES = 24
-_PROUD = 1.0 / math.cos(math.pi / _CIRCLE_SIDES) - 1.0
+def arc_point(
+    x: float, y: float, heading: float, curvature: float, s: float
+) -> tuple[float, float, float]:
+    """The pose after driving arc length `s` at constant `curvature` (1/m) from (x, y, heading)."""
+    if abs(curvature * s) < 1e-9:
+        return x + s * math.cos(heading), y + s * math.sin(heading), heading
+    end = heading + curvature * s
+    return (
+        x + (math.sin(end) - math.sin(heading)) / curvature,
+        y - (math.cos(end) - math.cos(heading)) / curvature,
+        end,
+    )
 
 
-def _edges(obstacle: object) -> list[tuple[float, float, float, float]]:
-    if hasattr(obstacle, "radius"):
-        cx, cy, r = float(obstacle.x), float(obstacle.y), float(obstacle.radius)
-        # Circumscribed polygon: never reports a circle farther away than it is.
-        rc = r / math.cos(math.pi / _CIRCLE_SIDES)
-        angles = [2.0 * math.pi * k / _CIRCLE_SIDES for k in range(_CIRCLE_SIDES)]
-        pts = [(cx + rc * math.cos(a), cy + rc * math.sin(a)) for a in angles]
-    elif hasattr(obstacle, "x0"):
-        return [(float(obstacle.x0), float(obstacle.y0), float(obstacle.x1), float(obstacle.y1))]
-    elif hasattr(obstacle, "points"):
-        pts = [(float(p[0]), float(p[1])) for p in obstacle.points]
-    else:
-        _closest_on_obstacle(0.0, 0.0, obstacle)  # raises the descriptive TypeError
-        return []
-    return [(a[0], a[1], b[0], b[1]) for a, b in zip(pts, [*pts[1:], pts[0]], strict=True)]
+#: A surface point counts as in the way only within this angle of the direction of travel;
+#: wider than that it is beside the corridor (a wall the chair runs along), not across it.
+IN_THE_WAY = math.radians(75.0)
 
 
-def nearest_ahead(
+def free_run(
     x: float,
     y: float,
     heading: float,
-    obstacles: Iterable[object],
-    half_angle: float,
-    max_range: float = math.inf,
+    curvature: float,
+    obstacles: Sequence[object],
+    *,
+    corridor: float,
+    horizon: float,
+    step: float = 0.1,
 ) -> float:
-    """Distance to the nearest obstacle surface inside the forward cone (inf if none).
+    """How far the chair can drive along its arc before something is in its way (m).
 
-    The cone is `half_angle` (rad, at most pi/2) either side of `heading`; each edge is
-    clipped to it, so a wall running across the cone counts where it crosses, not only
-    where its own nearest point happens to lie. A thick wall counts from its surface
-    (its core's distance less half the thickness, slightly conservative near the cone's
-    edges). Obstacles wholly beyond `max_range` are skipped (the answer is then inf), which
-    is what keeps this cheap in a big world.
+    Walks the arc of constant `curvature` from the pose in `step`s up to `horizon`; the
+    way is blocked at the first point with an obstacle surface closer than `corridor`
+    (a half-width: the chair's plus a margin) that lies ahead of that point, within
+    75 deg of the direction of travel. Returns inf when the arc is free to the horizon;
+    an obstacle straight ahead at centre distance D gives about D - corridor.
     """
-    if not 0.0 < half_angle <= math.pi / 2:
-        raise ValueError(f"half_angle must be in (0, pi/2] (got {half_angle})")
-    # The cone as two half-planes through the chair's centre, normals pointing inside.
-    normals = [
-        (math.sin(heading + half_angle), -math.cos(heading + half_angle)),
-        (-math.sin(heading - half_angle), math.cos(heading - half_angle)),
-    ]
-    best = math.inf
-    for obstacle in obstacles:
-        qx, qy = _closest_on_obstacle(x, y, obstacle)
-        # The circumscribed polygon stands proud of a circle by this much at its corners.
-        proud = float(obstacle.radius) * _PROUD if hasattr(obstacle, "radius") else 0.0
-        if math.hypot(qx - x, qy - y) - _skin(obstacle) - proud >= min(max_range, best):
-            continue  # no point of it can be nearer than its nearest point
-        for x0, y0, x1, y1 in _edges(obstacle):
-            lo, hi = 0.0, 1.0
-            ax, ay, dx, dy = x0 - x, y0 - y, x1 - x0, y1 - y0
-            for nx, ny in normals:
-                # Cyrus-Beck clip of a + u d against n . p >= 0.
-                num, den = nx * ax + ny * ay, nx * dx + ny * dy
-                if den == 0.0:
-                    if num < 0.0:
-                        lo, hi = 1.0, 0.0
-                    continue
-                u = -num / den
-                if den > 0.0:
-                    lo = max(lo, u)
-                else:
-                    hi = min(hi, u)
-            if lo > hi:
+    if corridor <= 0.0 or horizon <= 0.0 or step <= 0.0:
+        raise ValueError("corridor, horizon and step must be > 0")
+    reach = horizon + corridor
+    # Nothing farther than the arc's length plus the corridor can touch it.
+    near = [o for o in obstacles if surface_point(x, y, o).distance <= reach]
+    if not near:
+        return math.inf
+    steps = math.ceil(horizon / step)
+    for i in range(steps + 1):
+        s = min(i * step, horizon)
+        px, py, direction = arc_point(x, y, heading, curvature, s)
+        for obstacle in near:
+            point = surface_point(px, py, obstacle)
+            if point.distance >= corridor:
                 continue
-            qx, qy = _closest_on_segment(
-                x, y, x0 + lo * dx, y0 + lo * dy, x0 + hi * dx, y0 + hi * dy
-            )
-            best = min(best, max(0.0, math.hypot(qx - x, qy - y) - _skin(obstacle)))
-    return best
+            if point.distance == 0.0:
+                return s
+            bearing = math.atan2(point.y - py, point.x - px) - direction
+            if abs(math.remainder(bearing, 2.0 * math.pi)) <= IN_THE_WAY:
+                return s
+    return math.inf

@@ -132,8 +132,9 @@ class RouteFollower:
         self.limits = limits
         self.route: Route | None = None
         self.arrived = False
+        self.last_aim: PursuitTarget | None = None
 
-    def command(self, view: DriverView, speed_cap: float = math.inf) -> tuple[float, float]:
+    def command(self, view: DriverView) -> tuple[float, float]:
         """The (v, w) that tracks the route from `view`'s pose, inside the ellipse."""
         cfg = self.settings
         if self.route is None:
@@ -142,6 +143,7 @@ class RouteFollower:
         if self.arrived:
             return 0.0, 0.0
         aim = pursue(self.route, view.x, view.y, view.heading, cfg.lookahead)
+        self.last_aim = aim
         if aim.goal_distance <= cfg.goal_tolerance and aim.remaining <= cfg.lookahead:
             self.arrived = True
             return 0.0, 0.0
@@ -150,6 +152,5 @@ class RouteFollower:
         v = cfg.speed
         if cfg.arrive_distance > 0.0:
             v *= min(1.0, max(self.ARRIVE_FLOOR, aim.goal_distance / cfg.arrive_distance))
-        v = min(v, speed_cap)
         # Radial clipping keeps w/v, i.e. the pursuit arc, when the turn is too sharp.
         return self.limits.clip(v, aim.curvature * v)
