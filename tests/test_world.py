@@ -234,6 +234,10 @@ def test_mutation_errors_name_the_problem():
         world.remove(-1)
     with pytest.raises(TypeError, match="not an obstacle"):
         world.add((1.0, 2.0))  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match=r"obstacles\[1\]: not an obstacle"):
+        World([Circle(1, 1, 0.1), "wall"])  # type: ignore[list-item]
+    with pytest.raises(ValueError, match="heading must be finite"):
+        SONAR.scan(world, 0.0, 0.0, math.nan)
 
 
 @pytest.mark.parametrize(

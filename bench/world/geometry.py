@@ -614,8 +614,10 @@ class PackedWorld:
 
     def is_current(self, obstacles: Sequence[Obstacle]) -> bool:
         # Obstacles are frozen, so any change replaces a list element: identity suffices.
+        # Not strict: another thread (a fault injector) may append while we compare;
+        # the next call then sees the new length.
         return len(obstacles) == len(self.source) and all(
-            a is b for a, b in zip(obstacles, self.source, strict=True)
+            a is b for a, b in zip(obstacles, self.source, strict=False)
         )
 
 
@@ -639,8 +641,11 @@ class World:
 
     def __init__(self, obstacles: Sequence[Obstacle] = ()) -> None:
         self.obstacles: list[Obstacle] = []
-        for obstacle in obstacles:
-            self.add(obstacle)
+        for k, obstacle in enumerate(obstacles):
+            try:
+                self.add(obstacle)
+            except TypeError as err:
+                raise TypeError(f"obstacles[{k}]: {err}") from None
         self._packed: PackedWorld | None = None
 
     def add(self, obstacle: Obstacle) -> int:
@@ -793,7 +798,7 @@ class World:
                 normal=(float(normal[0]), float(normal[1])),
             )
         # Cores touching (no direction from a zero gap): the exact path.
-        return obstacle_contact(outline, self.obstacles[k], k)
+        return obstacle_contact(outline, pack.source[k], k)
 
     def collides(self, outline: np.ndarray) -> bool:
         """True if the outline touches or overlaps any obstacle."""

@@ -117,6 +117,9 @@ class SonarRing:
 
     def scan(self, world: World, x: float, y: float, heading: float) -> np.ndarray:
         """Readings (N,) in metres for the chair at (x, y, heading); inf where nothing in range."""
+        for field, value in (("x", x), ("y", y), ("heading", heading)):
+            if not math.isfinite(value):
+                raise ValueError(f"scan: chair pose {field} must be finite, got {value}")
         apex, bearing = self.poses(x, y, heading)
         nearest = self._nearest(world, apex, bearing)
         out = np.clip(nearest, self.min_range, self.max_range)
