@@ -152,6 +152,12 @@ def test_operator_follows_a_route_that_doubles_back() -> None:
     assert math.hypot(x[-1] - 0.0, y[-1] - 1.2) <= 0.3
 
 
+def test_operator_already_at_its_only_waypoint_has_arrived() -> None:
+    driver = make_driver({"model": "operator", "waypoints": [[1.0, 2.0]]}, seed=0, limits=LIMITS)
+    assert driver.demand(DriverView(0.0, 1.0, 2.0, 0.0, 0.0, 0.0, ())) == (0.0, 0.0)
+    assert driver.arrived
+
+
 def test_operator_behind_pivots_first() -> None:
     driver = make_driver({"model": "operator", "waypoints": [[-3.0, 0.0]]}, seed=0, limits=LIMITS)
     v, w = driver.demand(DriverView(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ()))

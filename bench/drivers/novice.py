@@ -55,6 +55,7 @@ class NoviceDriver(Driver):
         self._intentions: deque[tuple[float, tuple[float, float]]] = deque()
         self._hand = [[0.0, 0.0], [0.0, 0.0]]  # per axis: position, velocity (deflection units)
         self._wobble = np.zeros(2)
+        self._arrived_at: float | None = None
 
     @property
     def arrived(self) -> bool:
@@ -76,7 +77,9 @@ class NoviceDriver(Driver):
         v, w = cautious_command(self.follower, self.caution, view)
         self._intentions.append((view.t, (v / self.limits.v_max, w / self.limits.w_max)))
         target = self._delayed_intention(view.t)
-        if self.follower.arrived and target == (0.0, 0.0):
+        if self.follower.arrived and self._arrived_at is None:
+            self._arrived_at = view.t
+        if self._arrived_at is not None and view.t >= self._arrived_at + self.reaction_time:
             # Arrived, and the hand knows it: it lets go and the stick springs to centre.
             self._hand = [[0.0, 0.0], [0.0, 0.0]]
             return 0.0, 0.0

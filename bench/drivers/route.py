@@ -139,8 +139,12 @@ class RouteFollower:
         cfg = self.settings
         if self.route is None:
             # The route starts where the chair is, so the first leg leads to waypoint 1.
-            self.route = Route([(view.x, view.y), *cfg.waypoints])
-        if self.arrived:
+            points = [(view.x, view.y), *cfg.waypoints]
+            if all(p == points[0] for p in points):
+                self.arrived = True  # every waypoint is where it already stands
+            else:
+                self.route = Route(points)
+        if self.arrived or self.route is None:
             return 0.0, 0.0
         aim = pursue(self.route, view.x, view.y, view.heading, cfg.lookahead)
         self.last_aim = aim
