@@ -49,4 +49,15 @@
 /* Sensor masks are 16 bits wide. */
 #define RING_MAX_SENSORS 16
 
+/* Checked here rather than at run time: a board has nowhere to report a bad build. */
+#if RING_SENSOR_COUNT < 1 || RING_SENSOR_COUNT > RING_MAX_SENSORS
+#error "RING_SENSOR_COUNT must be 1..16"
+#endif
+#if RING_GROUP_COUNT < 1 || RING_GROUP_COUNT > RING_SENSOR_COUNT
+#error "RING_GROUP_COUNT must be 1..RING_SENSOR_COUNT"
+#endif
+#if (RING_SCAN_PERIOD_US / RING_GROUP_COUNT) <= RING_GUARD_US
+#error "RING_SCAN_PERIOD_US / RING_GROUP_COUNT must exceed RING_GUARD_US"
+#endif
+
 #endif

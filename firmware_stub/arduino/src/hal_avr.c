@@ -1,0 +1,206 @@
+/* ring_hal.h on an ATmega2560 (Arduino Mega 2560) with avr-libc only.
+ *
+ * Pins (Arduino Mega names), sensor i:
+ *   i = 0..7   trigger PA0..PA7 (D22..D29)      echo PK0..PK7 (A8..A15, PCINT16..23)
+ *   i = 8..15  trigger PC0..PC7 (D37..D30)      echo PB0..PB7 (D53, D52, D51, D50, D10..D13,
+ *                                                              PCINT0..7)
+ * Timer1 runs free at F_CPU/64 (4 us ticks) as the microsecond clock; pin-change interrupts
+ * time-stamp echo edges against it; USART0 (the USB port on a Mega) sends the stream from
+ * an interrupt-driven ring buffer. Timer0 and the Arduino core's Serial are left alone so
+ * the same file also links under the Arduino core (the .ino does not use Serial). */
+#ifdef __AVR__
+
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <util/delay.h>
+
+#include "ring_config.h"
+#include "ring_hal.h"
+
+#if F_CPU != 16000000UL
+#error "hal_avr.c: the 4 us Timer1 tick assumes F_CPU = 16 MHz"
+#endif
+
+#define TRIGGER_PULSE_US 12 /* HC-SR04 wants >= 10 us */
+#define TX_SIZE 256u        /* uint8_t indices wrap exactly at the end */
+
+static volatile uint32_t timer_overflows;
+static volatile uint32_t echo_rise_us[RING_MAX_SENSORS];
+static volatile uint32_t echo_width_us[RING_MAX_SENSORS];
+static volatile uint16_t echo_armed; /* triggered, pulse not yet complete */
+static volatile uint16_t echo_high;  /* pulse started */
+static volatile uint16_t echo_done;  /* pulse complete, width valid */
+static uint8_t last_pink;
+static uint8_t last_pinb;
+
+static volatile uint8_t tx_buf[TX_SIZE];
+static volatile uint8_t tx_head; /* written by the main loop */
+static volatile uint8_t tx_tail; /* advanced by the UDRE interrupt */
+
+/* With interrupts off: Timer1 ticks as microseconds, wrapping at 2^32 (2^14 overflows of
+ * 2^16 ticks of 4 us). */
+static uint32_t micros_locked(void)
+{
+    uint16_t ticks = TCNT1;
+    uint32_t overflows = timer_overflows;
+    /* An overflow that happened after interrupts went off has not been counted yet. */
+    if ((TIFR1 & _BV(TOV1)) && ticks < 0x8000u) {
+        overflows++;
+    }
+    return (overflows << 18) | ((uint32_t)ticks << 2);
+}
+
+ISR(TIMER1_OVF_vect)
+{
+    timer_overflows++;
+}
+
+static void echo_edges(uint8_t first_sensor, uint8_t pins, uint8_t changed, uint32_t now)
+{
+    for (uint8_t b = 0; b < 8; b++) {
+        if (!(changed & (1u << b))) {
+            continue;
+        }
+        uint8_t i = (uint8_t)(first_sensor + b);
+        uint16_t bit = (uint16_t)(1u << i);
+        if (i >= RING_SENSOR_COUNT || !(echo_armed & bit)) {
+            continue;
+        }
+        if (pins & (1u << b)) {
+            echo_rise_us[i] = now;
+            echo_high |= bit;
+        } else if (echo_high & bit) {
+            echo_width_us[i] = now - echo_rise_us[i];
+            echo_high &= (uint16_t)~bit;
+            echo_done |= bit;
+            echo_armed &= (uint16_t)~bit;
+        }
+    }
+}
+
+ISR(PCINT2_vect)
+{
+    uint32_t now = micros_locked();
+    uint8_t pins = PINK;
+    uint8_t changed = (uint8_t)(pins ^ last_pink);
+    last_pink = pins;
+    echo_edges(0, pins, changed, now);
+}
+
+ISR(PCINT0_vect)
+{
+    uint32_t now = micros_locked();
+    uint8_t pins = PINB;
+    uint8_t changed = (uint8_t)(pins ^ last_pinb);
+    last_pinb = pins;
+    echo_edges(8, pins, changed, now);
+}
+
+ISR(USART0_UDRE_vect)
+{
+    if (tx_tail != tx_head) {
+        UDR0 = tx_buf[tx_tail];
+        tx_tail = (uint8_t)(tx_tail + 1u);
+    } else {
+        UCSR0B &= (uint8_t)~_BV(UDRIE0);
+    }
+}
+
+void hal_init(uint32_t baud)
+{
+    cli();
+    uint16_t mask = (uint16_t)((1ul << RING_SENSOR_COUNT) - 1ul);
+    uint8_t low = (uint8_t)(mask & 0xFFu), high = (uint8_t)(mask >> 8);
+    /* Triggers are outputs driven low; echoes inputs without pull-ups (HC-SR04 drives). */
+    PORTA &= (uint8_t)~low;
+    DDRA |= low;
+    PORTC &= (uint8_t)~high;
+    DDRC |= high;
+    DDRK &= (uint8_t)~low;
+    PORTK &= (uint8_t)~low;
+    DDRB &= (uint8_t)~high;
+    PORTB &= (uint8_t)~high;
+
+    TCCR1A = 0;
+    TCCR1B = _BV(CS11) | _BV(CS10); /* F_CPU / 64 */
+    TCNT1 = 0;
+    TIFR1 = _BV(TOV1);
+    TIMSK1 = _BV(TOIE1);
+
+    last_pink = PINK;
+    last_pinb = PINB;
+    PCMSK2 = low;
+    PCMSK0 = high;
+    PCIFR = _BV(PCIF2) | _BV(PCIF0);
+    PCICR |= (uint8_t)((low ? _BV(PCIE2) : 0) | (high ? _BV(PCIE0) : 0));
+
+    /* U2X: UBRR = F_CPU / (8 baud) - 1, rounded. At 16 MHz 230400 gives UBRR 8, i.e.
+     * 222222 baud (-3.5 %): fine through the Mega's 16 MHz USB bridge, which makes the same
+     * error; use 250000 or 500000 (exact) with other adapters. */
+    uint32_t ubrr = (F_CPU + 4ul * baud) / (8ul * baud) - 1ul;
+    UBRR0H = (uint8_t)(ubrr >> 8);
+    UBRR0L = (uint8_t)ubrr;
+    UCSR0A = _BV(U2X0);
+    UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); /* 8N1 */
+    UCSR0B = _BV(TXEN0);
+    sei();
+}
+
+uint32_t hal_micros(void)
+{
+    uint8_t sreg = SREG;
+    cli();
+    uint32_t now = micros_locked();
+    SREG = sreg;
+    return now;
+}
+
+void hal_trigger(uint16_t mask)
+{
+    uint8_t sreg = SREG;
+    cli();
+    echo_armed |= mask;
+    echo_high &= (uint16_t)~mask;
+    echo_done &= (uint16_t)~mask;
+    SREG = sreg;
+    PORTA |= (uint8_t)(mask & 0xFFu);
+    PORTC |= (uint8_t)(mask >> 8);
+    _delay_us(TRIGGER_PULSE_US);
+    PORTA &= (uint8_t)~(mask & 0xFFu);
+    PORTC &= (uint8_t)~(mask >> 8);
+}
+
+ring_echo_status hal_echo(uint8_t sensor, uint32_t *width_us)
+{
+    uint16_t bit = (uint16_t)(1u << sensor);
+    ring_echo_status status = RING_ECHO_NONE;
+    uint8_t sreg = SREG;
+    cli();
+    if (echo_done & bit) {
+        *width_us = echo_width_us[sensor];
+        status = RING_ECHO_DONE;
+    } else if (echo_high & bit) {
+        status = RING_ECHO_HIGH;
+    }
+    /* This trigger's capture is over; a late edge must not land in the next one. */
+    echo_armed &= (uint16_t)~bit;
+    SREG = sreg;
+    return status;
+}
+
+uint16_t hal_serial_room(void)
+{
+    uint8_t used = (uint8_t)(tx_head - tx_tail);
+    return (uint16_t)(TX_SIZE - 1u - used);
+}
+
+void hal_serial_write(const uint8_t *data, uint16_t len)
+{
+    for (uint16_t k = 0; k < len; k++) {
+        tx_buf[tx_head] = data[k];
+        tx_head = (uint8_t)(tx_head + 1u);
+    }
+    UCSR0B |= _BV(UDRIE0);
+}
+
+#endif /* __AVR__ */

@@ -1,0 +1,200 @@
+"""The ultrasonic ring sketch (firmware_stub/arduino): host C tests, its stream, its AVR build."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+from bench import REPO_ROOT
+from bench.protocol.ultrasonic import (
+    NOTHING_IN_RANGE_CM,
+    Heartbeat,
+    Reading,
+    UltrasonicDecoder,
+    UltrasonicEncoder,
+)
+from bench.world.ring import default_ring
+
+ARDUINO = REPO_ROOT / "firmware_stub" / "arduino"
+RING_SIM = ARDUINO / "build" / "host" / "ring_sim"
+
+# Per-sensor targets for the simulated board, and what the stream must say about them.
+# 272 cm is the farthest a 3-group schedule can time (protocols/ultrasonic-mavlink.md).
+TARGETS = ["40", "100", "none", "250", "272", "broken", "4", "1", "300", "150", "275", "60"]
+
+
+def _expected(target: str) -> tuple[int, int]:
+    """(current_distance cm, signal_quality) the board must report for a target."""
+    if target == "broken":
+        return NOTHING_IN_RANGE_CM, 1
+    if target == "none" or int(target) > 272:
+        return NOTHING_IN_RANGE_CM, 100
+    return max(int(target), 4), 100
+
+
+def _make(*targets: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        ["make", "-s", "-C", str(ARDUINO), *targets],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+
+
+@pytest.fixture(scope="module")
+def ring_sim() -> Path:
+    result = _make("sim")
+    assert result.returncode == 0, result.stdout + result.stderr
+    return RING_SIM
+
+
+@pytest.fixture(scope="module")
+def sim_stream(ring_sim: Path, tmp_path_factory: pytest.TempPathFactory) -> bytes:
+    out = tmp_path_factory.mktemp("ring") / "ring.mavlink"
+    result = subprocess.run(
+        [str(ring_sim), "--seconds", "1.2", "--targets", ",".join(TARGETS), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "0 scans superseded" in result.stderr
+    return out.read_bytes()
+
+
+@pytest.fixture
+def mavutil_v2():
+    """mavutil switched to MAVLink v2 (it picks v1 unless MAVLINK20 is set), then restored."""
+    saved_env = os.environ.get("MAVLINK20")
+    saved_dialect = mavutil.current_dialect
+    os.environ["MAVLINK20"] = "1"
+    mavutil.set_dialect("common")
+    yield mavutil
+    if saved_env is None:
+        del os.environ["MAVLINK20"]
+    else:
+        os.environ["MAVLINK20"] = saved_env
+    mavutil.set_dialect(saved_dialect)
+
+
+def test_host_c_tests_pass() -> None:
+    result = _make("test")
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert re.search(r"test_ring: all \d+ checks passed", result.stdout), result.stdout
+
+
+def test_sim_stream_parses_with_mavutil(
+    sim_stream: bytes, tmp_path: Path, mavutil_v2
+) -> None:
+    path = tmp_path / "ring.mavlink"
+    path.write_bytes(sim_stream)
+    conn = mavutil_v2.mavlink_connection(str(path), notimestamps=True, dialect="common")
+    messages = []
+    while (m := conn.recv_match(blocking=False)) is not None:
+        messages.append(m)
+    conn.close()
+    assert messages, "no MAVLink frames in the board's stream"
+    assert all(m.get_type() != "BAD_DATA" for m in messages)
+    assert messages[0].get_type() == "HEARTBEAT"
+    hb = messages[0]
+    assert hb.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER
+    assert hb.autopilot == mavlink.MAV_AUTOPILOT_INVALID
+    assert hb.get_srcComponent() == mavlink.MAV_COMP_ID_PERIPHERAL
+    heartbeats = [m for m in messages if m.get_type() == "HEARTBEAT"]
+    assert len(heartbeats) == 2  # at boot and at 1 s
+    distances = [m for m in messages if m.get_type() == "DISTANCE_SENSOR"]
+    assert len(distances) >= 23 * 12  # 24 scans in 1.2 s, the last may still be on the wire
+    ring = default_ring()
+    scan_times = sorted({m.time_boot_ms for m in distances})
+    assert [b - a for a, b in itertools.pairwise(scan_times)] == [50] * (len(scan_times) - 1)
+    for n, m in enumerate(distances):
+        i = n % 12
+        assert m.id == i
+        assert m.get_srcComponent() == 158
+        assert (m.current_distance, m.signal_quality) == _expected(TARGETS[i]), i
+        assert (m.min_distance, m.max_distance, m.covariance) == (4, 280, 255)
+        assert m.type == mavlink.MAV_DISTANCE_SENSOR_ULTRASOUND
+        assert m.orientation == mavlink.MAV_SENSOR_ROTATION_CUSTOM
+        assert m.horizontal_fov == pytest.approx(ring[i].fov, abs=1e-6)
+        w, x, y, z = m.quaternion
+        yaw_frd = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        assert abs(math.remainder(-yaw_frd - ring[i].bearing, 2 * math.pi)) < 1e-5
+
+
+def test_sim_stream_matches_the_python_encoder(sim_stream: bytes) -> None:
+    """The board and the bench's emulator say the same thing about the same distances."""
+    board = UltrasonicDecoder().feed(sim_stream)
+    board_readings = [r for r in board if isinstance(r, Reading)][:12]
+    assert isinstance(board[0], Heartbeat)
+    distances = []
+    quality = []
+    for target in TARGETS:
+        cm, q = _expected(target)
+        distances.append(None if cm == NOTHING_IN_RANGE_CM else cm / 100)
+        quality.append(q)
+    encoder = UltrasonicEncoder()
+    emulated = UltrasonicDecoder().feed(
+        encoder.scan(board_readings[0].time_boot_ms, distances, quality=quality)
+    )
+    assert len(emulated) == len(board_readings) == 12
+    for a, b in zip(board_readings, emulated, strict=True):
+        assert (a.sensor_id, a.distance_m, a.valid, a.time_boot_ms, a.signal_quality) == (
+            b.sensor_id,
+            b.distance_m,
+            b.valid,
+            b.time_boot_ms,
+            b.signal_quality,
+        )
+        assert abs(math.remainder(a.bearing - b.bearing, 2 * math.pi)) < 1e-5
+        assert a.fov == pytest.approx(b.fov)
+
+
+def test_sim_survives_clock_wrap(ring_sim: Path, tmp_path: Path) -> None:
+    out = tmp_path / "wrap.mavlink"
+    result = subprocess.run(
+        [str(ring_sim), "--seconds", "1.0", "--start-us", str(2**32 - 300_000), "--out",
+         str(out)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "0 resyncs" in result.stderr
+    readings = [r for r in UltrasonicDecoder().feed(out.read_bytes()) if isinstance(r, Reading)]
+    times = sorted({r.time_boot_ms for r in readings})
+    assert times == list(range(0, 50 * len(times), 50))
+
+
+def test_sim_rejects_bad_arguments(ring_sim: Path) -> None:
+    result = subprocess.run(
+        [str(ring_sim), "--targets", "12,abc"], capture_output=True, text=True, check=False
+    )
+    assert result.returncode == 2
+    assert "--targets" in result.stderr
+    assert "abc" in result.stderr
+    result = subprocess.run([str(ring_sim), "--bogus", "1"], capture_output=True, text=True,
+                            check=False)
+    assert result.returncode == 2
+    assert "--bogus" in result.stderr
+
+
+@pytest.mark.skipif(shutil.which("avr-gcc") is None, reason="avr-gcc not installed")
+def test_avr_build_fits_a_mega_2560() -> None:
+    result = _make("avr")
+    assert result.returncode == 0, result.stdout + result.stderr
+    program = re.search(r"Program:\s+(\d+) bytes", result.stdout)
+    data = re.search(r"Data:\s+(\d+) bytes", result.stdout)
+    assert program and data, result.stdout
+    print(f"ATmega2560 ultrasonic ring: flash {program.group(1)} B, RAM {data.group(1)} B")
+    assert int(program.group(1)) < 256 * 1024
+    assert int(data.group(1)) < 8 * 1024
+    assert (ARDUINO / "build" / "avr" / "ultrasonic_ring.hex").is_file()
