@@ -16,8 +16,8 @@ XML := $(STAGE)/modelDescription.xml
 FMU := $(BUILD)/$(MODEL_ID).fmu
 GEN := $(BUILD)/gen_model_description
 
-HEADERS := src/config.h src/model.h
-MODEL_SOURCES := src/model.c src/fmi2_glue.c
+HEADERS := src/config.h src/model.h src/variables.h
+MODEL_SOURCES := src/model.c src/variables.c src/fmi2_glue.c
 
 .PHONY: all clean check-headers
 

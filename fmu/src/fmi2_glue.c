@@ -14,18 +14,11 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "model.h"
-
-typedef enum {
-    STATE_INSTANTIATED,
-    STATE_INITIALIZATION,
-    STATE_STEP,
-    STATE_TERMINATED
-} InstanceState;
+#include "variables.h"
 
 typedef struct {
     ChairModel model;
-    InstanceState state;
+    ChairPhase state;
     double start_time;
 } Snapshot;
 
@@ -35,43 +28,6 @@ typedef struct {
     fmi2CallbackFunctions callbacks;
     bool logging_on;
 } Instance;
-
-typedef struct {
-    fmi2ValueReference vr;
-    const char *name;
-    int causality;
-    int variability;
-    double min;
-    double max;
-    size_t offset;
-} RealVariable;
-
-typedef struct {
-    fmi2ValueReference vr;
-    const char *name;
-    int causality;
-    int variability;
-    size_t offset;
-} BooleanVariable;
-
-static const RealVariable REAL_VARIABLES[] = {
-#define REAL_ROW(field, vr, causality, variability, start, min, max, unit, desc) \
-    {vr, #field, causality, variability, min, max, offsetof(ChairModel, field)},
-    CHAIR_REAL_VARIABLES(REAL_ROW)
-#undef REAL_ROW
-};
-static const size_t N_REAL = sizeof REAL_VARIABLES / sizeof REAL_VARIABLES[0];
-
-static const BooleanVariable BOOLEAN_VARIABLES[] = {
-#define BOOL_ROW(field, vr, causality, variability, start, desc) \
-    {vr, #field, causality, variability, offsetof(ChairModel, field)},
-    CHAIR_BOOLEAN_VARIABLES(BOOL_ROW)
-#undef BOOL_ROW
-};
-static const size_t N_BOOLEAN = sizeof BOOLEAN_VARIABLES / sizeof BOOLEAN_VARIABLES[0];
-
-static const char *const STATE_NAMES[] = {"instantiated", "initialization mode", "step mode",
-                                          "terminated"};
 
 static void log_message(const Instance *inst, fmi2Status status, const char *category,
                         const char *format, ...) {
@@ -99,54 +55,15 @@ static void log_message(const Instance *inst, fmi2Status status, const char *cat
 #define LOG_ERROR(inst, ...) log_message((inst), fmi2Error, "logStatusError", __VA_ARGS__)
 #define LOG_EVENT(inst, ...) log_message((inst), fmi2OK, "logEvents", __VA_ARGS__)
 
-static const RealVariable *find_real(fmi2ValueReference vr) {
-    for (size_t i = 0; i < N_REAL; i++) {
-        if (REAL_VARIABLES[i].vr == vr) {
-            return &REAL_VARIABLES[i];
-        }
-    }
-    return NULL;
-}
-
-static const BooleanVariable *find_boolean(fmi2ValueReference vr) {
-    for (size_t i = 0; i < N_BOOLEAN; i++) {
-        if (BOOLEAN_VARIABLES[i].vr == vr) {
-            return &BOOLEAN_VARIABLES[i];
-        }
-    }
-    return NULL;
-}
-
-static double *real_field(Instance *inst, const RealVariable *var) {
-    return (double *)((char *)&inst->now.model + var->offset);
-}
-
-static bool *boolean_field(Instance *inst, const BooleanVariable *var) {
-    return (bool *)((char *)&inst->now.model + var->offset);
-}
-
-/* Whether a variable of this kind may be set in the instance's current state. */
+/* Whether a variable may be set now; logs the reason if not. */
 static bool settable(const Instance *inst, const char *name, int causality, int variability,
                      const char *function) {
-    const InstanceState state = inst->now.state;
-    if (causality == C_OUTPUT || causality == C_INDEPENDENT) {
-        LOG_ERROR(inst, "%s: '%s' is %s and cannot be set", function, name,
-                  causality == C_OUTPUT ? "an output" : "the independent variable");
-        return false;
+    char why[256];
+    if (chair_may_set(name, causality, variability, inst->now.state, why, sizeof why)) {
+        return true;
     }
-    if (state == STATE_TERMINATED) {
-        LOG_ERROR(inst, "%s: '%s' cannot be set after fmi2Terminate; call fmi2Reset first",
-                  function, name);
-        return false;
-    }
-    if (variability == V_FIXED && state == STATE_STEP) {
-        LOG_ERROR(inst,
-                  "%s: '%s' is a fixed parameter and can only be set before "
-                  "fmi2ExitInitializationMode (or after fmi2Reset)",
-                  function, name);
-        return false;
-    }
-    return true;
+    LOG_ERROR(inst, "%s: %s", function, why);
+    return false;
 }
 
 static Instance *checked(fmi2Component c, const char *function) {
@@ -162,7 +79,7 @@ static bool in_state(const Instance *inst, unsigned allowed_mask, const char *fu
     if ((allowed_mask >> inst->now.state) & 1u) {
         return true;
     }
-    LOG_ERROR(inst, "%s must not be called in %s", function, STATE_NAMES[inst->now.state]);
+    LOG_ERROR(inst, "%s must not be called in %s", function, CHAIR_PHASE_NAMES[inst->now.state]);
     return false;
 }
 
@@ -248,7 +165,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->callbacks = *functions;
     inst->logging_on = loggingOn != fmi2False;
     chair_set_defaults(&inst->now.model);
-    inst->now.state = STATE_INSTANTIATED;
+    inst->now.state = PHASE_INSTANTIATED;
     inst->now.start_time = 0.0;
     return inst;
 }
@@ -277,7 +194,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
     (void)toleranceDefined;
     (void)tolerance;
     Instance *inst = checked(c, "fmi2SetupExperiment");
-    if (inst == NULL || !in_state(inst, MASK(STATE_INSTANTIATED), "fmi2SetupExperiment")) {
+    if (inst == NULL || !in_state(inst, MASK(PHASE_INSTANTIATED), "fmi2SetupExperiment")) {
         return fmi2Error;
     }
     if (!isfinite(startTime)) {
@@ -297,10 +214,10 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     Instance *inst = checked(c, "fmi2EnterInitializationMode");
     if (inst == NULL ||
-        !in_state(inst, MASK(STATE_INSTANTIATED), "fmi2EnterInitializationMode")) {
+        !in_state(inst, MASK(PHASE_INSTANTIATED), "fmi2EnterInitializationMode")) {
         return fmi2Error;
     }
-    inst->now.state = STATE_INITIALIZATION;
+    inst->now.state = PHASE_INITIALIZATION;
     chair_reset_state(&inst->now.model, inst->now.start_time);
     return fmi2OK;
 }
@@ -308,20 +225,20 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *inst = checked(c, "fmi2ExitInitializationMode");
     if (inst == NULL ||
-        !in_state(inst, MASK(STATE_INITIALIZATION), "fmi2ExitInitializationMode")) {
+        !in_state(inst, MASK(PHASE_INITIALIZATION), "fmi2ExitInitializationMode")) {
         return fmi2Error;
     }
     chair_reset_state(&inst->now.model, inst->now.start_time);
-    inst->now.state = STATE_STEP;
+    inst->now.state = PHASE_STEP;
     return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     Instance *inst = checked(c, "fmi2Terminate");
-    if (inst == NULL || !in_state(inst, MASK(STATE_STEP), "fmi2Terminate")) {
+    if (inst == NULL || !in_state(inst, MASK(PHASE_STEP), "fmi2Terminate")) {
         return fmi2Error;
     }
-    inst->now.state = STATE_TERMINATED;
+    inst->now.state = PHASE_TERMINATED;
     return fmi2OK;
 }
 
@@ -331,7 +248,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
         return fmi2Error;
     }
     chair_set_defaults(&inst->now.model);
-    inst->now.state = STATE_INSTANTIATED;
+    inst->now.state = PHASE_INSTANTIATED;
     inst->now.start_time = 0.0;
     return fmi2OK;
 }
@@ -349,13 +266,13 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         return fmi2Error;
     }
     for (size_t i = 0; i < nvr; i++) {
-        const RealVariable *var = find_real(vr[i]);
+        const ChairRealVariable *var = chair_find_real(vr[i]);
         if (var == NULL) {
             LOG_ERROR(inst, "fmi2GetReal: unknown value reference %u (see modelDescription.xml)",
                       vr[i]);
             return fmi2Error;
         }
-        value[i] = *real_field(inst, var);
+        value[i] = *chair_real_field(&inst->now.model, var);
     }
     return fmi2OK;
 }
@@ -372,7 +289,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     }
     /* Check everything first so a refused call changes nothing. */
     for (size_t i = 0; i < nvr; i++) {
-        const RealVariable *var = find_real(vr[i]);
+        const ChairRealVariable *var = chair_find_real(vr[i]);
         if (var == NULL) {
             LOG_ERROR(inst, "fmi2SetReal: unknown value reference %u (see modelDescription.xml)",
                       vr[i]);
@@ -381,27 +298,16 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         if (!settable(inst, var->name, var->causality, var->variability, "fmi2SetReal")) {
             return fmi2Error;
         }
-        if (!isfinite(value[i])) {
-            LOG_ERROR(inst, "fmi2SetReal: '%s' must be a finite number, got %g", var->name,
-                      value[i]);
-            return fmi2Error;
-        }
-        if (value[i] < var->min || value[i] > var->max) {
-            LOG_ERROR(inst, "fmi2SetReal: '%s' = %g is outside its range [%g, %g]", var->name,
-                      value[i], var->min, var->max);
+        char why[256];
+        if (!chair_real_value_ok(var, value[i], why, sizeof why)) {
+            LOG_ERROR(inst, "fmi2SetReal: %s", why);
             return fmi2Error;
         }
     }
     for (size_t i = 0; i < nvr; i++) {
-        *real_field(inst, find_real(vr[i])) = value[i];
+        *chair_real_field(&inst->now.model, chair_find_real(vr[i])) = value[i];
     }
-    ChairModel *m = &inst->now.model;
-    if (inst->now.state != STATE_STEP) {
-        /* Before the first step the pose follows the initial-pose parameters. */
-        chair_reset_state(m, inst->now.start_time);
-    } else {
-        chair_update_outputs(m);
-    }
+    chair_after_set(&inst->now.model, inst->now.state, inst->now.start_time);
     return fmi2OK;
 }
 
@@ -436,14 +342,14 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
         return fmi2Error;
     }
     for (size_t i = 0; i < nvr; i++) {
-        const BooleanVariable *var = find_boolean(vr[i]);
+        const ChairBooleanVariable *var = chair_find_boolean(vr[i]);
         if (var == NULL) {
             LOG_ERROR(inst,
                       "fmi2GetBoolean: unknown value reference %u (see modelDescription.xml)",
                       vr[i]);
             return fmi2Error;
         }
-        value[i] = *boolean_field(inst, var) ? fmi2True : fmi2False;
+        value[i] = *chair_boolean_field(&inst->now.model, var) ? fmi2True : fmi2False;
     }
     return fmi2OK;
 }
@@ -459,7 +365,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
         return fmi2Error;
     }
     for (size_t i = 0; i < nvr; i++) {
-        const BooleanVariable *var = find_boolean(vr[i]);
+        const ChairBooleanVariable *var = chair_find_boolean(vr[i]);
         if (var == NULL) {
             LOG_ERROR(inst,
                       "fmi2SetBoolean: unknown value reference %u (see modelDescription.xml)",
@@ -471,9 +377,9 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
         }
     }
     for (size_t i = 0; i < nvr; i++) {
-        *boolean_field(inst, find_boolean(vr[i])) = value[i] != fmi2False;
+        *chair_boolean_field(&inst->now.model, chair_find_boolean(vr[i])) = value[i] != fmi2False;
     }
-    chair_update_outputs(&inst->now.model);
+    chair_after_set(&inst->now.model, inst->now.state, inst->now.start_time);
     return fmi2OK;
 }
 
@@ -604,7 +510,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     }
     Snapshot snap;
     memcpy(&snap, serializedState + sizeof header, sizeof snap);
-    if (snap.state > STATE_TERMINATED) {
+    if (snap.state > PHASE_TERMINATED) {
         LOG_ERROR(inst, "fmi2DeSerializeFMUstate: corrupt state");
         return fmi2Error;
     }
@@ -664,7 +570,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     (void)noSetFMUStatePriorToCurrentPoint;
     Instance *inst = checked(c, "fmi2DoStep");
-    if (inst == NULL || !in_state(inst, MASK(STATE_STEP), "fmi2DoStep")) {
+    if (inst == NULL || !in_state(inst, MASK(PHASE_STEP), "fmi2DoStep")) {
         return fmi2Error;
     }
     ChairModel *m = &inst->now.model;
