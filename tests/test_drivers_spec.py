@@ -165,6 +165,10 @@ def test_where_prefixes_the_field() -> None:
 def test_bad_seed_and_limits_are_rejected() -> None:
     with pytest.raises(ValueError, match="seed"):
         make_driver(SPECS["blind"], seed=-1, limits=LIMITS)
+    with pytest.raises(ValueError, match="seed"):
+        make_driver(SPECS["blind"], seed=1.5, limits=LIMITS)  # type: ignore[arg-type]
+    numpy_seed = make_driver(SPECS["blind"], seed=np.int64(3), limits=LIMITS)
+    assert demands(numpy_seed) == demands(make_driver(SPECS["blind"], seed=3, limits=LIMITS))
     with pytest.raises(ValueError, match=r"limits\.w_max"):
         Limits(v_max=0.5, w_max=0.0)
 

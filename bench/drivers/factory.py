@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -41,8 +42,9 @@ def make_driver(
     `seed` seeds the model's numpy Generator; `where` prefixes field names in errors.
     Raises DriverSpecError naming the field for an unknown model or a bad parameter.
     """
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0 (got {seed!r})")
+    seed = int(seed)  # numpy integers from a campaign sweep are fine too
     if not isinstance(limits, Limits):
         raise TypeError(f"limits must be a bench.drivers.Limits (got {type(limits).__name__})")
     reader = SpecReader(spec, where)
