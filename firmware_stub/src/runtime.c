@@ -237,10 +237,12 @@ static void drain_serial(runtime_t *rt, controller_t *ctl)
             controller_on_serial(ctl, buf, (size_t)n, monotonic_ms());
             continue;
         }
-        if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) {
+        /* With VMIN = VTIME = 0 a tty reads 0 bytes when it is merely
+         * empty; a real hang-up shows as POLLHUP or EIO instead. */
+        if (n == 0 || errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
             return;
         }
-        serial_failed(rt, ctl, n == 0 ? "end of file" : strerror(errno));
+        serial_failed(rt, ctl, strerror(errno));
         return;
     }
 }
