@@ -1,0 +1,85 @@
+"""CAN_RAW semantics from a C program under the preload (tests/vcan/can_semantics.c)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import can
+import pytest
+from conftest import hub_pid
+
+from bench.vcan.namespace import VcanNamespace
+
+CASES = [
+    "loopback",
+    "own_msgs",
+    "loopback_off",
+    "filters",
+    "join_filters",
+    "error_frames",
+    "fd_frames",
+    "poll_epoll_select",
+    "nonblocking",
+    "interfaces",
+    "enodev",
+    "timestamps",
+]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_c_case(case: str, namespace: VcanNamespace, semantics_binary: Path) -> None:
+    result = subprocess.run(
+        [str(semantics_binary), case, "vcan0", "vcan1", "vcan2"],
+        env=namespace.child_env(), capture_output=True, text=True, timeout=30,
+    )
+    assert result.returncode == 0, result.stderr + result.stdout
+
+
+def _start_bound(binary: Path, case: str, ns: VcanNamespace) -> subprocess.Popen:
+    proc = subprocess.Popen(
+        [str(binary), case, "vcan0", "vcan1", "vcan2"], env=ns.child_env(),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    assert proc.stdout is not None
+    assert proc.stdout.readline().strip() == "bound"
+    return proc
+
+
+def test_interface_removed_gives_enodev(namespace: VcanNamespace, semantics_binary: Path) -> None:
+    proc = _start_bound(semantics_binary, "wait_gone", namespace)
+    namespace.down("vcan0")
+    out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, out + err
+    assert "No such device" in out
+
+
+def test_vanished_hub_gives_error_not_hang(
+    namespace: VcanNamespace, semantics_binary: Path
+) -> None:
+    proc = _start_bound(semantics_binary, "wait_gone", namespace)
+    pid = hub_pid(namespace.directory)
+    assert pid is not None
+    os.kill(pid, signal.SIGKILL)
+    out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, out + err
+
+
+def test_crashed_client_does_not_disturb_others(
+    namespace: VcanNamespace, semantics_binary: Path
+) -> None:
+    with namespace.bus("vcan0") as rx, namespace.bus("vcan0") as tx:
+        crashers = [_start_bound(semantics_binary, "hang", namespace) for _ in range(3)]
+        for proc in crashers:
+            proc.kill()
+            proc.wait()
+        time.sleep(0.05)
+        for i in range(50):
+            tx.send(can.Message(arbitration_id=0x200 + i, data=[i], is_extended_id=False))
+        got = [rx.recv(2.0) for _ in range(50)]
+        assert [m.arbitration_id for m in got if m is not None] == [0x200 + i for i in range(50)]
+        clients = {i.name: i.clients for i in namespace.interfaces()}
+        assert clients["vcan0"] == 2, "the crashed clients were not cleaned up"
