@@ -292,3 +292,46 @@ def test_board_lost_after_three_seconds_without_heartbeat() -> None:
     assert not decoder.board_lost(now=12.9)
     decoder.feed(encoder.scan(0, [1.0] * 12), time=13.5)  # scans are not heartbeats
     assert decoder.board_lost(now=13.5)
+
+
+def test_decoder_survives_random_mutations() -> None:
+    """Flipped, dropped and inserted bytes never raise and never invent readings."""
+    rng = random.Random(7)
+    encoder = UltrasonicEncoder()
+    clean = encoder.heartbeat() + b"".join(encoder.scan(50 * k, _scan_values(k))
+                                           for k in range(4))
+    for _ in range(300):
+        data = bytearray(clean)
+        for _ in range(rng.randrange(1, 12)):
+            op = rng.randrange(3)
+            at = rng.randrange(len(data))
+            if op == 0:
+                data[at] ^= 1 << rng.randrange(8)
+            elif op == 1:
+                del data[at]
+            else:
+                data.insert(at, rng.randrange(256))
+        decoder = UltrasonicDecoder()
+        items = []
+        pos = 0
+        while pos < len(data):
+            step = rng.randrange(1, 64)
+            items += decoder.feed(bytes(data[pos : pos + step]))
+            pos += step
+        readings = [r for r in items if isinstance(r, Reading)]
+        # CRC-16 with CRC_EXTRA lets through a corrupted frame about once in 65536.
+        assert len(readings) <= 48
+        for r in readings:
+            assert 0 <= r.sensor_id < 12
+            assert r.distance_m is None or 0.04 <= r.distance_m <= 2.8
+
+
+def test_decoder_on_pure_noise() -> None:
+    rng = random.Random(11)
+    decoder = UltrasonicDecoder()
+    noise = bytes(rng.randrange(256) for _ in range(20000))
+    items = decoder.feed(noise)
+    assert items == []
+    assert decoder.frames == 0
+    # Everything but a possibly incomplete candidate at the end has been consumed.
+    assert decoder.skipped_bytes > len(noise) - 300
