@@ -503,114 +503,103 @@ def obstacle_contact(outline: np.ndarray, obstacle: Obstacle, index: int = 0) ->
 # --- the world -------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class _Parts:
+    """One obstacle's share of the packed arrays (cached per obstacle)."""
+
+    verts: np.ndarray  # (V, 2) core vertices
+    e0: np.ndarray  # (E, 2) core edge starts
+    e1: np.ndarray  # (E, 2) core edge ends
+    closed: bool  # a solid polygon
+    radius: float
+    discs: np.ndarray  # (D, 3) x, y, r: what a ray can hit that is round
+    sides: np.ndarray  # (S, 4) x, y, dx, dy: what a ray can hit that is straight
+    rounded: np.ndarray  # (P, 6) x, y, dx, dy, r, is_circle: nearest-point primitives
+    box: tuple[float, float, float, float]  # xmin, ymin, xmax, ymax, radius included
+
+
+@functools.lru_cache(maxsize=4096)
+def _parts(obstacle: Obstacle) -> _Parts:
+    core, closed, r = core_of(obstacle)
+    if closed:
+        e0, e1 = core, core[_next_index(len(core))]
+    else:
+        e0, e1 = core[:-1], core[1:]
+    if isinstance(obstacle, Circle):
+        discs = np.array([[obstacle.x, obstacle.y, r]])
+        sides = np.zeros((0, 4))
+        rounded = np.array([[obstacle.x, obstacle.y, 0.0, 0.0, r, 1.0]])
+    else:
+        delta = e1 - e0
+        rounded = np.column_stack([e0, delta, np.full(len(e0), r), np.zeros(len(e0))])
+        if r > 0.0:  # a capsule: two end discs, two sides offset by the radius
+            (x0, y0), (x1, y1) = core
+            discs = np.array([[x0, y0, r], [x1, y1, r]])
+            normal = np.array([-delta[0, 1], delta[0, 0]]) / math.hypot(*delta[0])
+            sides = np.array([[*(e0[0] + r * normal), *delta[0]],
+                              [*(e0[0] - r * normal), *delta[0]]])
+        else:
+            discs = np.zeros((0, 3))
+            sides = np.column_stack([e0, delta])
+    lo, hi = core.min(axis=0) - r, core.max(axis=0) + r
+    box = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+    return _Parts(core, e0, e1, closed, r, discs, sides, rounded, box)
+
+
 class PackedWorld:
     """All obstacles flattened into arrays for the vectorised kernels (clearance, sonar).
 
-    Built by ``World.packed()`` and rebuilt only when the obstacles change.
+    Built by ``World.packed()`` when the obstacles change; each obstacle's part
+    is cached, so moving one obstacle re-derives only that one.
     """
 
     def __init__(self, obstacles: Sequence[Obstacle]) -> None:
         self.source = tuple(obstacles)
-        count = len(self.source)
-        verts, v_owner, e0, e1, e_owner, e_poly = [], [], [], [], [], []
-        radius = np.zeros(count)
-        seg_p0, seg_p1, seg_r, poly_owner = [], [], [], []
-        for k, obstacle in enumerate(self.source):
-            core, closed, r = core_of(obstacle)
-            radius[k] = r
-            verts.append(core)
-            v_owner += [k] * len(core)
-            if closed:
-                starts, ends = core, np.roll(core, -1, axis=0)
-            else:
-                starts, ends = core[:-1], core[1:]
-            e0.append(starts)
-            e1.append(ends)
-            e_owner += [k] * len(starts)
-            e_poly += [closed] * len(starts)
-            # Sonar primitives: rounded segments (a circle is a zero-length one).
-            if isinstance(obstacle, Circle):
-                seg_p0.append(core)
-                seg_p1.append(core)
-                seg_r.append([r])
-            else:
-                seg_p0.append(starts)
-                seg_p1.append(ends)
-                seg_r.append([r] * len(starts))
-            if closed:
-                poly_owner += [k] * len(starts)
+        parts = [_parts(obstacle) for obstacle in self.source]
+        count = len(parts)
 
-        def stack(parts: list[np.ndarray]) -> np.ndarray:
-            return np.concatenate(parts) if parts else np.zeros((0, 2))
+        def cat(arrays: list[np.ndarray], width: int) -> np.ndarray:
+            return np.concatenate(arrays) if arrays else np.zeros((0, width))
 
-        self.radius = radius
-        self.verts = stack(verts)
-        self.e0, self.e1 = stack(e0), stack(e1)
-        self.e_poly = np.array(e_poly, dtype=bool)
-        v_owner_a = np.array(v_owner, dtype=np.intp)
-        e_owner_a = np.array(e_owner, dtype=np.intp)
+        self.radius = np.array([p.radius for p in parts])
+        self.verts = cat([p.verts for p in parts], 2)
+        self.e0, self.e1 = cat([p.e0 for p in parts], 2), cat([p.e1 for p in parts], 2)
+        v_counts = np.array([len(p.verts) for p in parts], dtype=np.intp)
+        e_counts = np.array([len(p.e0) for p in parts], dtype=np.intp)
+        closed = np.array([p.closed for p in parts], dtype=bool)
+        ids = np.arange(count)
+        v_owner = np.repeat(ids, v_counts)
+        e_owner = np.repeat(ids, e_counts)
+        self.e_poly = np.repeat(closed, e_counts)
         # Candidates [vertex..., edge...] regrouped by owner so reduceat can take
         # per-obstacle minima; every obstacle has at least one vertex, so no group is empty.
-        owners = np.concatenate([v_owner_a, e_owner_a])
-        self.perm = np.argsort(owners, kind="stable")
-        sorted_owner = owners[self.perm]
-        self.group_start = (
-            np.searchsorted(sorted_owner, np.arange(count)) if count else np.zeros(0, np.intp)
-        )
-        self.seg_p0, self.seg_p1 = stack(seg_p0), stack(seg_p1)
-        self.seg_r = np.concatenate([np.asarray(r, float) for r in seg_r]) if seg_r else np.zeros(0)
-        self._pack_ray_targets()
-        poly_mask = self.e_poly
-        self.poly_e0, self.poly_e1 = self.e0[poly_mask], self.e1[poly_mask]
-        poly_owner_a = np.array(poly_owner, dtype=np.intp)
-        self.poly_ids, self.poly_start = (
-            np.unique(poly_owner_a, return_index=True) if len(poly_owner_a) else
-            (np.zeros(0, np.intp), np.zeros(0, np.intp))
-        )
+        self.perm = np.argsort(np.concatenate([v_owner, e_owner]), kind="stable")
+        sizes = v_counts + e_counts
+        self.group_start = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp) if count \
+            else np.zeros(0, np.intp)
         # Components apart: elementwise arithmetic on tiny arrays beats einsum here.
-        self.v_owner = v_owner_a
-        self.e_owner = e_owner_a
         self.vx, self.vy = self.verts[:, 0].copy(), self.verts[:, 1].copy()
         self.e0x, self.e0y = self.e0[:, 0].copy(), self.e0[:, 1].copy()
         self.edx, self.edy = self.e1[:, 0] - self.e0x, self.e1[:, 1] - self.e0y
         self.e_inv = 1.0 / (self.edx**2 + self.edy**2) if len(self.e0) else np.zeros(0)
+        # Solid polygons' edges, grouped per polygon, for even-odd containment.
         self.poly_edges = np.flatnonzero(self.e_poly)
-        lo = np.full((count, 2), np.inf)
-        hi = np.full((count, 2), -np.inf)
-        if count:
-            np.minimum.at(lo, v_owner_a, self.verts)
-            np.maximum.at(hi, v_owner_a, self.verts)
-        self.lo = lo - radius[:, None]
-        self.hi = hi + radius[:, None]
-
-    def _pack_ray_targets(self) -> None:
-        """What a ray can hit: rounded ends as discs, straight sides as bare segments."""
-        p0, p1, r = self.seg_p0, self.seg_p1, self.seg_r
-        rounded = r > 0
-        has_length = np.any(p0 != p1, axis=1)
-        is_circle = ~has_length
-        # Discs: every circle, and both ends of every capsule (walls with thickness).
-        ends = rounded & has_length
-        centres = np.concatenate([p0[is_circle], p0[ends], p1[ends]])
-        self.disc_x, self.disc_y = centres[:, 0].copy(), centres[:, 1].copy()
-        self.disc_r = np.concatenate([r[is_circle], r[ends], r[ends]])
-        # Sides: bare edges as they are, capsules' two sides offset by the radius.
-        edge = p1 - p0
-        length = np.hypot(edge[:, 0], edge[:, 1])
-        bare = has_length & ~rounded
-        normal = np.zeros_like(edge)
-        normal[ends] = np.stack([-edge[ends, 1], edge[ends, 0]], axis=1) / length[ends, None]
-        offset = r[ends, None] * normal[ends]
-        starts = np.concatenate([p0[bare], p0[ends] + offset, p0[ends] - offset])
-        deltas = np.concatenate([edge[bare], edge[ends], edge[ends]])
-        self.side_x, self.side_y = starts[:, 0].copy(), starts[:, 1].copy()
-        self.side_dx, self.side_dy = deltas[:, 0].copy(), deltas[:, 1].copy()
-        # Nearest-point primitives, by component.
-        self.seg_x, self.seg_y = p0[:, 0].copy(), p0[:, 1].copy()
-        self.seg_dx, self.seg_dy = edge[:, 0].copy(), edge[:, 1].copy()
-        denom = edge[:, 0] ** 2 + edge[:, 1] ** 2
+        self.poly_e0, self.poly_e1 = self.e0[self.poly_edges], self.e1[self.poly_edges]
+        self.poly_ids = np.flatnonzero(closed)
+        poly_counts = e_counts[closed]
+        self.poly_start = np.concatenate([[0], np.cumsum(poly_counts)[:-1]]).astype(np.intp) \
+            if len(poly_counts) else np.zeros(0, np.intp)
+        # Sonar targets.
+        discs = cat([p.discs for p in parts], 3)
+        self.disc_x, self.disc_y, self.disc_r = discs[:, 0], discs[:, 1], discs[:, 2]
+        sides = cat([p.sides for p in parts], 4)
+        self.side_x, self.side_y, self.side_dx, self.side_dy = sides.T
+        rounded = cat([p.rounded for p in parts], 6)
+        self.seg_x, self.seg_y, self.seg_dx, self.seg_dy, self.seg_r = rounded[:, :5].T
+        self.seg_is_circle = rounded[:, 5] > 0.5
+        denom = self.seg_dx**2 + self.seg_dy**2
         self.seg_inv = np.where(denom > 0, 1.0 / np.where(denom > 0, denom, 1.0), 0.0)
-        self.seg_is_circle = is_circle
+        self.boxes = np.array([p.box for p in parts]) if count else np.zeros((0, 4))
 
     def is_current(self, obstacles: Sequence[Obstacle]) -> bool:
         # Obstacles are frozen, so any change replaces a list element: identity suffices.
@@ -810,5 +799,5 @@ class World:
         pack = self.packed()
         if len(pack.source) == 0:
             return (0.0, 0.0, 0.0, 0.0)
-        lo, hi = pack.lo.min(axis=0), pack.hi.max(axis=0)
+        lo, hi = pack.boxes[:, :2].min(axis=0), pack.boxes[:, 2:].max(axis=0)
         return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
