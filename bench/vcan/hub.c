@@ -31,7 +31,7 @@
 #define LOAD_BUCKETS 10
 #define LOAD_BUCKET_NS 100000000ull /* 10 x 100 ms = a 1 s load window */
 #define RX_BUDGET 64                /* packets per client per wakeup, for fairness */
-#define CLIENT_SNDBUF (1 << 20)
+#define CLIENT_SNDBUF (4 << 20) /* frames queued for a slow reader before drops */
 
 struct filt {
 	uint32_t id;

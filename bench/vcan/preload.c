@@ -38,6 +38,7 @@
 #define EXPORT __attribute__((visibility("default")))
 #define MAX_FDS 65536
 #define HUB_TIMEOUT_MS 3000
+#define CLIENT_SNDBUF (4 << 20)
 #define RAW_MIN_NAMELEN 8 /* what the kernel fills in for a CAN_RAW address */
 
 #ifndef SIOCGSTAMP_OLD
@@ -395,6 +396,13 @@ EXPORT int socket(int domain, int type, int protocol)
 		errno = saved;
 		return -1;
 	}
+	/* The kernel hands a frame to vcan at once; here it waits in this socket
+	 * until the hub reads it, and poll() reports POLLOUT only while under a
+	 * quarter of the send buffer is used. A large buffer keeps bursts from
+	 * looking like a full transmit queue. */
+	int sndbuf = CLIENT_SNDBUF;
+	if (get_setsockopt()(fd, SOL_SOCKET, SO_SNDBUFFORCE, &sndbuf, sizeof(sndbuf)) < 0)
+		get_setsockopt()(fd, SOL_SOCKET, SO_SNDBUF, &sndbuf, sizeof(sndbuf));
 	pthread_mutex_lock(&lock);
 	table_clear(fd);
 	int err = table_set(fd, vs);

@@ -38,6 +38,7 @@ OPT_JOIN_FILTERS = 0x8
 
 CAN_MTU = 16
 CANFD_MTU = 72
+SO_SNDBUFFORCE = 32
 
 HDR = struct.Struct("<II")
 SOCKOPTS = struct.Struct("<IIII")
@@ -118,6 +119,14 @@ def connect(directory: Path) -> socket.socket:
         sock.close()
         raise
     return sock
+
+
+def grow_send_buffer(sock: socket.socket, size: int = 4 << 20) -> None:
+    """Let bursts queue for the hub instead of making the socket look full."""
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, SO_SNDBUFFORCE, size)
+    except OSError:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, size)
 
 
 def recv_reply(sock: socket.socket, size: int = 65536, timeout: float = REQUEST_TIMEOUT_S) -> bytes:

@@ -94,6 +94,7 @@ class HilVcanBus(can.BusABC):
             )
         sock = protocol.connect(self._directory)
         try:
+            protocol.grow_send_buffer(sock)
             sock.sendall(
                 _BIND_HEAD.pack(protocol.MAGIC, protocol.OP_BIND, ifindex, 0)
                 + protocol.pack_sockopts(self._flags, self._err_mask, self._filters)
