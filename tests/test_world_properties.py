@@ -296,3 +296,26 @@ def test_non_convex_polygons_split_into_convex_pieces_that_tile_them(seed):
     assert all(is_convex(p) and area(p) > 0 for p in pieces)
     assert sum(area(p) for p in pieces) == pytest.approx(abs(area(np.asarray(star.points))))
     assert len(pieces) <= max(1, len(star.points) - 2)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_moves_patch_the_cache_like_a_fresh_world(seed):
+    rng = np.random.default_rng(400 + seed)
+    world = random_world(rng, 8)
+    ring = SonarRing()
+    outline = chair_outline(0.0, 0.0, 0.3)
+    world.clearance(outline)  # build the cache so moves patch it
+    for _ in range(20):
+        k = int(rng.integers(0, len(world.obstacles)))
+        old = world.obstacles[k]
+        kind = {Circle: "circle", Segment: "segment"}.get(type(old), "convex")
+        if rng.random() < 0.3:
+            kind = ["circle", "segment", "convex", "star"][int(rng.integers(0, 4))]
+        try:
+            world.move(k, random_obstacle(rng, kind, spread=2.0))
+        except ValueError:
+            continue
+        fresh = World(world.obstacles)
+        np.testing.assert_allclose(world.distances(outline), fresh.distances(outline))
+        np.testing.assert_array_equal(ring.scan(world, 0.0, 0.0, 0.3), ring.scan(fresh, 0, 0, 0.3))
+        assert world.bounds() == fresh.bounds()

@@ -28,6 +28,7 @@ polygon's real edges, never on a diagonal.
 
 from __future__ import annotations
 
+import copy
 import functools
 import math
 from collections.abc import Sequence
@@ -546,60 +547,85 @@ def _parts(obstacle: Obstacle) -> _Parts:
     return _Parts(core, e0, e1, closed, r, discs, sides, rounded, box)
 
 
+_BASES = ("verts", "e0", "e1", "discs", "sides", "rounded")
+
+
 class PackedWorld:
     """All obstacles flattened into arrays for the vectorised kernels (clearance, sonar).
 
-    Built by ``World.packed()`` when the obstacles change; each obstacle's part
-    is cached, so moving one obstacle re-derives only that one.
+    Built by ``World.packed()`` when the obstacles change. Each obstacle's part
+    is cached, and moving an obstacle to one of the same layout (a walking
+    person: a circle to a circle) patches its rows instead of repacking.
     """
 
     def __init__(self, obstacles: Sequence[Obstacle]) -> None:
         self.source = tuple(obstacles)
         parts = [_parts(obstacle) for obstacle in self.source]
         count = len(parts)
-
-        def cat(arrays: list[np.ndarray], width: int) -> np.ndarray:
-            return np.concatenate(arrays) if arrays else np.zeros((0, width))
-
+        widths = {"verts": 2, "e0": 2, "e1": 2, "discs": 3, "sides": 4, "rounded": 6}
+        self.offsets: dict[str, np.ndarray] = {}
+        for base in _BASES:
+            arrays = [getattr(p, base) for p in parts]
+            setattr(self, base, np.concatenate(arrays) if arrays else np.zeros((0, widths[base])))
+            self.offsets[base] = np.concatenate([[0], np.cumsum([len(a) for a in arrays])])
         self.radius = np.array([p.radius for p in parts])
-        self.verts = cat([p.verts for p in parts], 2)
-        self.e0, self.e1 = cat([p.e0 for p in parts], 2), cat([p.e1 for p in parts], 2)
-        v_counts = np.array([len(p.verts) for p in parts], dtype=np.intp)
-        e_counts = np.array([len(p.e0) for p in parts], dtype=np.intp)
+        self.boxes = np.array([p.box for p in parts]) if count else np.zeros((0, 4))
+        v_counts = np.diff(self.offsets["verts"]).astype(np.intp)
+        e_counts = np.diff(self.offsets["e0"]).astype(np.intp)
         closed = np.array([p.closed for p in parts], dtype=bool)
         ids = np.arange(count)
-        v_owner = np.repeat(ids, v_counts)
-        e_owner = np.repeat(ids, e_counts)
         self.e_poly = np.repeat(closed, e_counts)
         # Candidates [vertex..., edge...] regrouped by owner so reduceat can take
         # per-obstacle minima; every obstacle has at least one vertex, so no group is empty.
-        self.perm = np.argsort(np.concatenate([v_owner, e_owner]), kind="stable")
-        sizes = v_counts + e_counts
-        self.group_start = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp) if count \
-            else np.zeros(0, np.intp)
+        owners = np.concatenate([np.repeat(ids, v_counts), np.repeat(ids, e_counts)])
+        self.perm = np.argsort(owners, kind="stable")
+        self.group_start = np.concatenate([[0], np.cumsum(v_counts + e_counts)[:-1]]).astype(
+            np.intp
+        ) if count else np.zeros(0, np.intp)
+        # Solid polygons' edges, grouped per polygon, for even-odd containment.
+        self.poly_edges = np.flatnonzero(self.e_poly)
+        self.poly_ids = np.flatnonzero(closed)
+        poly_counts = e_counts[closed]
+        self.poly_start = np.concatenate([[0], np.cumsum(poly_counts)[:-1]]).astype(np.intp) \
+            if len(poly_counts) else np.zeros(0, np.intp)
+        self._derive()
+
+    def _derive(self) -> None:
+        """The component arrays the kernels read, from the base arrays."""
         # Components apart: elementwise arithmetic on tiny arrays beats einsum here.
         self.vx, self.vy = self.verts[:, 0].copy(), self.verts[:, 1].copy()
         self.e0x, self.e0y = self.e0[:, 0].copy(), self.e0[:, 1].copy()
         self.edx, self.edy = self.e1[:, 0] - self.e0x, self.e1[:, 1] - self.e0y
         self.e_inv = 1.0 / (self.edx**2 + self.edy**2) if len(self.e0) else np.zeros(0)
-        # Solid polygons' edges, grouped per polygon, for even-odd containment.
-        self.poly_edges = np.flatnonzero(self.e_poly)
         self.poly_e0, self.poly_e1 = self.e0[self.poly_edges], self.e1[self.poly_edges]
-        self.poly_ids = np.flatnonzero(closed)
-        poly_counts = e_counts[closed]
-        self.poly_start = np.concatenate([[0], np.cumsum(poly_counts)[:-1]]).astype(np.intp) \
-            if len(poly_counts) else np.zeros(0, np.intp)
-        # Sonar targets.
-        discs = cat([p.discs for p in parts], 3)
-        self.disc_x, self.disc_y, self.disc_r = discs[:, 0], discs[:, 1], discs[:, 2]
-        sides = cat([p.sides for p in parts], 4)
-        self.side_x, self.side_y, self.side_dx, self.side_dy = sides.T
-        rounded = cat([p.rounded for p in parts], 6)
-        self.seg_x, self.seg_y, self.seg_dx, self.seg_dy, self.seg_r = rounded[:, :5].T
-        self.seg_is_circle = rounded[:, 5] > 0.5
+        self.disc_x, self.disc_y, self.disc_r = self.discs.T
+        self.side_x, self.side_y, self.side_dx, self.side_dy = self.sides.T
+        self.seg_x, self.seg_y, self.seg_dx, self.seg_dy, self.seg_r = self.rounded[:, :5].T
+        self.seg_is_circle = self.rounded[:, 5] > 0.5
         denom = self.seg_dx**2 + self.seg_dy**2
         self.seg_inv = np.where(denom > 0, 1.0 / np.where(denom > 0, denom, 1.0), 0.0)
-        self.boxes = np.array([p.box for p in parts]) if count else np.zeros((0, 4))
+
+    def replaced(self, index: int, obstacle: Obstacle) -> PackedWorld | None:
+        """A copy with obstacle ``index`` swapped, or None if its layout differs."""
+        old, new = _parts(self.source[index]), _parts(obstacle)
+        if old.closed != new.closed or any(
+            getattr(old, base).shape != getattr(new, base).shape for base in _BASES
+        ):
+            return None
+        # Copy on write: a node on another thread may still be reading this pack.
+        patched = copy.copy(self)
+        patched.source = (*self.source[:index], obstacle, *self.source[index + 1 :])
+        for base in _BASES:
+            lo, hi = self.offsets[base][index], self.offsets[base][index + 1]
+            array = getattr(self, base).copy()
+            array[lo:hi] = getattr(new, base)
+            setattr(patched, base, array)
+        patched.radius = self.radius.copy()
+        patched.radius[index] = new.radius
+        patched.boxes = self.boxes.copy()
+        patched.boxes[index] = new.box
+        patched._derive()
+        return patched
 
     def is_current(self, obstacles: Sequence[Obstacle]) -> bool:
         # Obstacles are frozen, so any change replaces a list element: identity suffices.
@@ -647,6 +673,9 @@ class World:
         """Replace obstacle ``index`` (a moved or reshaped obstacle)."""
         self._check_index(index)
         core_of(obstacle)
+        pack = self._packed
+        if pack is not None and pack.is_current(self.obstacles):
+            self._packed = pack.replaced(index, obstacle)
         self.obstacles[index] = obstacle
 
     def remove(self, index: int) -> Obstacle:
