@@ -278,7 +278,8 @@ def test_sonar_matches_dense_sampling(world, pose):
 
 @pytest.mark.parametrize("seed", range(10))
 def test_non_convex_polygons_split_into_convex_pieces_that_tile_them(seed):
-    from bench.world.geometry import _convex_pieces, is_convex
+    from bench.world.contact import convex_pieces
+    from bench.world.shapes import is_convex
 
     rng = np.random.default_rng(300 + seed)
     while True:
@@ -287,7 +288,7 @@ def test_non_convex_polygons_split_into_convex_pieces_that_tile_them(seed):
             break
         except ValueError:
             continue
-    pieces = _convex_pieces(star)
+    pieces = convex_pieces(star)
 
     def area(p: np.ndarray) -> float:
         x, y = p[:, 0], p[:, 1]

@@ -30,7 +30,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from bench.world.geometry import PackedWorld, World, crossing_parity
+from bench.world.geometry import World
+from bench.world.packed import PackedWorld, crossing_parity
 from bench.world.ring import MAX_RANGE_M, MIN_RANGE_M, SensorSpec, default_ring
 
 _METHODS = ("exact", "rays")
