@@ -115,9 +115,16 @@ $(AVR_CORE_ELF): avr/core_main.c $(CORE_SRC) $(HEADERS)
 	@mkdir -p $(BUILD)/avr
 	$(AVR_CC) $(AVR_FLAGS) -Wl,--gc-sections avr/core_main.c $(CORE_SRC) -lm -o $@
 
-$(AVR_LOGIC_ELF): avr/controller_main.c $(LOGIC_SRC) $(CANTOOLS_C) $(HEADERS) $(GENERATED)
+# mavgen's CRC-extra table covers all of common.xml (~2 KiB) and avr-gcc
+# keeps it in SRAM; the board only needs HEARTBEAT and DISTANCE_SENSOR, so
+# their entries are copied out of the generated header at build time.
+AVR_MAVLINK_CRCS := $(GEN)/avr_mavlink_crcs.h
+$(AVR_MAVLINK_CRCS): $(MAVLINK_STAMP) avr/extract_crcs.py
+	$(PYTHON) avr/extract_crcs.py $(GEN)/mavlink/common/common.h 0 132 > $@
+
+$(AVR_LOGIC_ELF): avr/controller_main.c $(LOGIC_SRC) $(CANTOOLS_C) $(HEADERS) $(GENERATED) $(AVR_MAVLINK_CRCS)
 	@mkdir -p $(BUILD)/avr
-	$(AVR_CC) $(AVR_FLAGS) -Wl,--gc-sections avr/controller_main.c $(LOGIC_SRC) $(CANTOOLS_C) -lm -o $@
+	$(AVR_CC) $(AVR_FLAGS) -include $(AVR_MAVLINK_CRCS) -Wl,--gc-sections avr/controller_main.c $(LOGIC_SRC) $(CANTOOLS_C) -lm -o $@
 
 avr: $(AVR_CORE_ELF) $(AVR_LOGIC_ELF)
 	@echo "avr: control core (Algorithms 1+2, f, supervisor, sensor table) on ATmega2560:"
@@ -127,6 +134,7 @@ avr: $(AVR_CORE_ELF) $(AVR_LOGIC_ELF)
 
 clean:
 	rm -rf $(BUILD)
+	@if [ -f arduino/Makefile ]; then $(MAKE) -C arduino clean; fi
 
 clean-avr:
 	rm -rf $(BUILD)/avr
