@@ -67,3 +67,16 @@ class Channels:
     def describe(self) -> list[dict[str, Any]]:
         """The faults of this run, for results.json and the report."""
         return []
+
+    # Hooks called by the fault node (bench.nodes.fault_node) only.
+
+    def configure(self, *, chair_length: float, chair_width: float, v_max: float,
+                  w_max: float, baud: int) -> None:
+        """What the faults need to know about the run before t = 0."""
+
+    def observe_state(self, t: float, state: dict[str, Any]) -> None:
+        """The chair's latest plant/state sample (pop-ups are placed relative to it)."""
+
+    def poll_events(self, t: float) -> list[dict[str, Any]]:
+        """Faults that switched on or off (and what they did) since the last poll."""
+        return []
