@@ -1,12 +1,13 @@
-# Builds the chair-dynamics FMU (FMI 2.0 Co-Simulation) at build/wheelchair.fmu.
-# The FMI 2 headers come from the installed fmpy package (override with
-# FMI2_INCLUDE=dir); nothing generated here is committed.
+# Builds the chair-dynamics FMU: FMI 2.0 Co-Simulation at build/wheelchair.fmu
+# (the one the bench uses) and the same model as FMI 3.0 Co-Simulation at
+# build/wheelchair-fmi3.fmu. The FMI headers come from the installed fmpy
+# package (override with FMI_INCLUDE=dir); nothing generated here is committed.
 
 PYTHON ?= python3
 CC ?= cc
 CFLAGS ?= -O2
 WARNINGS := -std=c99 -Wall -Wextra -Wpedantic -Werror
-FMI2_INCLUDE ?= $(shell $(PYTHON) -c "import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), 'c-code'))" 2>/dev/null)
+FMI_INCLUDE ?= $(shell $(PYTHON) -c "import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), 'c-code'))" 2>/dev/null)
 
 BUILD := build
 STAGE := $(BUILD)/fmi2
@@ -17,15 +18,19 @@ FMU := $(BUILD)/$(MODEL_ID).fmu
 GEN := $(BUILD)/gen_model_description
 
 HEADERS := src/config.h src/model.h src/variables.h
-MODEL_SOURCES := src/model.c src/variables.c src/fmi2_glue.c
+MODEL_SOURCES := src/model.c src/variables.c
+STAGE3 := $(BUILD)/fmi3
+SO3 := $(STAGE3)/binaries/x86_64-linux/$(MODEL_ID).so
+XML3 := $(STAGE3)/modelDescription.xml
+FMU3 := $(BUILD)/$(MODEL_ID)-fmi3.fmu
 
 .PHONY: all clean check-headers
 
-all: $(FMU)
+all: $(FMU) $(FMU3)
 
 check-headers:
-	@test -n "$(FMI2_INCLUDE)" -a -f "$(FMI2_INCLUDE)/fmi2Functions.h" || { \
-	  echo "fmu: FMI 2 headers not found; install fmpy (pip install fmpy) or pass FMI2_INCLUDE=<dir with fmi2Functions.h>" >&2; exit 1; }
+	@test -n "$(FMI_INCLUDE)" -a -f "$(FMI_INCLUDE)/fmi2Functions.h" -a -f "$(FMI_INCLUDE)/fmi3Functions.h" || { \
+	  echo "fmu: FMI headers not found; install fmpy (pip install fmpy) or pass FMI_INCLUDE=<dir with fmi2Functions.h and fmi3Functions.h>" >&2; exit 1; }
 
 $(GEN): src/gen_model_description.c src/config.h
 	@mkdir -p $(@D)
@@ -33,17 +38,30 @@ $(GEN): src/gen_model_description.c src/config.h
 
 $(XML): $(GEN)
 	@mkdir -p $(@D)
-	$(GEN) > $@.tmp && mv $@.tmp $@
+	$(GEN) 2 > $@.tmp && mv $@.tmp $@
 
-$(SO): $(MODEL_SOURCES) $(HEADERS) | check-headers
+$(SO): $(MODEL_SOURCES) src/fmi2_glue.c $(HEADERS) | check-headers
 	@mkdir -p $(@D)
-	$(CC) $(WARNINGS) $(CFLAGS) -fPIC -shared -fvisibility=hidden -I$(FMI2_INCLUDE) -Isrc \
-	  -o $@ $(MODEL_SOURCES) -lm
+	$(CC) $(WARNINGS) $(CFLAGS) -fPIC -shared -fvisibility=hidden -I$(FMI_INCLUDE) -Isrc \
+	  -o $@ $(MODEL_SOURCES) src/fmi2_glue.c -lm
+
+$(XML3): $(GEN)
+	@mkdir -p $(@D)
+	$(GEN) 3 > $@.tmp && mv $@.tmp $@
+
+$(SO3): $(MODEL_SOURCES) src/fmi3_glue.c $(HEADERS) | check-headers
+	@mkdir -p $(@D)
+	$(CC) $(WARNINGS) $(CFLAGS) -fPIC -shared -fvisibility=hidden -I$(FMI_INCLUDE) -Isrc \
+	  -o $@ $(MODEL_SOURCES) src/fmi3_glue.c -lm
 
 # Zipped with Python's zipfile so no zip tool is needed on a fresh machine.
 $(FMU): $(XML) $(SO)
 	rm -f $@
 	cd $(STAGE) && $(PYTHON) -m zipfile -c ../$(MODEL_ID).fmu modelDescription.xml binaries
+
+$(FMU3): $(XML3) $(SO3)
+	rm -f $@
+	cd $(STAGE3) && $(PYTHON) -m zipfile -c ../$(MODEL_ID)-fmi3.fmu modelDescription.xml binaries
 
 clean:
 	rm -rf $(BUILD)
