@@ -2,9 +2,9 @@
 
 The world node calls ``World.clearance`` every 10 ms and the ultrasonic node
 ``SonarRing.scan`` every 50 ms; this measures both (and the fan-of-rays
-variant, and clearance while colliding, which takes the exact slow path) on
-random mixed worlds of several sizes, and what share of one core they would
-take at those rates.
+variant, clearance while colliding, which takes the exact slow path, and a
+walking person moved before every clearance) on random mixed worlds of
+several sizes, and what share of one core they would take at those rates.
 """
 
 from __future__ import annotations
@@ -48,32 +48,38 @@ def mixed_world(count: int, seed: int = 0) -> World:
     return World(obstacles)
 
 
-def _time_calls(call: Callable[[int], object], budget_s: float, min_calls: int = 200) -> np.ndarray:
-    """Per-call wall times (s) of call(i) for about budget_s."""
-    times = []
+def _time_calls(
+    call: Callable[[int], object], budget_s: float, min_calls: int = 200
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-call wall and thread-CPU times (s) of call(i) for about budget_s.
+
+    CPU time leaves out the waits when other processes hold the cores, which
+    dominate the wall-clock tail on a busy machine.
+    """
+    wall, cpu = [], []
     deadline = time.perf_counter() + budget_s
     i = 0
     while i < min_calls or time.perf_counter() < deadline:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         call(i)
-        times.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+        wall.append(time.perf_counter() - t0)
         i += 1
-    return np.asarray(times)
+    return np.asarray(wall), np.asarray(cpu)
 
 
-def _row(label: str, count: int, times: np.ndarray, rate_hz: float | None) -> str:
-    us = times * 1e6
-    share = ""
-    if rate_hz:
-        share = f"{100.0 * np.median(times) * rate_hz:6.2f} % core at {rate_hz:.0f} Hz"
-    return (f"{label:<26} {count:>4}  median {np.median(us):8.1f} us  p99 "
-            f"{np.percentile(us, 99):8.1f} us  max {us.max():8.1f} us  {share}")
+def _row(label: str, count: int, times: tuple[np.ndarray, np.ndarray], rate_hz: float) -> str:
+    wall, cpu = times[0] * 1e6, times[1] * 1e6
+    share = 100.0 * np.median(times[1]) * rate_hz
+    return (f"{label:<24} {count:>4}  wall median {np.median(wall):7.1f} p99 "
+            f"{np.percentile(wall, 99):7.1f} us   cpu median {np.median(cpu):7.1f} p99 "
+            f"{np.percentile(cpu, 99):7.1f} us   {share:5.2f} % core at {rate_hz:.0f} Hz")
 
 
 def main(args: argparse.Namespace) -> int:
     """Print the per-call cost of clearance, collides and scan for several world sizes."""
     total = args.seconds if getattr(args, "seconds", None) else 8.0
-    budget = total / (len(SIZES) * 5)
+    budget = total / (len(SIZES) * 6)
     rng = np.random.default_rng(1)
     poses = [(rng.uniform(-4, 4), rng.uniform(-4, 4), rng.uniform(-math.pi, math.pi))
              for _ in range(256)]
@@ -95,6 +101,14 @@ def main(args: argparse.Namespace) -> int:
             print(_row("clearance (colliding)", count,
                        _time_calls(lambda i, w=world, t=touching: w.clearance(t[i % len(t)]),
                                    budget), CLEARANCE_HZ))
+        walker = world.add(Circle(0.0, 0.0, 0.25, name="walker"))
+
+        def walk(i: int, w: World = world, k: int = walker, a: list = apart) -> None:
+            w.move(k, Circle(-4.0 + 0.001 * (i % 8000), 0.0, 0.25, name="walker"))
+            w.clearance(a[i % len(a)])
+
+        print(_row("move walker + clearance", count, _time_calls(walk, budget), CLEARANCE_HZ))
+        world.remove(walker)
         print(_row("collides", count,
                    _time_calls(lambda i, w=world, o=outlines: w.collides(o[i % len(o)]), budget),
                    CLEARANCE_HZ))
