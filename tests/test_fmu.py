@@ -355,6 +355,17 @@ def test_a_weak_motor_makes_the_chair_drift_to_its_side(chair_fmu: Path) -> None
     assert final.y > 0.5  # curved to the left (counter-clockwise)
 
 
+def test_parameters_read_back_what_was_set(chair_fmu: Path) -> None:
+    with ChairModel(chair_fmu, parameters={"tau_v": 0.7, "holding_brake": 0}) as model:
+        assert model.get_parameter("tau_v") == 0.7
+        assert model.get_parameter("holding_brake") == 0.0
+        assert model.get_parameter("w_max") == model.defaults["w_max"]
+        model.set_parameter("motor_gain_right", 0.9)
+        assert model.get_parameter("motor_gain_right") == 0.9
+        with pytest.raises(ValueError, match="unknown parameter 'x'"):
+            model.get_parameter("x")
+
+
 def test_wheel_speeds_follow_from_v_and_w(chair_fmu: Path) -> None:
     b, r = DEFAULTS["wheel_base"], DEFAULTS["wheel_radius"]
     with ChairModel(chair_fmu) as model:

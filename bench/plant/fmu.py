@@ -181,6 +181,14 @@ class ChairModel:
             )
         self._set_parameter(variable, value)
 
+    def get_parameter(self, name: str) -> float:
+        """The parameter's current value in the FMU (Booleans as 0.0 / 1.0)."""
+        self._require_alive()
+        variable = self._check_parameter_name(name)
+        if variable.type == "Boolean":
+            return 1.0 if self._fmu.getBoolean([variable.valueReference])[0] else 0.0
+        return float(self._fmu.getReal([variable.valueReference])[0])
+
     def do_step(self, h: float) -> ChairState:
         """Advance by h seconds from the current time and return the new state."""
         self._require_alive()
