@@ -17,6 +17,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "bench.node_cli",
     "bench.perf.cli",
     "bench.vcan.cli",
+    "bench.report_cli",
 )
 
 EXIT_OK = 0

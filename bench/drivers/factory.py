@@ -13,6 +13,7 @@ from bench.drivers import (
     naughty_child,
     novice,
     operator_driver,
+    replay,  # recorded demands played back, for `hilbench replay`
     tremor,
 )
 from bench.drivers.base import Driver, Limits
@@ -29,6 +30,7 @@ _REGISTRY: dict[str, tuple[type[Driver], Builder]] = {
     "novice": (novice.NoviceDriver, novice.build),
     "tremor": (tremor.TremorDriver, tremor.build),
     "operator": (operator_driver.OperatorDriver, operator_driver.build),
+    "replay": (replay.ReplayDriver, replay.build),
 }
 
 MODELS: dict[str, type[Driver]] = {name: cls for name, (cls, _) in _REGISTRY.items()}

@@ -1,0 +1,101 @@
+"""The ultrasonic stream as a MAVLink telemetry log (.tlog).
+
+A .tlog is what QGroundControl and Mission Planner save and what pymavlink's tools
+(mavlogdump.py, mavutil.mavlink_connection) read: each raw MAVLink message preceded by
+its receive time as an 8-byte big-endian count of microseconds.
+"""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+from types import TracebackType
+from typing import BinaryIO
+
+from pymavlink.dialects.v20 import common as mavlink
+
+TLOG_NAME = "ultrasonic.tlog"
+
+
+class TlogWriter:
+    """Splits a serial byte stream into MAVLink messages and logs each with its time.
+
+    Bytes may arrive in any chunking (a message split over writes is held until it is
+    complete) and may contain garbage, which the parser skips as a receiver would. A
+    message is stamped with the time of the write that completed it. `epoch_s` is added
+    to every timestamp: pass the wall time of sim t = 0 to give tools real dates, or
+    leave 0 to keep sim time.
+    """
+
+    def __init__(self, path: Path, epoch_s: float = 0.0) -> None:
+        self.path = Path(path)
+        self.epoch_s = float(epoch_s)
+        self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        self._parser = mavlink.MAVLink(None)
+        self._parser.robust_parsing = True
+        self.messages = 0
+        self.bad_bytes = 0
+
+    def write(self, timestamp_s: float, data: bytes) -> int:
+        """Feed `data` received at `timestamp_s`; returns how many messages it completed."""
+        if timestamp_s < 0 or timestamp_s != timestamp_s:
+            raise ValueError(f"timestamp_s must be a time >= 0 in seconds (got {timestamp_s!r})")
+        usec = round((timestamp_s + self.epoch_s) * 1e6)
+        stamp = struct.pack(">Q", usec)
+        done = 0
+        for msg in self._parser.parse_buffer(bytes(data)) or ():
+            if msg.get_type() == "BAD_DATA":
+                self.bad_bytes += len(msg.get_msgbuf())
+                continue
+            self._file.write(stamp)
+            self._file.write(msg.get_msgbuf())
+            done += 1
+        self.messages += done
+        return done
+
+    def flush(self) -> None:
+        """Push what has been logged to the OS (the runner may call this every step)."""
+        self._file.flush()
+
+    def close(self) -> None:
+        """Close the log; bytes of an unfinished message are dropped."""
+        if not self._file.closed:
+            self._file.close()
+
+    def __enter__(self) -> TlogWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+
+def export_tlog(run_dir: Path, out: Path | None = None) -> Path:
+    """Re-encode a run's recorded sonar scans as the Arduino's stream into a .tlog.
+
+    For runs recorded before the emulator's bytes were teed to a TlogWriter: the scans in
+    bus.jsonl go through the same encoder the emulator uses, with a heartbeat each second,
+    so the file carries the same messages (not the same bytes if the run dropped any).
+    """
+    from bench.protocol.ultrasonic import HEARTBEAT_PERIOD_S, UltrasonicEncoder
+    from bench.recording.bus_log import iter_samples
+    from bench.world.ring import default_ring
+
+    run_dir = Path(run_dir)
+    out = Path(out) if out is not None else run_dir / TLOG_NAME
+    encoder: UltrasonicEncoder | None = None
+    next_heartbeat = 0.0
+    with TlogWriter(out) as tlog:
+        for key, p in iter_samples(run_dir):
+            if key != "sonar/scan":
+                continue
+            readings = p["d"]
+            if encoder is None:
+                # The ring size is what was recorded; the default ring supplies the bearings.
+                encoder = UltrasonicEncoder(default_ring(count=len(readings)))
+            t = float(p["t"])
+            while next_heartbeat <= t:
+                tlog.write(next_heartbeat, encoder.heartbeat())
+                next_heartbeat += HEARTBEAT_PERIOD_S
+            tlog.write(t, encoder.scan(round(t * 1000), readings))
+    return out
