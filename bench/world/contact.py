@@ -51,6 +51,7 @@ class Contact:
 
 @functools.lru_cache(maxsize=4096)
 def convex_pieces(obstacle: Obstacle) -> tuple[np.ndarray, ...]:
+    """Convex CCW pieces whose union is the obstacle's core (one unless a non-convex polygon)."""
     core, closed, _ = core_of(obstacle)
     if closed and not is_convex(core):
         return tuple(core[piece] for piece in merge_convex(core, ear_clip(core)))

@@ -64,7 +64,12 @@ def _ray_hits(
 
 
 class SonarRing:
-    """The ring of ultrasonic sensors, ray-cast against a World with numpy."""
+    """The ring of ultrasonic sensors read against a World with numpy.
+
+    ``method="exact"`` (default) gives the exact nearest surface in each cone
+    and ignores ``rays_per_beam``; ``method="rays"`` casts ``rays_per_beam``
+    rays per cone (see the module doc).
+    """
 
     def __init__(
         self,
