@@ -132,7 +132,11 @@ class Rig:
 
     def _receive(self) -> None:
         while not self._stop.is_set():
-            msg = self.rx.recv(0.05)
+            try:
+                msg = self.rx.recv(0.05)
+            except (can.CanError, OSError):
+                time.sleep(0.05)  # interface taken down by the test: wait for reconnect()
+                continue
             if msg is None:
                 continue
             data = bytes(msg.data)
@@ -199,10 +203,18 @@ class Rig:
             self._stop.wait(max(0.0, next_t - time.monotonic()))
 
     def _send(self, can_id: int, data: bytes) -> None:
-        with contextlib.suppress(can.CanError):
+        with contextlib.suppress(can.CanError, OSError):
             self.tx.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
 
     # -- helpers for tests ---------------------------------------------------
+
+    def reconnect(self, ns: object) -> None:
+        """New bench-side buses after the interface was taken down and up again."""
+        old = (self.tx, self.rx)
+        self.tx, self.rx = ns.bus(IFACE), ns.bus(IFACE)
+        for bus in old:
+            with contextlib.suppress(Exception):
+                bus.shutdown()
 
     def write_serial(self, data: bytes) -> None:
         with contextlib.suppress(BlockingIOError):
@@ -426,5 +438,26 @@ def test_passthrough_dut_drives_into_the_obstacle(ns: object) -> None:
         commands, statuses = rig.settle(0.6)
         assert commands and all((c.v, c.w, c.flags) == (500, 100, 0) for c in commands)
         assert statuses and all(s.state == 1 and s.nearest_mm == 0xFFFF for s in statuses)
+    finally:
+        rig.stop()
+
+
+def test_dut_survives_the_interface_going_down_and_up(ns: object) -> None:
+    rig = Rig(ns, ASSIST, [])
+    try:
+        rig.world.v_d = 400
+        rig.wait_running()
+        ns.down(IFACE)
+        time.sleep(0.5)
+        assert rig.proc.poll() is None
+        ns.up(IFACE)
+        rig.reconnect(ns)
+        time.sleep(1.5)  # the DUT retries its socket once a second
+        commands, statuses = rig.settle(0.6)
+        assert commands and all((c.v, c.flags) == (400, 0) for c in commands)
+        assert statuses and statuses[-1].state == 1
+        stderr = rig.stop()
+        assert rig.proc.returncode == 0, stderr
+        assert "can_reopens=1" in stderr, stderr
     finally:
         rig.stop()

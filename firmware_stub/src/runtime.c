@@ -22,11 +22,15 @@
 /* Upper bound on frames or reads handled per wake-up, so a flood on one
  * input cannot starve the periodic command and status. */
 #define MAX_READS_PER_WAKE 64
-/* How often a failed serial device is retried. */
+/* How often a failed serial device or CAN socket is retried. */
 #define SERIAL_REOPEN_PERIOD_MS 1000u
+#define CAN_REOPEN_PERIOD_MS 1000u
 
 typedef struct {
     int can_fd;
+    const char *can_iface;
+    uint32_t can_failed_ms;
+    uint32_t can_reopens;
     int serial_fd;
     int signal_fd;
     const char *serial_path;
@@ -64,18 +68,23 @@ static bool baud_to_speed(long baud, speed_t *speed)
     return false;
 }
 
-static int open_can(const char *iface)
+static int open_can(const char *iface, bool report)
 {
     const int fd = socket(PF_CAN, SOCK_RAW, CAN_RAW);
     if (fd < 0) {
-        fprintf(stderr, "wheelchair: --can %s: cannot create a CAN_RAW socket: %s (no SocketCAN "
-                        "here? run under the bench's userspace CAN: hilbench vcan exec)\n",
-                iface, strerror(errno));
+        if (report) {
+            fprintf(stderr,
+                    "wheelchair: --can %s: cannot create a CAN_RAW socket: %s (no SocketCAN "
+                    "here? run under the bench's userspace CAN: hilbench vcan exec)\n",
+                    iface, strerror(errno));
+        }
         return -1;
     }
     if (strlen(iface) >= IFNAMSIZ) {
-        fprintf(stderr, "wheelchair: --can %s: interface name longer than %d characters\n", iface,
-                IFNAMSIZ - 1);
+        if (report) {
+            fprintf(stderr, "wheelchair: --can %s: interface name longer than %d characters\n",
+                    iface, IFNAMSIZ - 1);
+        }
         close(fd);
         return -1;
     }
@@ -89,9 +98,12 @@ static int open_can(const char *iface)
         ifindex = (int)if_nametoindex(iface);
     }
     if (ifindex <= 0) {
-        fprintf(stderr, "wheelchair: --can %s: no such CAN interface (bring it up first, e.g. "
-                        "ip link add dev %s type vcan && ip link set up %s)\n",
-                iface, iface, iface);
+        if (report) {
+            fprintf(stderr,
+                    "wheelchair: --can %s: no such CAN interface (bring it up first, e.g. "
+                    "hilbench vcan up %s, or ip link add dev %s type vcan)\n",
+                    iface, iface, iface);
+        }
         close(fd);
         return -1;
     }
@@ -100,7 +112,9 @@ static int open_can(const char *iface)
     addr.can_family = AF_CAN;
     addr.can_ifindex = ifindex;
     if (bind(fd, (struct sockaddr *)&addr, sizeof addr) != 0) {
-        fprintf(stderr, "wheelchair: --can %s: bind failed: %s\n", iface, strerror(errno));
+        if (report) {
+            fprintf(stderr, "wheelchair: --can %s: bind failed: %s\n", iface, strerror(errno));
+        }
         close(fd);
         return -1;
     }
@@ -160,6 +174,10 @@ static int open_signals(void)
 static void send_frames(runtime_t *rt, const can_tx_frame_t *frames, size_t count)
 {
     for (size_t i = 0; i < count; ++i) {
+        if (rt->can_fd < 0) {
+            rt->tx_errors++;
+            continue;
+        }
         struct can_frame frame;
         memset(&frame, 0, sizeof frame);
         frame.can_id = frames[i].id;
@@ -194,11 +212,12 @@ static bool drain_can(runtime_t *rt, controller_t *ctl)
             if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
                 break;
             }
-            fprintf(stderr, "wheelchair: CAN read failed: %s\n", strerror(errno));
+            fprintf(stderr, "wheelchair: --can %s: read failed: %s\n", rt->can_iface,
+                    strerror(errno));
             return false;
         }
         if (n == 0) {
-            fprintf(stderr, "wheelchair: CAN socket closed\n");
+            fprintf(stderr, "wheelchair: --can %s: socket closed\n", rt->can_iface);
             return false;
         }
         const uint32_t now = monotonic_ms();
@@ -215,6 +234,18 @@ static bool drain_can(runtime_t *rt, controller_t *ctl)
         send_frames(rt, out, count);
     }
     return true;
+}
+
+/* The CAN socket failed mid-run (interface taken down, bus gone). The
+ * controller keeps its clock and state; frames are dropped until the
+ * socket can be opened again, and the power module brakes on link loss. */
+static void can_failed(runtime_t *rt)
+{
+    fprintf(stderr, "wheelchair: --can %s: lost; retrying every %u ms\n", rt->can_iface,
+            CAN_REOPEN_PERIOD_MS);
+    close(rt->can_fd);
+    rt->can_fd = -1;
+    rt->can_failed_ms = monotonic_ms();
 }
 
 static void serial_failed(runtime_t *rt, controller_t *ctl, const char *why)
@@ -255,12 +286,12 @@ static void print_stats(const runtime_t *rt, const controller_t *ctl)
             "wheelchair: stats can_frames=%u can_ignored=%u can_bad_length=%u can_bad_crc=%u "
             "can_repeated_counter=%u joystick_accepted=%u odometry_accepted=%u "
             "motor_commands_sent=%u safe_stop_commands=%u status_sent=%u tx_errors=%u "
-            "serial_bytes=%u serial_reopens=%u mavlink_ok=%u mavlink_bad_crc=%u heartbeats=%u "
+            "can_reopens=%u serial_bytes=%u serial_reopens=%u mavlink_ok=%u mavlink_bad_crc=%u heartbeats=%u "
             "distance_readings=%u distance_rejected=%u mavlink_other=%u\n",
             s->can_frames, s->can_ignored, s->can_bad_length, s->can_bad_crc,
             s->can_repeated_counter, s->joystick_accepted, s->odometry_accepted,
             s->motor_commands_sent, s->safe_stop_commands, s->status_sent, rt->tx_errors,
-            rt->serial_bytes, rt->serial_reopens, m->frames_ok, m->frames_bad_crc, m->heartbeats,
+            rt->can_reopens, rt->serial_bytes, rt->serial_reopens, m->frames_ok, m->frames_bad_crc, m->heartbeats,
             m->distance_readings, m->distance_rejected, m->other_messages);
 }
 
@@ -291,7 +322,8 @@ int runtime_main(int argc, char **argv, controller_mode_t mode)
         fprintf(stderr, "%s: cannot set up signal handling: %s\n", program, strerror(errno));
         return 1;
     }
-    rt.can_fd = open_can(options.can_iface);
+    rt.can_iface = options.can_iface;
+    rt.can_fd = open_can(options.can_iface, true);
     if (rt.can_fd < 0) {
         return 1;
     }
@@ -319,6 +351,14 @@ int runtime_main(int argc, char **argv, controller_mode_t mode)
         can_tx_frame_t out[CONTROLLER_MAX_TX];
         send_frames(&rt, out, controller_poll(&ctl, now, out));
 
+        if (rt.can_fd < 0 && (uint32_t)(now - rt.can_failed_ms) >= CAN_REOPEN_PERIOD_MS) {
+            rt.can_failed_ms = now;
+            rt.can_fd = open_can(rt.can_iface, false);
+            if (rt.can_fd >= 0) {
+                rt.can_reopens++;
+                fprintf(stderr, "wheelchair: --can %s reopened\n", rt.can_iface);
+            }
+        }
         if (rt.serial_fd < 0 && (uint32_t)(now - rt.serial_failed_ms) >= SERIAL_REOPEN_PERIOD_MS) {
             rt.serial_failed_ms = now;
             rt.serial_fd = open_serial(rt.serial_path, rt.serial_speed, false);
@@ -335,7 +375,7 @@ int runtime_main(int argc, char **argv, controller_mode_t mode)
             {.fd = rt.serial_fd, .events = POLLIN, .revents = 0}, /* -1 is skipped by poll */
         };
         uint32_t wait_ms = controller_ms_until_due(&ctl, now);
-        if (rt.serial_fd < 0 && wait_ms > SERIAL_REOPEN_PERIOD_MS) {
+        if ((rt.serial_fd < 0 || rt.can_fd < 0) && wait_ms > SERIAL_REOPEN_PERIOD_MS) {
             wait_ms = SERIAL_REOPEN_PERIOD_MS;
         }
         /* +1: wake just after the deadline, not just before it. */
@@ -355,15 +395,12 @@ int runtime_main(int argc, char **argv, controller_mode_t mode)
             }
             break;
         }
-        if (fds[1].revents & (POLLERR | POLLHUP | POLLNVAL)) {
-            fprintf(stderr, "%s: --can %s: socket error (interface gone?)\n", program,
-                    options.can_iface);
-            status = 1;
-            break;
-        }
-        if ((fds[1].revents & POLLIN) && !drain_can(&rt, &ctl)) {
-            status = 1;
-            break;
+        if (rt.can_fd >= 0 && (fds[1].revents & POLLIN)) {
+            if (!drain_can(&rt, &ctl)) {
+                can_failed(&rt);
+            }
+        } else if (rt.can_fd >= 0 && (fds[1].revents & (POLLERR | POLLHUP | POLLNVAL))) {
+            can_failed(&rt);
         }
         if (rt.serial_fd >= 0 && (fds[2].revents & POLLIN)) {
             drain_serial(&rt, &ctl);
@@ -372,7 +409,9 @@ int runtime_main(int argc, char **argv, controller_mode_t mode)
         }
     }
     print_stats(&rt, &ctl);
-    close(rt.can_fd);
+    if (rt.can_fd >= 0) {
+        close(rt.can_fd);
+    }
     if (rt.serial_fd >= 0) {
         close(rt.serial_fd);
     }
