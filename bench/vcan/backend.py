@@ -49,7 +49,12 @@ def _create_kernel_vcan(name: str) -> str | None:
     ip = shutil.which("ip")
     if ip is None:
         return "the `ip` command (iproute2) is not installed"
-    for cmd in ([ip, "link", "add", name, "type", "vcan"], [ip, "link", "set", name, "up"]):
+    # MTU 72 so CAN FD works, as on the userspace interfaces.
+    for cmd in (
+        [ip, "link", "add", name, "type", "vcan"],
+        [ip, "link", "set", name, "mtu", "72"],
+        [ip, "link", "set", name, "up"],
+    ):
         result = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if result.returncode != 0:
             return f"`{' '.join(cmd[1:])}` failed: {result.stderr.strip() or result.returncode}"

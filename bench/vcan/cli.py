@@ -120,14 +120,17 @@ def _exec(args: argparse.Namespace) -> int:
     ns = VcanNamespace(directory)
     ns.up(*names)
     try:
-        proc = subprocess.Popen(command, env=ns.child_env())
-    except FileNotFoundError as exc:
-        raise _bad_input(f"vcan exec: command not found: {command[0]}") from exc
-    try:
-        status = proc.wait()
-    except KeyboardInterrupt:
-        proc.send_signal(signal.SIGINT)
-        status = proc.wait()
+        try:
+            proc = subprocess.Popen(command, env=ns.child_env())
+        except (FileNotFoundError, PermissionError) as exc:
+            raise _bad_input(
+                f"vcan exec: command not found: {command[0]} ({exc.strerror})"
+            ) from exc
+        try:
+            status = proc.wait()
+        except KeyboardInterrupt:
+            proc.send_signal(signal.SIGINT)
+            status = proc.wait()
     finally:
         # Leave the namespace as we found it.
         ns.down(*[n for n in names if n not in existing])

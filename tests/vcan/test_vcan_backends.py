@@ -1,0 +1,122 @@
+"""One back-to-back suite over both CAN backends (kernel vcan and the userspace hub).
+
+Kernel cases skip, saying why, where the kernel has no CAN or vcan cannot be created.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from collections.abc import Iterator
+from pathlib import Path
+
+import can
+import pytest
+from conftest import require_tool
+
+from bench.vcan.backend import CanSetup, kernel_vcan_available, open_can
+from bench.vcan.hubproc import VcanError
+
+# Kernel interface names are global to the machine: make them unique per run.
+_TAG = f"{os.getpid() % 100000}"
+
+
+@pytest.fixture(params=["kernel", "userspace"])
+def setup(request: pytest.FixtureRequest) -> Iterator[CanSetup]:
+    names = (f"hva{_TAG}", f"hvb{_TAG}")
+    if request.param == "kernel" and not kernel_vcan_available():
+        pytest.skip("kernel vcan: this kernel has no CAN support (socket(AF_CAN, SOCK_RAW) fails)")
+    try:
+        opened = open_can(request.param, names)
+    except VcanError as exc:
+        pytest.skip(f"kernel vcan unavailable here: {exc}")
+    with opened:
+        assert opened.kind == request.param
+        yield opened
+
+
+def _names(setup: CanSetup) -> tuple[str, str]:
+    return setup.names[0], setup.names[1]
+
+
+def test_back_to_back_classic(setup: CanSetup) -> None:
+    a_name, _ = _names(setup)
+    with setup.bus(a_name) as a, setup.bus(a_name) as b:
+        a.send(can.Message(arbitration_id=0x101, data=bytes(range(8)), is_extended_id=False))
+        a.send(can.Message(arbitration_id=0x1234567, data=b"\x01", is_extended_id=True))
+        first, second = b.recv(2.0), b.recv(2.0)
+        assert first is not None and second is not None
+        assert (first.arbitration_id, bytes(first.data)) == (0x101, bytes(range(8)))
+        assert second.is_extended_id and second.arbitration_id == 0x1234567
+        assert a.recv(0.1) is None  # no own messages unless asked
+
+
+def test_own_messages(setup: CanSetup) -> None:
+    a_name, _ = _names(setup)
+    with setup.bus(a_name, receive_own_messages=True) as a:
+        a.send(can.Message(arbitration_id=0x222, data=b"me", is_extended_id=False))
+        own = a.recv(2.0)
+        assert own is not None and own.arbitration_id == 0x222 and not own.is_rx
+
+
+def test_filters(setup: CanSetup) -> None:
+    a_name, _ = _names(setup)
+    with setup.bus(a_name) as tx, setup.bus(
+        a_name, can_filters=[{"can_id": 0x300, "can_mask": 0x7F0, "extended": False}]
+    ) as rx:
+        for can_id in (0x305, 0x405, 0x30F):
+            tx.send(can.Message(arbitration_id=can_id, is_extended_id=False))
+        got = [rx.recv(1.0) for _ in range(2)]
+        assert [m.arbitration_id for m in got if m] == [0x305, 0x30F]
+        assert rx.recv(0.1) is None
+
+
+def test_fd(setup: CanSetup) -> None:
+    a_name, _ = _names(setup)
+    with setup.bus(a_name, fd=True) as tx, setup.bus(a_name, fd=True) as rx:
+        tx.send(can.Message(arbitration_id=0x7AB, data=bytes(range(64)), is_fd=True,
+                            bitrate_switch=True, is_extended_id=False))
+        got = rx.recv(2.0)
+        assert got is not None and got.is_fd and got.bitrate_switch
+        assert bytes(got.data) == bytes(range(64))
+
+
+def test_interfaces_are_separate(setup: CanSetup) -> None:
+    a_name, b_name = _names(setup)
+    with setup.bus(a_name) as a, setup.bus(b_name) as b:
+        a.send(can.Message(arbitration_id=0x1, is_extended_id=False))
+        assert b.recv(0.2) is None
+
+
+def test_unmodified_binary_via_child_env(setup: CanSetup) -> None:
+    a_name, _ = _names(setup)
+    with setup.bus(a_name) as rx:
+        subprocess.run([require_tool("cansend"), a_name, "5A5#C0FFEE"], env=setup.child_env(),
+                       check=True, timeout=10)
+        got = rx.recv(2.0)
+        assert got is not None and got.arbitration_id == 0x5A5
+        assert bytes(got.data) == b"\xc0\xff\xee"
+
+
+@pytest.mark.parametrize("case", ["loopback", "own_msgs", "filters", "join_filters",
+                                  "error_frames", "poll_epoll_select", "nonblocking"])
+def test_c_semantics(setup: CanSetup, semantics_binary: Path, case: str) -> None:
+    a_name, b_name = _names(setup)
+    result = subprocess.run([str(semantics_binary), case, a_name, b_name], env=setup.child_env(),
+                            capture_output=True, text=True, timeout=30)
+    assert result.returncode == 0, result.stderr
+
+
+def test_auto_says_which_it_took(tmp_path: Path) -> None:
+    with open_can("auto", (f"hvc{_TAG}",), directory=tmp_path / "ns") as chosen:
+        assert chosen.kind in ("kernel", "userspace")
+        if not kernel_vcan_available():
+            assert chosen.kind == "userspace"
+            assert "kernel has no CAN support" in chosen.reason
+    if chosen.kind == "userspace":
+        assert not (tmp_path / "ns" / "hub.pid").exists()
+
+
+def test_bad_backend_name() -> None:
+    with pytest.raises(ValueError, match="--can-backend must be one of"):
+        open_can("virtual")
