@@ -404,3 +404,18 @@ def test_sonar_sees_moved_obstacles():
 def test_sonar_rejects_bad_settings(kwargs, message):
     with pytest.raises(ValueError, match=message):
         SonarRing(**kwargs)
+
+
+def test_scan_reports_which_obstacle_each_sensor_sees():
+    world = World([
+        Segment(-5.0, 5.0, 5.0, 5.0),  # out of range everywhere
+        circle_on_beam(0, 0, 0, RING[0], 1.0),
+        circle_on_beam(0, 0, 0, RING[6], 0.5),
+    ])
+    readings, sources = SONAR.scan_with_sources(world, 0, 0, 0)
+    assert (readings[0], sources[0]) == (pytest.approx(1.0), 1)
+    assert (readings[6], sources[6]) == (pytest.approx(0.5), 2)
+    assert sources[3] == -1 and math.isinf(readings[3])
+    np.testing.assert_array_equal(readings, SONAR.scan(world, 0, 0, 0))
+    buried = World([Circle(9, 9, 1), Polygon(((-5, -5), (5, -5), (5, 5), (-5, 5)))])
+    assert np.all(SONAR.scan_with_sources(buried, 0, 0, 0)[1] == 1)

@@ -271,6 +271,14 @@ def test_sonar_matches_dense_sampling(world, pose):
             want = max(ref[i], ring.min_range)
             # Sampling can only overestimate, by at most about a spacing.
             assert want - 2 * SPACING <= got[i] <= want + 1e-9, (i, got[i], ref[i])
+    # Each reading comes from the obstacle it names: alone, that obstacle reads the same.
+    readings, sources = ring.scan_with_sources(world, *pose)
+    for i, k in enumerate(sources):
+        if k >= 0:
+            alone = ring.scan(World([world.obstacles[k]]), *pose)[i]
+            assert alone == pytest.approx(readings[i], abs=1e-12)
+        else:
+            assert math.isinf(readings[i])
     # The fan of rays never reads nearer than the exact cone.
     fan = SonarRing(method="rays").scan(world, *pose)
     assert np.all(fan >= got - 1e-9)

@@ -77,12 +77,16 @@ class PackedWorld:
             arrays = [getattr(p, base) for p in parts]
             setattr(self, base, np.concatenate(arrays) if arrays else np.zeros((0, widths[base])))
             self.offsets[base] = np.concatenate([[0], np.cumsum([len(a) for a in arrays])])
+        ids = np.arange(count)
+        # Which obstacle each row belongs to (the sonar reports its source).
+        self.disc_owner = np.repeat(ids, np.diff(self.offsets["discs"]).astype(np.intp))
+        self.side_owner = np.repeat(ids, np.diff(self.offsets["sides"]).astype(np.intp))
+        self.seg_owner = np.repeat(ids, np.diff(self.offsets["rounded"]).astype(np.intp))
         self.radius = np.array([p.radius for p in parts])
         self.boxes = np.array([p.box for p in parts]) if count else np.zeros((0, 4))
         v_counts = np.diff(self.offsets["verts"]).astype(np.intp)
         e_counts = np.diff(self.offsets["e0"]).astype(np.intp)
         closed = np.array([p.closed for p in parts], dtype=bool)
-        ids = np.arange(count)
         self.e_poly = np.repeat(closed, e_counts)
         # Candidates [vertex..., edge...] regrouped by owner so reduceat can take
         # per-obstacle minima; every obstacle has at least one vertex, so no group is empty.

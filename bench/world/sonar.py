@@ -39,16 +39,19 @@ _METHODS = ("exact", "rays")
 
 def _ray_hits(
     ox: np.ndarray, oy: np.ndarray, ux: np.ndarray, uy: np.ndarray, pack: PackedWorld
-) -> np.ndarray:
-    """Distance along each ray (origins ox, oy; unit directions ux, uy) to the first surface."""
-    best = np.full(len(ox), np.inf)
+) -> tuple[np.ndarray, np.ndarray]:
+    """Distance along each ray (origins ox, oy; unit directions ux, uy) to the first
+    surface, and that surface's obstacle index (-1 for a miss)."""
+    candidates = [np.full((len(ox), 1), np.inf)]
+    owners = [np.full(1, -1, dtype=np.intp)]
     if len(pack.disc_x):
         wx = ox[:, None] - pack.disc_x[None]
         wy = oy[:, None] - pack.disc_y[None]
         b = wx * ux[:, None] + wy * uy[:, None]
         disc = b * b - (wx * wx + wy * wy - pack.disc_r[None] ** 2)
         t = -b - np.sqrt(np.maximum(disc, 0.0))
-        best = np.minimum(best, np.where((disc >= 0) & (t >= 0), t, np.inf).min(axis=1))
+        candidates.append(np.where((disc >= 0) & (t >= 0), t, np.inf))
+        owners.append(pack.disc_owner)
     if len(pack.side_x):
         ex, ey = pack.side_dx[None], pack.side_dy[None]
         den = ux[:, None] * ey - uy[:, None] * ex
@@ -59,8 +62,11 @@ def _ray_hits(
         t = (wx * ey - wy * ex) / den
         lam = (wx * uy[:, None] - wy * ux[:, None]) / den
         ok = ~parallel & (t >= 0) & (lam >= 0) & (lam <= 1)
-        best = np.minimum(best, np.where(ok, t, np.inf).min(axis=1))
-    return best
+        candidates.append(np.where(ok, t, np.inf))
+        owners.append(pack.side_owner)
+    t_all = np.concatenate(candidates, axis=1)
+    first = np.argmin(t_all, axis=1)
+    return t_all[np.arange(len(ox)), first], np.concatenate(owners)[first]
 
 
 class SonarRing:
@@ -123,20 +129,30 @@ class SonarRing:
 
     def scan(self, world: World, x: float, y: float, heading: float) -> np.ndarray:
         """Readings (N,) in metres for the chair at (x, y, heading); inf where nothing in range."""
+        return self.scan_with_sources(world, x, y, heading)[0]
+
+    def scan_with_sources(
+        self, world: World, x: float, y: float, heading: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Readings (N,) as ``scan``, and the index of the obstacle each sensor sees (-1: none)."""
         for field, value in (("x", x), ("y", y), ("heading", heading)):
             if not math.isfinite(value):
                 raise ValueError(f"scan: chair pose {field} must be finite, got {value}")
         apex, bearing = self.poses(x, y, heading)
-        nearest = self._nearest(world, apex, bearing)
+        nearest, source = self._nearest(world, apex, bearing)
         out = np.clip(nearest, self.min_range, self.max_range)
-        out[nearest > self.max_range] = np.inf
-        return out
+        far = nearest > self.max_range
+        out[far] = np.inf
+        source[far] = -1
+        return out, source
 
-    def _nearest(self, world: World, apex: np.ndarray, bearing: np.ndarray) -> np.ndarray:
+    def _nearest(
+        self, world: World, apex: np.ndarray, bearing: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         pack = world.packed()
         n = len(apex)
         if len(pack.seg_x) == 0:
-            return np.full(n, np.inf)
+            return np.full(n, np.inf), np.full(n, -1, dtype=np.intp)
         ax, ay = apex[:, 0:1], apex[:, 1:2]
         bx, by = np.cos(bearing)[:, None], np.sin(bearing)[:, None]
         # Each primitive's nearest point to each apex: a point of its core segment, minus r.
@@ -150,18 +166,29 @@ class SonarRing:
         in_cone = cx * bx + cy * by >= core_dist * self._cos_half[:, None] - 1e-12
         if self.method == "rays":
             in_cone &= pack.seg_is_circle[None]  # only circles get the exact nearest point
-        best = np.where(in_cone | inside, np.maximum(surface, 0.0), np.inf).min(axis=1)
+        point = np.where(in_cone | inside, np.maximum(surface, 0.0), np.inf)
+        nearest_point = np.argmin(point, axis=1)
+        rows = np.arange(n)
+        best = point[rows, nearest_point]
+        source = np.where(np.isfinite(best), pack.seg_owner[nearest_point], -1)
         # The rays: the cone's two edges (exact) or the fan (rays).
         angles = bearing[:, None] + self._ray_offsets  # (N, K)
         k = angles.shape[1]
-        hits = _ray_hits(
+        hit, hit_owner = _ray_hits(
             np.repeat(apex[:, 0], k), np.repeat(apex[:, 1], k),
             np.cos(angles).ravel(), np.sin(angles).ravel(), pack,
         )
-        best = np.minimum(best, hits.reshape(n, k).min(axis=1))
+        hit, hit_owner = hit.reshape(n, k), hit_owner.reshape(n, k)
+        first_ray = np.argmin(hit, axis=1)
+        ray_best = hit[rows, first_ray]
+        closer = ray_best < best
+        best = np.where(closer, ray_best, best)
+        source = np.where(closer, hit_owner[rows, first_ray], source)
         # An apex inside a solid polygon is inside an obstacle: the reading is 0.
         if len(pack.poly_e0):
             crossings = crossing_parity(apex, pack.poly_e0, pack.poly_e1).astype(np.intp)
-            odd = (np.add.reduceat(crossings, pack.poly_start, axis=1) % 2 == 1).any(axis=1)
-            best = np.where(odd, 0.0, best)
-        return best
+            odd = np.add.reduceat(crossings, pack.poly_start, axis=1) % 2 == 1
+            buried = odd.any(axis=1)
+            best = np.where(buried, 0.0, best)
+            source = np.where(buried, pack.poly_ids[np.argmax(odd, axis=1)], source)
+        return best, source
