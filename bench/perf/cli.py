@@ -11,6 +11,7 @@ TARGETS: dict[str, str] = {
     "loop": "bench.perf.loop:main",
     "drivers": "bench.drivers.perf:main",
     "world": "bench.perf.world:main",
+    "vcan": "bench.perf.vcan:main",
 }
 
 

@@ -8,16 +8,21 @@ BUILD := build
 
 HUB := $(BUILD)/hilvcan-hub
 LIB := $(BUILD)/libhilvcan.so
+PERF := $(BUILD)/hilvcan-perf
 
 .PHONY: all clean
 
-all: $(HUB) $(LIB)
+all: $(HUB) $(LIB) $(PERF)
 
 $(BUILD):
 	mkdir -p $@
 
 $(HUB): hub.c hilvcan_proto.h | $(BUILD)
 	$(CC) $(WARN) $(CFLAGS) -o $@ hub.c
+
+# Benchmark probe: plain SocketCAN, no hilvcan headers.
+$(PERF): perf.c | $(BUILD)
+	$(CC) $(WARN) $(CFLAGS) -o $@ perf.c
 
 # -fvisibility=hidden: only the wrapped libc symbols are exported.
 $(LIB): preload.c hilvcan_proto.h | $(BUILD)
