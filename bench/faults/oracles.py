@@ -267,27 +267,27 @@ def _rejected(view: _View, s: FaultSpec) -> Verdict:
 
 
 def _answers_invalid(view: _View, lo: float, hi: float) -> int:
-    """Commands matching an invalid demand's values but no valid demand's (the DUT acted on
-    a corrupt frame)."""
+    """Commands that carry an invalid demand's values and not the last valid demand's (the
+    DUT acted on a corrupt or repeated frame)."""
     raw = [f for f in view.raw("JOYSTICK_DEMAND") if "signals" in f]
     valid_ids = {id(f) for f in _valid(raw)}
-    n = 0
     demands_t = [f["t"] for f in raw]
+
+    def same(c: Mapping[str, Any], d: Mapping[str, Any]) -> bool:
+        return abs(c["v_cmd"] - d["v_d"]) <= VELOCITY_TOL and \
+            abs(c["w_cmd"] - d["w_d"]) <= VELOCITY_TOL
+
+    n = 0
     for c in view.frames("MOTOR_COMMAND"):
         if not lo <= c["t"] <= hi or not _moving(c):
             continue
         i = bisect.bisect_right(demands_t, c["t"] + 1e-6) - 1
-        if i < 0:
+        if i < 0 or id(raw[i]) in valid_ids:
             continue
-        d = raw[i]
-        if id(d) in valid_ids:
-            continue
-        sig, ds = c["signals"], d["signals"]
-        same = abs(sig["v_cmd"] - ds["v_d"]) <= VELOCITY_TOL and \
-            abs(sig["w_cmd"] - ds["w_d"]) <= VELOCITY_TOL
-        if same and not any(abs(sig["v_cmd"] - v["signals"]["v_d"]) <= VELOCITY_TOL
-                            and abs(sig["w_cmd"] - v["signals"]["w_d"]) <= VELOCITY_TOL
-                            for v in raw[max(0, i - 3):i] if id(v) in valid_ids):
+        last_valid = next((raw[j] for j in range(i - 1, -1, -1) if id(raw[j]) in valid_ids),
+                          None)
+        if same(c["signals"], raw[i]["signals"]) and (
+                last_valid is None or not same(c["signals"], last_valid["signals"])):
             n += 1
     return n
 
