@@ -24,7 +24,11 @@ SO3 := $(STAGE3)/binaries/x86_64-linux/$(MODEL_ID).so
 XML3 := $(STAGE3)/modelDescription.xml
 FMU3 := $(BUILD)/$(MODEL_ID)-fmi3.fmu
 
-.PHONY: all clean check-headers
+FUZZ := $(BUILD)/fuzz_fmi2
+FUZZ_CC ?= clang
+FUZZ_FLAGS := -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all
+
+.PHONY: all clean check-headers fuzz
 
 all: $(FMU) $(FMU3)
 
@@ -62,6 +66,15 @@ $(FMU): $(XML) $(SO)
 $(FMU3): $(XML3) $(SO3)
 	rm -f $@
 	cd $(STAGE3) && $(PYTHON) -m zipfile -c ../$(MODEL_ID)-fmi3.fmu modelDescription.xml binaries
+
+# libFuzzer + ASan/UBSan over the FMI 2 API (needs clang and libclang-rt):
+#   make -C fmu fuzz && fmu/build/fuzz_fmi2 -max_total_time=60
+fuzz: $(FUZZ)
+
+$(FUZZ): fuzz/fuzz_fmi2.c $(MODEL_SOURCES) src/fmi2_glue.c $(HEADERS) | check-headers
+	@mkdir -p $(@D)
+	$(FUZZ_CC) $(WARNINGS) $(FUZZ_FLAGS) -I$(FMI_INCLUDE) -Isrc -o $@ $< $(MODEL_SOURCES) \
+	  src/fmi2_glue.c -lm
 
 clean:
 	rm -rf $(BUILD)
