@@ -48,7 +48,7 @@ DEGRADED_MAX_MS = 150.0
 AFTER_EXIT_S = 0.2
 
 #: Node names, in the order they are stepped within one instant.
-NODE_ORDER = ("dut", "driver", "joystick", "power_module", "plant", "world", "ultrasonic",
+NODE_ORDER = ("dut", "driver", "joystick", "ultrasonic", "power_module", "plant", "world",
               "can_monitor", "recorder")
 
 

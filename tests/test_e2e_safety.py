@@ -139,3 +139,13 @@ def test_nodes_split_across_two_processes_give_the_same_verdicts(bench_built, tm
     assert node.returncode == 0, n_err
     assert runner.returncode == 0, r_err
     assert verdicts(results(tmp_path / "split")[0]) == verdicts(results(tmp_path / "single")[0])
+
+
+def test_transparency_in_open_space(bench_built, tmp_path) -> None:
+    out = tmp_path / "out"
+    proc = hilbench("run", str(BUILTIN_DIR / "basic" / "open_space.toml"), "--out", str(out))
+    (run,) = results(out)
+    transparency = next(v for v in run["verdicts"] if v["name"] == "transparency")
+    assert transparency["passed"], transparency
+    assert transparency["data"]["checked"] > 300  # it really judged most of the run
+    assert proc.returncode == 0, proc.stderr
