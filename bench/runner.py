@@ -46,6 +46,8 @@ DEGRADED_P99_MS = 20.0
 DEGRADED_MAX_MS = 150.0
 #: After the DUT exits, keep recording this long so the aftermath is on record.
 AFTER_EXIT_S = 0.2
+#: A collision ends the run (the chair has crashed) after this much more recording.
+AFTER_COLLISION_S = 1.0
 
 #: Node names, in the order they are stepped within one instant.
 NODE_ORDER = ("dut", "driver", "joystick", "ultrasonic", "power_module", "plant", "world",
@@ -237,6 +239,7 @@ def _step_loop(nodes: Sequence[Node], clock: RealTimeClock, duration: float,
     """Step every node on its period until `duration` (or shortly after the DUT exits)."""
     ticks = round(duration / TICK_S)
     every = {n.name: max(1, round(n.period / TICK_S)) for n in nodes}
+    world = next((n for n in nodes if isinstance(n, WorldNode)), None)
     clock.start()
     t = 0.0
     for k in range(ticks + 1):
@@ -248,6 +251,9 @@ def _step_loop(nodes: Sequence[Node], clock: RealTimeClock, duration: float,
                 clock.note_step(node.name, t)
                 node.step(t)
         if dut is not None and dut.exited_at is not None and t >= dut.exited_at + AFTER_EXIT_S:
+            break
+        if world is not None and world.first_collision_t is not None and (
+                t >= world.first_collision_t + AFTER_COLLISION_S):
             break
         if progress is not None and k % 10 == 0:
             progress(t)

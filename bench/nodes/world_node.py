@@ -17,6 +17,7 @@ class WorldNode(Node):
         super().start(ctx)
         self.world: World = ctx.options.setdefault("world", World(ctx.scenario.obstacles))
         self.state = ctx.bus.latest(keys.PLANT_STATE)
+        self.first_collision_t: float | None = None
         self.length = ctx.scenario.chair.length
         self.width = ctx.scenario.chair.width
 
@@ -28,6 +29,8 @@ class WorldNode(Node):
         contact = self.world.clearance(outline)
         if contact is None:
             return
+        if contact.distance <= 0.0 and self.first_collision_t is None:
+            self.first_collision_t = t
         self.ctx.bus.put(
             keys.WORLD_CONTACT,
             {
