@@ -31,6 +31,8 @@
 #define HV_MAX_IFACES 64
 /* Interface indices live far above the kernel's so they never collide. */
 #define HV_IFINDEX_BASE 0x4c430000
+/* BIND to this: a socket that may send with sendto() but is not bound, so receives nothing. */
+#define HV_IFINDEX_TXONLY (-1)
 
 enum hv_op {
 	HV_OP_BIND = 1,
@@ -64,7 +66,7 @@ struct hv_sockopts {
 
 struct hv_bind_req {
 	struct hv_hdr hdr;
-	int32_t ifindex; /* 0 = all interfaces */
+	int32_t ifindex; /* 0 = all interfaces, HV_IFINDEX_TXONLY = none */
 	uint32_t pad;
 	struct hv_sockopts opts;
 	/* struct can_filter filters[opts.nfilters]; */

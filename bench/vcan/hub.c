@@ -446,8 +446,9 @@ static bool handle_request(struct client *c, const char *buf, size_t len)
 			reply(c->fd, EINVAL, 0, 0, 0);
 			return false;
 		}
-		const struct iface *it = b->ifindex ? iface_by_index(b->ifindex) : NULL;
-		if (b->ifindex && !it) {
+		bool specific = b->ifindex != 0 && b->ifindex != HV_IFINDEX_TXONLY;
+		const struct iface *it = specific ? iface_by_index(b->ifindex) : NULL;
+		if (specific && !it) {
 			reply(c->fd, ENODEV, 0, 0, 0);
 			return false;
 		}

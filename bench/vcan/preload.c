@@ -50,6 +50,7 @@
 
 struct vsock {
 	int refs; /* fds sharing this socket (dup) */
+	bool connected; /* has a hub connection (bound, or unbound but has sent) */
 	bool bound;
 	int32_t ifindex;
 	uint32_t mtu;
@@ -322,15 +323,15 @@ static int replace_socket(int fd)
 	return err;
 }
 
-static int vs_bind(struct vsock *vs, int fd, const struct sockaddr *addr, socklen_t len)
+/* Connect `fd` to the hub as a CAN socket on `ifindex` (HV_IFINDEX_TXONLY:
+ * an unbound socket that only sends with sendto()). */
+static int hub_attach(struct vsock *vs, int fd, int32_t ifindex)
 {
-	const struct sockaddr_can *ca = (const struct sockaddr_can *)addr;
-	if (!addr || len < RAW_MIN_NAMELEN || ca->can_family != AF_CAN)
-		return EINVAL;
-	if (vs->bound) {
+	if (vs->connected) {
 		int err = replace_socket(fd);
 		if (err)
 			return err;
+		vs->connected = false;
 		vs->bound = false;
 	}
 	int err = hub_connect(fd);
@@ -339,11 +340,13 @@ static int vs_bind(struct vsock *vs, int fd, const struct sockaddr *addr, sockle
 	size_t flen = vs->nfilters * sizeof(struct can_filter);
 	size_t rlen = sizeof(struct hv_bind_req) + flen;
 	struct hv_bind_req *req = calloc(1, rlen);
-	if (!req)
+	if (!req) {
+		replace_socket(fd);
 		return ENOMEM;
+	}
 	req->hdr.magic = HV_MAGIC;
 	req->hdr.op = HV_OP_BIND;
-	req->ifindex = ca->can_ifindex;
+	req->ifindex = ifindex;
 	fill_opts(vs, &req->opts);
 	if (flen)
 		memcpy(req + 1, vs->filters, flen);
@@ -357,11 +360,22 @@ static int vs_bind(struct vsock *vs, int fd, const struct sockaddr *addr, sockle
 		replace_socket(fd);
 		return err;
 	}
-	vs->bound = true;
-	vs->ifindex = rep.ifindex;
+	vs->connected = true;
+	vs->bound = ifindex != HV_IFINDEX_TXONLY;
+	vs->ifindex = vs->bound ? rep.ifindex : 0;
 	vs->mtu = rep.mtu;
 	vs->token = rep.token;
 	return 0;
+}
+
+static int vs_bind(struct vsock *vs, int fd, const struct sockaddr *addr, socklen_t len)
+{
+	const struct sockaddr_can *ca = (const struct sockaddr_can *)addr;
+	if (!addr || len < RAW_MIN_NAMELEN || ca->can_family != AF_CAN)
+		return EINVAL;
+	if (ca->can_ifindex < 0)
+		return ENODEV;
+	return hub_attach(vs, fd, ca->can_ifindex);
 }
 
 /* ---- socket lifecycle ---- */
@@ -597,7 +611,7 @@ static int vs_setsockopt(struct vsock *vs, int name, const void *val, socklen_t 
 	default:
 		return ENOPROTOOPT; /* CAN_RAW_XL_FRAMES and later are not emulated */
 	}
-	if (vs->bound)
+	if (vs->connected)
 		push_opts(vs);
 	return 0;
 }
@@ -872,9 +886,19 @@ static ssize_t vs_send(struct vsock *vs, int fd, const struct iovec *iov, int io
 		}
 		ifindex = ca->can_ifindex;
 	}
-	if (!vs->bound || ifindex == 0) {
+	if (ifindex <= 0 || (!vs->bound && !addr)) {
 		errno = ENXIO;
 		return -1;
+	}
+	if (!vs->connected) {
+		/* The kernel lets an unbound socket send with an address. */
+		pthread_mutex_lock(&lock);
+		int err = vs->connected ? 0 : hub_attach(vs, fd, HV_IFINDEX_TXONLY);
+		pthread_mutex_unlock(&lock);
+		if (err) {
+			errno = ENXIO;
+			return -1;
+		}
 	}
 	size_t size = iov_total(iov, iovcnt);
 	if (size != CAN_MTU && size != CANFD_MTU) {

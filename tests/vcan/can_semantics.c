@@ -443,6 +443,36 @@ static int case_timestamps(void)
 	return 0;
 }
 
+static int case_unbound_and_rebind(void)
+{
+	int s = socket(PF_CAN, SOCK_RAW, CAN_RAW), on0 = open_raw(if0, 0), on1 = open_raw(if1, 0);
+	CHECK(s >= 0 && on0 >= 0 && on1 >= 0, "open");
+	struct can_frame f = { .can_id = 0x31, .len = 1, .data = { 7 } };
+	struct sockaddr_can to = { .can_family = AF_CAN, .can_ifindex = ifindex_of(if0) };
+	CHECK(sendto(s, &f, sizeof(f), 0, (struct sockaddr *)&to, sizeof(to)) == CAN_MTU,
+	      "an unbound socket sends with an address");
+	struct canfd_frame r;
+	CHECK(recv_frame(on0, &r, 1000, NULL, NULL) == CAN_MTU && r.can_id == 0x31, "it arrives");
+	CHECK(send_std(on0, 0x32, 0) == 0 && readable(s, 100) == 0, "an unbound socket receives nothing");
+	CHECK(recv_frame(on0, &r, 50, NULL, NULL) < 0, "drain");
+	struct sockaddr_can addr = { .can_family = AF_CAN, .can_ifindex = ifindex_of(if1) };
+	CHECK(bind(s, (struct sockaddr *)&addr, sizeof(addr)) == 0, "bind %s", if1);
+	CHECK(send_std(on1, 0x33, 0) == 0 && recv_frame(s, &r, 1000, NULL, NULL) == CAN_MTU && r.can_id == 0x33,
+	      "bound: hears %s", if1);
+	addr.can_ifindex = ifindex_of(if0);
+	CHECK(bind(s, (struct sockaddr *)&addr, sizeof(addr)) == 0, "rebind to %s", if0);
+	CHECK(send_std(on1, 0x34, 0) == 0 && send_std(on0, 0x35, 0) == 0, "write on both");
+	CHECK(recv_frame(s, &r, 1000, NULL, NULL) == CAN_MTU && r.can_id == 0x35, "rebound: hears %s only, got %#x",
+	      if0, r.can_id);
+	CHECK(readable(s, 100) == 0, "nothing from %s after the rebind", if1);
+	addr.can_ifindex = -5;
+	CHECK(bind(s, (struct sockaddr *)&addr, sizeof(addr)) < 0 && errno == ENODEV, "negative ifindex");
+	close(s);
+	close(on0);
+	close(on1);
+	return 0;
+}
+
 /* Bind, say so, then block in read until the interface or the hub goes away. */
 static int case_wait_gone(void)
 {
@@ -489,6 +519,7 @@ static const struct named_case cases[] = {
 	{ "interfaces", case_isolation },
 	{ "enodev", case_enodev },
 	{ "timestamps", case_timestamps },
+	{ "unbound_and_rebind", case_unbound_and_rebind },
 	{ "wait_gone", case_wait_gone },
 	{ "hang", case_hang },
 };

@@ -27,6 +27,7 @@ CASES = [
     "interfaces",
     "enodev",
     "timestamps",
+    "unbound_and_rebind",
 ]
 
 
