@@ -40,7 +40,7 @@ DEFAULTS = {
     "wheel_radius": 0.17,
     "v_stop": 0.02,
     "w_stop": 0.05,
-    "gravity_leak": 0.05,
+    "gravity_leak": 0.02,
     "brake_max_slope": 0.1745,
 }
 
@@ -307,8 +307,12 @@ def test_slope_drift_without_a_holding_brake(chair_fmu: Path) -> None:
         states = run(model, 10.0, 0.01)
         assert not model.brake_engaged
     final = states[-1]
+    tau = DEFAULTS["tau_v"]
     assert final.v == pytest.approx(drift, rel=1e-6)
-    assert final.y < -0.1  # heading +y, so rolling back is towards -y
+    # Heading +y, so rolling back is towards -y, by the integral of the lag.
+    assert final.y == pytest.approx(drift * (final.t - tau * -math.expm1(-final.t / tau)),
+                                    abs=1e-9)
+    assert final.y < -0.05
     assert final.x == pytest.approx(0.0, abs=1e-12)
     for s in states:
         assert s.v == pytest.approx(drift * -math.expm1(-s.t / DEFAULTS["tau_v"]), abs=1e-12)
@@ -331,7 +335,33 @@ def test_slope_steeper_than_the_brake_holds_makes_the_chair_drift(chair_fmu: Pat
     assert final.v == pytest.approx(
         -DEFAULTS["tau_v"] * DEFAULTS["gravity_leak"] * G * math.sin(slope), rel=1e-6
     )
-    assert final.x > 0.2
+    assert final.x > 0.15
+
+
+def test_after_rolling_back_on_a_rated_slope_a_forward_request_drives_uphill(
+    chair_fmu: Path,
+) -> None:
+    slope = 0.17  # just inside brake_max_slope; the brake is faulty here
+    with ChairModel(chair_fmu, parameters={"holding_brake": 0}) as model:
+        model.set_inputs(0.0, 0.0, slope)
+        rolled = run(model, 5.0, 0.01)[-1]
+        assert -DEFAULTS["v_stop"] < rolled.v < 0  # rolling back, but slower than v_stop
+        model.set_inputs(0.3, 0.0, slope)
+        assert not model.reversal_braking
+        final = run(model, 5.0, 0.01)[-1]
+    assert final.v > 0.25 and final.x > rolled.x
+
+
+def test_on_a_slope_too_steep_to_hold_a_forward_request_is_a_reversal(chair_fmu: Path) -> None:
+    slope = 0.3  # the unrejected pull backs the chair faster than v_stop (README: hazard)
+    with ChairModel(chair_fmu) as model:
+        model.set_inputs(0.0, 0.0, slope)
+        rolled = run(model, 5.0, 0.01)[-1]
+        assert rolled.v < -DEFAULTS["v_stop"]
+        model.set_inputs(0.3, 0.0, slope)
+        final = run(model, 5.0, 0.01)[-1]
+        assert model.reversal_braking
+    assert final.v == pytest.approx(rolled.v, abs=1e-4) and final.x < rolled.x
 
 
 def test_driving_uphill_droops_by_the_unrejected_gravity(chair_fmu: Path) -> None:

@@ -46,7 +46,7 @@ class ReferenceChair:
     gain_right: float = 1.0
     v_stop: float = 0.02
     w_stop: float = 0.05
-    gravity_leak: float = 0.05
+    gravity_leak: float = 0.02
     holding_brake: bool = True
     brake_max_slope: float = 0.1745
     x: float = 0.0

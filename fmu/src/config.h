@@ -84,7 +84,7 @@
       "Speed below which the chair counts as stopped (reversal rule, holding brake)")       \
     X(w_stop, 30, C_PARAMETER, V_TUNABLE, 0.05, 0.0, 2.0, "rad/s",                          \
       "Turn rate below which the chair counts as not turning (holding brake)")              \
-    X(gravity_leak, 31, C_PARAMETER, V_TUNABLE, 0.05, 0.0, 1.0, "1",                        \
+    X(gravity_leak, 31, C_PARAMETER, V_TUNABLE, 0.02, 0.0, 1.0, "1",                        \
       "Fraction of the gravity pull along the heading the speed loop does not reject")      \
     X(brake_max_slope, 32, C_PARAMETER, V_TUNABLE, 0.1745, 0.0, 1.5, "rad",                 \
       "Steepest slope the holding brake holds")                                             \
