@@ -254,7 +254,8 @@ class FaultChannels(Channels):
         if not active or not data:
             return data
         pieces, rest = split_frames(data)
-        pieces.append(rest)
+        if rest:
+            pieces.append(rest)
         for s, rng in active:
             kind = s.kind
             if kind == "sonar_off":
