@@ -11,6 +11,8 @@ import argparse
 import importlib
 import sys
 
+from bench.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput
+
 # Modules that contribute subcommands, in the order `--help` lists them.
 _COMMAND_MODULES: tuple[str, ...] = (
     "bench.run_cli",
@@ -20,13 +22,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "bench.report_cli",
 )
 
-EXIT_OK = 0
-EXIT_FAILED = 1
-EXIT_BAD_INPUT = 2
-
-
-class BadInput(Exception):
-    """Bad user input: the message names the file, the field and the fix. Exits 2."""
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_OK", "BadInput", "build_parser", "main"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -58,4 +54,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # `python -m bench.cli` runs this file as __main__; the command modules import
+    # bench.cli, a second copy whose BadInput this copy's `except` would not catch.
+    from bench.cli import main as _main
+
+    sys.exit(_main())

@@ -16,7 +16,7 @@ import zenoh
 
 from bench import bus as keys
 from bench.bus import RunBus, run_prefix, zenoh_config
-from bench.cli import BadInput
+from bench.errors import BadInput
 from bench.nodes.base import RunContext
 from bench.scenario import ScenarioError, load_scenario
 

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from pathlib import Path
 
 from rich.console import Console
 
-from bench.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput
+from bench.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput
 from bench.scenario import BUILTIN_DIR, ScenarioError, builtin_scenarios, discover, load_scenario
 
 DEFAULT_OUT = Path("out")
@@ -39,19 +38,42 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--remote-node", action="append", default=[], metavar="NAME",
                    help="a node that another process runs (`hilbench node NAME`)")
     p.add_argument("--run-id", default=None, help="fix the run's Zenoh key prefix hil/<id>")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND:TARGET@START+DUR,k=v",
+                   help="add a fault to every run (see bench/faults/README.md)")
     p.set_defaults(func=cmd_run)
 
     lp = sub.add_parser("list", help="print the built-in scenarios")
     lp.set_defaults(func=cmd_list)
 
 
-def _parse_ultrasonic(value: str) -> tuple[str, int | None]:
+def _check_ultrasonic(value: str) -> None:
     if value == "emulated":
-        return value, None
-    m = re.fullmatch(r"serial:([^@]+)(?:@(\d+))?", value)
-    if not m:
-        raise BadInput(f"--ultrasonic {value!r}: expected 'emulated' or 'serial:DEV[@BAUD]'")
-    return value, int(m.group(2)) if m.group(2) else None
+        return
+    from bench.nodes.serial_proxy import SerialSpecError, parse_serial_spec
+
+    try:
+        parse_serial_spec(value)
+    except SerialSpecError as exc:
+        raise BadInput(str(exc)) from None
+
+
+def _faults(args: argparse.Namespace, scenarios: list) -> list[dict]:
+    """Parse --fault and validate every scenario's [[faults]] now, so bad specs exit 2."""
+    if not args.fault and not any(s.faults for s in scenarios):
+        return []
+    from bench.faults.spec import FaultSpecError, parse_fault_arg, validate_specs
+
+    try:
+        extra = [parse_fault_arg(text) for text in args.fault]
+        validate_specs(extra, "--fault")
+    except FaultSpecError as exc:
+        raise BadInput(str(exc)) from None
+    for s in scenarios:
+        try:
+            validate_specs(list(s.faults), "faults")
+        except FaultSpecError as exc:
+            raise BadInput(f"{s.path}: {exc}") from None
+    return extra
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -66,10 +88,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise BadInput(str(exc)) from None
     if not scenarios:
         raise BadInput(f"{' '.join(args.paths)}: no scenario files (*.toml) found")
-    ultrasonic, _ = _parse_ultrasonic(args.ultrasonic)
-    if ultrasonic != "emulated":
-        raise BadInput("--ultrasonic serial:...: the real-Arduino passthrough is not built yet "
-                       "(issue 'Fault injection on every channel, and the real Arduino')")
+    _check_ultrasonic(args.ultrasonic)
+    extra_faults = _faults(args, scenarios)
     controller = None if args.controller == "external" else args.controller
     if controller is not None:
         try:
@@ -85,7 +105,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                           can_backend=args.can_backend, can_channel=args.can,
                           baud=args.baud, zenoh_listen=args.zenoh_listen,
                           zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
-                          run_id=args.run_id)
+                          run_id=args.run_id, ultrasonic=args.ultrasonic,
+                          faults=extra_faults)
         with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:
             def progress(t: float, s=scenario, st=status, i=i) -> None:
                 st.update(f"[{i}/{len(scenarios)}] {s.name}: t = {t:5.1f} / {s.duration:.0f} s")

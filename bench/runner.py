@@ -50,7 +50,7 @@ AFTER_EXIT_S = 0.2
 AFTER_COLLISION_S = 1.0
 
 #: Node names, in the order they are stepped within one instant.
-NODE_ORDER = ("dut", "driver", "joystick", "ultrasonic", "power_module", "plant", "world",
+NODE_ORDER = ("dut", "faults", "driver", "joystick", "ultrasonic", "power_module", "plant", "world",
               "can_monitor", "recorder")
 
 
@@ -94,16 +94,31 @@ class RunResult:
         return d
 
 
-def make_nodes(names: Sequence[str], dut_template: str | None) -> list[Node]:
+def make_nodes(names: Sequence[str], dut_template: str | None,
+               ultrasonic: str = "emulated") -> list[Node]:
     """The nodes this process runs, in stepping order."""
+
+    def ultrasonic_node() -> Node:
+        if ultrasonic == "emulated":
+            return UltrasonicNode()
+        from bench.nodes.serial_proxy import SerialProxyNode, parse_serial_spec
+
+        return SerialProxyNode(*parse_serial_spec(ultrasonic))
+
+    def fault_node() -> Node:
+        from bench.nodes.fault_node import FaultNode
+
+        return FaultNode()
+
     factories: dict[str, Callable[[], Node]] = {
         "dut": lambda: DutNode(dut_template),
+        "faults": fault_node,
         "driver": DriverNode,
         "joystick": JoystickNode,
         "power_module": PowerModuleNode,
         "plant": PlantNode,
         "world": WorldNode,
-        "ultrasonic": UltrasonicNode,
+        "ultrasonic": ultrasonic_node,
         "can_monitor": CanMonitorNode,
         "recorder": RecorderNode,
     }
@@ -143,8 +158,10 @@ def run_scenario(
     run_dir.mkdir(parents=True, exist_ok=True)
     channel = opts.can_channel or "vcan0"
     clock = RealTimeClock()
-    names = [n for n in NODE_ORDER if n not in opts.remote_nodes]
-    nodes = make_nodes(names, opts.controller)
+    fault_specs = [*scenario.faults, *opts.faults]
+    names = [n for n in NODE_ORDER if n not in opts.remote_nodes
+             and (n != "faults" or fault_specs)]
+    nodes = make_nodes(names, opts.controller, opts.ultrasonic)
     wall0 = time.monotonic()
     cpu0 = _cpu_now()
     with contextlib.ExitStack() as stack:
@@ -157,7 +174,6 @@ def run_scenario(
                                                               opts.zenoh_connect)))
         bus = RunBus(session, run_prefix(run_id))
         stack.callback(bus.close)
-        fault_specs = [*scenario.faults, *opts.faults]
         ctx = RunContext(bus=bus, run_dir=run_dir, scenario=scenario, seed=seed,
                          faults=fault_channels(fault_specs, seed),
                          can_channel=channel, can=can_setup, pty_master=master, baud=opts.baud,
