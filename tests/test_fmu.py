@@ -562,6 +562,8 @@ def test_wrapper_errors_name_the_field_and_the_fix(chair_fmu: Path, tmp_path: Pa
         ChairModel(tmp_path / "missing.fmu")
     with pytest.raises(ValueError, match="'tau_x'"):
         ChairModel(chair_fmu, parameters={"tau_x": 1.0})
+    with pytest.raises(ValueError, match=r"tau_v.*range"):
+        ChairModel(chair_fmu, parameters={"tau_v": -1.0})
     with ChairModel(chair_fmu) as model:
         with pytest.raises(ValueError, match="v_cmd"):
             model.set_inputs(math.nan, 0.0)

@@ -58,7 +58,7 @@ def measure(seconds: float = 1.0, fmu_path: Path | None = None) -> dict[str, dic
     model = ChairModel(fmu_path, instance_name="perf")
     try:
         model.set_inputs(0.4, 0.3)
-        slave = model._fmu  # the FMU2Slave the wrapper drives; benchmarks may look inside
+        slave = model.slave
         library = ctypes.CDLL(slave.dll._name)  # same handle: dlopen of a loaded library
         bare_do_step = library.fmi2DoStep
         bare_do_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]

@@ -151,7 +151,11 @@ class ChairModel:
             message = f"{instance_name}: fmi2Instantiate failed: {self._last_log()}"
             raise RuntimeError(message) from exc
         self._alive = True
-        self._start(self._initial_parameters)
+        try:
+            self._start(self._initial_parameters)
+        except Exception:
+            self.terminate()
+            raise
 
     # ---------------------------------------------------------------- public
 
@@ -220,6 +224,11 @@ class ChairModel:
         self._require_alive()
         vr = self._variables["reversal_braking"].valueReference
         return bool(self._fmu.getBoolean([vr])[0])
+
+    @property
+    def slave(self) -> FMU2Slave:
+        """The underlying fmpy FMU2Slave, for low-level FMI calls and benchmarks."""
+        return self._fmu
 
     @property
     def log(self) -> list[str]:
