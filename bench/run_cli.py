@@ -106,7 +106,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                           baud=args.baud, zenoh_listen=args.zenoh_listen,
                           zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
                           run_id=args.run_id, ultrasonic=args.ultrasonic,
-                          faults=extra_faults)
+                          faults=extra_faults, fault_args=args.fault)
         with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:
             def progress(t: float, s=scenario, st=status, i=i) -> None:
                 st.update(f"[{i}/{len(scenarios)}] {s.name}: t = {t:5.1f} / {s.duration:.0f} s")

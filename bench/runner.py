@@ -68,6 +68,7 @@ class RunOptions:
     remote_nodes: Sequence[str] = ()  # nodes that another process runs (`hilbench node`)
     run_id: str | None = None
     faults: Sequence[Mapping[str, Any]] = ()  # extra faults (the CLI's --fault), as tables
+    fault_args: Sequence[str] = ()  # the same faults as typed, to reproduce the run
 
 
 @dataclass
@@ -83,6 +84,8 @@ class RunResult:
     timing: dict[str, Any]
     wall_s: float
     sim_s: float
+    faults: list[dict[str, Any]] = field(default_factory=list)
+    cli_faults: list[str] = field(default_factory=list)
     passed: bool = field(init=False)
 
     def __post_init__(self) -> None:
@@ -222,6 +225,7 @@ def run_scenario(
         timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded),
                 "nodes": node_figures, "bench_cpu_s": round(_cpu_now() - cpu0, 3)},
         wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3),
+        faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
     )
 
 
