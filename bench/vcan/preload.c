@@ -105,6 +105,8 @@ REAL(ssize_t, writev, (int, const struct iovec *, int))
 REAL(ssize_t, send, (int, const void *, size_t, int))
 REAL(ssize_t, sendto, (int, const void *, size_t, int, const struct sockaddr *, socklen_t))
 REAL(ssize_t, sendmsg, (int, const struct msghdr *, int))
+REAL(int, recvmmsg, (int, struct mmsghdr *, unsigned int, int, struct timespec *))
+REAL(int, sendmmsg, (int, struct mmsghdr *, unsigned int, int))
 REAL(unsigned int, if_nametoindex, (const char *))
 REAL(char *, if_indextoname, (unsigned int, char *))
 
@@ -1064,4 +1066,41 @@ EXPORT ssize_t sendmsg(int fd, const struct msghdr *msg, int flags)
 		return get_sendmsg()(fd, msg, flags);
 	return vs_send(vs, fd, msg->msg_iov, (int)msg->msg_iovlen, flags, msg->msg_name,
 		       msg->msg_namelen);
+}
+
+/* The batch calls loop over the single-frame paths: later frames of a batch
+ * never block, as with the kernel once one message has arrived. */
+EXPORT int recvmmsg(int fd, struct mmsghdr *vec, unsigned int vlen, int flags,
+		    struct timespec *timeout)
+{
+	struct vsock *vs = lookup(fd);
+	if (!vs)
+		return get_recvmmsg()(fd, vec, vlen, flags, timeout);
+	unsigned int i = 0;
+	for (; i < vlen; i++) {
+		int f = i == 0 ? flags & ~MSG_WAITFORONE : flags | MSG_DONTWAIT;
+		struct msghdr *m = &vec[i].msg_hdr;
+		ssize_t n = vs_recv(vs, fd, m->msg_iov, (int)m->msg_iovlen, f, NULL, NULL, m);
+		if (n < 0)
+			return i ? (int)i : -1;
+		vec[i].msg_len = (unsigned int)n;
+	}
+	return (int)i;
+}
+
+EXPORT int sendmmsg(int fd, struct mmsghdr *vec, unsigned int vlen, int flags)
+{
+	struct vsock *vs = lookup(fd);
+	if (!vs)
+		return get_sendmmsg()(fd, vec, vlen, flags);
+	unsigned int i = 0;
+	for (; i < vlen; i++) {
+		const struct msghdr *m = &vec[i].msg_hdr;
+		ssize_t n = vs_send(vs, fd, m->msg_iov, (int)m->msg_iovlen, flags, m->msg_name,
+				    m->msg_namelen);
+		if (n < 0)
+			return i ? (int)i : -1;
+		vec[i].msg_len = (unsigned int)n;
+	}
+	return (int)i;
 }

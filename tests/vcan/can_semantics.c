@@ -122,6 +122,23 @@ static int case_loopback(void)
 	CHECK(read(b, &f, sizeof(f)) == CAN_MTU, "read returns CAN_MTU");
 	CHECK(f.can_id == 0x123 && f.len == 4 && f.data[3] == 0x13, "frame content id=%x len=%d", f.can_id, f.len);
 	CHECK(readable(a, 100) == 0, "sender does not get its own frame by default");
+	/* A short buffer truncates as with the kernel: the prefix, and MSG_TRUNC from recvmsg. */
+	CHECK(send_std(a, 0x124, 8) == 0 && send_std(a, 0x125, 8) == 0, "write");
+	unsigned char head[8];
+	CHECK(readable(b, 1000) == 1 && read(b, head, sizeof(head)) == (ssize_t)sizeof(head), "short read");
+	CHECK(head[0] == 0x24 && head[1] == 0x01, "short read holds the frame's first bytes");
+	struct iovec iov = { head, sizeof(head) };
+	struct msghdr mh = { .msg_iov = &iov, .msg_iovlen = 1 };
+	CHECK(readable(b, 1000) == 1 && recvmsg(b, &mh, 0) == (ssize_t)sizeof(head) && (mh.msg_flags & MSG_TRUNC),
+	      "recvmsg into a short buffer sets MSG_TRUNC");
+	/* recvfrom fills in the CAN address. */
+	CHECK(send_std(a, 0x126, 1) == 0, "write");
+	struct sockaddr_can from;
+	socklen_t fl = sizeof(from);
+	memset(&from, 0, sizeof(from));
+	CHECK(readable(b, 1000) == 1 && recvfrom(b, &f, sizeof(f), 0, (struct sockaddr *)&from, &fl) == CAN_MTU,
+	      "recvfrom");
+	CHECK(from.can_family == AF_CAN && from.can_ifindex == ifindex_of(if0), "recvfrom address");
 	close(a);
 	close(b);
 	return 0;
@@ -473,6 +490,45 @@ static int case_unbound_and_rebind(void)
 	return 0;
 }
 
+static int case_batch_calls(void)
+{
+	int tx = open_raw(if0, 0), rx = open_raw(if0, 0);
+	CHECK(tx >= 0 && rx >= 0, "open/bind");
+	struct can_frame out[4];
+	struct mmsghdr mo[4];
+	struct iovec io[4];
+	memset(out, 0, sizeof(out));
+	memset(mo, 0, sizeof(mo));
+	for (int i = 0; i < 4; i++) {
+		out[i].can_id = 0x400u + (canid_t)i;
+		io[i] = (struct iovec){ &out[i], sizeof(out[i]) };
+		mo[i].msg_hdr.msg_iov = &io[i];
+		mo[i].msg_hdr.msg_iovlen = 1;
+	}
+	CHECK(sendmmsg(tx, mo, 4, 0) == 4, "sendmmsg");
+	struct can_frame in[8];
+	struct mmsghdr mi[8];
+	struct iovec ii[8];
+	int got = 0;
+	while (got < 4) {
+		memset(mi, 0, sizeof(mi));
+		for (int i = 0; i < 8; i++) {
+			ii[i] = (struct iovec){ &in[i], sizeof(in[i]) };
+			mi[i].msg_hdr.msg_iov = &ii[i];
+			mi[i].msg_hdr.msg_iovlen = 1;
+		}
+		CHECK(readable(rx, 1000) == 1, "frames after %d", got);
+		int n = recvmmsg(rx, mi, 8, 0, NULL);
+		CHECK(n > 0 && got + n <= 4, "recvmmsg returned %d after %d", n, got);
+		for (int i = 0; i < n; i++)
+			CHECK(mi[i].msg_len == CAN_MTU && in[i].can_id == 0x400u + (canid_t)(got + i), "frame %d", got + i);
+		got += n;
+	}
+	close(tx);
+	close(rx);
+	return 0;
+}
+
 /* Bind, say so, then block in read until the interface or the hub goes away. */
 static int case_wait_gone(void)
 {
@@ -520,6 +576,7 @@ static const struct named_case cases[] = {
 	{ "enodev", case_enodev },
 	{ "timestamps", case_timestamps },
 	{ "unbound_and_rebind", case_unbound_and_rebind },
+	{ "batch_calls", case_batch_calls },
 	{ "wait_gone", case_wait_gone },
 	{ "hang", case_hang },
 };

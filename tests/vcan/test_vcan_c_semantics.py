@@ -28,6 +28,7 @@ CASES = [
     "enodev",
     "timestamps",
     "unbound_and_rebind",
+    "batch_calls",
 ]
 
 
