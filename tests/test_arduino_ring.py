@@ -198,3 +198,75 @@ def test_avr_build_fits_a_mega_2560() -> None:
     assert int(program.group(1)) < 256 * 1024
     assert int(data.group(1)) < 8 * 1024
     assert (ARDUINO / "build" / "avr" / "ultrasonic_ring.hex").is_file()
+
+
+SIMAVR_READY = (
+    shutil.which("avr-gcc") is not None and Path("/usr/include/simavr/sim_avr.h").is_file()
+)
+
+
+@pytest.mark.skipif(not SIMAVR_READY, reason="avr-gcc or libsimavr-dev not installed")
+def test_avr_image_runs_on_simulated_atmega2560(tmp_path: Path, mavutil_v2) -> None:
+    """The real ATmega2560 image (Timer1 clock, echo interrupts, UART ISR) on simavr, with
+    emulated HC-SR04s on its pins: its serial output is the profile, with the right values."""
+    result = _make("simavr")
+    assert result.returncode == 0, result.stdout + result.stderr
+    out = tmp_path / "avr.mavlink"
+    triggers = tmp_path / "triggers.txt"
+    run = subprocess.run(
+        [str(ARDUINO / "build" / "simavr" / "ring_simavr"),
+         str(ARDUINO / "build" / "avr" / "ultrasonic_ring.elf"), "--seconds", "1.6",
+         "--targets", ",".join(TARGETS), "--out", str(out), "--triggers", str(triggers)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert run.returncode == 0, run.stderr
+    assert "0 too-short trigger pulses" in run.stderr
+
+    conn = mavutil_v2.mavlink_connection(str(out), notimestamps=True, dialect="common")
+    messages = []
+    while (m := conn.recv_match(blocking=False)) is not None:
+        messages.append(m)
+    conn.close()
+    assert all(m.get_type() != "BAD_DATA" for m in messages)
+    assert [m.get_type() for m in messages].count("HEARTBEAT") == 2
+    distances = [m for m in messages if m.get_type() == "DISTANCE_SENSOR"]
+    assert len(distances) >= 30 * 12  # 32 scans in 1.6 s; the last may still be on the wire
+    by_scan: dict[int, list] = {}
+    for m in distances:
+        by_scan.setdefault(m.time_boot_ms, []).append(m)
+    times = sorted(by_scan)
+    # Every scan is complete (nothing superseded), and the scans are 50 ms apart.
+    assert all([m.id for m in by_scan[t]] == list(range(12)) for t in times[:-1])
+    assert [b - a for a, b in itertools.pairwise(times)] == [50] * (len(times) - 1)
+    for m in distances:
+        target = TARGETS[m.id]
+        cm, quality = _expected(target)
+        assert m.signal_quality == quality, (m.id, target)
+        if target in ("none", "broken") or int(target) > 280:
+            assert m.current_distance == NOTHING_IN_RANGE_CM, (m.id, target)
+        elif int(target) >= 270:
+            # Within a few cm of the window's reach: interrupt latency decides (profile doc).
+            assert m.current_distance == NOTHING_IN_RANGE_CM or abs(
+                m.current_distance - int(target)) <= 1, (m.id, target, m.current_distance)
+        else:
+            # Interrupt latency when echoes of a group end together: +-1 cm (58 us).
+            assert abs(m.current_distance - cm) <= 1, (m.id, target, m.current_distance)
+
+    # Sensors fired in the 3 groups of 4, a group every 16.67 ms of simulated time.
+    events = sorted(
+        tuple(int(v) for v in line.split()) for line in triggers.read_text().splitlines()
+    )
+    clusters: list[tuple[int, set[int]]] = []
+    for t_us, sensor in events:
+        if clusters and t_us - clusters[-1][0] < 100:  # one group's pins go within 100 us
+            clusters[-1][1].add(sensor)
+        else:
+            clusters.append((t_us, {sensor}))
+    assert {frozenset(c) for _, c in clusters} == {
+        frozenset({0, 3, 6, 9}), frozenset({1, 4, 7, 10}), frozenset({2, 5, 8, 11})
+    }
+    assert [sorted(c)[0] % 3 for _, c in clusters] == [k % 3 for k in range(len(clusters))]
+    gaps = [b[0] - a[0] for a, b in itertools.pairwise(clusters)]
+    assert all(16_000 <= g <= 17_000 for g in gaps), gaps

@@ -1,13 +1,18 @@
 /* ring_hal.h on an ATmega2560 (Arduino Mega 2560) with avr-libc only.
  *
  * Pins (Arduino Mega names), sensor i:
- *   i = 0..7   trigger PA0..PA7 (D22..D29)      echo PK0..PK7 (A8..A15, PCINT16..23)
- *   i = 8..15  trigger PC0..PC7 (D37..D30)      echo PB0..PB7 (D53, D52, D51, D50, D10..D13,
- *                                                              PCINT0..7)
- * Timer1 runs free at F_CPU/64 (4 us ticks) as the microsecond clock; pin-change interrupts
- * time-stamp echo edges against it; USART0 (the USB port on a Mega) sends the stream from
- * an interrupt-driven ring buffer. Timer0 and the Arduino core's Serial are left alone so
- * the same file also links under the Arduino core (the .ino does not use Serial). */
+ *   i = 0..7   trigger PA0..PA7 (D22..D29)   echo PB0..PB7 (D53, D52, D51, D50, D10..D13;
+ *                                                           pin-change PCINT0..7)
+ *   i = 8..11  trigger PC0..PC3 (D37..D34)   echo PD0..PD3 (D21, D20, D19, D18;
+ *                                                           external INT0..3, any edge)
+ * Timer1 runs free at F_CPU/64 (4 us ticks) as the microsecond clock; the echo interrupts
+ * time-stamp edges against it; USART0 (the USB port on a Mega) sends the stream from an
+ * interrupt-driven ring buffer. Timer0 and the Arduino core's Serial are left alone so the
+ * same file also links under the Arduino core (the .ino does not use Serial).
+ *
+ * Why not PORTK (A8..A15, PCINT16..23) for the echoes: it would do on the chip, but simavr
+ * models pin-change interrupts on PORTB only, and the simulated run of this very image
+ * (simavr/ring_simavr.c) is how this HAL is tested without a board. */
 #ifdef __AVR__
 
 #include <avr/interrupt.h>
@@ -20,6 +25,11 @@
 #if F_CPU != 16000000UL
 #error "hal_avr.c: the 4 us Timer1 tick assumes F_CPU = 16 MHz"
 #endif
+#if RING_SENSOR_COUNT > 12
+#error "hal_avr.c wires at most 12 sensors (8 pin-change + 4 external interrupts)"
+#endif
+
+#define PCINT_SENSORS 8 /* sensors 0..7 on PORTB, the rest on INT0.. */
 
 #define TRIGGER_PULSE_US 12 /* HC-SR04 wants >= 10 us */
 #define TX_SIZE 256u        /* uint8_t indices wrap exactly at the end */
@@ -30,7 +40,6 @@ static volatile uint32_t echo_width_us[RING_MAX_SENSORS];
 static volatile uint16_t echo_armed; /* triggered, pulse not yet complete */
 static volatile uint16_t echo_high;  /* pulse started */
 static volatile uint16_t echo_done;  /* pulse complete, width valid */
-static uint8_t last_pink;
 static uint8_t last_pinb;
 
 static volatile uint8_t tx_buf[TX_SIZE];
@@ -55,36 +64,35 @@ ISR(TIMER1_OVF_vect)
     timer_overflows++;
 }
 
+/* Kept short: while it runs, edges on other sensors wait, and their time stamps (so their
+ * distances) are off by that wait. Hence locals for the volatile masks and walking bits
+ * instead of variable shifts, which are loops on an AVR. */
 static void echo_edges(uint8_t first_sensor, uint8_t pins, uint8_t changed, uint32_t now)
 {
-    for (uint8_t b = 0; b < 8; b++) {
-        if (!(changed & (1u << b))) {
+    uint16_t armed = echo_armed, high = echo_high, done = echo_done;
+    uint16_t bit = (uint16_t)(1u << first_sensor);
+    uint8_t i = first_sensor;
+    for (uint8_t m = 1; changed != 0; m = (uint8_t)(m << 1), bit = (uint16_t)(bit << 1), i++) {
+        if (!(changed & m)) {
             continue;
         }
-        uint8_t i = (uint8_t)(first_sensor + b);
-        uint16_t bit = (uint16_t)(1u << i);
-        if (i >= RING_SENSOR_COUNT || !(echo_armed & bit)) {
-            continue;
+        changed = (uint8_t)(changed & ~m);
+        if (!(armed & bit)) {
+            continue; /* not triggered, or this trigger's pulse is already measured */
         }
-        if (pins & (1u << b)) {
+        if (pins & m) {
             echo_rise_us[i] = now;
-            echo_high |= bit;
-        } else if (echo_high & bit) {
+            high |= bit;
+        } else if (high & bit) {
             echo_width_us[i] = now - echo_rise_us[i];
-            echo_high &= (uint16_t)~bit;
-            echo_done |= bit;
-            echo_armed &= (uint16_t)~bit;
+            high = (uint16_t)(high & ~bit);
+            done |= bit;
+            armed = (uint16_t)(armed & ~bit);
         }
     }
-}
-
-ISR(PCINT2_vect)
-{
-    uint32_t now = micros_locked();
-    uint8_t pins = PINK;
-    uint8_t changed = (uint8_t)(pins ^ last_pink);
-    last_pink = pins;
-    echo_edges(0, pins, changed, now);
+    echo_armed = armed;
+    echo_high = high;
+    echo_done = done;
 }
 
 ISR(PCINT0_vect)
@@ -93,8 +101,20 @@ ISR(PCINT0_vect)
     uint8_t pins = PINB;
     uint8_t changed = (uint8_t)(pins ^ last_pinb);
     last_pinb = pins;
-    echo_edges(8, pins, changed, now);
+    echo_edges(0, pins, changed, now);
 }
+
+/* INTn fires on any edge of PDn; the pin's level says which edge it was. */
+#define EXT_ECHO_ISR(n)                                                                  \
+    ISR(INT##n##_vect)                                                                   \
+    {                                                                                    \
+        uint32_t now = micros_locked();                                                  \
+        echo_edges(PCINT_SENSORS + (n), (uint8_t)((PIND >> (n)) & 1u), 1u, now);        \
+    }
+EXT_ECHO_ISR(0)
+EXT_ECHO_ISR(1)
+EXT_ECHO_ISR(2)
+EXT_ECHO_ISR(3)
 
 ISR(USART0_UDRE_vect)
 {
@@ -116,10 +136,10 @@ void hal_init(uint32_t baud)
     DDRA |= low;
     PORTC &= (uint8_t)~high;
     DDRC |= high;
-    DDRK &= (uint8_t)~low;
-    PORTK &= (uint8_t)~low;
-    DDRB &= (uint8_t)~high;
-    PORTB &= (uint8_t)~high;
+    DDRB &= (uint8_t)~low;
+    PORTB &= (uint8_t)~low;
+    DDRD &= (uint8_t)~high;
+    PORTD &= (uint8_t)~high;
 
     TCCR1A = 0;
     TCCR1B = _BV(CS11) | _BV(CS10); /* F_CPU / 64 */
@@ -127,20 +147,26 @@ void hal_init(uint32_t baud)
     TIFR1 = _BV(TOV1);
     TIMSK1 = _BV(TOIE1);
 
-    last_pink = PINK;
     last_pinb = PINB;
-    PCMSK2 = low;
-    PCMSK0 = high;
-    PCIFR = _BV(PCIF2) | _BV(PCIF0);
-    PCICR |= (uint8_t)((low ? _BV(PCIE2) : 0) | (high ? _BV(PCIE0) : 0));
+    PCMSK0 = low;
+    PCIFR = _BV(PCIF0);
+    if (low) {
+        PCICR |= _BV(PCIE0);
+    }
+    /* ISCn1:0 = 01: any logical change on INTn. */
+    EICRA = _BV(ISC00) | _BV(ISC10) | _BV(ISC20) | _BV(ISC30);
+    EIFR = high;
+    EIMSK |= high;
 
     /* U2X: UBRR = F_CPU / (8 baud) - 1, rounded. At 16 MHz 230400 gives UBRR 8, i.e.
      * 222222 baud (-3.5 %): fine through the Mega's 16 MHz USB bridge, which makes the same
      * error; use 250000 or 500000 (exact) with other adapters. */
     uint32_t ubrr = (F_CPU + 4ul * baud) / (8ul * baud) - 1ul;
+    /* U2X before UBRR: the chip does not care, but simavr fixes the baud rate when UBRR is
+     * written and would otherwise run the line at half speed. */
+    UCSR0A = _BV(U2X0);
     UBRR0H = (uint8_t)(ubrr >> 8);
     UBRR0L = (uint8_t)ubrr;
-    UCSR0A = _BV(U2X0);
     UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); /* 8N1 */
     UCSR0B = _BV(TXEN0);
     sei();

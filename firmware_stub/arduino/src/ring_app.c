@@ -102,31 +102,33 @@ static void frame_next(ring_app *app)
     app->frame_sent = 0;
 }
 
-static void transmit(ring_app *app)
+static void transmit(ring_app *app, uint32_t now_us)
 {
     if ((int32_t)(app->boot_ms - app->next_heartbeat_ms) >= 0) {
         app->heartbeat_due = 1;
         app->next_heartbeat_ms += app->cfg.heartbeat_period_ms;
     }
-    /* Bounded work per step so the schedule is polled again soon. */
-    for (uint8_t rounds = 0; rounds < 4; rounds++) {
-        if (app->frame_sent == app->frame_len) {
-            if (!app->heartbeat_due && app->to_send == 0) {
-                return;
-            }
-            frame_next(app);
-        }
-        uint16_t room = hal_serial_room();
-        uint16_t left = (uint16_t)(app->frame_len - app->frame_sent);
-        uint16_t n = room < left ? room : left;
-        if (n == 0) {
+    if (app->frame_sent == app->frame_len) {
+        if (!app->heartbeat_due && app->to_send == 0) {
             return;
         }
-        hal_serial_write(app->frame + app->frame_sent, n);
-        app->frame_sent = (uint16_t)(app->frame_sent + n);
-        if (app->frame_sent == app->frame_len) {
-            app->frames_sent++;
+        /* At most one frame is built per step, and none just before a trigger: building
+         * one is the slowest thing the loop does and would make the trigger late. */
+        if (ring_sched_idle_us(&app->sched, now_us) < RING_PACK_BUDGET_US) {
+            return;
         }
+        frame_next(app);
+    }
+    uint16_t room = hal_serial_room();
+    uint16_t left = (uint16_t)(app->frame_len - app->frame_sent);
+    uint16_t n = room < left ? room : left;
+    if (n == 0) {
+        return;
+    }
+    hal_serial_write(app->frame + app->frame_sent, n);
+    app->frame_sent = (uint16_t)(app->frame_sent + n);
+    if (app->frame_sent == app->frame_len) {
+        app->frames_sent++;
     }
 }
 
@@ -135,5 +137,5 @@ void ring_app_step(ring_app *app)
     uint32_t now_us = hal_micros();
     advance_clock(app, now_us);
     run_schedule(app, now_us);
-    transmit(app);
+    transmit(app, now_us);
 }

@@ -18,6 +18,11 @@
 #ifndef RING_GUARD_US
 #define RING_GUARD_US 300UL
 #endif
+/* Framing one DISTANCE_SENSOR takes ~0.3 ms on a 16 MHz AVR (measured on simavr): no new
+ * frame is started when a trigger is due sooner than this. */
+#ifndef RING_PACK_BUDGET_US
+#define RING_PACK_BUDGET_US 600UL
+#endif
 #ifndef RING_MIN_CM
 #define RING_MIN_CM 4
 #endif

@@ -42,6 +42,16 @@ uint16_t ring_sched_group_mask(const ring_sched *s, uint8_t group)
     return mask;
 }
 
+uint32_t ring_sched_idle_us(const ring_sched *s, uint32_t now_us)
+{
+    if (s->scan_done_pending) {
+        return 0; /* the next poll has work */
+    }
+    /* While listening, the next trigger follows the window end by the guard. */
+    uint32_t next = s->listening ? s->listen_end_us + s->cfg.guard_us : s->next_due_us;
+    return reached(now_us, next) ? 0u : next - now_us;
+}
+
 uint32_t ring_sched_scan_start_us(const ring_sched *s)
 {
     return s->scan_start_us;

@@ -57,6 +57,10 @@ uint16_t ring_sched_group_mask(const ring_sched *s, uint8_t group);
  * shifts the rest of the scan. */
 ring_sched_event ring_sched_poll(ring_sched *s, uint32_t now_us, uint8_t *group);
 
+/* Microseconds until the next trigger is due (0 if due now): the time a caller may spend
+ * on other work without delaying it. */
+uint32_t ring_sched_idle_us(const ring_sched *s, uint32_t now_us);
+
 /* Start of the current scan (its first trigger's due time), for time-stamping it. */
 uint32_t ring_sched_scan_start_us(const ring_sched *s);
 
