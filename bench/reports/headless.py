@@ -51,7 +51,7 @@ class PageCheck:
     svgs: list[dict[str, Any]]
     table_rows: int
     console_errors: list[str] = field(default_factory=list)
-    resources: list[str] = field(default_factory=list)  # anything fetched besides the page
+    resources: list[str] = field(default_factory=list)  # every URL requested but the page
 
 
 def find_chromium() -> str | None:
@@ -122,7 +122,9 @@ def _errors(events: list[dict[str, Any]]) -> list[str]:
     for e in events:
         m, p = e.get("method"), e.get("params", {})
         if m == "Runtime.exceptionThrown":
-            out.append("exception: " + json.dumps(p.get("exceptionDetails", {}))[:300])
+            d = p.get("exceptionDetails", {})
+            what = d.get("exception", {}).get("description") or d.get("text", "")
+            out.append(f"exception at {d.get('url', '')}:{d.get('lineNumber', 0) + 1}: {what}")
         elif m == "Runtime.consoleAPICalled" and p.get("type") in ("error", "assert"):
             out.append("console.error: " + json.dumps(p.get("args", []))[:300])
         elif m == "Log.entryAdded" and p.get("entry", {}).get("level") == "error":
@@ -162,7 +164,7 @@ def check_page(page: Path, screenshot: Path | None = None, width: int = 1200,
             target = pipe.call("Target.createTarget", {"url": "about:blank"}, timeout=timeout)
             session = pipe.call("Target.attachToTarget", {"targetId": target["targetId"],
                                                           "flatten": True})["sessionId"]
-            for domain in ("Page", "Runtime", "Log"):
+            for domain in ("Page", "Runtime", "Log", "Network"):
                 pipe.call(f"{domain}.enable", session=session)
             pipe.call("Page.navigate", {"url": page.as_uri()}, session=session)
             pipe.wait_event("Page.loadEventFired", timeout=timeout)
@@ -195,9 +197,11 @@ def check_page(page: Path, screenshot: Path | None = None, width: int = 1200,
                 proc.wait()
             os.close(to_w)
             os.close(from_r)
+    requested = [e["params"]["request"]["url"] for e in pipe.events
+                 if e.get("method") == "Network.requestWillBeSent"]
+    fetched = {*requested, *found["resources"]} - {page.as_uri()}
     return PageCheck(title=found["title"], svgs=found["svgs"], table_rows=found["rows"],
-                     console_errors=errors,
-                     resources=[r for r in found["resources"] if r != page.as_uri()])
+                     console_errors=errors, resources=sorted(fetched))
 
 
 if __name__ == "__main__":

@@ -35,7 +35,8 @@ def nice_ticks(lo: float, hi: float, count: int = 6) -> list[float]:
         return [lo]
     raw = (hi - lo) / max(count - 1, 1)
     mag = 10 ** math.floor(math.log10(raw))
-    step = next(m * mag for m in (1, 2, 5, 10) if m * mag >= raw)
+    # The round step nearest the raw one (by ratio), so the count stays close to `count`.
+    step = min((m * mag for m in (1, 2, 5, 10)), key=lambda st: abs(math.log(st / raw)))
     first = math.ceil(lo / step - 1e-9) * step
     ticks = []
     v = first

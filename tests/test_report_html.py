@@ -1,0 +1,230 @@
+"""report.html: content from real runs, offline by construction, and as Chromium renders it."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from test_report_runs import records, runs_out  # noqa: F401 - the session fixture
+
+from bench import REPO_ROOT
+from bench.reports import maze, svg
+from bench.reports.headless import check_page, find_chromium
+from bench.reports.html import render, write_report
+from bench.reports.results import reproduce_command
+from bench.reports.run_data import RunView
+
+HILBENCH = [sys.executable, "-m", "bench.cli"]
+
+
+@pytest.fixture(scope="module")
+def report(runs_out: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:  # noqa: F811
+    out = tmp_path_factory.mktemp("report") / "out"
+    shutil.copytree(runs_out, out)
+    return write_report(out)
+
+
+# --- content ------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_failures_come_first_with_the_command_that_reproduces_them(report: Path) -> None:
+    html = report.read_text()
+    table = html[html.index('id="runs"'):html.index("</table>", html.index('id="runs"'))]
+    rows = re.findall(r"<tr class=\"(passed|failed)\">.*?<a href=\"#[^\"]+\">([^<]+)</a>",
+                      table)
+    runs = records(report.parent)
+    expected = sorted(runs.values(), key=lambda r: r["passed"])
+    assert [name for _, name in rows] == [r["scenario"] for r in expected]
+    assert [state for state, _ in rows] == ["passed" if r["passed"] else "failed"
+                                            for r in expected]
+    assert ("failed", "crash") in rows
+    crash = runs["crash"]
+    from html import escape
+
+    assert escape(reproduce_command(crash)) in table
+    assert "COLLISION at t=" in table
+
+
+@pytest.mark.slow
+def test_each_run_has_trajectory_and_the_four_time_series(report: Path) -> None:
+    html = report.read_text()
+    for name in ("crash", "slalom"):
+        anchor = f"run-{name}-seed{records(report.parent)[name]['seed']}"
+        assert f'id="traj-{anchor}"' in html
+        for chart in ("v", "w", "d", "flags"):
+            assert f'id="{anchor}-{chart}"' in html
+    crash = html[html.index('id="traj-run-crash'):]
+    crash = crash[:crash.index("</svg>")]
+    assert 'class="outline"' in crash  # the chair drawn where it touched the cylinder
+    assert crash.count('class="obstacle"') == 1
+    slalom = html[html.index('id="traj-run-slalom'):]
+    slalom = slalom[:slalom.index("</svg>")]
+    assert 'class="outline"' not in slalom
+    assert slalom.count('class="wall"') == 2
+
+
+@pytest.mark.slow
+def test_trajectory_colour_follows_the_recorded_speed(report: Path) -> None:
+    # The slowest and fastest recorded speeds must both appear as path colours.
+    run = records(report.parent)["slalom"]
+    speeds = [json.loads(line)["p"]["v"] for line in
+              (report.parent / "runs" / Path(run["run_dir"]).name / "bus.jsonl").open()
+              if '"plant/state"' in line]
+    html = report.read_text()
+    part = html[html.index('id="traj-run-slalom'):]
+    part = part[:part.index("</svg>")]
+    strokes = set(re.findall(r'<polyline points="[^"]+" stroke="(#[0-9a-f]{6})"', part))
+    assert svg.colour(min(abs(v) for v in speeds) / 0.54) in strokes
+    assert svg.colour(max(abs(v) for v in speeds) / 0.54) in strokes
+
+
+@pytest.mark.slow
+def test_the_page_needs_nothing_from_outside(report: Path) -> None:
+    html = report.read_text()
+    assert "<script" not in html and "<link" not in html and "src=" not in html
+    assert "@import" not in html and "url(http" not in html
+    urls = set(re.findall(r"https?://[^\s\"'<>]+", html))
+    assert urls <= {"http://www.w3.org/2000/svg"}  # the SVG namespace name, never fetched
+
+
+# --- in a browser -------------------------------------------------------------------------
+
+needs_chromium = pytest.mark.skipif(find_chromium() is None,
+                                    reason="no Chromium (scripts/setup.sh installs it)")
+
+
+@pytest.mark.slow
+@needs_chromium
+def test_chromium_loads_it_without_errors_and_draws_every_plot(report: Path) -> None:
+    shot = report.with_name("report.png")
+    page = check_page(report, screenshot=shot)
+    assert page.console_errors == []
+    assert page.resources == []
+    assert page.table_rows == 3  # header + two runs
+    charts = [s for s in page.svgs if s["cls"] == "chart"]
+    trajectories = [s for s in page.svgs if s["cls"] == "trajectory"]
+    assert len(charts) == 8 and len(trajectories) == 2
+    for s in charts + trajectories:
+        assert s["w"] > 100 and s["h"] > 100, s
+        assert s["drawn"] >= 1 and s["length"] > 50, s
+    assert shot.stat().st_size > 20_000  # a blank page compresses to a few kB
+
+
+def test_chromium_reports_errors_it_sees(tmp_path: Path) -> None:
+    # The checker must be able to fail: a page that throws and fetches something.
+    if find_chromium() is None:
+        pytest.skip("no Chromium")
+    bad = tmp_path / "bad.html"
+    bad.write_text("<html><body><img src='missing.png'><script>throw new Error('boom')"
+                   "</script></body></html>")
+    page = check_page(bad)
+    assert any("boom" in e for e in page.console_errors)
+    assert any(r.endswith("missing.png") for r in page.resources)
+
+
+# --- CLI ----------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_hilbench_report_rebuilds_report_and_recordings(runs_out: Path,  # noqa: F811
+                                                        tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    shutil.copytree(runs_out, out)
+    done = subprocess.run([*HILBENCH, "report", str(out)], cwd=REPO_ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert (out / "report.html").is_file()
+    for run in (out / "runs").iterdir():
+        assert (run / "bus.mcap").is_file() and (run / "ultrasonic.tlog").is_file()
+
+
+def test_hilbench_report_on_a_folder_without_results_exits_2(tmp_path: Path) -> None:
+    done = subprocess.run([*HILBENCH, "report", str(tmp_path)], cwd=REPO_ROOT,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert "results.json" in done.stderr
+
+
+def test_bad_results_file_names_the_file(tmp_path: Path) -> None:
+    (tmp_path / "results.json").write_text('{"version": 1, "runs": [{"scenario": "x"}]}')
+    with pytest.raises(ValueError, match=r"results.json: runs\[0\] lacks seed"):
+        write_report(tmp_path)
+
+
+# --- maze figures -------------------------------------------------------------------------
+
+def _maze_record(name: str, t_goal: float | None, clearance: float) -> dict:
+    goal = ({"name": "goal", "passed": True, "detail": "", "data": {"t": t_goal}}
+            if t_goal is not None else
+            {"name": "goal", "passed": False, "detail": "not reached", "data": {}})
+    return {"scenario": name, "scenario_path": f"bench/scenarios/maze/{name}.toml",
+            "seed": 1, "dut": "x", "run_id": "r", "run_dir": "/nonexistent/" + name,
+            "passed": t_goal is not None, "metrics": {
+                "path_length_m": 27.0, "min_clearance_m": clearance,
+                "longitudinal_assist_s": 1.0, "lateral_assist_s": 19.0},
+            "verdicts": [goal, {"name": "collision", "passed": True, "detail": "", "data": {}}]}
+
+
+def test_maze_table_sets_our_figures_beside_the_papers() -> None:
+    views = [RunView(record=_maze_record(f"maze-trial{i}", t, c), run_dir=None)
+             for i, (t, c) in enumerate(((60.0, 0.7), (62.0, 0.6), (64.0, 0.8)), 1)]
+    html = render(views, "t")
+    table = html[html.index('id="maze-figures"'):]
+    table = table[:table.index("</table>")]
+    assert "97.8" in table  # the paper's mean completion
+    assert re.search(r"ours: mean of 3</th><td></td><td class=\"num\">62.0<", table)
+    assert "0.600 (lowest)" in table
+
+
+def test_maze_mean_is_withheld_when_a_trial_never_finished() -> None:
+    views = [RunView(record=_maze_record("maze-trial1", 60.0, 0.7), run_dir=None),
+             RunView(record=_maze_record("maze-trial2", None, 0.7), run_dir=None)]
+    html = render(views, "t")
+    assert "(not reached)" in html
+    assert re.search(r"ours: mean of 2</th><td></td><td class=\"num\">&ndash;<", html)
+
+
+def test_failed_runs_are_listed_before_passed_ones_in_run_order() -> None:
+    views = [RunView(record=_maze_record(name, t, 0.5), run_dir=None)
+             for name, t in (("a", 1.0), ("b", None), ("c", 2.0), ("d", None))]
+    html = render(views, "t")
+    names = re.findall(r'<a href="#run-[^"]+">([a-d])</a>', html)
+    assert names == ["b", "d", "a", "c"]
+
+
+def test_collision_episodes_split_on_gaps() -> None:
+    assert maze.collision_episodes([]) == 0
+    assert maze.collision_episodes([1.00, 1.01, 1.02]) == 1
+    assert maze.collision_episodes([1.00, 1.01, 3.0, 3.01, 7.0]) == 3
+
+
+# --- chart helpers ------------------------------------------------------------------------
+
+def test_colour_scale_ends_and_clamps() -> None:
+    assert svg.colour(0.0) == "#440154"  # viridis' dark end: stopped
+    assert svg.colour(1.0) == "#fde725"  # viridis' yellow end: v_max
+    assert svg.colour(-3) == svg.colour(0.0) and svg.colour(7) == svg.colour(1.0)
+    assert svg.colour(float("nan")) == svg.colour(0.0)
+
+
+def test_nice_ticks_cover_the_range_with_round_steps() -> None:
+    assert svg.nice_ticks(0.0, 100.0) == [0, 20, 40, 60, 80, 100]
+    ticks = svg.nice_ticks(-0.53, 0.51, 5)
+    assert ticks[0] >= -0.53 and ticks[-1] <= 0.51 and len(ticks) >= 4
+    steps = {round(b - a, 9) for a, b in itertools.pairwise(ticks)}
+    assert len(steps) == 1
+
+
+def test_decimate_keeps_spikes_and_gaps() -> None:
+    points: list[tuple[float, float | None]] = [(k * 0.01, 0.0) for k in range(10_000)]
+    points[5_000] = (50.0, 9.0)
+    points[7_000] = (70.0, None)
+    out = svg.decimate(points, 500)
+    assert len(out) <= 600
+    assert (50.0, 9.0) in out
+    assert any(v is None for _, v in out)
