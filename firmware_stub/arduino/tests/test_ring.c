@@ -225,6 +225,21 @@ static void test_sched_stall_in_last_group_resyncs(void)
     CHECK_EQ(s.late_triggers, 0);
 }
 
+static void test_sched_idle_time(void)
+{
+    ring_sched s;
+    ring_sched_config c = default_sched();
+    CHECK_EQ(ring_sched_init(&s, &c, 1000), RING_SCHED_OK);
+    uint8_t g;
+    CHECK_EQ(ring_sched_idle_us(&s, 1000), 0);
+    CHECK_EQ(ring_sched_idle_us(&s, 900), 100);
+    CHECK_EQ(ring_sched_poll(&s, 1000, &g), RING_SCHED_TRIGGER);
+    CHECK_EQ(ring_sched_idle_us(&s, 1100), 16666 - 100);
+    CHECK_EQ(ring_sched_poll(&s, 1000 + 16366, &g), RING_SCHED_COLLECT);
+    CHECK_EQ(ring_sched_idle_us(&s, 1000 + 16366), 300);
+    CHECK_EQ(ring_sched_idle_us(&s, 1000 + 16700), 0);
+}
+
 /* Parses a byte stream with mavgen's own parser. */
 typedef struct {
     mavlink_message_t msgs[2048];
@@ -480,6 +495,7 @@ int main(void)
     test_sched_timeline();
     test_sched_stall_shifts_scan();
     test_sched_stall_in_last_group_resyncs();
+    test_sched_idle_time();
     test_frames_round_trip();
     test_default_bearings();
     test_app_stream(0);
