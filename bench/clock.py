@@ -55,6 +55,11 @@ class RealTimeClock:
         """Convert a `time.monotonic()` reading (e.g. a frame timestamp) to sim time."""
         return monotonic_s - self._wall0
 
+    @property
+    def epoch_at_zero(self) -> float:
+        """The wall-clock (epoch) time of sim t = 0, to give recordings real dates."""
+        return self._epoch0
+
     def epoch_to_sim(self, epoch_s: float) -> float:
         """Convert a `time.time()`-based stamp (SocketCAN's SO_TIMESTAMP) to sim time."""
         return epoch_s - self._epoch0

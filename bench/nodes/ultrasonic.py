@@ -11,6 +11,7 @@ from bench import bus as keys
 from bench.nodes.base import Node, RunContext
 from bench.nodes.can_nodes import percentiles_ms
 from bench.protocol.ultrasonic import UltrasonicEncoder
+from bench.recording.tlog import TLOG_NAME, TlogWriter
 from bench.world.geometry import World
 from bench.world.ring import default_ring
 from bench.world.sonar import SonarRing
@@ -39,6 +40,9 @@ class UltrasonicNode(Node):
         self.dropped_bytes = 0
         self.clock = ctx.options.get("clock")
         self.scan_sent_at: list[float] = []  # when each scan's bytes left for the pty
+        # The bytes as they went down the line, for pymavlink's tools (MAVLink .tlog).
+        self.tlog = TlogWriter(ctx.run_dir / TLOG_NAME,
+                               epoch_s=self.clock.epoch_at_zero if self.clock else 0.0)
 
     def _write(self, data: bytes, t: float) -> None:
         if self.fd is None:
@@ -46,6 +50,7 @@ class UltrasonicNode(Node):
         data = self.ctx.faults.ultrasonic_bytes(t, data)
         if not data:
             return
+        self.tlog.write(t, data)
         try:
             self.bytes_written += os.write(self.fd, data)
         except BlockingIOError:
@@ -53,6 +58,11 @@ class UltrasonicNode(Node):
             self.dropped_bytes += len(data)
         except OSError:
             self.dropped_bytes += len(data)
+
+    def stop(self) -> None:
+        tlog = getattr(self, "tlog", None)
+        if tlog is not None:
+            tlog.close()
 
     def figures(self) -> dict[str, Any]:
         gaps = [abs(b - a - SCAN_PERIOD_S)
