@@ -129,6 +129,8 @@ struct hv_rx_trailer {
 	uint64_t ts_ns;  /* CLOCK_REALTIME when the hub routed the frame */
 	int32_t ifindex; /* interface the frame was seen on */
 	uint32_t flags;  /* MSG_DONTROUTE | MSG_CONFIRM as the kernel sets them */
+	uint32_t drops;  /* frames this socket has lost so far (SO_RXQ_OVFL) */
+	uint32_t pad;
 };
 
 #endif

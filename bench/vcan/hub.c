@@ -63,6 +63,7 @@ struct client {
 	struct filt *filters;
 	uint32_t nerrfilt; /* filters that landed on the error list (incl. err_mask) */
 	uint64_t token;
+	uint32_t drops; /* frames lost because this client's queue was full */
 	size_t can_slot;
 	bool dead;
 };
@@ -365,11 +366,16 @@ static void route(struct iface *it, const struct canfd_frame *frame, size_t size
 		if (!wants(r, frame->can_id))
 			continue;
 		tr.flags = (sender ? MSG_DONTROUTE : 0) | (r == sender ? MSG_CONFIRM : 0);
+		tr.drops = r->drops;
 		if (sendmsg(r->fd, &mh, MSG_DONTWAIT | MSG_NOSIGNAL) < 0) {
-			if (errno == EAGAIN || errno == ENOBUFS)
-				it->drops++; /* a slow reader loses frames, as with a full rcvbuf */
-			else
+			if (errno == EAGAIN || errno == ENOBUFS) {
+				/* A slow reader loses frames, as with a full rcvbuf. */
+				it->drops++;
+				r->drops++;
+			}
+			else {
 				mark_dead(r);
+			}
 		}
 	}
 }

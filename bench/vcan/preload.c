@@ -60,6 +60,7 @@ struct vsock {
 	uint32_t nfilters;
 	struct can_filter *filters;
 	uint64_t last_ts_ns;
+	bool rxq_ovfl; /* SO_RXQ_OVFL: report the hub's drop count as the kernel does */
 };
 
 static struct vsock **table;
@@ -621,6 +622,12 @@ static int vs_setsockopt(struct vsock *vs, int name, const void *val, socklen_t 
 EXPORT int setsockopt(int fd, int level, int name, const void *val, socklen_t len)
 {
 	struct vsock *vs = lookup(fd);
+	if (vs && level == SOL_SOCKET && name == SO_RXQ_OVFL) {
+		int r = get_setsockopt()(fd, level, name, val, len);
+		if (r == 0 && val && len >= (socklen_t)sizeof(int))
+			vs->rxq_ovfl = *(const int *)val != 0;
+		return r;
+	}
 	if (!vs || level != SOL_CAN_RAW)
 		return get_setsockopt()(fd, level, name, val, len);
 	pthread_mutex_lock(&lock);
@@ -810,6 +817,22 @@ static size_t iov_total(const struct iovec *iov, int n)
 	return t;
 }
 
+/* Append the SO_RXQ_OVFL message AF_UNIX does not produce; 0 or MSG_CTRUNC. */
+static int add_drop_cmsg(const struct msghdr *umsg, struct msghdr *mh, uint32_t drops)
+{
+	size_t used = mh->msg_controllen, need = CMSG_SPACE(sizeof(drops));
+	if (!umsg->msg_control || umsg->msg_controllen < used + need)
+		return MSG_CTRUNC;
+	struct cmsghdr *c = (struct cmsghdr *)((char *)umsg->msg_control + used);
+	memset(c, 0, need);
+	c->cmsg_len = CMSG_LEN(sizeof(drops));
+	c->cmsg_level = SOL_SOCKET;
+	c->cmsg_type = SO_RXQ_OVFL;
+	memcpy(CMSG_DATA(c), &drops, sizeof(drops));
+	mh->msg_controllen = used + need;
+	return 0;
+}
+
 /* Receive one frame into the caller's buffers, with what the kernel adds. */
 static ssize_t vs_recv(struct vsock *vs, int fd, const struct iovec *iov, int iovcnt, int flags,
 		       struct sockaddr *addr, socklen_t *addrlen, struct msghdr *umsg)
@@ -869,8 +892,12 @@ static ssize_t vs_recv(struct vsock *vs, int fd, const struct iovec *iov, int io
 			       umsg->msg_namelen < RAW_MIN_NAMELEN ? umsg->msg_namelen : RAW_MIN_NAMELEN);
 			umsg->msg_namelen = RAW_MIN_NAMELEN;
 		}
+		int extra = 0;
+		if (vs->rxq_ovfl && tr.drops)
+			extra = add_drop_cmsg(umsg, &mh, tr.drops);
 		umsg->msg_controllen = mh.msg_controllen;
-		umsg->msg_flags = (mh.msg_flags & ~MSG_TRUNC) | (int)tr.flags | (done < flen ? MSG_TRUNC : 0);
+		umsg->msg_flags = (mh.msg_flags & ~MSG_TRUNC) | (int)tr.flags | extra |
+				  (done < flen ? MSG_TRUNC : 0);
 	}
 	return (ssize_t)done;
 }

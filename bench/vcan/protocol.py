@@ -49,7 +49,7 @@ IFACE_REQ = struct.Struct("<II16sII")
 INJECT_REQ = struct.Struct("<IIiI")
 IFACE_INFO = struct.Struct("<16siIII5Q")
 SENDTO_HDR = struct.Struct("<iI")
-RX_TRAILER = struct.Struct("<QiI")
+RX_TRAILER = struct.Struct("<QiIII")
 CAN_FILTER = struct.Struct("<II")
 
 # Hub requests never legitimately take this long; a hub that does is treated as gone.

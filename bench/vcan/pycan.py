@@ -161,7 +161,7 @@ class HilVcanBus(can.BusABC):
 
     def _to_message(self, data: bytes) -> can.Message:
         frame = data[: -protocol.RX_TRAILER.size]
-        ts_ns, ifindex, flags = protocol.RX_TRAILER.unpack_from(data, len(frame))
+        ts_ns, ifindex, flags, _drops, _ = protocol.RX_TRAILER.unpack_from(data, len(frame))
         can_id, length, fd_flags, payload = dissect_can_frame(frame)
         name = self._names.get(ifindex)
         if name is None:

@@ -529,6 +529,45 @@ static int case_batch_calls(void)
 	return 0;
 }
 
+/* A reader that falls behind loses frames and learns how many via SO_RXQ_OVFL. */
+static int case_drop_count(void)
+{
+	int tx = open_raw(if0, 0), slow = open_raw(if0, 0), probe = open_raw(if0, 0);
+	CHECK(tx >= 0 && slow >= 0 && probe >= 0, "open/bind");
+	int on = 1;
+	CHECK(setsockopt(slow, SOL_SOCKET, SO_RXQ_OVFL, &on, sizeof(on)) == 0, "SO_RXQ_OVFL");
+	struct can_filter marker_only = { 0x7FE, CAN_SFF_MASK };
+	CHECK(setsockopt(probe, SOL_CAN_RAW, CAN_RAW_FILTER, &marker_only, sizeof(marker_only)) == 0, "filter");
+	const int flood = 30000;
+	for (int i = 0; i < flood; i++)
+		CHECK(send_std(tx, 0x100, 8) == 0, "flood frame %d", i);
+	CHECK(send_std(tx, 0x7FE, 0) == 0, "marker");
+	struct canfd_frame f;
+	/* Frames are routed in order, so once the probe has the marker the slow
+	 * socket has been offered every flood frame. */
+	CHECK(recv_frame(probe, &f, 10000, NULL, NULL) == CAN_MTU && f.can_id == 0x7FE, "marker");
+	int kept = 0;
+	while (recv(slow, &f, sizeof(f), MSG_DONTWAIT) > 0)
+		kept++;
+	CHECK(kept > 0 && kept < flood + 1, "the slow reader kept %d of %d", kept, flood + 1);
+	CHECK(send_std(tx, 0x7FF, 0) == 0, "last frame");
+	char ctrl[128];
+	struct can_frame cf;
+	struct iovec iov = { &cf, sizeof(cf) };
+	struct msghdr mh = { .msg_iov = &iov, .msg_iovlen = 1, .msg_control = ctrl, .msg_controllen = sizeof(ctrl) };
+	CHECK(readable(slow, 1000) == 1 && recvmsg(slow, &mh, 0) == CAN_MTU && cf.can_id == 0x7FF, "last frame");
+	uint32_t drops = 0;
+	for (struct cmsghdr *c = CMSG_FIRSTHDR(&mh); c; c = CMSG_NXTHDR(&mh, c))
+		if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SO_RXQ_OVFL)
+			memcpy(&drops, CMSG_DATA(c), sizeof(drops));
+	CHECK(drops == (uint32_t)(flood + 1 - kept), "SO_RXQ_OVFL says %u dropped, expected %d", drops,
+	      flood + 1 - kept);
+	close(tx);
+	close(slow);
+	close(probe);
+	return 0;
+}
+
 /* Bind, say so, then block in read until the interface or the hub goes away. */
 static int case_wait_gone(void)
 {
@@ -577,6 +616,7 @@ static const struct named_case cases[] = {
 	{ "timestamps", case_timestamps },
 	{ "unbound_and_rebind", case_unbound_and_rebind },
 	{ "batch_calls", case_batch_calls },
+	{ "drop_count", case_drop_count },
 	{ "wait_gone", case_wait_gone },
 	{ "hang", case_hang },
 };

@@ -29,6 +29,7 @@ CASES = [
     "timestamps",
     "unbound_and_rebind",
     "batch_calls",
+    "drop_count",
 ]
 
 
