@@ -335,3 +335,28 @@ def test_decoder_on_pure_noise() -> None:
     assert decoder.frames == 0
     # Everything but a possibly incomplete candidate at the end has been consumed.
     assert decoder.skipped_bytes > len(noise) - 300
+
+
+def test_monitor_prints_scans_and_board_lost() -> None:
+    import io
+
+    from bench.protocol.ultrasonic_monitor import monitor
+
+    encoder = UltrasonicEncoder()
+    chunks = [
+        (encoder.heartbeat(), 0.0),
+        (encoder.scan(0, [1.0] * 11 + [None]), 0.05),
+        (encoder.scan(50, [0.5] * 12, quality=[1] + [100] * 11), 0.10),
+        (b"", 3.5),  # silence: no heartbeat for more than 3 s
+        (encoder.heartbeat(), 3.6),
+    ]
+    out = io.StringIO()
+    decoder = monitor(chunks, out)
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("t=0 ms  0@+0=1.00 1@+30=1.00")
+    assert lines[0].endswith("11@-30=-")
+    assert lines[1] == "board lost: no heartbeat for 3 s"
+    assert lines[2] == "board back: heartbeat from 1/158"
+    assert lines[3].startswith("t=50 ms  0@+0=invalid 1@+30=0.50")
+    assert lines[4] == "frames 26, bad frames 0, skipped bytes 0"
+    assert decoder.frames == 26
