@@ -66,15 +66,6 @@ static bool settable(const Instance *inst, const char *name, int causality, int 
     return false;
 }
 
-static Instance *checked(fmi2Component c, const char *function) {
-    if (c == NULL) {
-        /* Nothing to log to: the standard has no logger without an instance. */
-        (void)function;
-        return NULL;
-    }
-    return (Instance *)c;
-}
-
 static bool in_state(const Instance *inst, unsigned allowed_mask, const char *function) {
     if ((allowed_mask >> inst->now.state) & 1u) {
         return true;
@@ -94,7 +85,7 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    Instance *inst = checked(c, "fmi2SetDebugLogging");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -179,7 +170,7 @@ static void release(const fmi2CallbackFunctions *callbacks, void *p) {
 }
 
 void fmi2FreeInstance(fmi2Component c) {
-    Instance *inst = checked(c, "fmi2FreeInstance");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return;
     }
@@ -193,7 +184,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     (void)toleranceDefined;
     (void)tolerance;
-    Instance *inst = checked(c, "fmi2SetupExperiment");
+    Instance *inst = (Instance *)c;
     if (inst == NULL || !in_state(inst, MASK(PHASE_INSTANTIATED), "fmi2SetupExperiment")) {
         return fmi2Error;
     }
@@ -212,7 +203,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    Instance *inst = checked(c, "fmi2EnterInitializationMode");
+    Instance *inst = (Instance *)c;
     if (inst == NULL ||
         !in_state(inst, MASK(PHASE_INSTANTIATED), "fmi2EnterInitializationMode")) {
         return fmi2Error;
@@ -223,7 +214,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    Instance *inst = checked(c, "fmi2ExitInitializationMode");
+    Instance *inst = (Instance *)c;
     if (inst == NULL ||
         !in_state(inst, MASK(PHASE_INITIALIZATION), "fmi2ExitInitializationMode")) {
         return fmi2Error;
@@ -234,7 +225,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    Instance *inst = checked(c, "fmi2Terminate");
+    Instance *inst = (Instance *)c;
     if (inst == NULL || !in_state(inst, MASK(PHASE_STEP), "fmi2Terminate")) {
         return fmi2Error;
     }
@@ -243,7 +234,7 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
-    Instance *inst = checked(c, "fmi2Reset");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -257,7 +248,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
-    Instance *inst = checked(c, "fmi2GetReal");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -279,7 +270,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
-    Instance *inst = checked(c, "fmi2SetReal");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -314,7 +305,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[]) {
     (void)value;
-    Instance *inst = checked(c, "fmi2GetInteger");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -333,7 +324,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[]) {
-    Instance *inst = checked(c, "fmi2GetBoolean");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -356,7 +347,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[]) {
-    Instance *inst = checked(c, "fmi2SetBoolean");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -386,7 +377,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[]) {
     (void)value;
-    Instance *inst = checked(c, "fmi2GetString");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -406,7 +397,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ------------------------------------------------------------ FMU state */
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    Instance *inst = checked(c, "fmi2GetFMUstate");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -430,7 +421,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    Instance *inst = checked(c, "fmi2SetFMUstate");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -443,7 +434,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    Instance *inst = checked(c, "fmi2FreeFMUstate");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -464,7 +455,7 @@ typedef struct {
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     (void)FMUstate;
-    Instance *inst = checked(c, "fmi2SerializedFMUstateSize");
+    Instance *inst = (Instance *)c;
     if (inst == NULL || size == NULL) {
         return fmi2Error;
     }
@@ -474,7 +465,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                  size_t size) {
-    Instance *inst = checked(c, "fmi2SerializeFMUstate");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -492,7 +483,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
                                    size_t size, fmi2FMUstate *FMUstate) {
-    Instance *inst = checked(c, "fmi2DeSerializeFMUstate");
+    Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
@@ -533,7 +524,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     (void)nKnown;
     (void)dvKnown;
     (void)dvUnknown;
-    LOG_ERROR(checked(c, "fmi2GetDirectionalDerivative"),
+    LOG_ERROR((Instance *)c,
               "fmi2GetDirectionalDerivative: not provided by this FMU");
     return fmi2Error;
 }
@@ -547,7 +538,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
     (void)nvr;
     (void)order;
     (void)value;
-    LOG_ERROR(checked(c, "fmi2SetRealInputDerivatives"),
+    LOG_ERROR((Instance *)c,
               "fmi2SetRealInputDerivatives: inputs are held constant over a step "
               "(canInterpolateInputs is false)");
     return fmi2Error;
@@ -560,7 +551,7 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     (void)nvr;
     (void)order;
     (void)value;
-    LOG_ERROR(checked(c, "fmi2GetRealOutputDerivatives"),
+    LOG_ERROR((Instance *)c,
               "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder is 0)");
     return fmi2Error;
 }
@@ -569,7 +560,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    Instance *inst = checked(c, "fmi2DoStep");
+    Instance *inst = (Instance *)c;
     if (inst == NULL || !in_state(inst, MASK(PHASE_STEP), "fmi2DoStep")) {
         return fmi2Error;
     }
@@ -606,7 +597,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
-    LOG_ERROR(checked(c, "fmi2CancelStep"),
+    LOG_ERROR((Instance *)c,
               "fmi2CancelStep: fmi2DoStep never returns fmi2Pending, nothing to cancel");
     return fmi2Error;
 }
@@ -614,13 +605,13 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
     (void)s;
     (void)value;
-    LOG_ERROR(checked(c, "fmi2GetStatus"),
+    LOG_ERROR((Instance *)c,
               "fmi2GetStatus: no asynchronous status (fmi2DoStep never returns fmi2Pending)");
     return fmi2Discard;
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    Instance *inst = checked(c, "fmi2GetRealStatus");
+    Instance *inst = (Instance *)c;
     if (inst == NULL || value == NULL) {
         return fmi2Error;
     }
@@ -639,7 +630,7 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    Instance *inst = checked(c, "fmi2GetBooleanStatus");
+    Instance *inst = (Instance *)c;
     if (inst == NULL || value == NULL) {
         return fmi2Error;
     }
