@@ -10,6 +10,7 @@ from bench.protocol.can_codec import (
     crc8_sae_j1850,
     dbc_path,
 )
+from bench.protocol.mavlink_framing import MavlinkFramer
 from bench.protocol.ultrasonic import (
     Heartbeat,
     Reading,
@@ -23,6 +24,7 @@ __all__ = [
     "DecodedFrame",
     "FrameValidator",
     "Heartbeat",
+    "MavlinkFramer",
     "Reading",
     "UltrasonicDecoder",
     "UltrasonicEncoder",

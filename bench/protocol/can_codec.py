@@ -26,6 +26,8 @@ CRC_COVERED_BYTES = 7
 _CRC8_POLY = 0x1D
 _CRC8_INIT = 0xFF
 _CRC8_XOROUT = 0xFF
+#: Tolerance for snapping the DBC's printed range limits (-32.768 / 0.001) to integers.
+_SNAP = 1e-6
 
 
 def _crc8_table() -> tuple[int, ...]:
@@ -176,7 +178,6 @@ def _to_raw(signal: Signal, value: float, message_name: str) -> int:
     else:
         lo_raw, hi_raw = 0, (1 << bits) - 1
     # The DBC range may be narrower than the bit field (state is 0..3 in 8 bits): honour both.
-    # Its limits are printed decimals (-32.768 / 0.001 is not exactly an integer): snap them.
     if signal.minimum is not None:
         lo_raw = max(lo_raw, math.ceil((signal.minimum - offset) / scale - _SNAP))
     if signal.maximum is not None:
@@ -184,9 +185,6 @@ def _to_raw(signal: Signal, value: float, message_name: str) -> int:
     if math.isinf(value):
         return hi_raw if value > 0 else lo_raw
     return min(max(round((value - offset) / scale), lo_raw), hi_raw)
-
-
-_SNAP = 1e-6
 
 
 class CounterSender:

@@ -8,12 +8,12 @@ bearings and distances. Both use pymavlink's generated `common` dialect for the 
 from __future__ import annotations
 
 import math
-import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from bench.protocol.mavlink_framing import MavlinkFramer
 from bench.world.ring import MAX_RANGE_M, MIN_RANGE_M, SensorSpec, default_ring
 
 #: Profile constants (DESIGN 4.2).
@@ -29,14 +29,6 @@ NOTHING_IN_RANGE_CM = MAX_DISTANCE_CM + 1
 COVARIANCE_UNKNOWN = 255
 QUALITY_GOOD = 100
 QUALITY_INVALID = 1
-
-_V1_MAGIC = mavlink.PROTOCOL_MARKER_V1
-_V2_MAGIC = mavlink.PROTOCOL_MARKER_V2
-_V1_HEADER = mavlink.HEADER_LEN_V1  # magic byte included
-_V2_HEADER = mavlink.HEADER_LEN_V2
-_CHECKSUM_LEN = 2
-_SIGNATURE_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
-_IFLAG_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
 
 # MAV_SENSOR_ROTATION_NONE .. YAW_315 are pure yaws in 45 deg steps (FRD, clockwise).
 _STANDARD_YAW_ROTATIONS = 8
@@ -192,59 +184,40 @@ def distance_to_cm(distance_m: float | None) -> int:
 class UltrasonicDecoder:
     """Reads the ring's byte stream back into Readings and Heartbeats.
 
-    Framing is done here so that a corrupt frame costs one byte of resynchronisation, not the
-    length its (corrupt) header claims: a stray 0xFD in line noise would otherwise swallow the
-    good frames after it. The bytes of each candidate frame are checked and unpacked by
-    pymavlink. `bad_frames` counts candidates that failed (checksum, unknown id, bad flags);
-    `skipped_bytes` counts bytes that were not part of any good frame.
+    Tolerant of garbage: framing is MavlinkFramer's, so a corrupt frame costs one byte of
+    resynchronisation. `bad_frames` counts candidate frames that failed their checks,
+    `skipped_bytes` bytes that were not part of any good frame, `frames` good frames.
     """
 
     def __init__(self) -> None:
-        self._mav = mavlink.MAVLink(None)
-        self._buf = bytearray()
-        self.bad_frames = 0
-        self.skipped_bytes = 0
-        self.frames = 0
+        self._framer = MavlinkFramer()
         self.last_heartbeat_time: float | None = None
+
+    @property
+    def bad_frames(self) -> int:
+        """Candidate frames that failed their checksum or other checks."""
+        return self._framer.bad_frames
+
+    @property
+    def skipped_bytes(self) -> int:
+        """Bytes that were not part of any good frame."""
+        return self._framer.skipped_bytes
+
+    @property
+    def frames(self) -> int:
+        """Good frames of any message type."""
+        return self._framer.frames
 
     def feed(self, data: bytes, time: float | None = None) -> list[Reading | Heartbeat]:
         """Parse `data` (any chunking); returns the readings and heartbeats it completed.
 
         `time` is the caller's clock, stamped on heartbeats for board-lost detection.
         """
-        self._buf += data
         out: list[Reading | Heartbeat] = []
-        pos = 0
-        buf = self._buf
-        while True:
-            start = _next_magic(buf, pos)
-            if start < 0:
-                self.skipped_bytes += len(buf) - pos
-                pos = len(buf)
-                break
-            self.skipped_bytes += start - pos
-            pos = start
-            length = _frame_length(buf, pos)
-            if length is None or pos + length > len(buf):
-                break  # wait for the rest of this candidate
-            frame = bytes(buf[pos : pos + length])
-            try:
-                message = self._mav.decode(bytearray(frame))
-            except (mavlink.MAVError, struct.error, ValueError, IndexError):
-                message = None
-            # pymavlink returns ids outside the dialect unchecked (no CRC extra to check them
-            # with); from this board they can only be noise, so they resynchronise too.
-            if message is None or isinstance(message, mavlink.MAVLink_unknown):
-                self.bad_frames += 1
-                self.skipped_bytes += 1
-                pos += 1
-                continue
-            pos += length
-            self.frames += 1
+        for _, message in self._framer.feed(data):
             item = self._convert(message, time)
             if item is not None:
                 out.append(item)
-        del self._buf[:pos]
         return out
 
     def board_lost(self, now: float, timeout: float = BOARD_LOST_AFTER_S) -> bool:
@@ -284,24 +257,3 @@ def _reading(m: mavlink.MAVLink_distance_sensor_message) -> Reading:
         system_id=header.srcSystem,
         component_id=header.srcComponent,
     )
-
-
-def _next_magic(buf: bytearray, pos: int) -> int:
-    v2 = buf.find(_V2_MAGIC, pos)
-    v1 = buf.find(_V1_MAGIC, pos)
-    if v1 < 0:
-        return v2
-    if v2 < 0:
-        return v1
-    return min(v1, v2)
-
-
-def _frame_length(buf: bytearray, pos: int) -> int | None:
-    """Total length of the candidate frame at `pos`, None until its header has arrived."""
-    if len(buf) - pos < 3:
-        return None
-    payload = buf[pos + 1]
-    if buf[pos] == _V2_MAGIC:
-        signed = buf[pos + 2] & _IFLAG_SIGNED
-        return _V2_HEADER + payload + _CHECKSUM_LEN + (_SIGNATURE_LEN if signed else 0)
-    return _V1_HEADER + payload + _CHECKSUM_LEN
