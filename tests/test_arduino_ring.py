@@ -89,7 +89,8 @@ def mavutil_v2():
 def test_host_c_tests_pass() -> None:
     result = _make("test")
     assert result.returncode == 0, result.stdout + result.stderr
-    assert re.search(r"test_ring: all \d+ checks passed", result.stdout), result.stdout
+    # Once plain, once under AddressSanitizer + UBSan.
+    assert len(re.findall(r"test_ring: all \d+ checks passed", result.stdout)) == 2, result.stdout
 
 
 def test_sim_stream_parses_with_mavutil(

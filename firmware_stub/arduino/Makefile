@@ -67,8 +67,15 @@ $(HOST_DIR)/test_ring: tests/test_ring.c host/hal_sim.c $(CORE_SRC) $(HEADERS) $
 	@mkdir -p $(HOST_DIR)
 	$(CC) $(HOST_CFLAGS) tests/test_ring.c host/hal_sim.c $(CORE_SRC) -lm -o $@
 
-test: $(HOST_DIR)/test_ring
+# The same tests under AddressSanitizer + UBSan (shifts, overflows, out-of-bounds).
+SAN_FLAGS := -fsanitize=address,undefined -fno-sanitize-recover=undefined
+$(HOST_DIR)/test_ring_san: tests/test_ring.c host/hal_sim.c $(CORE_SRC) $(HEADERS) $(MAVLINK_STAMP)
+	@mkdir -p $(HOST_DIR)
+	$(CC) $(WARN) -O1 -g $(SAN_FLAGS) $(INCLUDES) $(DEFS) tests/test_ring.c host/hal_sim.c $(CORE_SRC) -lm -o $@
+
+test: $(HOST_DIR)/test_ring $(HOST_DIR)/test_ring_san
 	./$(HOST_DIR)/test_ring
+	./$(HOST_DIR)/test_ring_san
 
 avr: $(AVR_ELF) $(AVR_INO_ELF)
 	@echo "avr: ultrasonic ring sketch on $(MCU) (12 sensors, MAVLink v2 at $(BAUD) baud):"
