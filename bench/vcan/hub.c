@@ -19,6 +19,7 @@
 #include <string.h>
 #include <sys/epoll.h>
 #include <sys/file.h>
+#include <sys/resource.h>
 #include <sys/signalfd.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
@@ -695,6 +696,11 @@ int main(int argc, char **argv)
 		usage();
 	if (mkdir(dir, 0700) < 0 && errno != EEXIST)
 		die(dir);
+	/* Frames wait for this process where the kernel would route them at
+	 * once; a little priority keeps that wait short on a busy machine. It
+	 * is mostly asleep, and without the privilege this is a no-op. */
+	if (setpriority(PRIO_PROCESS, 0, -5) < 0 && errno != EACCES && errno != EPERM)
+		fprintf(stderr, "hilvcan-hub: setpriority: %s\n", strerror(errno));
 	signal(SIGPIPE, SIG_IGN);
 	sigset_t mask;
 	sigemptyset(&mask);

@@ -301,6 +301,17 @@ static void push_opts(const struct vsock *vs)
 	free(req);
 }
 
+/* The kernel hands a frame to vcan at once; here it waits in this socket
+ * until the hub reads it, and poll() reports POLLOUT only while under a
+ * quarter of the send buffer is used. A large buffer keeps bursts from
+ * looking like a full transmit queue. */
+static void grow_sndbuf(int fd)
+{
+	int sndbuf = CLIENT_SNDBUF;
+	if (get_setsockopt()(fd, SOL_SOCKET, SO_SNDBUFFORCE, &sndbuf, sizeof(sndbuf)) < 0)
+		get_setsockopt()(fd, SOL_SOCKET, SO_SNDBUF, &sndbuf, sizeof(sndbuf));
+}
+
 /* Swap the socket under `fd` for a fresh, unconnected one with the same
  * file flags and timestamp options (an AF_UNIX socket cannot be
  * disconnected, and a failed or repeated bind needs a new connection). */
@@ -318,6 +329,14 @@ static int replace_socket(int fd)
 		if (get_getsockopt()(fd, SOL_SOCKET, copied[i], &v, &l) == 0 && v)
 			get_setsockopt()(nfd, SOL_SOCKET, copied[i], &v, sizeof(v));
 	}
+	static const int timeouts[] = { SO_RCVTIMEO, SO_SNDTIMEO };
+	for (size_t i = 0; i < sizeof(timeouts) / sizeof(timeouts[0]); i++) {
+		struct timeval tv;
+		socklen_t l = sizeof(tv);
+		if (get_getsockopt()(fd, SOL_SOCKET, timeouts[i], &tv, &l) == 0 && (tv.tv_sec || tv.tv_usec))
+			get_setsockopt()(nfd, SOL_SOCKET, timeouts[i], &tv, sizeof(tv));
+	}
+	grow_sndbuf(nfd);
 	if (fl >= 0)
 		get_fcntl()(nfd, F_SETFL, fl & O_NONBLOCK);
 	int r = get_dup3()(nfd, fd, (fdfl >= 0 && (fdfl & FD_CLOEXEC)) ? O_CLOEXEC : 0);
@@ -413,13 +432,7 @@ EXPORT int socket(int domain, int type, int protocol)
 		errno = saved;
 		return -1;
 	}
-	/* The kernel hands a frame to vcan at once; here it waits in this socket
-	 * until the hub reads it, and poll() reports POLLOUT only while under a
-	 * quarter of the send buffer is used. A large buffer keeps bursts from
-	 * looking like a full transmit queue. */
-	int sndbuf = CLIENT_SNDBUF;
-	if (get_setsockopt()(fd, SOL_SOCKET, SO_SNDBUFFORCE, &sndbuf, sizeof(sndbuf)) < 0)
-		get_setsockopt()(fd, SOL_SOCKET, SO_SNDBUF, &sndbuf, sizeof(sndbuf));
+	grow_sndbuf(fd);
 	pthread_mutex_lock(&lock);
 	table_clear(fd);
 	int err = table_set(fd, vs);
