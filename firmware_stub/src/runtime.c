@@ -31,6 +31,7 @@ typedef struct {
     const char *can_iface;
     uint32_t can_failed_ms;
     uint32_t can_reopens;
+    uint32_t can_read_errors;
     int serial_fd;
     int signal_fd;
     const char *serial_path;
@@ -118,6 +119,12 @@ static int open_can(const char *iface, bool report)
         close(fd);
         return -1;
     }
+    /* Non-blocking so a congested bus drops a frame instead of stalling the
+     * loop; if the flag does not take, drain_can still never blocks. */
+    const int flags = fcntl(fd, F_GETFL);
+    if (flags >= 0) {
+        (void)fcntl(fd, F_SETFL, flags | O_NONBLOCK);
+    }
     return fd;
 }
 
@@ -197,6 +204,13 @@ static bool fd_readable(int fd)
     return poll(&pfd, 1, 0) > 0 && (pfd.revents & POLLIN);
 }
 
+/* Errors that mean the socket or its interface is gone, not one bad read. */
+static bool can_error_is_fatal(int err)
+{
+    return err == ENODEV || err == ENETDOWN || err == ENXIO || err == EBADF ||
+           err == ENOTCONN || err == ECONNRESET || err == EPIPE || err == ENOTSOCK;
+}
+
 /* Returns false when the CAN socket itself failed. */
 static bool drain_can(runtime_t *rt, controller_t *ctl)
 {
@@ -211,6 +225,16 @@ static bool drain_can(runtime_t *rt, controller_t *ctl)
         if (n < 0) {
             if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
                 break;
+            }
+            if (!can_error_is_fatal(errno)) {
+                /* One bad datagram (EIO, EMSGSIZE, ...) was consumed: count
+                 * it and keep the socket; dropping the bus for a second
+                 * would be worse than the frame it cost. */
+                if (rt->can_read_errors++ == 0) {
+                    fprintf(stderr, "wheelchair: --can %s: read error: %s (counted, going on)\n",
+                            rt->can_iface, strerror(errno));
+                }
+                continue;
             }
             fprintf(stderr, "wheelchair: --can %s: read failed: %s\n", rt->can_iface,
                     strerror(errno));
@@ -286,13 +310,15 @@ static void print_stats(const runtime_t *rt, const controller_t *ctl)
             "wheelchair: stats can_frames=%u can_ignored=%u can_bad_length=%u can_bad_crc=%u "
             "can_repeated_counter=%u joystick_accepted=%u odometry_accepted=%u "
             "motor_commands_sent=%u safe_stop_commands=%u status_sent=%u tx_errors=%u "
-            "can_reopens=%u serial_bytes=%u serial_reopens=%u mavlink_ok=%u mavlink_bad_crc=%u heartbeats=%u "
-            "distance_readings=%u distance_rejected=%u mavlink_other=%u\n",
+            "can_reopens=%u can_read_errors=%u serial_bytes=%u serial_reopens=%u "
+            "mavlink_ok=%u mavlink_bad_crc=%u heartbeats=%u distance_readings=%u "
+            "distance_rejected=%u mavlink_other=%u\n",
             s->can_frames, s->can_ignored, s->can_bad_length, s->can_bad_crc,
             s->can_repeated_counter, s->joystick_accepted, s->odometry_accepted,
             s->motor_commands_sent, s->safe_stop_commands, s->status_sent, rt->tx_errors,
-            rt->can_reopens, rt->serial_bytes, rt->serial_reopens, m->frames_ok, m->frames_bad_crc, m->heartbeats,
-            m->distance_readings, m->distance_rejected, m->other_messages);
+            rt->can_reopens, rt->can_read_errors, rt->serial_bytes, rt->serial_reopens,
+            m->frames_ok, m->frames_bad_crc, m->heartbeats, m->distance_readings,
+            m->distance_rejected, m->other_messages);
 }
 
 int runtime_main(int argc, char **argv, controller_mode_t mode)
