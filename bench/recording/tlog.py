@@ -17,39 +17,69 @@ from pymavlink.dialects.v20 import common as mavlink
 TLOG_NAME = "ultrasonic.tlog"
 
 
+_MAGICS = (mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2)
+
+
+def _frame_length(buf: bytearray, pos: int) -> int | None:
+    """Length of the candidate frame at `pos` (a magic byte); None until its header is in."""
+    if len(buf) - pos < 3:
+        return None
+    payload = buf[pos + 1]
+    if buf[pos] == mavlink.PROTOCOL_MARKER_V2:
+        signed = buf[pos + 2] & mavlink.MAVLINK_IFLAG_SIGNED
+        return (mavlink.HEADER_LEN_V2 + payload + 2
+                + (mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if signed else 0))
+    return mavlink.HEADER_LEN_V1 + payload + 2
+
+
 class TlogWriter:
     """Splits a serial byte stream into MAVLink messages and logs each with its time.
 
     Bytes may arrive in any chunking (a message split over writes is held until it is
-    complete) and may contain garbage, which the parser skips as a receiver would. A
-    message is stamped with the time of the write that completed it. `epoch_s` is added
-    to every timestamp: pass the wall time of sim t = 0 to give tools real dates, or
-    leave 0 to keep sim time.
+    complete) and may contain line noise: a candidate frame that fails pymavlink's checks
+    costs one byte of resynchronisation, as in the DUT's receiver, so a stray magic byte
+    never swallows the good messages behind it. A message is stamped with the time of the
+    write that completed it. `epoch_s` is added to every timestamp: pass the wall time of
+    sim t = 0 to give tools real dates, or leave 0 to keep sim time.
     """
 
     def __init__(self, path: Path, epoch_s: float = 0.0) -> None:
         self.path = Path(path)
         self.epoch_s = float(epoch_s)
         self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        self._parser = mavlink.MAVLink(None)
-        self._parser.robust_parsing = True
+        self._mav = mavlink.MAVLink(None)
+        self._buf = bytearray()
         self.messages = 0
         self.bad_bytes = 0
 
     def write(self, timestamp_s: float, data: bytes) -> int:
         """Feed `data` received at `timestamp_s`; returns how many messages it completed."""
-        if timestamp_s < 0 or timestamp_s != timestamp_s:
+        if not timestamp_s >= 0:  # also catches NaN
             raise ValueError(f"timestamp_s must be a time >= 0 in seconds (got {timestamp_s!r})")
-        usec = round((timestamp_s + self.epoch_s) * 1e6)
-        stamp = struct.pack(">Q", usec)
-        done = 0
-        for msg in self._parser.parse_buffer(bytes(data)) or ():
-            if msg.get_type() == "BAD_DATA":
-                self.bad_bytes += len(msg.get_msgbuf())
+        stamp = struct.pack(">Q", round((timestamp_s + self.epoch_s) * 1e6))
+        self._buf += data
+        buf, pos, done = self._buf, 0, 0
+        while pos < len(buf):
+            if buf[pos] not in _MAGICS:
+                pos += 1
+                self.bad_bytes += 1
                 continue
-            self._file.write(stamp)
-            self._file.write(msg.get_msgbuf())
+            length = _frame_length(buf, pos)
+            if length is None or pos + length > len(buf):
+                break  # the rest of this candidate is still on the wire
+            frame = bytes(buf[pos:pos + length])
+            try:
+                msg = self._mav.decode(bytearray(frame))
+            except (mavlink.MAVError, struct.error, ValueError, IndexError):
+                msg = None
+            if msg is None or isinstance(msg, mavlink.MAVLink_unknown):
+                pos += 1
+                self.bad_bytes += 1
+                continue
+            self._file.write(stamp + frame)
+            pos += length
             done += 1
+        del buf[:pos]
         self.messages += done
         return done
 
