@@ -143,11 +143,17 @@ def _exec(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run `vcan` directly (python -m bench.vcan.cli ...)."""
-    parser = argparse.ArgumentParser(prog="hilbench")
-    register(parser.add_subparsers(dest="command", required=True))
+    """Run `hilbench vcan ...` without the rest of hilbench (python -m bench.vcan.cli ...)."""
+    from bench.cli import EXIT_BAD_INPUT, BadInput, _Parser
+
+    parser = _Parser(prog="hilbench")
+    register(parser.add_subparsers(dest="command", required=True, parser_class=_Parser))
     args = parser.parse_args(["vcan", *(sys.argv[1:] if argv is None else argv)])
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except BadInput as exc:
+        print(f"hilbench: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":

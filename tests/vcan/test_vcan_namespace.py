@@ -125,11 +125,17 @@ def test_bad_names_and_bitrates_are_refused() -> None:
 
 
 def _hilbench(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    # Through bench.cli.main as the console script runs it (not `-m`, which would make
-    # bench.cli a second module and its BadInput a different class).
-    entry = "import sys; from bench.cli import main; sys.exit(main(sys.argv[1:]))"
-    return subprocess.run([sys.executable, "-c", entry, *args], cwd=REPO, env=env,
+    # The `vcan` command alone (its own main builds the same parser hilbench does), so
+    # these tests do not depend on every other hilbench command importing cleanly.
+    assert args[0] == "vcan"
+    return subprocess.run([sys.executable, "-m", "bench.vcan.cli", *args[1:]], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=60)
+
+
+def test_hilbench_registers_vcan() -> None:
+    from bench.cli import _COMMAND_MODULES
+
+    assert "bench.vcan.cli" in _COMMAND_MODULES
 
 
 def test_cli_up_status_exec_down(tmp_path: Path) -> None:
