@@ -47,6 +47,25 @@ def export_recordings(out_dir: Path) -> list[Path]:
     return written
 
 
+def finish_out_dir(out_dir: Path) -> Path | None:
+    """After `hilbench run`: MCAP (and .tlog if not teed) per run, then report.html.
+
+    A report that cannot be written must not turn a run's verdicts into a crash: the
+    error is printed and None returned; the results and recordings are already on disk.
+    """
+    import sys
+
+    from bench.reports.html import write_report
+
+    try:
+        export_recordings(out_dir)
+        return write_report(out_dir)
+    except (OSError, ValueError) as exc:
+        print(f"hilbench: report not written: {exc} (retry with `hilbench report "
+              f"{out_dir}`)", file=sys.stderr)
+        return None
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from bench.reports.html import write_report
 

@@ -124,6 +124,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     write_junit(args.out / "junit.xml", records)
     if args.junit is not None:
         write_junit(args.junit, records)
+    from bench.report_cli import finish_out_dir  # [reports, issue 6] report.html + MCAP
+
+    finish_out_dir(args.out)
     failed = sum(1 for r in records if not r["passed"])
     console.print(f"{len(records) - failed} passed, {failed} failed; results in "
                   f"{args.out / 'results.json'}")

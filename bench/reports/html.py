@@ -172,6 +172,9 @@ def _run_section(v: RunView) -> str:
     if shown:
         parts.append("<p>" + "; ".join(f"{escape(k)} = {val:g}" for k, val in shown.items())
                      + "</p>")
+    files = _recording_links(v)
+    if files:
+        parts.append(f"<p>Recordings: {files}</p>")
     for note in (v.scenario_note, v.recording_note):
         if note:
             parts.append(f'<p class="note">{escape(note)}</p>')
@@ -180,6 +183,25 @@ def _run_section(v: RunView) -> str:
     if v.series:
         parts.append(_time_series(v))
     return "<section>" + "".join(parts) + "</section>"
+
+
+#: Files of a run folder worth opening in other tools, and what opens them.
+RECORDING_FILES = (("bus.mcap", "Foxglove"), ("can.log", "candump log: canplayer, SavvyCAN"),
+                   ("ultrasonic.tlog", "MAVLink: mavlogdump.py, QGroundControl"),
+                   ("bus.jsonl", "every bus sample"), ("dut.stdout", "DUT output"),
+                   ("dut.stderr", "DUT errors"))
+
+
+def _recording_links(v: RunView) -> str:
+    # Relative links, so the folder can move; links are not fetched when the page loads.
+    if v.run_dir is None:
+        return ""
+    links = []
+    for name, what in RECORDING_FILES:
+        if (v.run_dir / name).is_file():
+            href = f"runs/{v.run_dir.name}/{name}"
+            links.append(f'<a href="{escape(href)}">{escape(name)}</a> ({escape(what)})')
+    return ", ".join(links)
 
 
 def _bounds(v: RunView) -> tuple[float, float, float, float]:
