@@ -53,7 +53,7 @@ supervisor_inputs_t controller_supervisor_inputs(const controller_t *ctl, uint32
     in.odometry_stale = freshness_is_stale(&ctl->odometry, now_ms, p->odometry_timeout_ms);
     in.heartbeat_lost = freshness_is_stale(&ctl->heartbeat, now_ms, p->heartbeat_timeout_ms);
     in.serial_failed = ctl->serial_failed;
-    const bool sensors_seen = !sensor_table_any_stale(&ctl->sensors, now_ms, UINT32_MAX);
+    const bool sensors_seen = sensor_table_any_seen(&ctl->sensors);
     if (sensors_seen) {
         in.sensor_stale = sensor_table_any_stale(&ctl->sensors, now_ms, p->sensor_timeout_ms);
     } else {

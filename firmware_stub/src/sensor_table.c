@@ -28,6 +28,16 @@ bool sensor_table_update(sensor_table_t *table, uint8_t id, bool valid, float di
     return true;
 }
 
+bool sensor_table_any_seen(const sensor_table_t *table)
+{
+    for (uint8_t i = 0; i < SENSOR_TABLE_CAPACITY; ++i) {
+        if (table->slots[i].seen) {
+            return true;
+        }
+    }
+    return false;
+}
+
 bool sensor_table_any_stale(const sensor_table_t *table, uint32_t now_ms, uint32_t timeout_ms)
 {
     bool any_seen = false;

@@ -35,6 +35,9 @@ void sensor_table_init(sensor_table_t *table);
 bool sensor_table_update(sensor_table_t *table, uint8_t id, bool valid, float distance_m,
                          float bearing_deg, uint32_t now_ms);
 
+/* True once any sensor has reported. */
+bool sensor_table_any_seen(const sensor_table_t *table);
+
 /* True when some sensor that has reported before has not reported within
  * timeout_ms, or when no sensor has reported at all. Being blind in one
  * direction is as unsafe as being blind in all. */
