@@ -96,10 +96,10 @@ def _status(args: argparse.Namespace) -> int:
     infos = protocol.list_interfaces(directory)
     print(f"hub in {directory}")
     print(f"{'name':<16}{'ifindex':>11}{'mtu':>5}{'bitrate':>9}{'clients':>8}"
-          f"{'frames':>10}{'drops':>7}{'load':>8}")
+          f"{'frames':>10}{'drops':>7}{'load':>8}{'peak':>8}")
     for i in infos:
         print(f"{i.name:<16}{i.ifindex:>11}{i.mtu:>5}{i.bitrate:>9}{i.clients:>8}"
-              f"{i.frames:>10}{i.drops:>7}{i.load:>7.1%}")
+              f"{i.frames:>10}{i.drops:>7}{i.load:>8.1%}{i.peak_load:>8.1%}")
     return 0
 
 

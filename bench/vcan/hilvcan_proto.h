@@ -117,6 +117,8 @@ struct hv_iface_info {
 	uint64_t drops;
 	uint64_t recent_bits; /* bits in the load window ending now */
 	uint64_t window_ns;   /* length of that window */
+	uint64_t peak_bits;   /* most bits in any one bucket since the interface came up */
+	uint64_t bucket_ns;   /* length of a bucket */
 };
 
 struct hv_sendto_hdr {

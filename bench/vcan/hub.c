@@ -48,6 +48,7 @@ struct iface {
 	uint32_t mtu;
 	uint32_t bitrate;
 	uint64_t frames, bits, drops;
+	uint64_t peak_bits; /* busiest bucket so far */
 	uint64_t bucket_bits[LOAD_BUCKETS];
 	uint64_t bucket_epoch[LOAD_BUCKETS];
 };
@@ -200,6 +201,8 @@ static void account(struct iface *it, uint64_t bits)
 		it->bucket_bits[b] = 0;
 	}
 	it->bucket_bits[b] += bits;
+	if (it->bucket_bits[b] > it->peak_bits)
+		it->peak_bits = it->bucket_bits[b];
 	it->bits += bits;
 	it->frames++;
 }
@@ -422,6 +425,8 @@ static void send_list(int fd)
 		d->drops = it->drops;
 		d->recent_bits = recent_bits(it);
 		d->window_ns = LOAD_BUCKETS * LOAD_BUCKET_NS;
+		d->peak_bits = it->peak_bits;
+		d->bucket_ns = LOAD_BUCKET_NS;
 	}
 	r->hdr.magic = HV_MAGIC;
 	r->hdr.op = HV_OP_REPLY;

@@ -103,6 +103,14 @@ class VcanNamespace:
                 return info.load
         raise KeyError(f"no interface {name!r} in {self.directory}")
 
+    def peak_bus_load(self, name: str) -> float:
+        """Highest load of `name` over any 100 ms since it came up (above 1: a real bus
+        would have saturated during that burst)."""
+        for info in self.interfaces():
+            if info.name == name:
+                return info.peak_load
+        raise KeyError(f"no interface {name!r} in {self.directory}")
+
     def inject(self, name: str, msg: can.Message) -> None:
         """Put `msg` on interface `name` as if it came from the wire (no local sender)."""
         from can.interfaces.socketcan.socketcan import build_can_frame

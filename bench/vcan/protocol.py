@@ -47,7 +47,7 @@ SETOPT_REQ = struct.Struct("<IIQ" + "IIII")
 REPLY = struct.Struct("<IIiiIIQ")
 IFACE_REQ = struct.Struct("<II16sII")
 INJECT_REQ = struct.Struct("<IIiI")
-IFACE_INFO = struct.Struct("<16siIII5Q")
+IFACE_INFO = struct.Struct("<16siIII7Q")
 SENDTO_HDR = struct.Struct("<iI")
 RX_TRAILER = struct.Struct("<QiIII")
 CAN_FILTER = struct.Struct("<II")
@@ -74,11 +74,20 @@ class InterfaceInfo:
     drops: int
     recent_bits: int
     window_s: float
+    peak_bits: int = 0
+    bucket_s: float = 0.1
 
     @property
     def fd_capable(self) -> bool:
         """True when the interface carries CAN FD frames (MTU 72)."""
         return self.mtu == CANFD_MTU
+
+    @property
+    def peak_load(self) -> float:
+        """Highest load over any one bucket (100 ms) since the interface came up."""
+        if self.bucket_s <= 0 or self.bitrate <= 0:
+            return 0.0
+        return self.peak_bits / (self.bitrate * self.bucket_s)
 
     @property
     def load(self) -> float:
@@ -170,9 +179,8 @@ def list_interfaces(directory: Path) -> list[InterfaceInfo]:
     count = REPLY.unpack_from(data)[3]
     out = []
     for i in range(count):
-        name, ifindex, mtu, bitrate, clients, frames, bits, drops, recent, window_ns = (
-            IFACE_INFO.unpack_from(data, REPLY.size + i * IFACE_INFO.size)
-        )
+        (name, ifindex, mtu, bitrate, clients, frames, bits, drops, recent, window_ns,
+         peak, bucket_ns) = IFACE_INFO.unpack_from(data, REPLY.size + i * IFACE_INFO.size)
         out.append(
             InterfaceInfo(
                 name=name.rstrip(b"\0").decode(),
@@ -185,6 +193,8 @@ def list_interfaces(directory: Path) -> list[InterfaceInfo]:
                 drops=drops,
                 recent_bits=recent,
                 window_s=window_ns / 1e9,
+                peak_bits=peak,
+                bucket_s=bucket_ns / 1e9,
             )
         )
     return out

@@ -60,6 +60,7 @@ class HilVcanBus(can.BusABC):
         self._filters: list[tuple[int, int]] = [(0, 0)]
         self._names: dict[int, str] = {}
         self._token = 0
+        self._mtu = protocol.CANFD_MTU
         self._sock: socket.socket | None = None
         self._can_protocol = can.CanProtocol.CAN_FD if fd else can.CanProtocol.CAN_20
         self._sock = self._open()
@@ -100,7 +101,7 @@ class HilVcanBus(can.BusABC):
                 + protocol.pack_sockopts(self._flags, self._err_mask, self._filters)
             )
             reply = protocol.recv_reply(sock)
-            _, op, err, _, _mtu, _, token = protocol.REPLY.unpack_from(reply)
+            _, op, err, _, mtu, _, token = protocol.REPLY.unpack_from(reply)
             if op != protocol.OP_REPLY or err:
                 raise can.CanInitializationError(
                     f"hilvcan: binding to {self.channel!r} failed: {errno.errorcode.get(err, err)}",
@@ -110,6 +111,7 @@ class HilVcanBus(can.BusABC):
             sock.close()
             raise
         self._token = token
+        self._mtu = mtu
         return sock
 
     def _push_options(self) -> None:
@@ -193,6 +195,11 @@ class HilVcanBus(can.BusABC):
         if msg.is_fd and not self._fd:
             raise can.CanOperationError(
                 "hilvcan: CAN FD frame on a bus opened without fd=True", errno.EINVAL
+            )
+        if msg.is_fd and self._mtu != protocol.CANFD_MTU and self.channel not in ANY_CHANNELS:
+            raise can.CanOperationError(
+                f"hilvcan: {self.channel} is a classic interface (MTU 16): no CAN FD frames",
+                errno.EINVAL,
             )
         if not msg.is_fd and len(msg.data) > 8:
             raise can.CanOperationError(

@@ -83,6 +83,24 @@ def test_plugin_sees_vanished_hub(namespace: VcanNamespace) -> None:
             rx.recv(5.0)
 
 
+def test_plugin_refuses_fd_on_classic_interface(namespace: VcanNamespace) -> None:
+    with namespace.bus("vcan2", fd=True) as bus, pytest.raises(can.CanOperationError, match="MTU"):
+        bus.send(can.Message(arbitration_id=0x1, data=bytes(12), is_fd=True, is_extended_id=False))
+    with namespace.bus("vcan0") as bus, pytest.raises(can.CanOperationError, match="fd=True"):
+        bus.send(can.Message(arbitration_id=0x1, data=bytes(12), is_fd=True, is_extended_id=False))
+
+
+def test_many_clients(namespace: VcanNamespace) -> None:
+    buses = [namespace.bus("vcan0") for _ in range(150)]
+    try:
+        buses[0].send(can.Message(arbitration_id=0x66, is_extended_id=False))
+        assert all(b.recv(2.0) is not None for b in buses[1:])
+        assert {i.name: i.clients for i in namespace.interfaces()}["vcan0"] == 150
+    finally:
+        for b in buses:
+            b.shutdown()
+
+
 def test_fileno_select(namespace: VcanNamespace) -> None:
     import select
 
@@ -111,6 +129,9 @@ def test_bus_load() -> None:
                 assert tx.recv(2.0) is not None
         # 200 standard 8-byte frames x 135 bits (worst-case stuffing) in the last second.
         assert ns.bus_load("vcan0") == pytest.approx(200 * 135 / 250_000, rel=1e-6)
+        # The busiest 100 ms holds at least a tenth of the last second and at most all of it.
+        peak = ns.peak_bus_load("vcan0")
+        assert ns.bus_load("vcan0") <= peak <= 200 * 135 / 25_000 + 1e-9
         with pytest.raises(KeyError):
             ns.bus_load("vcan9")
 
