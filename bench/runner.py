@@ -43,7 +43,11 @@ from bench.world.geometry import World
 TICK_S = 0.01
 #: Step lateness beyond which a real-time run's figures cannot be trusted.
 DEGRADED_P99_MS = 20.0
-DEGRADED_MAX_MS = 150.0
+# A stall this long lets a 100 ms input timeout in the DUT expire through no fault of its own.
+DEGRADED_MAX_MS = 60.0
+#: Real-time runs ask for this much more CPU priority (as a HIL rig would run its bench);
+#: the hub and the DUT inherit it. Needs root or CAP_SYS_NICE; skipped otherwise.
+PRIORITY_BOOST = 10
 #: After the DUT exits, keep recording this long so the aftermath is on record.
 AFTER_EXIT_S = 0.2
 #: A collision ends the run (the chair has crashed) after this much more recording.
@@ -165,6 +169,7 @@ def run_scenario(
     names = [n for n in NODE_ORDER if n not in opts.remote_nodes
              and (n != "faults" or fault_specs)]
     nodes = make_nodes(names, opts.controller, opts.ultrasonic)
+    nice = raise_priority()
     wall0 = time.monotonic()
     cpu0 = _cpu_now()
     with contextlib.ExitStack() as stack:
@@ -223,10 +228,19 @@ def run_scenario(
         dut=opts.controller or "external",
         run_id=run_id, run_dir=str(run_dir), verdicts=verdicts, metrics=metrics(series),
         timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded),
-                "nodes": node_figures, "bench_cpu_s": round(_cpu_now() - cpu0, 3)},
+                "nodes": node_figures, "nice": nice, "bench_cpu_s": round(_cpu_now() - cpu0, 3)},
         wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3),
         faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
     )
+
+
+def raise_priority() -> int:
+    """Raise this process's CPU priority once (children inherit it); return the nice value."""
+    current = os.nice(0)
+    if current > -PRIORITY_BOOST:
+        with contextlib.suppress(PermissionError, OSError):
+            current = os.nice(-PRIORITY_BOOST - current)
+    return current
 
 
 def _cpu_now() -> float:
