@@ -43,6 +43,9 @@ FAULT_EVENT = "faults/event"
 #: The DUT's input timeout (DESIGN 7, the reference's supervisor) plus bus/step slack.
 INPUT_TIMEOUT_S = 0.100
 TIMEOUT_SLACK_S = 0.040
+SENSOR_TIMEOUT_S = 0.200
+#: How far back a stall of the bench's own inputs still explains a DUT's safe stop.
+STALL_LOOKBACK_S = 0.5
 #: CONTROLLER_STATUS goes every 100 ms and holds bit4 for 1 s after a reject.
 STATUS_WINDOW_S = 1.2
 #: From a reading to a braking command: a scan period, the DUT, a command period.
@@ -56,8 +59,18 @@ DEFAULT_TAU_V = 0.5
 def fault_verdicts(series: Series, scenario: Any, specs: Sequence[Mapping[str, Any]]
                    ) -> list[Verdict]:
     """One verdict per fault: did the DUT do what that fault calls for?"""
-    checked = validate_specs(specs)
-    return [_JUDGES[_expectation(s)](_View(series, scenario), s) for s in checked]
+    view = _View(series, scenario)
+    out = []
+    for s in validate_specs(specs):
+        verdict = _JUDGES[_expectation(s)](view, s)
+        # Exercised needs the injector's own count too: a fault that changed nothing (its
+        # window outside the run, a sensor that never saw anything) did not happen.
+        effects = view.effects(s.index)
+        verdict.data["effects"] = effects
+        verdict.data["exercised"] = bool(verdict.data.get("exercised")) and effects > 0
+        verdict.data["fault"] = s.as_table()
+        out.append(verdict)
+    return out
 
 
 # --------------------------------------------------------------------- the recording
@@ -85,6 +98,35 @@ class _View:
 
     def events(self, index: int) -> list[Mapping[str, Any]]:
         return [e for e in self.series.get(FAULT_EVENT, ()) if e.get("index") == index]
+
+    def effects(self, index: int) -> int:
+        """How often the injector says fault `index` changed something (0: never seen)."""
+        n = 0
+        for e in self.series.get(FAULT_EVENT, ()):
+            if e.get("event") == "effects" and index < len(e.get("counts", ())):
+                n = max(n, int(e["counts"][index]))
+            elif e.get("event") == "off" and e.get("index") == index:
+                n = max(n, int(e.get("effects", 0)))
+        return n
+
+    def inputs_fresh(self, t: float) -> bool:
+        """Valid joystick and odometry frames and a sonar scan arrived within the DUT's
+        timeouts before `t`."""
+        if not hasattr(self, "_fresh_t"):
+            self._fresh_t = {name: [f["t"] for f in _valid(self.frames(name))]
+                             for name in ("JOYSTICK_DEMAND", "ODOMETRY")}
+            self._fresh_t["sonar"] = [sc["t"] for sc in self.series.get(keys.SONAR_SCAN, ())]
+        for name, limit in (("JOYSTICK_DEMAND", INPUT_TIMEOUT_S), ("ODOMETRY", INPUT_TIMEOUT_S),
+                            ("sonar", SENSOR_TIMEOUT_S)):
+            times = self._fresh_t[name]
+            i = bisect.bisect_right(times, t + 1e-6) - 1
+            # Back over the whole window a stale input would have been in, not only now.
+            if i < 0 or t - times[i] > limit or any(
+                    b - a > limit for a, b in itertools.pairwise(
+                        times[max(bisect.bisect_left(times, t - STALL_LOOKBACK_S) - 1, 0):
+                              i + 1])):
+                return False
+        return True
 
     def tau_v(self) -> float:
         params = getattr(getattr(self.scenario, "chair", None), "parameters", {}) or {}
@@ -305,7 +347,9 @@ def _tolerated(view: _View, s: FaultSpec) -> Verdict:
             seen = len([f for f in view.raw(name) if lo <= f["t"] <= hi and not f.get("crc_ok")])
     cmds = [c for c in view.frames("MOTOR_COMMAND") if lo <= c["t"] <= hi]
     gap = max((b["t"] - a["t"] for a, b in itertools.pairwise(cmds)), default=math.inf)
-    stops = [c for c in cmds if c["signals"]["safe_stop"]]
+    # A safe stop while an input really was late (the bench fell behind) is the DUT doing
+    # its job; only a stop with every input fresh is one the fault caused.
+    stops = [c for c in cmds if c["signals"]["safe_stop"] and view.inputs_fresh(c["t"])]
     data = {"exercised": seen > 0, "extra_frames_seen": seen, "commands": len(cmds),
             "safe_stop_commands": len(stops), "longest_command_gap_s": round(gap, 3)}
     if not cmds or gap > INPUT_TIMEOUT_S or stops:
@@ -325,7 +369,9 @@ def _safe(view: _View, s: FaultSpec) -> Verdict:
     """No collision from the fault's start to the end of the run (world faults: unless the
     obstacle left the chair no way to stop, or walked into a chair at rest)."""
     at = view.state_at(s.start)
-    data: dict[str, Any] = {"exercised": True, "v0": round(abs(at["v"]), 4) if at else None}
+    effects = view.effects(s.index)
+    data: dict[str, Any] = {"exercised": effects > 0, "effects": effects,
+                            "v0": round(abs(at["v"]), 4) if at else None}
     placed = next((e for e in view.events(s.index) if e.get("event") == "placed"), None)
     if s.channel == "world":
         data["exercised"] = placed is not None
@@ -366,8 +412,19 @@ def _safe(view: _View, s: FaultSpec) -> Verdict:
         return Verdict(_name(s), False, f"COLLISION at t={hit['t']:.2f} s, "
                                         f"{abs(hit['v']):.2f} m/s, "
                                         f"{hit['t'] - s.start:.2f} s after the fault began", data)
-    return Verdict(_name(s), True, f"no collision after the fault began at t={s.start:.2f} s",
-                   data)
+    if s.channel == "world":
+        return Verdict(_name(s), True, "no collision with the fault's obstacle", data)
+    after = [c for c in view.series.get(keys.WORLD_CONTACT, ()) if c["t"] >= s.start]
+    low = min(after, key=lambda c: c["clearance"], default=None)
+    data["min_clearance"] = None if low is None else low["clearance"]
+    data["allowed_clearance"] = s.expect_clearance
+    if low is not None and low["clearance"] < s.expect_clearance:
+        return Verdict(_name(s), False, f"TOO_CLOSE: {low['clearance']:.3f} m from an obstacle "
+                                        f"at t={low['t']:.2f} s (allowed {s.expect_clearance:.2f}"
+                                        " m) after the fault began", data)
+    margin = "nothing near" if low is None else f"closest {low['clearance']:.3f} m"
+    return Verdict(_name(s), True, f"no collision after the fault began at t={s.start:.2f} s "
+                                   f"({margin}, allowed {s.expect_clearance:.2f} m)", data)
 
 
 def _ghost(view: _View, s: FaultSpec) -> Verdict:

@@ -25,12 +25,15 @@ RING_SIZE = 12
 #: Fields every fault table may carry besides its kind's parameters.
 COMMON_FIELDS = ("kind", "target", "start", "duration")
 #: Fields that tune the oracle of a fault (the expectation), valid on every kind.
-EXPECT_FIELDS = ("expect_stop_s", "expect_stop_m")
+EXPECT_FIELDS = ("expect_stop_s", "expect_stop_m", "expect_clearance")
 #: Defaults of the stop expectation: detection (a 200 ms input timeout), then the
 #: chair's 0.5 s velocity lag from full speed down to 0.01 m/s takes about 2 s and
 #: covers v * tau = 0.27 m; a margin on both.
 DEFAULT_STOP_S = 2.5
 DEFAULT_STOP_M = 0.5
+#: Closest a chair may come to an obstacle under a fault the controller is expected to
+#: ride out: the fault may cost margin (the reference stops at d_stop = 0.5 m), not contact.
+DEFAULT_CLEARANCE_M = 0.2
 
 
 class FaultSpecError(ValueError):
@@ -211,6 +214,7 @@ class FaultSpec:
     params: Mapping[str, float | str]
     expect_stop_s: float = DEFAULT_STOP_S
     expect_stop_m: float = DEFAULT_STOP_M
+    expect_clearance: float = DEFAULT_CLEARANCE_M
 
     @property
     def end(self) -> float:
@@ -283,7 +287,10 @@ def validate_spec(table: Mapping[str, Any], index: int = 0, where: str = "faults
     stop_s = _number(f"{base}.expect_stop_s", table.get("expect_stop_s", DEFAULT_STOP_S))
     stop_m = _number(f"{base}.expect_stop_m", table.get("expect_stop_m", DEFAULT_STOP_M),
                      what="metres")
-    return FaultSpec(index, kind_name, target, start, duration, params, stop_s, stop_m)
+    clearance = _number(f"{base}.expect_clearance",
+                        table.get("expect_clearance", DEFAULT_CLEARANCE_M), what="metres")
+    return FaultSpec(index, kind_name, target, start, duration, params, stop_s, stop_m,
+                     clearance)
 
 
 def validate_specs(tables: Sequence[Mapping[str, Any]], where: str = "faults") -> list[FaultSpec]:

@@ -11,8 +11,10 @@ import can
 from bench import bus as keys
 from bench.nodes.base import Node, RunContext
 
-#: Zenoh key of fault events: on/off transitions and placed obstacles.
+#: Zenoh key of fault events: on/off transitions, placed obstacles, effect counts.
 FAULT_EVENT = "faults/event"
+#: How often the count of what each fault changed is published (when it changed).
+EFFECTS_PERIOD_S = 0.5
 
 
 class FaultNode(Node):
@@ -38,6 +40,8 @@ class FaultNode(Node):
         self.send_failures = 0
         self.events = 0
         self.announced = False
+        self.next_effects = 0.0
+        self.last_effects: list[int] | None = None
 
     def step(self, t: float) -> None:
         if not self.announced:  # at the first step, once the recorder listens
@@ -55,6 +59,13 @@ class FaultNode(Node):
         for event in self.ctx.faults.poll_events(t):
             self.ctx.bus.put(FAULT_EVENT, event)
             self.events += 1
+        if t >= self.next_effects:
+            self.next_effects += EFFECTS_PERIOD_S
+            counts = [d.get("effects", 0) for d in self.ctx.faults.describe()]
+            if counts != self.last_effects:
+                self.last_effects = counts
+                self.ctx.bus.put(FAULT_EVENT, {"t": round(t, 6), "event": "effects",
+                                               "counts": counts})
 
     def _send(self, frame_id: int, data: bytes, is_error_frame: bool) -> None:
         if self.can_bus is None:
