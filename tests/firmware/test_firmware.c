@@ -485,6 +485,8 @@ static void test_sensor_rx(void)
     sensor_table_t empty;
     sensor_table_init(&empty);
     CHECK(sensor_table_any_stale(&empty, 0, 200));
+    CHECK(!sensor_table_any_seen(&empty));
+    CHECK(sensor_table_any_seen(&table));
     CHECK(!sensor_table_nearest(&empty, 0, 200).found);
     CHECK(sensor_table_any_stale(&table, 1211, 200)); /* sensors 4..11 last at 1000 */
     CHECK(!sensor_table_nearest(&table, 1300, 200).found); /* every reading too old */
