@@ -461,3 +461,14 @@ def test_dut_survives_the_interface_going_down_and_up(ns: object) -> None:
         assert "can_reopens=1" in stderr, stderr
     finally:
         rig.stop()
+
+
+def test_sigint_exits_cleanly(ns: object) -> None:
+    rig = Rig(ns, ASSIST, [])
+    try:
+        rig.wait_running()
+        rig.proc.send_signal(signal.SIGINT)
+        assert rig.proc.wait(timeout=5) == 0
+        assert "signal 2" in rig.stop()
+    finally:
+        rig.stop()
