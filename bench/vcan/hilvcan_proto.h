@@ -22,7 +22,9 @@
 #include <linux/can.h>
 #include <stdint.h>
 
-#define HV_MAGIC 0x31435648u /* "HVC1" little-endian */
+/* "HVC2" little-endian; bump on any incompatible change so an old hub and a
+ * new client refuse each other instead of misreading frames. */
+#define HV_MAGIC 0x32435648u
 #define HV_SOCK_NAME "hub.sock"
 #define HV_PID_NAME "hub.pid"
 #define HV_LOCK_NAME "hub.lock"

@@ -15,7 +15,7 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
-MAGIC = 0x31435648
+MAGIC = 0x32435648  # "HVC2", as HV_MAGIC in hilvcan_proto.h
 SOCK_NAME = "hub.sock"
 PID_NAME = "hub.pid"
 DIR_ENV = "HILVCAN_DIR"
