@@ -20,6 +20,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "bench.perf.cli",
     "bench.vcan.cli",
     "bench.report_cli",
+    "bench.faults.cli",
 )
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_OK", "BadInput", "build_parser", "main"]
