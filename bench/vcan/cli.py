@@ -70,7 +70,7 @@ def _up(args: argparse.Namespace) -> int:
     _check_names(args.names)
     if not 0 < args.bitrate <= 20_000_000:
         raise _bad_input(f"vcan up: --bitrate must be 1..20000000 bit/s, got {args.bitrate}")
-    ns = VcanNamespace(_directory(args), bitrate=args.bitrate)
+    ns = VcanNamespace(_directory(args), bitrate=args.bitrate, detach=True)
     ns.up(*args.names, fd=not args.classic)  # the hub keeps running after we exit
     for info in ns.interfaces():
         if info.name in args.names:

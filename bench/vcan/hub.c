@@ -6,7 +6,10 @@
  * to the sockets that would see it under the kernel's CAN_RAW rules
  * (net/can/af_can.c can_rcv_filter + net/can/raw.c raw_rcv).
  *
- * Usage: hilvcan-hub --dir DIR [--bitrate BPS] [--ready-fd N] [IFACE...]
+ * Usage: hilvcan-hub --dir DIR [--bitrate BPS] [--ready-fd N] [--watch-pid PID] [IFACE...]
+ *
+ * --watch-pid: exit when that process does (the namespace owner), so a
+ * killed test run leaves no hub behind.
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -23,6 +26,7 @@
 #include <sys/signalfd.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
+#include <sys/syscall.h>
 #include <sys/un.h>
 #include <time.h>
 #include <unistd.h>
@@ -668,7 +672,7 @@ static void accept_all(int lfd)
 
 static void usage(void)
 {
-	fprintf(stderr, "usage: hilvcan-hub --dir DIR [--bitrate BPS] [--ready-fd N] [IFACE...]\n");
+	fprintf(stderr, "usage: hilvcan-hub --dir DIR [--bitrate BPS] [--ready-fd N] [--watch-pid PID] [IFACE...]\n");
 	exit(2);
 }
 
@@ -676,6 +680,7 @@ int main(int argc, char **argv)
 {
 	const char *dir = NULL;
 	int ready_fd = -1;
+	long watch_pid = 0;
 	int first_iface = argc;
 	for (int i = 1; i < argc; i++) {
 		if (strcmp(argv[i], "--dir") == 0 && i + 1 < argc) {
@@ -690,6 +695,8 @@ int main(int argc, char **argv)
 			default_bitrate = (uint32_t)v;
 		} else if (strcmp(argv[i], "--ready-fd") == 0 && i + 1 < argc) {
 			ready_fd = atoi(argv[++i]);
+		} else if (strcmp(argv[i], "--watch-pid") == 0 && i + 1 < argc) {
+			watch_pid = strtol(argv[++i], NULL, 10);
 		} else if (argv[i][0] == '-') {
 			usage();
 		} else {
@@ -732,6 +739,20 @@ int main(int argc, char **argv)
 	epoll_ctl(epfd, EPOLL_CTL_ADD, lfd, &ev);
 	ev.data.fd = sfd;
 	epoll_ctl(epfd, EPOLL_CTL_ADD, sfd, &ev);
+	int owner_fd = -1;
+	if (watch_pid > 0) {
+		/* A pidfd becomes readable when the process exits. */
+		owner_fd = (int)syscall(SYS_pidfd_open, (pid_t)watch_pid, 0);
+		if (owner_fd < 0) {
+			if (errno == ESRCH)
+				return 0; /* the owner is already gone */
+			fprintf(stderr, "hilvcan-hub: pidfd_open(%ld): %s; not watching it\n", watch_pid,
+				strerror(errno));
+		} else {
+			ev.data.fd = owner_fd;
+			epoll_ctl(epfd, EPOLL_CTL_ADD, owner_fd, &ev);
+		}
+	}
 	if (ready_fd >= 0) {
 		dprintf(ready_fd, "ready %d\n", (int)getpid());
 		close(ready_fd);
@@ -749,7 +770,7 @@ int main(int argc, char **argv)
 			int fd = events[i].data.fd;
 			if (fd == lfd) {
 				accept_all(lfd);
-			} else if (fd == sfd) {
+			} else if (fd == sfd || fd == owner_fd) {
 				running = false;
 			} else if ((size_t)fd < by_fd_len && by_fd[fd]) {
 				struct client *c = by_fd[fd];

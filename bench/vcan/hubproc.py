@@ -44,11 +44,14 @@ def preload_library() -> Path:
     return PRELOAD_LIBRARY
 
 
-def start_hub(directory: Path, bitrate: int = protocol.DEFAULT_BITRATE) -> subprocess.Popen | None:
+def start_hub(
+    directory: Path, bitrate: int = protocol.DEFAULT_BITRATE, detach: bool = False
+) -> subprocess.Popen | None:
     """Start a hub for `directory` unless one already answers there.
 
     Returns the new process, or None when a hub was already running. The hub
-    gets its own session so it outlives the caller (the CLI's `up`); its
+    exits with this process unless `detach` (the CLI's `up`, whose hub must
+    outlive it); its own session keeps terminal signals away from it, and its
     stderr goes to <directory>/hub.log.
     """
     directory = Path(directory)
@@ -66,6 +69,7 @@ def start_hub(directory: Path, bitrate: int = protocol.DEFAULT_BITRATE) -> subpr
                     "--dir", str(directory),
                     "--bitrate", str(bitrate),
                     "--ready-fd", str(write_end),
+                    *([] if detach else ["--watch-pid", str(os.getpid())]),
                 ],
                 pass_fds=(write_end,),
                 stdin=subprocess.DEVNULL,

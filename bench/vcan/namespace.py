@@ -21,13 +21,18 @@ class VcanNamespace:
     """Interfaces in one namespace directory, served by one hub process.
 
     ``directory=None`` makes a fresh private directory that shutdown()
-    removes. The namespace stops the hub only if it started it, so a
-    namespace opened on a directory where `hilbench vcan up` already runs a
-    hub leaves that hub alone.
+    removes. A hub this namespace starts exits with this process, unless
+    ``detach`` (for `hilbench vcan up`, whose hub outlives the command).
+    shutdown() stops the hub only if this namespace started it, so one opened
+    on a directory where `hilbench vcan up` already runs a hub leaves it alone.
     """
 
     def __init__(
-        self, directory: Path | None = None, bitrate: int = protocol.DEFAULT_BITRATE
+        self,
+        directory: Path | None = None,
+        bitrate: int = protocol.DEFAULT_BITRATE,
+        *,
+        detach: bool = False,
     ) -> None:
         if not isinstance(bitrate, int) or not 0 < bitrate <= 20_000_000:
             raise ValueError(f"bitrate must be 1..20000000 bit/s, got {bitrate!r}")
@@ -38,6 +43,7 @@ class VcanNamespace:
         self.directory = Path(directory)
         protocol.socket_path(self.directory)
         self.bitrate = bitrate
+        self._detach = detach
         self._hub: subprocess.Popen | None = None
         self._closed = False
 
@@ -57,7 +63,7 @@ class VcanNamespace:
             raise hubproc.VcanError(f"namespace {self.directory} is shut down")
         if self._hub is not None and self._hub.poll() is None:
             return
-        proc = hubproc.start_hub(self.directory, self.bitrate)
+        proc = hubproc.start_hub(self.directory, self.bitrate, detach=self._detach)
         if proc is not None:
             self._hub = proc
 

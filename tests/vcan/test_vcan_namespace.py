@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import can
@@ -197,3 +198,19 @@ def test_cli_bad_input_exits_2(tmp_path: Path) -> None:
     missing = _hilbench("vcan", "exec", "--dir", d, "vcan0", "--", "/nonexistent/dut")
     assert missing.returncode == 2 and "command not found" in missing.stderr
     assert not protocol.hub_running(Path(d))
+
+
+def test_hub_exits_with_its_owner(tmp_path: Path) -> None:
+    d = tmp_path / "ns"
+    owner = subprocess.run(
+        [sys.executable, "-c",
+         "import sys; from bench.vcan.namespace import VcanNamespace; "
+         "VcanNamespace(sys.argv[1]).up('vcan0'); print(open(sys.argv[1] + '/hub.pid').read())",
+         str(d)],
+        cwd=REPO, capture_output=True, text=True, timeout=30, check=True,
+    )
+    pid = int(owner.stdout)
+    deadline = time.monotonic() + 5
+    while pid_alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not pid_alive(pid), "an owned hub outlived the process that started it"
