@@ -20,6 +20,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "bench.perf.cli",
     "bench.vcan.cli",
     "bench.report_cli",
+    "bench.campaign_cli",
     "bench.faults.cli",
 )
 

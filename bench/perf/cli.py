@@ -12,6 +12,7 @@ TARGETS: dict[str, str] = {
     "drivers": "bench.drivers.perf:main",
     "world": "bench.perf.world:main",
     "vcan": "bench.perf.vcan:main",
+    "campaign": "bench.perf.campaign:main",
 }
 
 

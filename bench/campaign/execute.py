@@ -1,0 +1,188 @@
+"""One campaign run, isolated in its own `hilbench run` process and folder.
+
+`execute_run` is a plain function of a picklable task, so the local worker
+pool and a Dask cluster run exactly the same code. The task carries the
+run's scenario as TOML text (workers on other hosts need no shared disk for
+inputs); the outcome carries the results.json record back.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from bench.campaign.design import PlannedRun, fault_arg
+from bench.campaign.spec import Campaign
+
+#: The scenario file each run folder holds (what `hilbench run` was given).
+SCENARIO_FILE = "scenario.toml"
+#: The run process's own stdout and stderr.
+LOG_FILE = "campaign-run.log"
+#: Grace between SIGTERM and SIGKILL when a run overstays its timeout.
+TERM_GRACE_S = 10.0
+#: Exit codes of `hilbench run` that mean "judged" (0 all passed, 1 a verdict failed).
+JUDGED_EXITS = (0, 1)
+
+DONE, CRASHED = "done", "crashed"
+
+_PR_SET_PDEATHSIG = 1
+try:
+    # Resolved now, not in the forked child: loading libc there could deadlock on a lock
+    # another thread held at fork time.
+    _prctl = ctypes.CDLL(None, use_errno=True).prctl
+except (OSError, AttributeError):  # not Linux: runs then outlive a SIGKILLed campaign
+    _prctl = None
+
+
+@dataclass
+class RunTask:
+    """Everything a worker needs to run one planned run."""
+
+    key: str
+    run_dir: str
+    scenario_toml: str
+    seed: int
+    fault_args: list[str] = field(default_factory=list)
+    controller: str | None = None  # None: the worker's reference controller
+    timeout_s: float = 120.0
+    attempt: int = 1
+
+
+@dataclass
+class RunOutcome:
+    """What came back from one attempt: the record, or why there is none."""
+
+    key: str
+    status: str  # DONE or CRASHED
+    attempt: int
+    record: dict[str, Any] | None
+    returncode: int | None
+    elapsed_s: float  # the whole attempt, process start to exit, on the worker
+    host: str
+    error: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def scenario_text(run: PlannedRun, campaign: Campaign) -> str:
+    """The run's scenario file: the base scenario with the campaign's overrides."""
+    raw = dict(run.scenario.raw)
+    raw["name"] = run.scenario.name  # the file is scenario.toml; keep the real name
+    if campaign.duration is not None:
+        raw["duration"] = campaign.duration
+        goal = raw.get("expect", {}).get("goal")
+        if isinstance(goal, dict) and goal.get("within", 0) > campaign.duration:
+            # A goal beyond the shortened run could never be reached; judge it at the end.
+            raw["expect"] = {**raw["expect"], "goal": {**goal, "within": campaign.duration}}
+    if run.driver.table is not None:
+        raw["driver"] = dict(run.driver.table)
+    header = (f"# Campaign {campaign.name!r}, run {run.key}: {run.scenario.path}\n"
+              f"# with the campaign's overrides; the injected fault is given as --fault.\n")
+    return header + tomli_w.dumps(raw)
+
+
+def make_task(run: PlannedRun, campaign: Campaign, out_dir: Path, attempt: int = 1) -> RunTask:
+    """The task for one planned run, its folder under `out_dir/runs/<key>`."""
+    duration = campaign.duration or run.scenario.duration
+    timeout = campaign.timeout_s or duration * 4 + 60
+    return RunTask(key=run.key, run_dir=str(out_dir / "runs" / run.key),
+                   scenario_toml=scenario_text(run, campaign), seed=run.seed,
+                   fault_args=[fault_arg(run.fault)] if run.fault else [],
+                   controller=campaign.controller, timeout_s=timeout, attempt=attempt)
+
+
+def run_command(task: RunTask, scenario_path: Path) -> list[str]:
+    """The `hilbench run` arguments of a task (after `python -m bench.campaign.child`)."""
+    args = ["run", str(scenario_path), "--out", task.run_dir, "--seed", str(task.seed)]
+    for f in task.fault_args:
+        args += ["--fault", f]
+    if task.controller is not None:
+        args += ["--controller", task.controller]
+    return args
+
+
+def _die_with_parent() -> None:
+    if _prctl is not None:
+        _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+
+
+def _env() -> dict[str, str]:
+    # The worker may not have the package installed, only importable from its checkout.
+    root = str(Path(__file__).resolve().parents[2])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+    return env
+
+
+def _tail(path: Path, limit: int = 2000) -> str:
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return ""
+    return data[-limit:].decode("utf-8", "replace")
+
+
+def execute_run(task: RunTask) -> RunOutcome:
+    """Run one task in a fresh `hilbench run` process; never raises for a failed run."""
+    t0 = time.monotonic()
+    run_dir = Path(task.run_dir)
+    # A killed earlier attempt may have left a results.json that is not this attempt's.
+    shutil.rmtree(run_dir, ignore_errors=True)
+    run_dir.mkdir(parents=True)
+    scenario_path = run_dir / SCENARIO_FILE
+    scenario_path.write_text(task.scenario_toml, encoding="utf-8")
+    cmd = [sys.executable, "-m", "bench.campaign.child", *run_command(task, scenario_path)]
+    host = socket.gethostname()
+    log_path = run_dir / LOG_FILE
+    timed_out = False
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log,
+                                stderr=subprocess.STDOUT, env=_env(),
+                                preexec_fn=_die_with_parent)
+        try:
+            rc: int | None = proc.wait(timeout=task.timeout_s)
+        except subprocess.TimeoutExpired:
+            timed_out = True
+            proc.terminate()
+            try:
+                rc = proc.wait(timeout=TERM_GRACE_S)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                rc = proc.wait()
+        except BaseException:
+            # The worker itself is going down: do not leave the run behind.
+            with contextlib.suppress(ProcessLookupError):
+                proc.terminate()
+            raise
+    elapsed = round(time.monotonic() - t0, 3)
+    record = _read_record(run_dir / "results.json")
+    if timed_out:
+        return RunOutcome(task.key, CRASHED, task.attempt, None, rc, elapsed, host,
+                          f"TIMEOUT: killed after {task.timeout_s:g} s\n{_tail(log_path)}")
+    if rc in JUDGED_EXITS and record is not None:
+        return RunOutcome(task.key, DONE, task.attempt, record, rc, elapsed, host)
+    why = f"exit status {rc}" if rc is None or rc >= 0 else f"killed by signal {-rc}"
+    return RunOutcome(task.key, CRASHED, task.attempt, None, rc, elapsed, host,
+                      f"BENCH_CRASHED: {why}, no record\n{_tail(log_path)}")
+
+
+def _read_record(path: Path) -> dict[str, Any] | None:
+    try:
+        runs = json.loads(path.read_text(encoding="utf-8"))["runs"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return runs[0] if isinstance(runs, list) and len(runs) == 1 else None
