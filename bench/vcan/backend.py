@@ -6,6 +6,7 @@ and an environment for launching the unmodified DUT on the interfaces.
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import socket
@@ -21,6 +22,7 @@ from bench.vcan import hubproc, protocol
 from bench.vcan.namespace import VcanNamespace
 
 BACKENDS = ("auto", "kernel", "userspace")
+log = logging.getLogger(__name__)
 
 
 def _preloaded() -> bool:
@@ -158,6 +160,7 @@ def open_can(
     if backend in ("auto", "kernel"):
         setup, why_not_kernel = _open_kernel(names)
         if setup is not None:
+            log.info("CAN backend: kernel (%s)", ", ".join(names))
             return setup
         if backend == "kernel":
             raise hubproc.VcanError(
@@ -172,4 +175,5 @@ def open_can(
         raise
     reason = "requested" if backend == "userspace" else why_not_kernel
     where = f"userspace hub in {namespace.directory} ({reason})"
+    log.info("CAN backend: userspace for %s: %s", ", ".join(names), where)
     return CanSetup("userspace", names, where, namespace)
