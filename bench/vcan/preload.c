@@ -110,6 +110,8 @@ REAL(int, recvmmsg, (int, struct mmsghdr *, unsigned int, int, struct timespec *
 REAL(int, sendmmsg, (int, struct mmsghdr *, unsigned int, int))
 REAL(unsigned int, if_nametoindex, (const char *))
 REAL(char *, if_indextoname, (unsigned int, char *))
+REAL(struct if_nameindex *, if_nameindex, (void))
+REAL(void, if_freenameindex, (struct if_nameindex *))
 
 /* glibc declares the sockaddr arguments as a transparent union under
  * _GNU_SOURCE; these read the plain pointer out of it either way. */
@@ -740,6 +742,44 @@ EXPORT char *if_indextoname(unsigned int ifindex, char buf[IF_NAMESIZE])
 		return buf;
 	}
 	return get_if_indextoname()(ifindex, buf);
+}
+
+/* The kernel's interfaces followed by the hub's; names are malloc'd so
+ * glibc's if_freenameindex() frees the result as it frees its own. */
+EXPORT struct if_nameindex *if_nameindex(void)
+{
+	static __thread struct iface_list list;
+	int hub = hub_list(&list);
+	struct if_nameindex *kernel = get_if_nameindex()();
+	size_t nk = 0;
+	while (kernel && (kernel[nk].if_index || kernel[nk].if_name))
+		nk++;
+	struct if_nameindex *out = calloc(nk + (size_t)hub + 1, sizeof(*out));
+	if (!out) {
+		if (kernel)
+			get_if_freenameindex()(kernel);
+		errno = ENOBUFS;
+		return NULL;
+	}
+	size_t n = 0;
+	for (size_t i = 0; i < nk; i++, n++) {
+		out[n].if_index = kernel[i].if_index;
+		out[n].if_name = strdup(kernel[i].if_name);
+	}
+	for (int i = 0; i < hub; i++, n++) {
+		out[n].if_index = (unsigned)list.info[i].ifindex;
+		out[n].if_name = strndup(list.info[i].name, IFNAMSIZ - 1);
+	}
+	if (kernel)
+		get_if_freenameindex()(kernel);
+	for (size_t i = 0; i < n; i++) {
+		if (!out[i].if_name) {
+			if_freenameindex(out);
+			errno = ENOBUFS;
+			return NULL;
+		}
+	}
+	return out;
 }
 
 /* The interface ioctls answer for hub interfaces on any fd (programs look

@@ -366,6 +366,14 @@ static int case_isolation(void)
 	CHECK(i0 > 0 && i1 > 0 && i0 != i1, "if_nametoindex %d %d", i0, i1);
 	char name[IF_NAMESIZE];
 	CHECK(if_indextoname((unsigned)i1, name) && strcmp(name, if1) == 0, "if_indextoname");
+	struct if_nameindex *all = if_nameindex();
+	CHECK(all != NULL, "if_nameindex");
+	int listed = 0;
+	for (struct if_nameindex *p = all; p->if_index || p->if_name; p++)
+		listed += (strcmp(p->if_name, if0) == 0 && (int)p->if_index == i0) +
+			  (strcmp(p->if_name, if1) == 0 && (int)p->if_index == i1);
+	if_freenameindex(all);
+	CHECK(listed == 2, "if_nameindex lists %s and %s", if0, if1);
 	CHECK(send_std(on0, 0x100, 1) == 0 && send_std(on1, 0x101, 1) == 0, "write on both");
 	struct canfd_frame f;
 	int idx = 0;

@@ -124,3 +124,34 @@ def test_socketcan_burst_is_lossless_and_ordered(namespace: VcanNamespace, count
         _, err = child.communicate(timeout=15)
     assert child.returncode == 0, err
     assert got == list(range(count))
+
+
+THREADED_CHILD = r"""
+import json, threading, can
+rx = can.Bus(interface="socketcan", channel="vcan0")
+tx = can.Bus(interface="socketcan", channel="vcan0")
+got = []
+done = threading.Event()
+class Collect(can.Listener):
+    def on_message_received(self, msg):
+        got.append(msg.arbitration_id)
+        if len(got) == 300:
+            done.set()
+notifier = can.Notifier(rx, [Collect()])
+senders = [threading.Thread(target=lambda base=base: [
+    tx.send(can.Message(arbitration_id=base + i, is_extended_id=False)) for i in range(100)])
+    for base in (0x100, 0x300, 0x500)]
+for t in senders: t.start()
+for t in senders: t.join()
+done.wait(10)
+notifier.stop(); rx.shutdown(); tx.shutdown()
+print(json.dumps(sorted(got)))
+"""
+
+
+def test_socketcan_threads_and_notifier(namespace: VcanNamespace) -> None:
+    child = _child(namespace, THREADED_CHILD)
+    out, err = child.communicate(timeout=30)
+    assert child.returncode == 0, err
+    want = sorted(base + i for base in (0x100, 0x300, 0x500) for i in range(100))
+    assert json.loads(out) == want
