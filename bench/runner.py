@@ -11,6 +11,7 @@ import contextlib
 import os
 import queue
 import resource
+import sys
 import time
 import tty
 import uuid
@@ -170,6 +171,9 @@ def run_scenario(
              and (n != "faults" or fault_specs)]
     nodes = make_nodes(names, opts.controller, opts.ultrasonic)
     nice = raise_priority()
+    # Python's default 5 ms GIL switch interval lets a callback thread (Zenoh, python-can)
+    # hold the stepping thread back for a whole tick's worth; 1 ms keeps the schedule.
+    sys.setswitchinterval(0.001)
     wall0 = time.monotonic()
     cpu0 = _cpu_now()
     with contextlib.ExitStack() as stack:
