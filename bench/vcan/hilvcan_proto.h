@@ -13,8 +13,13 @@
  *                   (16 bytes) or canfd_frame (72 bytes) for the bound
  *                   interface, or hv_sendto_hdr + frame for an explicit
  *                   interface; hub->client frame + hv_rx_trailer.
- *   anything else -> a one-shot request (list, up, down, setopt, status,
- *                   inject, shutdown) answered by one reply packet.
+ *                   A BIND to an unknown interface is answered ENODEV but
+ *                   keeps the connection as an unbound socket (the kernel
+ *                   leaves a socket usable after a failed bind).
+ *   anything else -> a one-shot request (list, up, down, setopt, rebind,
+ *                   inject, shutdown) answered by one reply packet. SETOPT and
+ *                   REBIND name their CAN socket by the token from its BIND,
+ *                   so frames already queued to it stay where they are.
  */
 #ifndef HILVCAN_PROTO_H
 #define HILVCAN_PROTO_H
@@ -44,6 +49,7 @@ enum hv_op {
 	HV_OP_DOWN = 5,
 	HV_OP_SHUTDOWN = 6,
 	HV_OP_INJECT = 7,
+	HV_OP_REBIND = 8,
 	HV_OP_REPLY = 100,
 };
 
@@ -80,6 +86,19 @@ struct hv_setopt_req {
 	struct hv_sockopts opts;
 	/* struct can_filter filters[opts.nfilters]; */
 };
+
+/* Move a CAN socket to another interface (bind() on a connected socket). */
+struct hv_rebind_req {
+	struct hv_hdr hdr;
+	uint64_t token;
+	int32_t ifindex;
+	uint32_t pad;
+	struct hv_sockopts opts;
+	/* struct can_filter filters[opts.nfilters]; */
+};
+
+/* hv_reply.err for a SETOPT or REBIND token the hub does not know (it restarted). */
+#define HV_ERR_UNKNOWN_TOKEN ESTALE
 
 struct hv_reply {
 	struct hv_hdr hdr; /* op = HV_OP_REPLY */

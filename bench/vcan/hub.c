@@ -22,6 +22,7 @@
 #include <string.h>
 #include <sys/epoll.h>
 #include <sys/file.h>
+#include <sys/random.h>
 #include <sys/resource.h>
 #include <sys/signalfd.h>
 #include <sys/socket.h>
@@ -338,7 +339,12 @@ static int make_can_client(struct client *c)
 	c->kind = CLIENT_CAN;
 	c->can_slot = n_can;
 	can_clients[n_can++] = c;
-	c->token = ++next_token;
+	/* Random, so a token kept across a hub restart can never name another socket. */
+	uint64_t t = 0;
+	while (t == 0)
+		if (getrandom(&t, sizeof(t), 0) != (ssize_t)sizeof(t))
+			t = now_ns(CLOCK_REALTIME) ^ ((uint64_t)getpid() << 40) ^ ++next_token;
+	c->token = t;
 	return 0;
 }
 
@@ -464,19 +470,44 @@ static bool handle_request(struct client *c, const char *buf, size_t len)
 		}
 		bool specific = b->ifindex != 0 && b->ifindex != HV_IFINDEX_TXONLY;
 		const struct iface *it = specific ? iface_by_index(b->ifindex) : NULL;
-		if (specific && !it) {
-			reply(c->fd, ENODEV, 0, 0, 0);
-			return false;
-		}
 		int err = make_can_client(c);
 		if (err) {
 			reply(c->fd, err, 0, 0, 0);
 			return false;
 		}
-		c->ifindex = b->ifindex;
 		set_filters(c, &b->opts, (const struct can_filter *)(b + 1));
+		if (specific && !it) {
+			c->ifindex = HV_IFINDEX_TXONLY; /* still a socket, just not bound */
+			reply(c->fd, ENODEV, c->ifindex, 0, c->token);
+			return true;
+		}
+		c->ifindex = b->ifindex;
 		reply(c->fd, 0, c->ifindex, it ? it->mtu : CANFD_MTU, c->token);
 		return true;
+	}
+	case HV_OP_REBIND: {
+		const struct hv_rebind_req *q = (const struct hv_rebind_req *)buf;
+		if (len < sizeof(*q) || !opts_ok(&q->opts, len - sizeof(*q))) {
+			reply(c->fd, EINVAL, 0, 0, 0);
+			return false;
+		}
+		struct client *target = NULL;
+		for (size_t i = 0; i < n_can && !target; i++)
+			if (can_clients[i]->token == q->token && !can_clients[i]->dead)
+				target = can_clients[i];
+		if (!target) {
+			reply(c->fd, HV_ERR_UNKNOWN_TOKEN, 0, 0, 0);
+			return false;
+		}
+		const struct iface *it = q->ifindex ? iface_by_index(q->ifindex) : NULL;
+		if (q->ifindex < 0 || (q->ifindex && !it)) {
+			reply(c->fd, ENODEV, 0, 0, q->token); /* the old binding stays, as in raw_bind() */
+			return false;
+		}
+		target->ifindex = q->ifindex;
+		set_filters(target, &q->opts, (const struct can_filter *)(q + 1));
+		reply(c->fd, 0, target->ifindex, it ? it->mtu : CANFD_MTU, q->token);
+		return false;
 	}
 	case HV_OP_SETOPT: {
 		const struct hv_setopt_req *s = (const struct hv_setopt_req *)buf;
@@ -491,7 +522,7 @@ static bool handle_request(struct client *c, const char *buf, size_t len)
 			reply(c->fd, 0, can_clients[i]->ifindex, 0, s->token);
 			return false;
 		}
-		reply(c->fd, ENODEV, 0, 0, 0);
+		reply(c->fd, HV_ERR_UNKNOWN_TOKEN, 0, 0, 0);
 		return false;
 	}
 	case HV_OP_LIST:

@@ -347,17 +347,10 @@ static int replace_socket(int fd)
 	return err;
 }
 
-/* Connect `fd` to the hub as a CAN socket on `ifindex` (HV_IFINDEX_TXONLY:
- * an unbound socket that only sends with sendto()). */
+/* Connect the unconnected `fd` to the hub as a CAN socket on `ifindex`
+ * (HV_IFINDEX_TXONLY: an unbound socket, which only sends with sendto()). */
 static int hub_attach(struct vsock *vs, int fd, int32_t ifindex)
 {
-	if (vs->connected) {
-		int err = replace_socket(fd);
-		if (err)
-			return err;
-		vs->connected = false;
-		vs->bound = false;
-	}
 	int err = hub_connect(fd);
 	if (err) /* no hub means no interfaces */
 		return (err == ENOENT || err == ECONNREFUSED) ? ENODEV : err;
@@ -379,16 +372,49 @@ static int hub_attach(struct vsock *vs, int fd, int32_t ifindex)
 	if (get_send()(fd, req, rlen, MSG_NOSIGNAL) == (ssize_t)rlen)
 		n = hub_recv(fd, &rep, sizeof(rep));
 	free(req);
-	if (n != (ssize_t)sizeof(rep) || rep.hdr.op != HV_OP_REPLY || rep.err) {
+	if (n != (ssize_t)sizeof(rep) || rep.hdr.op != HV_OP_REPLY || !rep.token) {
+		/* The hub closed the connection (or never answered): start afresh. */
 		err = (n == (ssize_t)sizeof(rep) && rep.err) ? rep.err : ENODEV;
 		replace_socket(fd);
 		return err;
 	}
+	/* Even a refused bind leaves a connected, unbound socket behind. */
 	vs->connected = true;
+	vs->token = rep.token;
+	if (rep.err)
+		return rep.err;
 	vs->bound = ifindex != HV_IFINDEX_TXONLY;
 	vs->ifindex = vs->bound ? rep.ifindex : 0;
 	vs->mtu = rep.mtu;
-	vs->token = rep.token;
+	return 0;
+}
+
+/* bind() on a socket the hub already knows: the same connection moves, so
+ * frames already queued stay readable, as after a kernel rebind. */
+static int hub_rebind(struct vsock *vs, int32_t ifindex)
+{
+	size_t flen = vs->nfilters * sizeof(struct can_filter);
+	size_t rlen = sizeof(struct hv_rebind_req) + flen;
+	struct hv_rebind_req *req = calloc(1, rlen);
+	if (!req)
+		return ENOMEM;
+	req->hdr.magic = HV_MAGIC;
+	req->hdr.op = HV_OP_REBIND;
+	req->token = vs->token;
+	req->ifindex = ifindex;
+	fill_opts(vs, &req->opts);
+	if (flen)
+		memcpy(req + 1, vs->filters, flen);
+	struct hv_reply rep;
+	ssize_t n = hub_request(req, rlen, &rep, sizeof(rep));
+	free(req);
+	if (n != (ssize_t)sizeof(rep) || rep.hdr.op != HV_OP_REPLY)
+		return ENODEV; /* no hub, no interfaces */
+	if (rep.err)
+		return rep.err;
+	vs->bound = true;
+	vs->ifindex = rep.ifindex;
+	vs->mtu = rep.mtu;
 	return 0;
 }
 
@@ -399,6 +425,17 @@ static int vs_bind(struct vsock *vs, int fd, const struct sockaddr *addr, sockle
 		return EINVAL;
 	if (ca->can_ifindex < 0)
 		return ENODEV;
+	if (vs->connected) {
+		int err = hub_rebind(vs, ca->can_ifindex);
+		if (err != HV_ERR_UNKNOWN_TOKEN)
+			return err;
+		/* The hub restarted and forgot this socket: reconnect. */
+		err = replace_socket(fd);
+		if (err)
+			return err;
+		vs->connected = false;
+		vs->bound = false;
+	}
 	return hub_attach(vs, fd, ca->can_ifindex);
 }
 
@@ -408,6 +445,7 @@ EXPORT int socket(int domain, int type, int protocol)
 {
 	if (domain != PF_CAN)
 		return get_socket()(domain, type, protocol);
+	int saved_errno = errno;
 	int base = type & ~(SOCK_NONBLOCK | SOCK_CLOEXEC);
 	if (base != SOCK_RAW || (protocol != CAN_RAW && protocol != 0)) {
 		/* BCM, ISO-TP and J1939 are not emulated. */
@@ -438,6 +476,10 @@ EXPORT int socket(int domain, int type, int protocol)
 	pthread_mutex_lock(&lock);
 	table_clear(fd);
 	int err = table_set(fd, vs);
+	/* Join the hub at once where there is one, so an unbound socket polls as
+	 * writable, as the kernel's does; without a hub bind() connects later. */
+	if (!err)
+		hub_attach(vs, fd, HV_IFINDEX_TXONLY);
 	pthread_mutex_unlock(&lock);
 	if (err) {
 		get_close()(fd);
@@ -446,6 +488,7 @@ EXPORT int socket(int domain, int type, int protocol)
 		errno = err;
 		return -1;
 	}
+	errno = saved_errno;
 	return fd;
 }
 
@@ -629,7 +672,7 @@ static int vs_setsockopt(struct vsock *vs, int name, const void *val, socklen_t 
 	default:
 		return ENOPROTOOPT; /* CAN_RAW_XL_FRAMES and later are not emulated */
 	}
-	if (vs->connected)
+	if (vs->bound) /* an unbound socket receives nothing; bind() sends the options */
 		push_opts(vs);
 	return 0;
 }

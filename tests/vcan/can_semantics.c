@@ -537,6 +537,41 @@ static int case_batch_calls(void)
 	return 0;
 }
 
+/* Things done to a socket before bind() carry over, as with the kernel. */
+static int case_before_bind(void)
+{
+	int s = socket(PF_CAN, SOCK_RAW, CAN_RAW), tx = open_raw(if0, 0), tx1 = open_raw(if1, 0);
+	CHECK(s >= 0 && tx >= 0 && tx1 >= 0, "open");
+	struct pollfd p = { .fd = s, .events = POLLIN | POLLOUT };
+	CHECK(poll(&p, 1, 0) == 1 && p.revents == POLLOUT, "an unbound socket polls writable only (revents %#x)",
+	      p.revents);
+	int ep = epoll_create1(0);
+	struct epoll_event ev = { .events = EPOLLIN, .data.fd = s }, out;
+	CHECK(ep >= 0 && epoll_ctl(ep, EPOLL_CTL_ADD, s, &ev) == 0, "epoll add before bind");
+	struct sockaddr_can addr = { .can_family = AF_CAN, .can_ifindex = ifindex_of(if0) };
+	CHECK(bind(s, (struct sockaddr *)&addr, sizeof(addr)) == 0, "bind");
+	CHECK(send_std(tx, 0x41, 1) == 0, "write");
+	CHECK(epoll_wait(ep, &out, 1, 1000) == 1 && out.data.fd == s, "the epoll set from before bind still works");
+	/* Rebinding keeps what is already queued. */
+	addr.can_ifindex = ifindex_of(if1);
+	CHECK(bind(s, (struct sockaddr *)&addr, sizeof(addr)) == 0, "rebind to %s", if1);
+	struct canfd_frame f;
+	CHECK(recv_frame(s, &f, 1000, NULL, NULL) == CAN_MTU && f.can_id == 0x41, "frame queued before the rebind");
+	CHECK(send_std(tx, 0x42, 1) == 0 && send_std(tx1, 0x43, 1) == 0, "write on both");
+	CHECK(recv_frame(s, &f, 1000, NULL, NULL) == CAN_MTU && f.can_id == 0x43, "now on %s: got %#x", if1, f.can_id);
+	CHECK(readable(s, 100) == 0, "nothing from %s", if0);
+	/* A failed bind leaves the binding as it was. */
+	addr.can_ifindex = 0x7ffffff0;
+	CHECK(bind(s, (struct sockaddr *)&addr, sizeof(addr)) < 0 && errno == ENODEV, "bind to unknown ifindex");
+	CHECK(send_std(tx1, 0x44, 1) == 0 && recv_frame(s, &f, 1000, NULL, NULL) == CAN_MTU && f.can_id == 0x44,
+	      "still bound to %s", if1);
+	close(ep);
+	close(s);
+	close(tx);
+	close(tx1);
+	return 0;
+}
+
 /* A reader that falls behind loses frames and learns how many via SO_RXQ_OVFL. */
 static int case_drop_count(void)
 {
@@ -593,6 +628,26 @@ static int case_wait_gone(void)
 	}
 }
 
+/* Bind, wait for a line on stdin (the hub is restarted meanwhile), bind
+ * again and send 0x55: a socket outlives its hub. */
+static int case_rebind_after_restart(void)
+{
+	int s = open_raw(if0, 0);
+	CHECK(s >= 0, "open/bind");
+	printf("bound\n");
+	fflush(stdout);
+	char line[16];
+	CHECK(fgets(line, sizeof(line), stdin) != NULL, "go line");
+	struct can_frame f;
+	CHECK(read(s, &f, sizeof(f)) < 0 && errno == ENODEV, "the old hub is gone");
+	struct sockaddr_can addr = { .can_family = AF_CAN, .can_ifindex = ifindex_of(if0) };
+	CHECK(addr.can_ifindex > 0, "%s exists in the new hub", if0);
+	CHECK(bind(s, (struct sockaddr *)&addr, sizeof(addr)) == 0, "bind again");
+	CHECK(send_std(s, 0x55, 1) == 0, "write via the new hub");
+	close(s);
+	return 0;
+}
+
 /* Bind and then wait to be killed: a client that crashes. */
 static int case_hang(void)
 {
@@ -625,8 +680,10 @@ static const struct named_case cases[] = {
 	{ "unbound_and_rebind", case_unbound_and_rebind },
 	{ "batch_calls", case_batch_calls },
 	{ "drop_count", case_drop_count },
+	{ "before_bind", case_before_bind },
 	{ "wait_gone", case_wait_gone },
 	{ "hang", case_hang },
+	{ "rebind_after_restart", case_rebind_after_restart },
 };
 
 int main(int argc, char **argv)

@@ -30,6 +30,7 @@ CASES = [
     "unbound_and_rebind",
     "batch_calls",
     "drop_count",
+    "before_bind",
 ]
 
 
@@ -86,3 +87,25 @@ def test_crashed_client_does_not_disturb_others(
         assert [m.arbitration_id for m in got if m is not None] == [0x200 + i for i in range(50)]
         clients = {i.name: i.clients for i in namespace.interfaces()}
         assert clients["vcan0"] == 2, "the crashed clients were not cleaned up"
+
+
+def test_socket_survives_hub_restart(namespace: VcanNamespace, semantics_binary: Path) -> None:
+    proc = subprocess.Popen(
+        [str(semantics_binary), "rebind_after_restart", "vcan0", "vcan1", "vcan2"],
+        env=namespace.child_env(), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True,
+    )
+    assert proc.stdout is not None and proc.stdin is not None
+    assert proc.stdout.readline().strip() == "bound"
+    pid = hub_pid(namespace.directory)
+    assert pid is not None
+    os.kill(pid, signal.SIGKILL)
+    namespace._hub.wait()
+    namespace.up("vcan0")  # a fresh hub in the same namespace
+    with namespace.bus("vcan0") as rx:
+        proc.stdin.write("go\n")
+        proc.stdin.flush()
+        got = rx.recv(5.0)
+        out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, out + err
+    assert got is not None and got.arbitration_id == 0x55
