@@ -134,7 +134,9 @@ def _minimise(campaign, summary, out: Path, count: int, budget: int, console: Co
         console.print(f"minimising {f.key} ({budget} probe runs at most) ...")
         m = minimise(make_task(run, campaign, out), run.fault, out / "minimised", budget)
         console.print(f"  {m.original} for {m.original_duration:g} s -> {m.fault} for "
-                      f"{m.duration:g} s ({len(m.probes)} probes): {m.scenario_file}")
+                      f"{m.duration:g} s ({len(m.probes)} probes, "
+                      f"{'confirmed failing' if m.confirmed else 'NOT confirmed'}): "
+                      f"{m.scenario_file}")
         cases.append(m)
     return cases
 
@@ -184,6 +186,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     data = summary.as_dict()
     data["minimised"] = [{"key": m.key, "original": m.original, "fault": m.fault,
                           "duration": m.duration, "probes": len(m.probes),
+                          "confirmed": m.confirmed,
                           "scenario_file": str(m.scenario_file)} for m in cases]
     (out / SUMMARY_FILE).write_text(json.dumps(data, indent=2), encoding="utf-8")
     page = write_page(summary, out, cases)

@@ -8,12 +8,15 @@ reproduction. Steps, each kept only if the run still fails:
 1. the fault's duration: a fault to the end of the run gets a finite one,
    then it is bisected down toward MIN_FAULT_S;
 2. each parameter with a known neutral value (where the fault does nothing,
-   e.g. rate 0, gain 1, a pop-up its default, far enough to stop) is tried at that
-   value, then bisected from its value toward it;
+   e.g. rate 0, gain 1, a pop-up at its default 1 m, far enough to stop) is tried
+   at that value, then bisected from its value toward it;
 3. the run's duration is bisected down toward the fault's end.
 
 The result is written as a scenario file with the fault in its [[faults]],
-so `hilbench run FILE --seed N` replays it.
+so `hilbench run FILE --seed N` replays it, and that file is run once more
+to confirm it fails: real-time runs are not bit-reproducible, and a case
+shrunk to the edge may pass on a second try; then the minimiser steps back
+to the previous (less shrunk) failing case and confirms that instead.
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ MIN_FAULT_S = 0.1
 MIN_AFTER_FAULT_S = 0.5
 #: Bisection steps per quantity (each is one run).
 STEPS = 3
+#: Failing cases tried, most shrunk first, when confirming the result.
+CONFIRM_TRIES = 3
 
 #: (kind, parameter) -> the value at which the fault has no effect; parameters without an
 #: entry keep their value. Kinds not listed use the per-parameter defaults of _NEUTRAL_ANY.
@@ -81,6 +86,8 @@ class Minimised:
     duration: float
     probes: list[Probe] = field(default_factory=list)
     scenario_file: Path | None = None
+    confirmed: bool = False  # the written file failed again when run on its own
+    confirm_runs: list[str] = field(default_factory=list)  # folders of the confirming runs
 
     @property
     def shrunk(self) -> bool:
@@ -108,6 +115,7 @@ class _Prober:
         self.task, self.out_dir, self.budget = task, out_dir, budget
         self.base = tomllib.loads(task.scenario_toml)
         self.probes: list[Probe] = []
+        self.confirmed: list[str] = []
 
     def left(self) -> bool:
         return len(self.probes) < self.budget
@@ -129,6 +137,17 @@ class _Prober:
         names = [v["name"] for v in (out.record or {}).get("verdicts", []) if not v["passed"]]
         self.probes.append(Probe(dict(fault), duration, failed, names, str(probe_dir)))
         return failed
+
+    def confirm(self, scenario_file: Path) -> bool:
+        """Run the written case file as it is; True when it fails (not just on timing)."""
+        run_dir = self.out_dir / f"confirm-{len(self.confirmed)}"
+        task = RunTask(key=f"{self.task.key}-confirm", run_dir=str(run_dir),
+                       scenario_toml=scenario_file.read_text(encoding="utf-8"),
+                       seed=self.task.seed, controller=self.task.controller,
+                       timeout_s=self.task.timeout_s)
+        out = execute_run(task)
+        self.confirmed.append(str(run_dir))
+        return out.record is not None and controller_failed(out.record)
 
 
 def minimise(task: RunTask, fault: Mapping[str, Any], out_dir: Path,
@@ -166,8 +185,19 @@ def minimise(task: RunTask, fault: Mapping[str, Any], out_dir: Path,
     if floor < duration and p.left():
         duration = _bisect(duration, floor, lambda d: p.fails(best, d), STEPS)
 
-    result.fault, result.duration, result.probes = best, duration, p.probes
-    result.scenario_file = write_case(p.base, best, duration, task, out_dir / f"{task.key}.toml")
+    # 4. Confirm by running the written file; step back while it does not fail again.
+    history = [(dict(fault), float(p.base["duration"]))]
+    history += [(pr.fault, pr.duration) for pr in p.probes if pr.failed]
+    path = out_dir / f"{task.key}.toml"
+    for case_fault, case_duration in reversed(history[-CONFIRM_TRIES:]):
+        write_case(p.base, case_fault, case_duration, task, path)
+        if p.confirm(path):
+            result.fault, result.duration, result.confirmed = case_fault, case_duration, True
+            break
+    else:
+        result.fault, result.duration = history[0]
+        write_case(p.base, *history[0], task, path)
+    result.probes, result.scenario_file, result.confirm_runs = p.probes, path, p.confirmed
     return result
 
 

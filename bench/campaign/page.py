@@ -115,7 +115,8 @@ def _minimised(cases: Sequence[Minimised], out_dir: Path) -> str:
         link = f'<a href="{_e(os.path.relpath(f, out_dir))}">{_e(f.name)}</a>' if f else ""
         rows.append(f"<tr><td class=l>{_e(m.key)}</td><td class=l><code>{_e(m.original)}"
                     f"</code> for {m.original_duration:g} s</td><td class=l><code>{_e(m.fault)}"
-                    f"</code> for {m.duration:g} s</td><td>{len(m.probes)}</td>"
+                    f"</code> for {m.duration:g} s{'' if m.confirmed else ' (NOT confirmed)'}"
+                    f"</td><td>{len(m.probes)}</td>"
                     f"<td class=l>{link}</td></tr>")
     return ("<table><tr><th class=l>run</th><th class=l>original fault</th>"
             "<th class=l>minimal fault still failing</th><th>probe runs</th>"

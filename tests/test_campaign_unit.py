@@ -1,0 +1,214 @@
+"""Campaign machinery without real-time runs: files, designs, store, summary, crash handling."""
+
+from __future__ import annotations
+
+import collections
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from bench.campaign.design import NO_FAULT, fault_arg, plan, plan_digest
+from bench.campaign.engine import plan_rows
+from bench.campaign.execute import CRASHED, DONE, RunOutcome, RunTask, execute_run, make_task
+from bench.campaign.spec import CampaignError, load_campaign
+from bench.campaign.store import CampaignStore, FinalRun, StoreMismatch
+from bench.campaign.summary import FAIL, PASS, TIMING, classify, summarise, wilson
+from bench.faults.spec import parse_fault_arg, validate_spec
+
+BASE = """
+name = "t"
+seed = 3
+scenarios = ["basic/open_space.toml", "safety/ahead.toml"]
+seeds = [1, 2]
+drivers = ["scenario", {name = "fwd", model = "keypress", timeline = [{t = 0, keys = "up"}]}]
+[run]
+duration = 2.0
+[design]
+type = "%s"
+budget = %d
+baseline = true
+[[faults]]
+kind = "world_popup"
+target = "world"
+start = {min = 0.5, max = 1.5, levels = 2}
+ahead = [0.15, 1.5]
+[[faults]]
+kind = "sonar_off"
+target = ["all", "sensor3"]
+start = 1.0
+duration = {min = 0.25, max = 1.0}
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "c.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text), encoding="utf-8")
+    return p
+
+
+def campaign(tmp_path: Path, design: str = "lhs", budget: int = 24):
+    return load_campaign(write(tmp_path, BASE % (design, budget)))
+
+
+@pytest.mark.parametrize(("snippet", "field"), [
+    ('[design]\ntype = "sobol"\nbudget = 3', "design.type"),
+    ('[design]\ntype = "grid"', "design.budget"),
+    ('[[faults]]\nkind = "sonar_offf"\ntarget = "all"', "faults[0].kind"),
+    ('[[faults]]\nkind = "sonar_off"\ntarget = "sensor99"', "faults[0].target"),
+    ('[[faults]]\nkind = "can_drop"\ntarget = "joystick"\nrate = {min = 0.1, max = 1.5}',
+     "faults[0].rate"),
+    ('[[faults]]\nkind = "can_drop"\ntarget = "joystick"\nrate = {min = 0.9, max = 0.1}',
+     "faults[0].rate.min"),
+    ('seeds = [1, -2]', "seeds[1]"),
+    ('[run]\nduration = 0', "run.duration"),
+    ('bogus = 1', "bogus"),
+])
+def test_bad_campaign_names_the_field(tmp_path: Path, snippet: str, field: str) -> None:
+    top, tables = ("", snippet) if snippet.startswith("[") else (snippet, "")
+    design = "" if "[design]" in snippet else "[design]\nbudget = 10\nbaseline = true\n"
+    text = f'{top}\nscenarios = ["basic/open_space.toml"]\n{design}{tables}\n'
+    with pytest.raises(CampaignError) as err:
+        load_campaign(write(tmp_path, text))
+    assert err.value.field == field, str(err.value)
+
+
+def test_grid_is_the_full_product_and_respects_the_budget(tmp_path: Path) -> None:
+    # 2 scenarios x 2 drivers x 2 seeds x (1 baseline + 2 starts x 2 aheads + 2 targets x 2
+    # durations) = 8 x 9 = 72.
+    runs = plan(campaign(tmp_path, "grid", 72))
+    assert len(runs) == 72
+    assert len({r.key for r in runs}) == 72
+    assert sum(r.fault_name == NO_FAULT for r in runs) == 8
+    with pytest.raises(CampaignError, match="72 runs") as err:
+        plan(campaign(tmp_path, "grid", 71))
+    assert err.value.field == "design.budget"
+
+
+def test_lhs_balances_every_categorical_factor(tmp_path: Path) -> None:
+    runs = plan(campaign(tmp_path, "lhs", 24))
+    assert len(runs) == 24
+    for factor, levels in (("scenario", 2), ("driver", 2), ("seed", 2), ("fault", 3)):
+        counts = collections.Counter(r.factors()[factor] for r in runs)
+        assert len(counts) == levels
+        assert max(counts.values()) - min(counts.values()) <= 1, (factor, counts)
+    starts = [r.fault["start"] for r in runs if r.fault_name == "world_popup"]
+    assert all(0.5 <= s <= 1.5 for s in starts)
+
+
+def test_sampled_designs_are_reproducible_and_seeded(tmp_path: Path) -> None:
+    for design in ("random", "lhs"):
+        a = plan(campaign(tmp_path, design, 20))
+        b = plan(campaign(tmp_path, design, 20))
+        assert [r.key for r in a] == [r.key for r in b]
+    other = load_campaign(write(tmp_path, (BASE % ("lhs", 20)).replace("seed = 3", "seed = 4")))
+    assert plan_digest(plan(other)) != plan_digest(plan(campaign(tmp_path, "lhs", 20)))
+
+
+def test_fault_arg_reads_back_as_the_same_fault(tmp_path: Path) -> None:
+    for r in plan(campaign(tmp_path, "random", 30)):
+        if r.fault is None:
+            continue
+        again = parse_fault_arg(fault_arg(r.fault))
+        assert validate_spec(again).as_table() == validate_spec(r.fault).as_table()
+
+
+def test_run_scenario_file_carries_the_overrides(tmp_path: Path) -> None:
+    import tomllib
+
+    c = campaign(tmp_path, "grid", 72)
+    run = next(r for r in plan(c) if r.driver.name == "fwd" and r.fault)
+    task = make_task(run, c, tmp_path / "out")
+    raw = tomllib.loads(task.scenario_toml)
+    assert raw["duration"] == 2.0 and raw["name"] == run.scenario.name
+    assert raw["driver"]["model"] == "keypress"
+    assert task.fault_args == [fault_arg(run.fault)]
+    assert task.run_dir.endswith(f"runs/{run.key}")
+
+
+def test_wilson_interval() -> None:
+    lo, hi = wilson(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-3)
+    lo, hi = wilson(5, 10)
+    assert lo == pytest.approx(0.2366, abs=1e-3) and hi == pytest.approx(0.7634, abs=1e-3)
+    assert wilson(0, 0) == (0.0, 1.0)
+
+
+def _record(*failed: str) -> dict:
+    names = ["collision", "dut_alive", "timing"]
+    return {"verdicts": [{"name": n, "passed": n not in failed, "detail": n} for n in names],
+            "scenario_path": "s.toml", "seed": 1, "dut": "x", "wall_s": 2.0, "run_dir": ""}
+
+
+def test_timing_degraded_is_kept_apart_from_controller_failures() -> None:
+    def final(*failed: str) -> FinalRun:
+        return FinalRun("k", DONE, 1, _record(*failed), {})
+
+    assert classify(final()) == PASS
+    assert classify(final("timing")) == TIMING
+    assert classify(final("collision", "timing")) == FAIL
+    assert classify(FinalRun("k", CRASHED, 2, None, {})) == "crashed"
+
+
+def _outcome(key: str, status: str, attempt: int, *failed: str) -> RunOutcome:
+    return RunOutcome(key, status, attempt, _record(*failed) if status == DONE else None,
+                      1 if failed else 0, 3.5, "host")
+
+
+def test_store_commits_once_retries_a_crash_once_and_resumes(tmp_path: Path) -> None:
+    c = campaign(tmp_path, "lhs", 6)
+    runs = plan(c)
+    rows = plan_rows(runs, {r.key: [] for r in runs})
+    db = tmp_path / "campaign.sqlite"
+    with CampaignStore(db) as store:
+        store.save_plan(c.name, plan_digest(runs), rows)
+        assert store.commit(_outcome(runs[0].key, DONE, 1)) is True
+        assert store.commit(_outcome(runs[1].key, CRASHED, 1)) is False  # retried
+        assert store.commit(_outcome(runs[2].key, CRASHED, 1)) is False
+        assert store.commit(_outcome(runs[2].key, CRASHED, 2)) is True  # crashed twice: final
+        assert store.commit(_outcome(runs[3].key, DONE, 1, "collision")) is True
+    with CampaignStore(db) as store:  # a fresh process after a kill
+        store.save_plan(c.name, plan_digest(runs), rows)  # same plan: accepted
+        assert store.finished_keys() == {runs[0].key, runs[2].key, runs[3].key}
+        assert store.crash_count(runs[1].key) == 1
+        import sqlite3
+
+        with pytest.raises(sqlite3.IntegrityError):  # a finished run cannot be recorded twice
+            store.commit(_outcome(runs[0].key, DONE, 2))
+        s = summarise(c.name, store.plan(), store.final_runs())
+        assert s.counts == {PASS: 1, FAIL: 1, TIMING: 0, "crashed": 1}
+        assert [f.key for f in s.failing] == [runs[3].key]
+        assert s.failing[0].reproduce.startswith("hilbench run s.toml --seed 1")
+        assert s.overhead["mean_s"] == pytest.approx(1.5)
+        with pytest.raises(StoreMismatch, match="changed"):
+            store.save_plan(c.name, "another-digest", rows)
+
+
+def test_coverage_counts_planned_and_finished_per_cell(tmp_path: Path) -> None:
+    c = campaign(tmp_path, "grid", 72)
+    runs = plan(c)
+    rows = plan_rows(runs, {r.key: [] for r in runs})
+    finished = [FinalRun(r.key, DONE, 1, _record(), {}) for r in runs[:10]]
+    s = summarise(c.name, rows, finished)
+    assert sum(cell.planned for cell in s.coverage) == 72
+    assert sum(cell.finished for cell in s.coverage) == 10
+    assert {cell.fault for cell in s.coverage} == {"none", "world_popup", "sonar_off"}
+    assert len(s.coverage) == 3 * 2 * 2
+
+
+def test_a_run_that_crashes_the_bench_is_a_crashed_outcome(tmp_path: Path) -> None:
+    # A scenario the bench cannot load: `hilbench run` exits 2 and writes no record.
+    task = RunTask(key="bad", run_dir=str(tmp_path / "bad"), scenario_toml="duration = -1\n",
+                   seed=0)
+    out = execute_run(task)
+    assert out.status == CRASHED and out.record is None and out.returncode == 2
+    assert "BENCH_CRASHED" in out.error and "duration" in out.error
+
+
+def test_a_run_over_its_timeout_is_killed_and_crashed(tmp_path: Path) -> None:
+    scenario = (Path(__file__).parents[1] / "bench/scenarios/basic/open_space.toml").read_text()
+    task = RunTask(key="slow", run_dir=str(tmp_path / "slow"), scenario_toml=scenario,
+                   seed=0, timeout_s=1.0)
+    out = execute_run(task)
+    assert out.status == CRASHED and out.error.startswith("TIMEOUT")
+    assert out.returncode is not None  # the run process was reaped, not left behind
