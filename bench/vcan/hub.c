@@ -386,8 +386,7 @@ static void route(struct iface *it, const struct canfd_frame *frame, size_t size
 				/* A slow reader loses frames, as with a full rcvbuf. */
 				it->drops++;
 				r->drops++;
-			}
-			else {
+			} else {
 				mark_dead(r);
 			}
 		}
