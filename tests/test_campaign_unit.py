@@ -212,3 +212,43 @@ def test_a_run_over_its_timeout_is_killed_and_crashed(tmp_path: Path) -> None:
     out = execute_run(task)
     assert out.status == CRASHED and out.error.startswith("TIMEOUT")
     assert out.returncode is not None  # the run process was reaped, not left behind
+
+
+def test_cli_bad_file_exits_2_naming_the_field(tmp_path: Path, capsys) -> None:
+    from bench.cli import main
+
+    bad = write(tmp_path, BASE % ("sobol", 5))
+    assert main(["campaign", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "design.type" in capsys.readouterr().err
+    assert main(["campaign", str(tmp_path / "missing.toml")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_cli_plan_lists_every_run(tmp_path: Path, capsys) -> None:
+    from bench.cli import main
+
+    path = write(tmp_path, BASE % ("lhs", 9))
+    assert main(["campaign", str(path), "--plan"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[-1] == "9 runs (lhs design, budget 9)"
+    assert [line.split("\t")[0] for line in out[:-1]] == [r.key for r in plan(load_campaign(path))]
+
+
+def test_cli_refuses_to_mix_campaigns_in_one_folder(tmp_path: Path, capsys) -> None:
+    from bench.cli import main
+
+    c = campaign(tmp_path, "lhs", 4)
+    runs = plan(c)
+    out = tmp_path / "o"
+    with CampaignStore(out / "campaign.sqlite") as store:
+        store.save_plan(c.name, plan_digest(runs), plan_rows(runs, {r.key: [] for r in runs}))
+        store.commit(_outcome(runs[0].key, DONE, 1))
+    path = write(tmp_path, BASE % ("lhs", 4))
+    assert main(["campaign", str(path), "--out", str(out)]) == 2
+    assert "--resume" in capsys.readouterr().err
+    changed = write(tmp_path, BASE % ("lhs", 5), "changed.toml")
+    assert main(["campaign", str(changed), "--out", str(out), "--resume"]) == 2
+    assert "campaign file changed" in capsys.readouterr().err
+    # --summary-only reads what the store holds without running anything.
+    assert main(["campaign", str(path), "--out", str(out), "--summary-only"]) == 1
+    assert (out / "campaign.html").exists() and (out / "summary.json").exists()
