@@ -145,6 +145,10 @@ def _maze_section(views: list[RunView]) -> str:
         f"<td class=\"num\">{maze.PAPER_COLLISIONS}</td>"
         "<td>not reported</td><td>not reported</td><td>not reported</td>"
         "<td>not reported</td></tr></table>")
+    drawable = [v for v in views if v.pose and v.obstacles]
+    if drawable:
+        rows.append(trajectory_svg(drawable[0], overlay=drawable, svg_id="traj-maze-trials",
+                                   title=f"All {len(drawable)} trials (as Fig. 9)"))
     rows.append("<p>The paper gives only its maze's picture (Fig. 8), not its dimensions; our "
                 "maze (bench/scenarios/maze/README.md) is a reconstruction, so completion "
                 "times compare in kind, not to the second. Completion is the sim time at which "
@@ -204,9 +208,10 @@ def _recording_links(v: RunView) -> str:
     return ", ".join(links)
 
 
-def _bounds(v: RunView) -> tuple[float, float, float, float]:
-    xs: list[float] = [p[1] for p in v.pose]
-    ys: list[float] = [p[2] for p in v.pose]
+def _bounds(v: RunView, poses: list[list[tuple[float, float, float, float]]]
+            ) -> tuple[float, float, float, float]:
+    xs: list[float] = [p[1] for pose in poses for p in pose]
+    ys: list[float] = [p[2] for pose in poses for p in pose]
     for o in v.obstacles:
         if isinstance(o, Circle):
             xs += [o.x - o.radius, o.x + o.radius]
@@ -227,9 +232,17 @@ def _bounds(v: RunView) -> tuple[float, float, float, float]:
     return min(xs) - pad, max(xs) + pad, min(ys) - pad, max(ys) + pad
 
 
-def trajectory_svg(v: RunView, width: int = 900) -> str:
-    """The run seen from above: path coloured by speed, world, contact outlines (Fig. 9)."""
-    x0, x1, y0, y1 = _bounds(v)
+def trajectory_svg(v: RunView, width: int = 900, overlay: list[RunView] | None = None,
+                   svg_id: str = "", title: str = "") -> str:
+    """The run seen from above: path coloured by speed, world, contact outlines (Fig. 9).
+
+    `overlay` draws the paths and contacts of several runs of the same world in one
+    picture (the paper's Fig. 9 shows its three maze trials so); `v` supplies the world.
+    """
+    runs = overlay if overlay else [v]
+    poses = [r.pose for r in runs]
+    contacts = [c for r in runs for c in r.contacts]
+    x0, x1, y0, y1 = _bounds(v, poses)
     left, top, right, bottom = 50, 24, 90, 36
     plot_w = width - left - right
     scale = plot_w / (x1 - x0)
@@ -245,11 +258,11 @@ def trajectory_svg(v: RunView, width: int = 900) -> str:
     def py(y: float) -> float:
         return top + (y1 - y) * scale
 
-    parts = [f'<svg class="trajectory" id="traj-{escape(v.anchor)}" '
+    parts = [f'<svg class="trajectory" id="{escape(svg_id or "traj-" + v.anchor)}" '
              f'xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
              f'viewBox="0 0 {width} {height}" role="img" aria-label="trajectory">',
-             f'<text x="{left}" y="15" class="title">Trajectory from above, coloured by v '
-             f'(0 to {V_MAX} m/s); red outlines: the chair touching</text>',
+             f'<text x="{left}" y="15" class="title">{escape(title or "Trajectory")} from '
+             f'above, coloured by v (0 to {V_MAX} m/s); red outlines: the chair touching</text>',
              f'<rect x="{left}" y="{top}" width="{(x1 - x0) * scale:.1f}" height="{plot_h:.1f}" '
              f'class="plot"/>']
     for o in v.obstacles:
@@ -272,11 +285,11 @@ def trajectory_svg(v: RunView, width: int = 900) -> str:
         parts.append(f'<circle cx="{px(gx):.1f}" cy="{py(gy):.1f}" r="{gr * scale:.1f}" '
                      f'class="goal"><title>goal</title></circle>')
         parts.append(star(px(gx), py(gy), 9, "#2e9d3a", "goal"))
-    for _t, outline in _thin_outlines(v.contacts):
+    for _t, outline in _thin_outlines(sorted(contacts, key=lambda c: c[0])):
         pts = " ".join(f"{px(a):.1f},{py(b):.1f}" for a, b in outline)
         parts.append(f'<polygon points="{pts}" class="outline"><title>contact at '
                      f't={_t:.2f} s</title></polygon>')
-    parts.append(_speed_path(v.pose, px, py))
+    parts.extend(_speed_path(pose, px, py) for pose in poses)
     if v.start:
         parts.append(star(px(v.start[0]), py(v.start[1]), 9, "#f4c20d", "start"))
     for t in _ticks_m(x0, x1):
