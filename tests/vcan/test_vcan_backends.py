@@ -12,7 +12,7 @@ from pathlib import Path
 
 import can
 import pytest
-from conftest import require_tool
+from vcan_helpers import require_tool
 
 from bench.vcan.backend import CanSetup, kernel_vcan_available, open_can
 from bench.vcan.hubproc import VcanError

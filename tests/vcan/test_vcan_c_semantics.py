@@ -10,7 +10,7 @@ from pathlib import Path
 
 import can
 import pytest
-from conftest import hub_pid
+from vcan_helpers import hub_pid
 
 from bench.vcan.namespace import VcanNamespace
 

@@ -6,7 +6,7 @@ import subprocess
 import time
 
 import can
-from conftest import require_tool
+from vcan_helpers import require_tool
 
 from bench.vcan.namespace import VcanNamespace
 

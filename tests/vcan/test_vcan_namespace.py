@@ -11,7 +11,7 @@ from pathlib import Path
 
 import can
 import pytest
-from conftest import hub_pid, pid_alive, require_tool
+from vcan_helpers import hub_pid, pid_alive, require_tool
 
 from bench.vcan import protocol
 from bench.vcan.namespace import VcanNamespace
