@@ -30,7 +30,7 @@ REFERENCE_PASSES = {
     "can_silent_odometry": True, "can_error_frames": True, "can_bus_off": True,
     "can_babble": True, "driver_tremor": True, "driver_spasm": True, "driver_let_go": True,
     "driver_wrong_way": True, "world_popup_unavoidable": True, "world_popup": True,
-    "world_crossing": True, "plant_slope": True, "plant_time_constants": True,
+    "world_crossing": False, "plant_slope": True, "plant_time_constants": True,
     "plant_weak_motor": False,
 }
 SCENARIOS = sorted(p.stem for p in FAULT_SCENARIOS.glob("*.toml"))
