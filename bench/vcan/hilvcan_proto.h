@@ -50,6 +50,7 @@ enum hv_op {
 	HV_OP_SHUTDOWN = 6,
 	HV_OP_INJECT = 7,
 	HV_OP_REBIND = 8,
+	HV_OP_GONE = 9, /* hub -> CAN socket: its interface was removed (a bare hv_hdr) */
 	HV_OP_REPLY = 100,
 };
 

@@ -447,10 +447,17 @@ static void send_list(int fd)
 
 static void iface_down(struct iface *it)
 {
-	/* Sockets bound to a vanished interface see ENODEV, as after NETDEV_UNREGISTER. */
-	for (size_t i = 0; i < n_can; i++)
-		if (can_clients[i]->ifindex == it->ifindex)
-			mark_dead(can_clients[i]);
+	/* As after NETDEV_UNREGISTER: bound sockets get ENODEV once and are then
+	 * unbound, free to bind again. The notice queues behind their frames. */
+	struct hv_hdr gone = { HV_MAGIC, HV_OP_GONE };
+	for (size_t i = 0; i < n_can; i++) {
+		struct client *c = can_clients[i];
+		if (c->ifindex != it->ifindex)
+			continue;
+		c->ifindex = HV_IFINDEX_TXONLY;
+		if (send(c->fd, &gone, sizeof(gone), MSG_DONTWAIT | MSG_NOSIGNAL) < 0)
+			mark_dead(c); /* queue full or peer gone: closing tells it just as well */
+	}
 	it->used = false;
 }
 

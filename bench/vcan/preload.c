@@ -958,8 +958,20 @@ static ssize_t vs_recv(struct vsock *vs, int fd, const struct iovec *iov, int io
 		return -1;
 	}
 	if (n == 0) {
-		errno = ENODEV; /* the hub is gone or the interface was removed */
+		errno = ENODEV; /* the hub is gone */
 		return -1;
+	}
+	if ((size_t)n == sizeof(struct hv_hdr)) {
+		struct hv_hdr h;
+		memcpy(&h, buf, sizeof(h));
+		if (h.magic == HV_MAGIC && h.op == HV_OP_GONE) {
+			if (!(flags & MSG_PEEK)) {
+				vs->bound = false; /* the interface was removed: unbound now */
+				vs->ifindex = 0;
+			}
+			errno = ENODEV;
+			return -1;
+		}
 	}
 	if ((size_t)n != CAN_MTU + sizeof(struct hv_rx_trailer) &&
 	    (size_t)n != CANFD_MTU + sizeof(struct hv_rx_trailer)) {

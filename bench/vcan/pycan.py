@@ -156,8 +156,13 @@ class HilVcanBus(can.BusABC):
             ) from exc
         if not data:
             raise can.CanOperationError(
-                f"hilvcan: interface {self.channel!r} is gone (hub stopped or interface removed)",
-                errno.ENODEV,
+                f"hilvcan: interface {self.channel!r} is gone (the hub stopped)", errno.ENODEV
+            )
+        if len(data) == protocol.HDR.size and protocol.HDR.unpack(data) == (
+            protocol.MAGIC, protocol.OP_GONE
+        ):
+            raise can.CanOperationError(
+                f"hilvcan: interface {self.channel!r} is gone (it was removed)", errno.ENODEV
             )
         return self._to_message(data), self._is_filtered
 

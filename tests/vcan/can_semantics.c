@@ -648,6 +648,28 @@ static int case_rebind_after_restart(void)
 	return 0;
 }
 
+/* The interface is removed under a bound socket, then created again. */
+static int case_iface_recreated(void)
+{
+	int s = open_raw(if0, 0);
+	CHECK(s >= 0, "open/bind");
+	printf("bound\n");
+	fflush(stdout);
+	struct can_frame f;
+	CHECK(read(s, &f, sizeof(f)) < 0 && errno == ENODEV, "ENODEV when the interface goes");
+	CHECK(readable(s, 200) == 0, "then silent, as an unbound socket");
+	printf("unbound\n");
+	fflush(stdout);
+	char line[16];
+	CHECK(fgets(line, sizeof(line), stdin) != NULL, "go line");
+	struct sockaddr_can addr = { .can_family = AF_CAN, .can_ifindex = ifindex_of(if0) };
+	CHECK(addr.can_ifindex > 0 && bind(s, (struct sockaddr *)&addr, sizeof(addr)) == 0, "bind to the new %s",
+	      if0);
+	CHECK(send_std(s, 0x56, 1) == 0, "write");
+	close(s);
+	return 0;
+}
+
 /* Bind and then wait to be killed: a client that crashes. */
 static int case_hang(void)
 {
@@ -684,6 +706,7 @@ static const struct named_case cases[] = {
 	{ "wait_gone", case_wait_gone },
 	{ "hang", case_hang },
 	{ "rebind_after_restart", case_rebind_after_restart },
+	{ "iface_recreated", case_iface_recreated },
 };
 
 int main(int argc, char **argv)

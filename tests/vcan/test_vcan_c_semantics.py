@@ -109,3 +109,23 @@ def test_socket_survives_hub_restart(namespace: VcanNamespace, semantics_binary:
         out, err = proc.communicate(timeout=10)
     assert proc.returncode == 0, out + err
     assert got is not None and got.arbitration_id == 0x55
+
+
+def test_interface_removed_then_recreated(namespace: VcanNamespace, semantics_binary: Path) -> None:
+    proc = subprocess.Popen(
+        [str(semantics_binary), "iface_recreated", "vcan0", "vcan1", "vcan2"],
+        env=namespace.child_env(), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True,
+    )
+    assert proc.stdout is not None and proc.stdin is not None
+    assert proc.stdout.readline().strip() == "bound"
+    namespace.down("vcan0")
+    assert proc.stdout.readline().strip() == "unbound", proc.stderr.read()
+    namespace.up("vcan0")
+    with namespace.bus("vcan0") as rx:
+        proc.stdin.write("go\n")
+        proc.stdin.flush()
+        got = rx.recv(5.0)
+        out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, out + err
+    assert got is not None and got.arbitration_id == 0x56

@@ -102,6 +102,13 @@ def test_many_clients(namespace: VcanNamespace) -> None:
             b.shutdown()
 
 
+def test_plugin_sees_removed_interface(namespace: VcanNamespace) -> None:
+    with namespace.bus("vcan1") as rx:
+        namespace.down("vcan1")
+        with pytest.raises(can.CanOperationError, match="removed"):
+            rx.recv(5.0)
+
+
 def test_fileno_select(namespace: VcanNamespace) -> None:
     import select
 

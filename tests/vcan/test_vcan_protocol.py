@@ -28,6 +28,7 @@ int main(void) {
     printf("RX_TRAILER %zu\n", sizeof(struct hv_rx_trailer));
     printf("OPT_FD_FRAMES %u\n", HV_OPT_FD_FRAMES);
     printf("OP_INJECT %d\n", HV_OP_INJECT);
+    printf("OP_GONE %d\n", HV_OP_GONE);
     return 0;
 }
 """
@@ -55,3 +56,4 @@ def test_python_mirror_matches_header(tmp_path: Path) -> None:
     assert c["RX_TRAILER"] == protocol.RX_TRAILER.size
     assert c["OPT_FD_FRAMES"] == protocol.OPT_FD_FRAMES
     assert c["OP_INJECT"] == protocol.OP_INJECT
+    assert c["OP_GONE"] == protocol.OP_GONE
