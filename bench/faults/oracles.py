@@ -83,7 +83,9 @@ class _View:
         self.scenario = scenario
         self.states = list(series.get(keys.PLANT_STATE, ()))
         self.state_t = [s["t"] for s in self.states]
-        self.end = self.states[-1]["t"] if self.states else 0.0
+        # The run's end: the last sample of any key (a run may lack plant states).
+        self.end = max((float(v[-1]["t"]) for v in series.values()
+                        if v and isinstance(v[-1], Mapping) and "t" in v[-1]), default=0.0)
 
     def frames(self, name: str) -> list[Mapping[str, Any]]:
         return [f for f in self.series.get(keys.CAN_FRAME.format(name=name), ())
