@@ -447,7 +447,7 @@ EXPORT int socket(int domain, int type, int protocol)
 		return get_socket()(domain, type, protocol);
 	int saved_errno = errno;
 	int base = type & ~(SOCK_NONBLOCK | SOCK_CLOEXEC);
-	if (base != SOCK_RAW || (protocol != CAN_RAW && protocol != 0)) {
+	if (base != SOCK_RAW || protocol != CAN_RAW) {
 		/* BCM, ISO-TP and J1939 are not emulated. */
 		errno = EPROTONOSUPPORT;
 		return -1;
