@@ -330,3 +330,27 @@ def test_events_and_description() -> None:
     assert off["event"] == "off" and off["effects"] == 1
     (d,) = ch.describe()
     assert d["kind"] == "can_silent" and d["duration"] == 0.5 and d["channel"] == "can"
+
+
+def test_rewrite_reading_changes_only_the_reading() -> None:
+    from bench.faults.serial_line import rewrite_reading
+
+    enc = UltrasonicEncoder()
+    pieces, _ = split_frames(enc.heartbeat() + enc.scan(50, [1.0] * 11 + [None]))
+    same = [rewrite_reading(p, lambda k, d, q: (d, q)) for p in pieces]
+    assert same == pieces  # identity: byte for byte, sequence numbers included
+    moved = _decode(b"".join(rewrite_reading(p, lambda k, d, q: (0.25 * (k == 2) or d, q))
+                             for p in pieces))
+    assert [r.distance_m for r in moved][:4] == [1.0, 1.0, 0.25, 1.0]
+    assert moved[11].distance_m is None
+
+
+def test_sensor_reading_applies_per_sensor_and_delays_per_sensor() -> None:
+    ch = make_channels([{"kind": "sonar_delay", "target": "all", "start": 1.0, "delay": 0.2},
+                        {"kind": "sonar_miss", "target": "sensor3", "start": 0.0}], seed=0)
+    assert ch.rewrites_readings(0.5)
+    assert ch.sensor_reading(0.5, 3, 1.0, 100) == (None, 100)
+    for k in range(30):
+        t = k * 0.05
+        out = ch.sensor_reading(t, 1, t, 100)
+    assert out[0] == pytest.approx(1.45 - 0.2)

@@ -185,3 +185,20 @@ def test_survives_unplug_and_replug(rig, tmp_path: Path) -> None:
     events = [p.get("event") for p in _drain(real)]
     assert "unplugged" in events and "plugged" in events
     assert node.unplugs >= 1 and node.reopens >= 1
+
+
+def test_reading_faults_rewrite_the_real_boards_frames(rig, tmp_path: Path) -> None:
+    start, dut, _real = rig
+    faults = make_channels([{"kind": "sonar_stuck", "target": "sensor5", "start": 0.0,
+                             "value": 0.3},
+                            {"kind": "sonar_miss", "target": "sensor7", "start": 0.0}], seed=1)
+    board = Board(tmp_path / "ttyACM0", seconds=1.0)
+    node = start(tmp_path / "ttyACM0", faults)
+    readings = _read_dut(dut, UltrasonicDecoder(), 0, board)
+    node.step(1.0)
+    board.finish()
+    by_id: dict[int, set] = {}
+    for r in readings:
+        by_id.setdefault(r.sensor_id, set()).add(r.distance_m)
+    assert by_id[5] == {0.3} and by_id[7] == {None}
+    assert by_id[4] == {0.9} and len(by_id) == 12  # cm on the wire: exact

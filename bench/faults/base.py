@@ -45,6 +45,16 @@ class Channels:
         """The readings the (emulated) board reports, per sensor, after sensor faults."""
         return list(distances), list(quality)
 
+    def rewrites_readings(self, t: float) -> bool:
+        """True while a reading fault is active (the serial proxy then decodes and
+        re-encodes the real board's DISTANCE_SENSOR frames through sensor_reading)."""
+        return False
+
+    def sensor_reading(self, t: float, sensor: int, distance: float | None,
+                       quality: int) -> tuple[float | None, int]:
+        """One sensor's reading from a real board after reading faults (serial proxy)."""
+        return distance, quality
+
     def ultrasonic_bytes(self, t: float, data: bytes) -> bytes:
         """The bytes on the serial line after byte-level faults (flips, truncation, ...)."""
         return data

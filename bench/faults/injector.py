@@ -35,6 +35,8 @@ REORDER_HOLD_S = 0.03
 #: Where a removed obstacle goes: far beyond the sonar's 2.8 m and any path.
 PARKED = 1.0e6
 SENDERS = ("joystick", "power_module")
+#: Faults on what a sensor reports (as opposed to the bytes carrying it).
+READING_KINDS = ("sonar_stuck", "sonar_noise", "sonar_ghost", "sonar_miss", "sonar_delay")
 
 
 def make_channels(specs: Sequence[Mapping[str, Any]], seed: int,
@@ -59,6 +61,7 @@ class FaultChannels(Channels):
         self._events: list[dict[str, Any]] = []
         self._memory: dict[tuple[int, Any], Any] = {}  # per-fault state (stuck values, ...)
         self._sonar_history: deque[tuple[float, list[float | None], list[int]]] = deque()
+        self._sensor_history: dict[int, deque[tuple[float, float | None, int]]] = {}
         self._extra_t: dict[int, float] = {}
         self.counts = [0] * len(self.specs)  # how often each fault changed something
 
@@ -229,24 +232,50 @@ class FaultChannels(Channels):
                 self._hit(s)
                 continue
             for k in self._sensors(s, n):
-                if kind == "sonar_stuck":
-                    value = float(s.params["value"])
-                    stuck = self._memory.setdefault((s.index, k), d[k] if value < 0 else value)
-                    d[k] = stuck
-                    self._hit(s)
-                elif kind == "sonar_noise" and d[k] is not None:
-                    noisy = d[k] + float(rng.normal(0.0, float(s.params["sigma"])))
-                    d[k] = None if noisy > 2.8 else max(noisy, 0.04)
-                    self._hit(s)
-                elif kind == "sonar_ghost" and rng.random() < float(s.params["rate"]):
-                    ghost = float(rng.uniform(float(s.params["min"]), float(s.params["max"])))
-                    if d[k] is None or ghost < d[k]:
-                        d[k] = ghost
-                        self._hit(s)
-                elif kind == "sonar_miss" and d[k] is not None and \
-                        rng.random() < float(s.params["rate"]):
-                    d[k] = None
-                    self._hit(s)
+                d[k] = self._reading_fault(s, rng, k, d[k])
+        return d, q
+
+    def _reading_fault(self, s: FaultSpec, rng: np.random.Generator, k: int,
+                       value: float | None) -> float | None:
+        """Sensor k's reading under reading fault `s` (not delay, which needs history)."""
+        kind = s.kind
+        if kind == "sonar_stuck":
+            fixed = float(s.params["value"])
+            self._hit(s)
+            return self._memory.setdefault((s.index, k), value if fixed < 0 else fixed)
+        if kind == "sonar_noise" and value is not None:
+            self._hit(s)
+            noisy = value + float(rng.normal(0.0, float(s.params["sigma"])))
+            return None if noisy > 2.8 else max(noisy, 0.04)
+        if kind == "sonar_ghost" and rng.random() < float(s.params["rate"]):
+            ghost = float(rng.uniform(float(s.params["min"]), float(s.params["max"])))
+            if value is None or ghost < value:
+                self._hit(s)
+                return ghost
+        elif kind == "sonar_miss" and value is not None and \
+                rng.random() < float(s.params["rate"]):
+            self._hit(s)
+            return None
+        return value
+
+    def rewrites_readings(self, t: float) -> bool:
+        return any(s.kind in READING_KINDS for s, _ in self._active(t, "ultrasonic"))
+
+    def sensor_reading(self, t: float, sensor: int, distance: float | None,
+                       quality: int) -> tuple[float | None, int]:
+        history = self._sensor_history.setdefault(sensor, deque())
+        history.append((t, distance, quality))
+        keep = max((float(s.params["delay"]) for s in self.specs if s.kind == "sonar_delay"),
+                   default=0.0)
+        while len(history) > 1 and history[1][0] <= t - keep:
+            history.popleft()
+        d, q = distance, quality
+        for s, rng in self._active(t, "ultrasonic"):
+            if s.kind == "sonar_delay":
+                _t_old, d, q = history[0]
+                self._hit(s)
+            elif sensor in self._sensors(s, sensor + 1):
+                d = self._reading_fault(s, rng, sensor, d)
         return d, q
 
     def ultrasonic_bytes(self, t: float, data: bytes) -> bytes:

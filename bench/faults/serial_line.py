@@ -8,7 +8,13 @@ fault does what a real UART does with a line clocked at another rate.
 
 from __future__ import annotations
 
+import struct
+from collections.abc import Callable
+
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from bench.protocol.ultrasonic import MAX_DISTANCE_CM, MIN_DISTANCE_CM, distance_to_cm
 
 _V1_MAGIC = 0xFE
 _V2_MAGIC = 0xFD
@@ -120,3 +126,26 @@ def uart_misread(data: bytes, sent_baud: float, read_baud: float) -> bytes:
         if stop_at > total:
             break
     return bytes(out)
+
+
+def rewrite_reading(frame: bytes, rewrite: Callable[[int, float | None, int],
+                                                     tuple[float | None, int]]) -> bytes:
+    """A DISTANCE_SENSOR frame with its distance and quality replaced by
+    `rewrite(sensor_id, distance_m or None, signal_quality)`, re-packed with the sender's
+    ids and sequence number (so only what a reading fault changes differs). Any other
+    frame, or one that does not decode, comes back unchanged."""
+    if frame_sensor_id(frame) is None:
+        return frame
+    try:
+        msg = mavlink.MAVLink(None).decode(bytearray(frame))
+    except (mavlink.MAVError, struct.error, ValueError, IndexError):
+        return frame
+    header = msg.get_header()
+    in_range = MIN_DISTANCE_CM <= msg.current_distance <= MAX_DISTANCE_CM
+    distance = msg.current_distance / 100.0 if in_range else None
+    new_distance, quality = rewrite(msg.id, distance, msg.signal_quality)
+    msg.current_distance = distance_to_cm(new_distance)
+    msg.signal_quality = quality
+    packer = mavlink.MAVLink(None, srcSystem=header.srcSystem, srcComponent=header.srcComponent)
+    packer.seq = header.seq
+    return bytes(msg.pack(packer))

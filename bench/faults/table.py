@@ -67,11 +67,13 @@ def fault_table(paths: Sequence[Path | str], out_dir: Path, controller: str | No
     from bench.runner import RunOptions, run_scenario
 
     scenarios = [load_scenario(p) for p in discover(list(paths))]
-    baselines: dict[str, Scenario] = {}
+    longest: dict[str, Scenario] = {}
     for s in scenarios:
         key = _world_key(s)
-        if key not in baselines or baselines[key].duration < s.duration:
-            baselines[key] = dataclasses.replace(s, faults=(), name=f"baseline-{len(baselines)}")
+        if key not in longest or longest[key].duration < s.duration:
+            longest[key] = s
+    baselines = {key: dataclasses.replace(s, faults=(), name=f"baseline-{i}-{s.name}")
+                 for i, (key, s) in enumerate(longest.items())}
     opts = RunOptions(controller=controller, out_dir=out_dir, seed=seed)
     base_runs = {key: run_scenario(b, opts) for key, b in baselines.items()}
     rows = []

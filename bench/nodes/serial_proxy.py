@@ -2,8 +2,9 @@
 
 `--ultrasonic serial:/dev/ttyACM0@230400`: a reader thread takes the board's
 stream with pyserial, cuts it into whole MAVLink frames, applies the run's
-ultrasonic faults to them (ctx.faults.ultrasonic_bytes; nothing goes through
-while ctx.faults.ultrasonic_plugged is False) and writes them to the DUT's
+ultrasonic faults to them (reading faults re-encode DISTANCE_SENSOR frames
+through ctx.faults.sensor_reading, then ctx.faults.ultrasonic_bytes; nothing
+goes through while ctx.faults.ultrasonic_plugged is False) and writes them to the DUT's
 pty at once, so the bench adds no step delay. The same bytes, as the board
 sent them, are decoded for the recorder and published per scan on
 `sonar/real`. When the device goes away (unplugged: read error or the path
@@ -22,7 +23,7 @@ from typing import Any
 
 import serial
 
-from bench.faults.serial_line import split_frames
+from bench.faults.serial_line import rewrite_reading, split_frames
 from bench.nodes.base import Node, RunContext
 from bench.protocol.ultrasonic import DEFAULT_BAUD, Heartbeat, Reading, UltrasonicDecoder
 
@@ -140,7 +141,11 @@ class SerialProxyNode(Node):
         if not self.ctx.faults.ultrasonic_plugged(t):
             self.dropped_bytes += len(out)
             return
-        out = self.ctx.faults.ultrasonic_bytes(t, out)
+        faults = self.ctx.faults
+        if faults.rewrites_readings(t):
+            out = b"".join(rewrite_reading(
+                p, lambda k, d, q: faults.sensor_reading(t, k, d, q)) for p in pieces)
+        out = faults.ultrasonic_bytes(t, out)
         if not out or self.fd is None:
             return
         try:
