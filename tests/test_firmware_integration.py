@@ -472,3 +472,18 @@ def test_sigint_exits_cleanly(ns: object) -> None:
         assert "signal 2" in rig.stop()
     finally:
         rig.stop()
+
+
+def test_d_stop_and_d_max_options_reach_the_rules(ns: object) -> None:
+    rig = Rig(ns, ASSIST, ["--d-stop", "1.0", "--d-max", "2.0"])
+    try:
+        rig.world.v_d = 400
+        rig.world.distances_m = obstacle(0, 1.5)  # f = (1.5 - 2.0) / (2.0 - 1.0) = -0.5
+        rig.wait_running()
+        commands, _ = rig.settle(0.6)
+        assert commands and all((c.v, c.flags) == (200, 0b001) for c in commands)
+        rig.world.distances_m = obstacle(0, 2.2)  # beyond d_max: transparent
+        commands, _ = rig.settle(0.6)
+        assert commands and all((c.v, c.flags) == (400, 0) for c in commands)
+    finally:
+        rig.stop()
