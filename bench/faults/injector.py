@@ -313,7 +313,8 @@ class FaultChannels(Channels):
         for s, rng in active:
             if s.kind == "sonar_bitflip":
                 flipped = flip_bits(out, float(s.params["rate"]), rng)
-                self._hit(s, sum(a != b for a, b in zip(flipped, out, strict=True)))
+                self._hit(s, int(np.count_nonzero(np.frombuffer(flipped, np.uint8)
+                                                  != np.frombuffer(out, np.uint8))))
                 out = flipped
             elif s.kind == "sonar_baud":
                 out = uart_misread(out, float(s.params["baud"]), float(self.baud))
