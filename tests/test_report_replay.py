@@ -111,8 +111,10 @@ def test_replay_against_another_build_reproduces_the_same_demands(
               load_series(run)["driver/demand"]}
     after = {round(p["t"], 3): (p["v_d"], p["w_d"]) for p in
              load_series(out / "runs" / Path(record["run_dir"]).name)["driver/demand"]}
+    # The same 20 ms grid of sim time. The passthrough may crash where the reference did
+    # not, and a collision ends a run a second later: compare what both runs lived through.
     common = sorted(before.keys() & after.keys())
-    assert len(common) >= 0.95 * len(before)  # the same 20 ms grid of sim time
+    assert len(common) >= 0.95 * len(after) and len(common) >= 100
     assert [after[t] for t in common] == [before[t] for t in common]
     # The new build really drove differently: the passthrough never assists.
     replayed = load_series(out / "runs" / Path(record["run_dir"]).name)
