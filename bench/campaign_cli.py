@@ -152,7 +152,8 @@ def _print_summary(summary, console: Console) -> None:
     for f in summary.failing:
         why = "; ".join(f"{v['name']}: {v['detail']}" for v in f.verdicts)
         console.print(f"[{'red' if f.cls == 'fail' else 'yellow'}]{f.cls.upper()}[/] {f.key}: "
-                      f"{why}\n    reproduce: {f.reproduce}", soft_wrap=True)
+                      f"{why}\n    fault: {f.fault_arg or 'none'}\n    reproduce: {f.reproduce}",
+                      soft_wrap=True)
     for c in summary.crashed:
         console.print(f"[red]CRASHED[/] {c['key']} ({c['attempts']} attempts)")
 

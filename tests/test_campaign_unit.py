@@ -122,7 +122,8 @@ def test_run_scenario_file_carries_the_overrides(tmp_path: Path) -> None:
     raw = tomllib.loads(task.scenario_toml)
     assert raw["duration"] == 2.0 and raw["name"] == run.scenario.name
     assert raw["driver"]["model"] == "keypress"
-    assert task.fault_args == [fault_arg(run.fault)]
+    # The fault is in the file (the scenario's oracles judge by its [[faults]]).
+    assert raw["faults"][-1] == run.fault and task.fault_args == []
     assert task.run_dir.endswith(f"runs/{run.key}")
 
 

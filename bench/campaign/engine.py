@@ -14,7 +14,7 @@ from concurrent.futures import Executor, Future, ThreadPoolExecutor, as_complete
 from dataclasses import dataclass
 from pathlib import Path
 
-from bench.campaign.design import PlannedRun, plan, plan_digest
+from bench.campaign.design import PlannedRun, fault_arg, plan, plan_digest
 from bench.campaign.execute import CRASHED, RunOutcome, execute_run, make_task
 from bench.campaign.spec import Campaign
 from bench.campaign.store import STORE_FILE, CampaignStore, PlanRow
@@ -39,9 +39,10 @@ def store_path(out_dir: Path) -> Path:
     return out_dir / STORE_FILE
 
 
-def plan_rows(runs: list[PlannedRun], tasks_args: dict[str, list[str]]) -> list[PlanRow]:
+def plan_rows(runs: list[PlannedRun], fault_args: dict[str, list[str]]) -> list[PlanRow]:
+    """The plan as the store keeps it; `fault_args` is each run's fault in --fault form."""
     return [PlanRow(r.key, r.index, r.factors(), dict(r.fault) if r.fault else None,
-                    tasks_args[r.key], str(r.scenario.path)) for r in runs]
+                    fault_args[r.key], str(r.scenario.path)) for r in runs]
 
 
 def _crash_outcome(key: str, attempt: int, exc: BaseException) -> RunOutcome:
@@ -61,10 +62,10 @@ def run_campaign(campaign: Campaign, out_dir: Path, executor: Executor | None = 
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = plan(campaign)
     by_key = {r.key: r for r in runs}
-    tasks = {r.key: make_task(r, campaign, out_dir) for r in runs}
     with CampaignStore(store_path(out_dir)) as store:
         store.save_plan(campaign.name, plan_digest(runs),
-                        plan_rows(runs, {k: t.fault_args for k, t in tasks.items()}),
+                        plan_rows(runs, {r.key: [fault_arg(r.fault)] if r.fault else []
+                                         for r in runs}),
                         {"campaign_file": str(campaign.path.resolve())})
         done = store.finished_keys()
         pending = [r for r in runs if r.key not in done]

@@ -55,7 +55,7 @@ class RunTask:
     run_dir: str
     scenario_toml: str
     seed: int
-    fault_args: list[str] = field(default_factory=list)
+    fault_args: list[str] = field(default_factory=list)  # extra --fault (the file has the rest)
     controller: str | None = None  # None: the worker's reference controller
     timeout_s: float = 120.0
     attempt: int = 1
@@ -90,8 +90,13 @@ def scenario_text(run: PlannedRun, campaign: Campaign) -> str:
             raw["expect"] = {**raw["expect"], "goal": {**goal, "within": campaign.duration}}
     if run.driver.table is not None:
         raw["driver"] = dict(run.driver.table)
+    if run.fault is not None:
+        # In the file rather than as --fault: the scenario's oracles (e.g. "no safe stop
+        # without faults") judge by the scenario's own [[faults]].
+        raw["faults"] = [*raw.get("faults", []), dict(run.fault)]
     header = (f"# Campaign {campaign.name!r}, run {run.key}: {run.scenario.path}\n"
-              f"# with the campaign's overrides; the injected fault is given as --fault.\n")
+              f"# with the campaign's overrides and fault"
+              f"{' ' + fault_arg(run.fault) if run.fault else ''}.\n")
     return header + tomli_w.dumps(raw)
 
 
@@ -101,7 +106,6 @@ def make_task(run: PlannedRun, campaign: Campaign, out_dir: Path, attempt: int =
     timeout = campaign.timeout_s or duration * 4 + 60
     return RunTask(key=run.key, run_dir=str(out_dir / "runs" / run.key),
                    scenario_toml=scenario_text(run, campaign), seed=run.seed,
-                   fault_args=[fault_arg(run.fault)] if run.fault else [],
                    controller=campaign.controller, timeout_s=timeout, attempt=attempt)
 
 

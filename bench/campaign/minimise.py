@@ -111,9 +111,16 @@ def _bisect(lo_fails: float, hi_passes: float, still_fails: Callable[[float], bo
 
 
 class _Prober:
-    def __init__(self, task: RunTask, out_dir: Path, budget: int) -> None:
+    def __init__(self, task: RunTask, fault: Mapping[str, Any], out_dir: Path,
+                 budget: int) -> None:
         self.task, self.out_dir, self.budget = task, out_dir, budget
         self.base = tomllib.loads(task.scenario_toml)
+        # The task's file holds the scenario's own faults and then the one to shrink.
+        faults = list(self.base.get("faults", []))
+        if faults and dict(faults[-1]) == dict(fault):
+            faults.pop()
+        self.base_faults = faults
+        self.base["faults"] = faults
         self.probes: list[Probe] = []
         self.confirmed: list[str] = []
 
@@ -124,14 +131,13 @@ class _Prober:
         """Run the case once; True when a non-timing verdict failed."""
         if not self.left():
             return False
-        from bench.campaign.design import fault_arg
-
-        raw = {**self.base, "duration": duration}
+        raw = {**self.base, "duration": duration,
+               "faults": [*self.base_faults, dict(fault)]}
         probe_dir = self.out_dir / f"probe-{len(self.probes):02d}"
         task = RunTask(key=f"{self.task.key}-probe{len(self.probes):02d}",
                        run_dir=str(probe_dir), scenario_toml=tomli_w.dumps(raw),
-                       seed=self.task.seed, fault_args=[fault_arg(fault)],
-                       controller=self.task.controller, timeout_s=self.task.timeout_s)
+                       seed=self.task.seed, controller=self.task.controller,
+                       timeout_s=self.task.timeout_s)
         out = execute_run(task)
         failed = out.record is not None and controller_failed(out.record)
         names = [v["name"] for v in (out.record or {}).get("verdicts", []) if not v["passed"]]
@@ -157,7 +163,7 @@ def minimise(task: RunTask, fault: Mapping[str, Any], out_dir: Path,
     `task` is the failing run's task (make_task); the result's scenario file is written
     to `out_dir/<key>.toml`, probes go under `out_dir/<key>/`.
     """
-    p = _Prober(task, out_dir / task.key, budget)
+    p = _Prober(task, fault, out_dir / task.key, budget)
     duration = float(p.base["duration"])
     best = dict(fault)
     start = float(best.get("start", 0.0))

@@ -93,7 +93,8 @@ def _failing(s: Summary, out_dir: Path) -> str:
         why = "<br>".join(f"<b>{_e(v['name'])}</b>: {_e(v['detail'])}" for v in f.verdicts)
         css = "fail" if f.cls == "fail" else "warn"
         rows.append(f"<tr><td class='l {css}'>{_e(f.cls)}</td><td class=l>{_e(f.key)}</td>"
-                    f"<td class=l>{_e(f.factors['fault'])}</td><td class=l>{why}</td>"
+                    f"<td class=l>{_e(f.factors['fault'])}<br><code>{_e(f.fault_arg)}</code>"
+                    f"</td><td class=l>{why}</td>"
                     f"<td class=l><code>{_e(f.reproduce)}</code></td>"
                     f"<td class=l>{_link(out_dir, f.run_dir)}</td></tr>")
     for c in s.crashed:

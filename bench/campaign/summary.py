@@ -110,6 +110,7 @@ class FailingRun:
     verdicts: list[dict[str, Any]]  # the failed ones (name, detail)
     reproduce: str
     run_dir: str
+    fault_arg: str = ""  # the injected fault in --fault form ("" for none)
 
 
 @dataclass
@@ -169,7 +170,8 @@ def summarise(name: str, plan: Iterable[PlanRow], finished: Iterable[FinalRun]) 
                 run.key, cls, p.factors,
                 [{"name": v["name"], "detail": v["detail"]} for v in run.record["verdicts"]
                  if not v["passed"]],
-                reproduce_command(run.record), run.record.get("run_dir", "")))
+                reproduce_command(run.record), run.record.get("run_dir", ""),
+                " ".join(p.fault_args)))
         elif cls == CRASHED:
             crashed.append({"key": run.key, "factors": p.factors, "attempts": run.attempts,
                             "error": run.outcome.get("error", "")[:2000]})
