@@ -42,6 +42,16 @@ def _frames(series: Series, name: str) -> list[Mapping[str, Any]]:
     return [f for f in series.get(keys.CAN_FRAME.format(name=name), ()) if "signals" in f]
 
 
+def valid_demands(series: Series) -> list[Mapping[str, Any]]:
+    """JOYSTICK_DEMAND frames a correct DUT may act on: good CRC, counter not repeated."""
+    out, last = [], None
+    for f in _frames(series, "JOYSTICK_DEMAND"):
+        if f.get("crc_ok", True) and f.get("counter") != last:
+            out.append(f)
+            last = f.get("counter")
+    return out
+
+
 def collision(series: Series, scenario: Scenario) -> Verdict:
     """The chair's outline never touched an obstacle (or did, if the scenario expects it)."""
     hits = [c for c in series.get(keys.WORLD_CONTACT, ()) if c["collided"]]
@@ -108,7 +118,7 @@ def _preserves(d: float, c: float) -> bool:
 
 def intention_preserved(series: Series, scenario: Scenario) -> Verdict:
     """Condition (7) on every MOTOR_COMMAND against the joystick demand it answers."""
-    demands = _frames(series, "JOYSTICK_DEMAND")
+    demands = valid_demands(series)
     times = [f["t"] for f in demands]
     commands = _frames(series, "MOTOR_COMMAND")
     bad = []
@@ -140,7 +150,7 @@ def transparency(series: Series, scenario: Scenario) -> Verdict | None:
         return None
     scans = series.get(keys.SONAR_SCAN, ())
     scan_t = [s["t"] for s in scans]
-    demands = _frames(series, "JOYSTICK_DEMAND")
+    demands = valid_demands(series)
     times = [f["t"] for f in demands]
     checked, bad = 0, []
     for cmd in _frames(series, "MOTOR_COMMAND"):
