@@ -13,7 +13,7 @@ SCENARIO = load_scenario(Path(oracles.__file__).parent / "scenarios" / "safety" 
 
 
 def frame(name: str, t: float, **signals: float) -> dict:
-    return {"t": t, "signals": signals, "counter": 0, "crc_ok": True}
+    return {"t": t, "signals": signals, "counter": round(t * 50) % 256, "crc_ok": True}
 
 
 def command(t: float, v: float, w: float = 0.0, safe_stop: int = 0, assist: int = 0) -> dict:
@@ -45,6 +45,19 @@ def test_condition_7_catches_reversal_or_amplification(v: float, w: float) -> No
     cmds[20] = command(DEMANDS[20][0] + 0.001, v, w)
     verdict = oracles.intention_preserved(series(DEMANDS, cmds), SCENARIO)
     assert not verdict.passed and verdict.data["violations"] == 1
+
+
+def test_corrupt_demand_frames_are_not_demands() -> None:
+    s = series(DEMANDS, [command(t + 0.001, 0.25, 0.1) for t, _v, _w in DEMANDS])
+    # A frame with a bad CRC asking for more must not make the later command look wrong.
+    bad = {"t": DEMANDS[10][0] + 0.0005, "signals": {"v_d": 0.1, "w_d": 0.0}, "counter": 99,
+           "crc_ok": False}
+    s["can/JOYSTICK_DEMAND"].insert(11, bad)
+    assert oracles.intention_preserved(s, SCENARIO).passed
+    assert bad not in oracles.valid_demands(s)
+    repeat = dict(s["can/JOYSTICK_DEMAND"][20], t=s["can/JOYSTICK_DEMAND"][20]["t"] + 0.001)
+    s["can/JOYSTICK_DEMAND"].insert(21, repeat)
+    assert repeat not in oracles.valid_demands(s)
 
 
 def test_transparency_only_judged_with_nothing_in_range() -> None:
