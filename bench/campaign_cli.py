@@ -85,6 +85,18 @@ def _print_plan(campaign) -> int:
     return EXIT_OK
 
 
+def _progress_start(campaign, out: Path) -> tuple[int, int]:
+    from bench.campaign.design import plan
+    from bench.campaign.engine import store_path
+    from bench.campaign.store import CampaignStore
+
+    planned = len(plan(campaign))
+    if not store_path(out).exists():
+        return planned, 0
+    with CampaignStore(store_path(out)) as store:
+        return planned, len(store.finished_keys())
+
+
 def _run(campaign, args: argparse.Namespace, out: Path, console: Console) -> None:
     from bench.campaign.engine import run_campaign
     from bench.campaign.execute import CRASHED
@@ -95,8 +107,10 @@ def _run(campaign, args: argparse.Namespace, out: Path, console: Console) -> Non
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("[red]{task.fields[fail]} failing[/] {task.fields[crashed]} crashed"),
                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
+    planned, done = _progress_start(campaign, out)
     with Progress(*columns, console=console, disable=args.no_progress) as bar:
-        task = bar.add_task(campaign.name, total=None, fail=0, crashed=0)
+        # Start at what a resumed store holds, so the ETA is the speed of this start only.
+        task = bar.add_task(campaign.name, total=planned, completed=done, fail=0, crashed=0)
 
         def on_outcome(outcome, final, finished, planned) -> None:
             from bench.campaign.summary import controller_failed
