@@ -29,7 +29,7 @@
 
 /* "HVC2" little-endian; bump on any incompatible change so an old hub and a
  * new client refuse each other instead of misreading frames. */
-#define HV_MAGIC 0x32435648u
+#define HV_MAGIC 0x33435648u /* HVC3 */
 #define HV_SOCK_NAME "hub.sock"
 #define HV_PID_NAME "hub.pid"
 #define HV_LOCK_NAME "hub.lock"
@@ -50,6 +50,7 @@ enum hv_op {
 	HV_OP_SHUTDOWN = 6,
 	HV_OP_INJECT = 7,
 	HV_OP_REBIND = 8,
+	HV_OP_DESCRIBE = 10, /* state of the CAN socket with this inode (after execve) */
 	HV_OP_GONE = 9, /* hub -> CAN socket: its interface was removed (a bare hv_hdr) */
 	HV_OP_REPLY = 100,
 };
@@ -77,6 +78,7 @@ struct hv_bind_req {
 	struct hv_hdr hdr;
 	int32_t ifindex; /* 0 = all interfaces, HV_IFINDEX_TXONLY = none */
 	uint32_t pad;
+	uint64_t inode; /* the client socket's inode, so an exec'd image can find it */
 	struct hv_sockopts opts;
 	/* struct can_filter filters[opts.nfilters]; */
 };
@@ -96,6 +98,12 @@ struct hv_rebind_req {
 	uint32_t pad;
 	struct hv_sockopts opts;
 	/* struct can_filter filters[opts.nfilters]; */
+};
+
+/* HV_OP_DESCRIBE; answered by hv_reply + hv_sockopts + can_filter[nfilters]. */
+struct hv_describe_req {
+	struct hv_hdr hdr;
+	uint64_t inode;
 };
 
 /* hv_reply.err for a SETOPT or REBIND token the hub does not know (it restarted). */

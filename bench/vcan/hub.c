@@ -68,6 +68,8 @@ struct client {
 	uint32_t err_mask;
 	uint32_t nfilters;
 	struct filt *filters;
+	struct can_filter *raw_filters; /* as set, for HV_OP_DESCRIBE */
+	uint64_t inode;
 	uint32_t nerrfilt; /* filters that landed on the error list (incl. err_mask) */
 	uint64_t token;
 	uint32_t drops; /* frames lost because this client's queue was full */
@@ -227,17 +229,23 @@ static uint64_t recent_bits(const struct iface *it)
 static void set_filters(struct client *c, const struct hv_sockopts *o, const struct can_filter *f)
 {
 	free(c->filters);
+	free(c->raw_filters);
 	c->filters = NULL;
+	c->raw_filters = NULL;
 	c->flags = o->flags;
 	c->err_mask = o->err_mask & CAN_ERR_MASK;
 	c->nfilters = o->nfilters;
 	c->nerrfilt = 0;
-	if (o->nfilters)
+	if (o->nfilters) {
 		c->filters = calloc(o->nfilters, sizeof(*c->filters));
-	if (o->nfilters && !c->filters) {
+		c->raw_filters = calloc(o->nfilters, sizeof(*c->raw_filters));
+	}
+	if (o->nfilters && (!c->filters || !c->raw_filters)) {
 		c->nfilters = 0;
 		return;
 	}
+	if (o->nfilters)
+		memcpy(c->raw_filters, f, o->nfilters * sizeof(*f));
 	/* Normalise as can_rcv_list_find() does at registration time. */
 	for (uint32_t i = 0; i < o->nfilters; i++) {
 		uint32_t id = f[i].can_id, mask = f[i].can_mask;
@@ -301,6 +309,7 @@ static void client_close(struct client *c)
 	close(c->fd);
 	by_fd[c->fd] = NULL;
 	free(c->filters);
+	free(c->raw_filters);
 	free(c);
 }
 
@@ -482,6 +491,7 @@ static bool handle_request(struct client *c, const char *buf, size_t len)
 			return false;
 		}
 		set_filters(c, &b->opts, (const struct can_filter *)(b + 1));
+		c->inode = b->inode;
 		if (specific && !it) {
 			c->ifindex = HV_IFINDEX_TXONLY; /* still a socket, just not bound */
 			reply(c->fd, ENODEV, c->ifindex, 0, c->token);
@@ -490,6 +500,32 @@ static bool handle_request(struct client *c, const char *buf, size_t len)
 		c->ifindex = b->ifindex;
 		reply(c->fd, 0, c->ifindex, it ? it->mtu : CANFD_MTU, c->token);
 		return true;
+	}
+	case HV_OP_DESCRIBE: {
+		const struct hv_describe_req *q = (const struct hv_describe_req *)buf;
+		struct client *t = NULL;
+		for (size_t i = 0; len >= sizeof(*q) && q->inode && i < n_can && !t; i++)
+			if (can_clients[i]->inode == q->inode && !can_clients[i]->dead)
+				t = can_clients[i];
+		if (!t) {
+			reply(c->fd, ENOENT, 0, 0, 0);
+			return false;
+		}
+		static char out[sizeof(struct hv_reply) + sizeof(struct hv_sockopts) +
+				HV_MAX_FILTERS * sizeof(struct can_filter)];
+		const struct iface *it = t->ifindex > 0 ? iface_by_index(t->ifindex) : NULL;
+		struct hv_reply r = { .hdr = { HV_MAGIC, HV_OP_REPLY }, .ifindex = t->ifindex,
+				      .mtu = it ? it->mtu : CANFD_MTU, .token = t->token };
+		struct hv_sockopts o = { .flags = t->flags, .err_mask = t->err_mask, .nfilters = t->nfilters };
+		memcpy(out, &r, sizeof(r));
+		memcpy(out + sizeof(r), &o, sizeof(o));
+		size_t flen = t->nfilters * sizeof(struct can_filter);
+		if (flen)
+			memcpy(out + sizeof(r) + sizeof(o), t->raw_filters, flen);
+		if (send(c->fd, out, sizeof(r) + sizeof(o) + flen, MSG_DONTWAIT | MSG_NOSIGNAL) < 0 &&
+		    errno != EPIPE)
+			fprintf(stderr, "hilvcan-hub: describe reply: %s\n", strerror(errno));
+		return false;
 	}
 	case HV_OP_REBIND: {
 		const struct hv_rebind_req *q = (const struct hv_rebind_req *)buf;

@@ -11,6 +11,7 @@
  * else goes straight to libc via dlsym(RTLD_NEXT).
  */
 #define _GNU_SOURCE
+#include <dirent.h>
 #include <dlfcn.h>
 #include <errno.h>
 #include <fcntl.h>
@@ -27,6 +28,7 @@
 #include <string.h>
 #include <sys/ioctl.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <sys/time.h>
 #include <sys/uio.h>
 #include <sys/un.h>
@@ -364,6 +366,9 @@ static int hub_attach(struct vsock *vs, int fd, int32_t ifindex)
 	req->hdr.magic = HV_MAGIC;
 	req->hdr.op = HV_OP_BIND;
 	req->ifindex = ifindex;
+	struct stat st;
+	if (fstat(fd, &st) == 0)
+		req->inode = (uint64_t)st.st_ino;
 	fill_opts(vs, &req->opts);
 	if (flen)
 		memcpy(req + 1, vs->filters, flen);
@@ -437,6 +442,102 @@ static int vs_bind(struct vsock *vs, int fd, const struct sockaddr *addr, sockle
 		vs->bound = false;
 	}
 	return hub_attach(vs, fd, ca->can_ifindex);
+}
+
+/* ---- sockets inherited across execve ---- */
+
+/* Rebuild the state of an inherited CAN socket from the hub (which knows it
+ * by its inode); returns NULL if the hub does not. */
+static struct vsock *describe(uint64_t inode)
+{
+	struct hv_describe_req req = { { HV_MAGIC, HV_OP_DESCRIBE }, inode };
+	static char buf[sizeof(struct hv_reply) + sizeof(struct hv_sockopts) +
+			HV_MAX_FILTERS * sizeof(struct can_filter)];
+	ssize_t n = hub_request(&req, sizeof(req), buf, sizeof(buf));
+	struct hv_reply rep;
+	struct hv_sockopts o;
+	if (n < (ssize_t)(sizeof(rep) + sizeof(o)))
+		return NULL;
+	memcpy(&rep, buf, sizeof(rep));
+	memcpy(&o, buf + sizeof(rep), sizeof(o));
+	size_t flen = (size_t)o.nfilters * sizeof(struct can_filter);
+	if (rep.err || o.nfilters > HV_MAX_FILTERS || (size_t)n < sizeof(rep) + sizeof(o) + flen)
+		return NULL;
+	struct vsock *vs = calloc(1, sizeof(*vs));
+	if (!vs || (flen && !(vs->filters = malloc(flen)))) {
+		free(vs);
+		return NULL;
+	}
+	if (flen)
+		memcpy(vs->filters, buf + sizeof(rep) + sizeof(o), flen);
+	vs->refs = 0;
+	vs->connected = true;
+	vs->bound = rep.ifindex != HV_IFINDEX_TXONLY;
+	vs->ifindex = vs->bound ? rep.ifindex : 0;
+	vs->mtu = rep.mtu;
+	vs->token = rep.token;
+	vs->flags = o.flags;
+	vs->err_mask = o.err_mask;
+	vs->nfilters = o.nfilters;
+	return vs;
+}
+
+/* A CAN socket is an AF_UNIX connection to the hub, and survives execve();
+ * the table describing it does not. Find such fds in a fresh image and
+ * describe them again, so the program exec'd with one keeps a CAN socket. */
+__attribute__((constructor)) static void adopt_inherited(void)
+{
+	struct sockaddr_un hub;
+	if (hub_addr(&hub))
+		return;
+	DIR *d = opendir("/proc/self/fd");
+	if (!d)
+		return;
+	struct {
+		uint64_t inode;
+		struct vsock *vs;
+	} seen[16];
+	size_t nseen = 0;
+	int saved = errno;
+	for (struct dirent *e; (e = readdir(d));) {
+		char *end;
+		long fd = strtol(e->d_name, &end, 10);
+		struct stat st;
+		int v = 0;
+		socklen_t l = sizeof(v);
+		if (*end || e->d_name[0] == 0 || fd < 0 || fd >= MAX_FDS || fd == dirfd(d))
+			continue;
+		if (fstat((int)fd, &st) < 0 || !S_ISSOCK(st.st_mode))
+			continue;
+		if (get_getsockopt()((int)fd, SOL_SOCKET, SO_TYPE, &v, &l) < 0 || v != SOCK_SEQPACKET)
+			continue;
+		struct sockaddr_un peer;
+		socklen_t pl = sizeof(peer);
+		memset(&peer, 0, sizeof(peer));
+		if (get_getpeername()((int)fd, (struct sockaddr *)&peer, &pl) < 0 || peer.sun_family != AF_UNIX ||
+		    strncmp(peer.sun_path, hub.sun_path, sizeof(peer.sun_path)) != 0)
+			continue;
+		struct vsock *vs = NULL;
+		for (size_t i = 0; i < nseen && !vs; i++)
+			if (seen[i].inode == (uint64_t)st.st_ino)
+				vs = seen[i].vs; /* a dup of one already adopted */
+		if (!vs) {
+			vs = describe((uint64_t)st.st_ino);
+			if (!vs)
+				continue;
+			if (nseen < sizeof(seen) / sizeof(seen[0]))
+				seen[nseen++] = (typeof(seen[0])){ (uint64_t)st.st_ino, vs };
+			int on = 0;
+			l = sizeof(on);
+			vs->rxq_ovfl = get_getsockopt()((int)fd, SOL_SOCKET, SO_RXQ_OVFL, &on, &l) == 0 && on;
+		}
+		pthread_mutex_lock(&lock);
+		if (table_set((int)fd, vs) == 0)
+			vs->refs++;
+		pthread_mutex_unlock(&lock);
+	}
+	closedir(d);
+	errno = saved;
 }
 
 /* ---- socket lifecycle ---- */

@@ -15,7 +15,7 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
-MAGIC = 0x32435648  # "HVC2", as HV_MAGIC in hilvcan_proto.h
+MAGIC = 0x33435648  # "HVC3", as HV_MAGIC in hilvcan_proto.h
 SOCK_NAME = "hub.sock"
 PID_NAME = "hub.pid"
 DIR_ENV = "HILVCAN_DIR"
@@ -30,6 +30,7 @@ OP_DOWN = 5
 OP_SHUTDOWN = 6
 OP_INJECT = 7
 OP_GONE = 9
+OP_DESCRIBE = 10
 OP_REPLY = 100
 
 OPT_LOOPBACK = 0x1
@@ -43,7 +44,7 @@ SO_SNDBUFFORCE = 32
 
 HDR = struct.Struct("<II")
 SOCKOPTS = struct.Struct("<IIII")
-BIND_REQ = struct.Struct("<IIiI" + "IIII")
+BIND_REQ = struct.Struct("<IIiIQ" + "IIII")
 SETOPT_REQ = struct.Struct("<IIQ" + "IIII")
 REPLY = struct.Struct("<IIiiIIQ")
 IFACE_REQ = struct.Struct("<II16sII")

@@ -12,6 +12,7 @@ and CAN_RAW_LOOPBACK, and ``fd=True`` enables CAN FD frames. ``channel="any"``
 from __future__ import annotations
 
 import errno
+import os
 import select
 import socket
 import struct
@@ -26,7 +27,7 @@ from can.interfaces.socketcan.utils import pack_filters
 
 from bench.vcan import protocol
 
-_BIND_HEAD = struct.Struct("<IIiI")
+_BIND_HEAD = struct.Struct("<IIiIQ")
 _SETOPT_HEAD = struct.Struct("<IIQ")
 MSG_CONFIRM = 0x800
 CANFD_BRS = 0x01
@@ -97,7 +98,8 @@ class HilVcanBus(can.BusABC):
         try:
             protocol.grow_send_buffer(sock)
             sock.sendall(
-                _BIND_HEAD.pack(protocol.MAGIC, protocol.OP_BIND, ifindex, 0)
+                _BIND_HEAD.pack(protocol.MAGIC, protocol.OP_BIND, ifindex, 0,
+                                os.fstat(sock.fileno()).st_ino)
                 + protocol.pack_sockopts(self._flags, self._err_mask, self._filters)
             )
             reply = protocol.recv_reply(sock)

@@ -670,6 +670,51 @@ static int case_iface_recreated(void)
 	return 0;
 }
 
+static const char *self_path = "";
+
+/* Open and configure a CAN socket, then execve() this program on it: the
+ * new image must still see a CAN socket with the same binding and options. */
+static int case_inherit(void)
+{
+	int s = open_raw(if0, 0);
+	CHECK(s >= 0, "open/bind");
+	struct can_filter f = { 0x120, 0x7F0 };
+	CHECK(setsockopt(s, SOL_CAN_RAW, CAN_RAW_FILTER, &f, sizeof(f)) == 0, "filter");
+	CHECK(set_int(s, CAN_RAW_RECV_OWN_MSGS, 1) == 0, "RECV_OWN_MSGS");
+	int d = dup(s);
+	CHECK(d >= 0, "dup");
+	char fd_arg[16], dup_arg[16];
+	snprintf(fd_arg, sizeof(fd_arg), "%d", s);
+	snprintf(dup_arg, sizeof(dup_arg), "%d", d);
+	execl(self_path, self_path, "inherited", if0, if1, fd_arg, dup_arg, (char *)NULL);
+	CHECK(0, "execl %s", self_path);
+}
+
+static int case_inherited(int s, int d)
+{
+	struct can_filter got[2];
+	socklen_t gl = sizeof(got);
+	CHECK(getsockopt(s, SOL_CAN_RAW, CAN_RAW_FILTER, got, &gl) == 0 && gl == sizeof(struct can_filter) &&
+	      got[0].can_id == 0x120 && got[0].can_mask == 0x7F0, "the filter survived execve");
+	int v = 0;
+	socklen_t vl = sizeof(v);
+	CHECK(getsockopt(d, SOL_CAN_RAW, CAN_RAW_RECV_OWN_MSGS, &v, &vl) == 0 && v == 1, "own msgs, via the dup");
+	struct sockaddr_can me;
+	socklen_t ml = sizeof(me);
+	CHECK(getsockname(s, (struct sockaddr *)&me, &ml) == 0 && me.can_ifindex == ifindex_of(if0), "still on %s",
+	      if0);
+	printf("ready\n");
+	fflush(stdout);
+	struct canfd_frame fr;
+	int flags = 0;
+	CHECK(recv_frame(s, &fr, 5000, &flags, NULL) == CAN_MTU && fr.can_id == 0x123, "filtered frame, got %#x",
+	      fr.can_id);
+	CHECK(send_std(s, 0x124, 1) == 0, "write");
+	CHECK(recv_frame(d, &fr, 2000, &flags, NULL) == CAN_MTU && fr.can_id == 0x124 && (flags & MSG_CONFIRM),
+	      "own echo with MSG_CONFIRM");
+	return 0;
+}
+
 /* Bind and then wait to be killed: a client that crashes. */
 static int case_hang(void)
 {
@@ -707,10 +752,17 @@ static const struct named_case cases[] = {
 	{ "hang", case_hang },
 	{ "rebind_after_restart", case_rebind_after_restart },
 	{ "iface_recreated", case_iface_recreated },
+	{ "inherit", case_inherit },
 };
 
 int main(int argc, char **argv)
 {
+	self_path = argv[0];
+	if (argc >= 6 && strcmp(argv[1], "inherited") == 0) {
+		if0 = argv[2];
+		if1 = argv[3];
+		return case_inherited(atoi(argv[4]), atoi(argv[5]));
+	}
 	if (argc < 2) {
 		fprintf(stderr, "usage: %s CASE [IFACE0 IFACE1 [CLASSIC_IFACE]]\n", argv[0]);
 		return 2;

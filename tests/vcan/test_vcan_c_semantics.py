@@ -129,3 +129,20 @@ def test_interface_removed_then_recreated(namespace: VcanNamespace, semantics_bi
         out, err = proc.communicate(timeout=10)
     assert proc.returncode == 0, out + err
     assert got is not None and got.arbitration_id == 0x56
+
+
+def test_socket_inherited_across_execve(namespace: VcanNamespace, semantics_binary: Path) -> None:
+    proc = subprocess.Popen(
+        [str(semantics_binary), "inherit", "vcan0", "vcan1", "vcan2"],
+        env=namespace.child_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    assert line.strip() == "ready", line + proc.stderr.read()
+    with namespace.bus("vcan0") as bus:
+        bus.send(can.Message(arbitration_id=0x456, is_extended_id=False))  # filtered away
+        bus.send(can.Message(arbitration_id=0x123, is_extended_id=False))
+        got = bus.recv(5.0)
+        out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, out + err
+    assert got is not None and got.arbitration_id == 0x124
