@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import struct
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -104,7 +105,7 @@ def test_exported_tlog_carries_every_recorded_scan(runs_out: Path,  # noqa: F811
     for k, scan in enumerate(scans):
         got = [m.current_distance for m in sensors[12 * k:12 * k + 12]]
         want = [NOTHING_IN_RANGE_CM if d is None else distance_to_cm(d) for d in scan["d"]]
-        assert got == want
+        assert got == want  # re-encoded from the bus's values: exactly those
         assert sensors[12 * k].time_boot_ms == round(scan["t"] * 1000)
 
 
@@ -148,3 +149,41 @@ def test_bus_log_skips_only_a_torn_last_line(tmp_path: Path) -> None:
     (tmp_path / "bus.jsonl").write_text('{"key":"clock"\n{"key":"clock","p":{"t":0}}\n')
     with pytest.raises(ValueError, match=r"bus.jsonl:1"):
         list(iter_samples(tmp_path))
+
+
+@pytest.mark.slow
+def test_the_runs_own_tlog_holds_what_went_down_the_line(runs_out: Path) -> None:  # noqa: F811
+    # The emulator tees its bytes into runs/<run>/ultrasonic.tlog during the run.
+    run = _a_run(runs_out, "slalom")
+    scans = load_series(run)["sonar/scan"]
+    msgs = read_tlog(run / "ultrasonic.tlog")
+    sensors = [(t, m) for t, m in msgs if m.get_type() == "DISTANCE_SENSOR"]
+    assert len(sensors) == 12 * len(scans)
+    got = [m.current_distance for _, m in sensors]
+    want = [NOTHING_IN_RANGE_CM if d is None else distance_to_cm(d)
+            for s in scans for d in s["d"]]
+    # The bus carries distances rounded to 0.1 mm, the line the exact ones: a reading on
+    # a centimetre boundary may round the other way, never further.
+    assert all(abs(a - b) <= 1 for a, b in zip(got, want, strict=True))
+    assert sum(a != b for a, b in zip(got, want, strict=True)) <= 0.01 * len(got)
+    # Stamped on the wall clock (real dates for tools), in sim-time order.
+    stamps = [t for t, _ in sensors]
+    assert stamps == sorted(stamps) and stamps[0] > 1.6e9
+    assert stamps[-1] - stamps[0] == pytest.approx(scans[-1]["t"] - scans[0]["t"], abs=0.01)
+
+
+@pytest.mark.slow
+def test_mavlogdump_reads_the_tlog(runs_out: Path) -> None:  # noqa: F811
+    import shutil
+    import subprocess
+
+    tool = shutil.which("mavlogdump.py")
+    if tool is None:
+        pytest.skip("pymavlink's mavlogdump.py is not on PATH")
+    run = _a_run(runs_out, "slalom")
+    done = subprocess.run([sys.executable, tool, "--types", "HEARTBEAT",
+                           str(run / "ultrasonic.tlog")], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    beats = [line for line in done.stdout.splitlines() if "HEARTBEAT" in line]
+    assert len(beats) == pytest.approx(load_series(run)["sonar/scan"][-1]["t"], abs=1.5)

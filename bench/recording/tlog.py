@@ -105,7 +105,8 @@ def export_tlog(run_dir: Path, out: Path | None = None) -> Path:
 
     For runs recorded before the emulator's bytes were teed to a TlogWriter: the scans in
     bus.jsonl go through the same encoder the emulator uses, with a heartbeat each second,
-    so the file carries the same messages (not the same bytes if the run dropped any).
+    so the file carries the same messages (not the same bytes if the run dropped any, and
+    a reading on a centimetre boundary may differ by 1 cm: the bus rounds to 0.1 mm).
     """
     from bench.protocol.ultrasonic import HEARTBEAT_PERIOD_S, UltrasonicEncoder
     from bench.recording.bus_log import iter_samples
