@@ -228,3 +228,13 @@ def test_decimate_keeps_spikes_and_gaps() -> None:
     assert len(out) <= 600
     assert (50.0, 9.0) in out
     assert any(v is None for _, v in out)
+
+
+def test_a_run_without_recording_or_scenario_still_reports_why(tmp_path: Path) -> None:
+    record = _maze_record("lost", None, 0.5)
+    record["scenario_path"] = str(tmp_path / "gone.toml")
+    (tmp_path / "results.json").write_text(json.dumps({"version": 1, "runs": [record]}))
+    html = write_report(tmp_path).read_text()
+    assert "gone.toml not found: walls and obstacles not drawn" in html
+    assert "no recording found for" in html
+    assert 'class="trajectory"' not in html  # nothing to draw, and no empty plot either

@@ -147,8 +147,9 @@ def _maze_section(views: list[RunView]) -> str:
         "<td>not reported</td></tr></table>")
     drawable = [v for v in views if v.pose and v.obstacles]
     if drawable:
+        title = f"All {len(drawable)} trials (as Fig. 9)" if len(drawable) > 1 else "The trial"
         rows.append(trajectory_svg(drawable[0], overlay=drawable, svg_id="traj-maze-trials",
-                                   title=f"All {len(drawable)} trials (as Fig. 9)"))
+                                   title=title))
     rows.append("<p>The paper gives only its maze's picture (Fig. 8), not its dimensions; our "
                 "maze (bench/scenarios/maze/README.md) is a reconstruction, so completion "
                 "times compare in kind, not to the second. Completion is the sim time at which "
@@ -374,8 +375,9 @@ def _time_series(v: RunView) -> str:
                    "#fb8c00", step=True),
             Series("lateral", _offset(s.get("lateral_assist", []), 1.2), "#8e24aa", step=True),
             Series("safe stop", s.get("safe_stop", []), "#e53935", step=True)],
-            y_label="flag (stacked)", x_range=xr, y_range=(-0.2, 3.6), height=170,
-            chart_id=f"{anchor}-flags"),
+            y_label="high = on", x_range=xr, y_range=(-0.2, 3.6), height=170,
+            chart_id=f"{anchor}-flags",
+            y_ticks=[(0.0, "stop"), (1.2, "lat"), (2.4, "long")]),
     ]
     return "".join(f"<div>{c}</div>" for c in charts)
 

@@ -88,8 +88,12 @@ def decimate(points: Sequence[tuple[float, float | None]],
 
 def line_chart(title: str, series: Sequence[Series], *, y_label: str, x_label: str = "t [s]",
                width: int = 900, height: int = 220, y_range: tuple[float, float] | None = None,
-               x_range: tuple[float, float] | None = None, chart_id: str = "") -> str:
-    """An SVG line chart of `series` against time, with axes, ticks and a legend."""
+               x_range: tuple[float, float] | None = None, chart_id: str = "",
+               y_ticks: Sequence[tuple[float, str]] | None = None) -> str:
+    """An SVG line chart of `series` against time, with axes, ticks and a legend.
+
+    `y_ticks` replaces the numeric y ticks with labelled ones (value, label).
+    """
     left, right, top, bottom = 60, 150, 24, 36
     pw, ph = width - left - right, height - top - bottom
     xs = [p[0] for s in series for p in s.points]
@@ -115,11 +119,12 @@ def line_chart(title: str, series: Sequence[Series], *, y_label: str, x_label: s
              f'aria-label="{escape(title)}">',
              f'<text x="{left}" y="15" class="title">{escape(title)}</text>',
              f'<rect x="{left}" y="{top}" width="{pw}" height="{ph}" class="plot"/>']
-    for v in nice_ticks(y0, y1, 5):
+    ticks = y_ticks if y_ticks is not None else [(v, fmt(v)) for v in nice_ticks(y0, y1, 5)]
+    for v, label in ticks:
         y = py(v)
         parts.append(f'<line x1="{left}" x2="{left + pw}" y1="{y:.1f}" y2="{y:.1f}" '
                      f'class="grid"/><text x="{left - 6}" y="{y + 4:.1f}" class="ytick">'
-                     f'{fmt(v)}</text>')
+                     f'{escape(label)}</text>')
     for t in nice_ticks(x0, x1, 10):
         x = px(t)
         parts.append(f'<line x1="{x:.1f}" x2="{x:.1f}" y1="{top}" y2="{top + ph}" class="grid"/>'
