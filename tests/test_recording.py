@@ -69,6 +69,14 @@ def test_tlog_stamps_each_message_with_the_write_that_completed_it(tmp_path: Pat
     assert [round(t, 3) for t, _ in read_tlog(path)] == [1_700_000_002.5] * 2
 
 
+def test_tlog_epoch_can_be_asked_at_the_first_write(tmp_path: Path) -> None:
+    epoch = {"now": 5.0}
+    with TlogWriter(tmp_path / "e.tlog", epoch_s=lambda: epoch["now"]) as tlog:
+        epoch["now"] = 1000.0  # the clock starts after the writer was made
+        tlog.write(0.5, UltrasonicEncoder().heartbeat())
+    assert [t for t, _ in read_tlog(tmp_path / "e.tlog")] == [1000.5]
+
+
 def test_tlog_skips_garbage_between_messages(tmp_path: Path) -> None:
     chunks = _stream(2)
     path = tmp_path / "g.tlog"

@@ -8,6 +8,7 @@ its receive time as an 8-byte big-endian count of microseconds.
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO
@@ -40,12 +41,15 @@ class TlogWriter:
     costs one byte of resynchronisation, as in the DUT's receiver, so a stray magic byte
     never swallows the good messages behind it. A message is stamped with the time of the
     write that completed it. `epoch_s` is added to every timestamp: pass the wall time of
-    sim t = 0 to give tools real dates, or leave 0 to keep sim time.
+    sim t = 0 to give tools real dates, or leave 0 to keep sim time. It may be a callable,
+    asked once at the first write, for a clock that is only started after the writer is
+    made (e.g. ``lambda: clock.epoch_at_zero``).
     """
 
-    def __init__(self, path: Path, epoch_s: float = 0.0) -> None:
+    def __init__(self, path: Path, epoch_s: float | Callable[[], float] = 0.0) -> None:
         self.path = Path(path)
-        self.epoch_s = float(epoch_s)
+        self._epoch = epoch_s
+        self.epoch_s: float | None = None if callable(epoch_s) else float(epoch_s)
         self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         self._mav = mavlink.MAVLink(None)
         self._buf = bytearray()
@@ -56,6 +60,8 @@ class TlogWriter:
         """Feed `data` received at `timestamp_s`; returns how many messages it completed."""
         if not timestamp_s >= 0:  # also catches NaN
             raise ValueError(f"timestamp_s must be a time >= 0 in seconds (got {timestamp_s!r})")
+        if self.epoch_s is None:
+            self.epoch_s = float(self._epoch())  # type: ignore[operator]
         stamp = struct.pack(">Q", round((timestamp_s + self.epoch_s) * 1e6))
         self._buf += data
         buf, pos, done = self._buf, 0, 0
