@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import fcntl
 import json
 import os
 import shutil
@@ -142,8 +143,17 @@ def _tail(path: Path, limit: int = 2000) -> str:
 
 def execute_run(task: RunTask) -> RunOutcome:
     """Run one task in a fresh `hilbench run` process; never raises for a failed run."""
-    t0 = time.monotonic()
     run_dir = Path(task.run_dir)
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    with open(run_dir.with_name(run_dir.name + ".lock"), "w") as lock:
+        # A Dask task whose client was killed runs on to its end; its resubmission waits
+        # here instead of sharing the folder with it.
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return _execute_locked(task, run_dir)
+
+
+def _execute_locked(task: RunTask, run_dir: Path) -> RunOutcome:
+    t0 = time.monotonic()
     # A killed earlier attempt may have left a results.json that is not this attempt's.
     shutil.rmtree(run_dir, ignore_errors=True)
     run_dir.mkdir(parents=True)
