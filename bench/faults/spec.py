@@ -20,6 +20,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from bench.errors import BadInput
+
 #: Sensors of the default ring (DESIGN 4.2); `sensorN` targets must name one of them.
 RING_SIZE = 12
 #: Fields every fault table may carry besides its kind's parameters.
@@ -36,8 +38,8 @@ DEFAULT_STOP_M = 0.5
 DEFAULT_CLEARANCE_M = 0.2
 
 
-class FaultSpecError(ValueError):
-    """A fault spec is invalid; `.field` is the dotted path (faults[2].rate)."""
+class FaultSpecError(ValueError, BadInput):
+    """A fault spec is invalid; `.field` is the dotted path (faults[2].rate). Exits 2."""
 
     def __init__(self, field_name: str, message: str) -> None:
         self.field = field_name

@@ -23,6 +23,7 @@ from typing import Any
 
 import serial
 
+from bench.errors import BadInput
 from bench.faults.serial_line import rewrite_reading, split_frames
 from bench.nodes.base import Node, RunContext
 from bench.protocol.ultrasonic import DEFAULT_BAUD, Heartbeat, Reading, UltrasonicDecoder
@@ -36,8 +37,12 @@ READ_TIMEOUT_S = 0.05
 MAX_PENDING = 4096
 
 
-class SerialSpecError(ValueError):
-    """`--ultrasonic serial:DEV[@BAUD]` is malformed; the message shows the form."""
+class SerialSpecError(ValueError, BadInput):
+    """`--ultrasonic serial:DEV[@BAUD]` is malformed; the message shows the form. Exits 2."""
+
+
+class SerialDeviceError(FileNotFoundError, BadInput):
+    """The board's device cannot be opened when the run starts. Exits 2."""
 
 
 def parse_serial_spec(text: str) -> tuple[str, int]:
@@ -80,7 +85,7 @@ class SerialProxyNode(Node):
         self.clock = ctx.options.get("clock")
         self.fd = ctx.pty_master
         if not self._open(report=True):
-            raise FileNotFoundError(f"--ultrasonic serial:{self.device}: cannot open the "
+            raise SerialDeviceError(f"--ultrasonic serial:{self.device}: cannot open the "
                                     "device; is the board plugged in (ls /dev/ttyACM*)?")
         self._thread = threading.Thread(target=self._run, name="serial-proxy", daemon=True)
         self._thread.start()
