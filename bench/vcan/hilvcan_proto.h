@@ -51,7 +51,9 @@ enum hv_op {
 	HV_OP_INJECT = 7,
 	HV_OP_REBIND = 8,
 	HV_OP_DESCRIBE = 10, /* state of the CAN socket with this inode (after execve) */
-	HV_OP_GONE = 9, /* hub -> CAN socket: its interface was removed (a bare hv_hdr) */
+	HV_OP_GONE = 9,
+	HV_OP_BCM_BIND = 11, /* first packet of a CAN_BCM socket (an hv_bind_req) */
+	HV_OP_BCM_MSG = 12,  /* one-shot: hv_bcm_req + a bcm_msg_head message */ /* hub -> CAN socket: its interface was removed (a bare hv_hdr) */
 	HV_OP_REPLY = 100,
 };
 
@@ -104,6 +106,13 @@ struct hv_rebind_req {
 struct hv_describe_req {
 	struct hv_hdr hdr;
 	uint64_t inode;
+};
+
+/* HV_OP_BCM_MSG: what a CAN_BCM socket wrote, answered with the write's errno. */
+struct hv_bcm_req {
+	struct hv_hdr hdr;
+	uint64_t token;
+	/* struct bcm_msg_head + frames */
 };
 
 /* hv_reply.err for a SETOPT or REBIND token the hub does not know (it restarted). */

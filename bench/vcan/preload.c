@@ -16,6 +16,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <linux/can.h>
+#include <linux/can/bcm.h>
 #include <linux/can/raw.h>
 #include <linux/sockios.h>
 #include <net/if.h>
@@ -63,6 +64,7 @@ struct vsock {
 	struct can_filter *filters;
 	uint64_t last_ts_ns;
 	bool rxq_ovfl; /* SO_RXQ_OVFL: report the hub's drop count as the kernel does */
+	bool bcm;      /* a CAN_BCM socket: connect() binds it, writes are BCM messages */
 };
 
 static struct vsock **table;
@@ -548,8 +550,9 @@ EXPORT int socket(int domain, int type, int protocol)
 		return get_socket()(domain, type, protocol);
 	int saved_errno = errno;
 	int base = type & ~(SOCK_NONBLOCK | SOCK_CLOEXEC);
-	if (base != SOCK_RAW || protocol != CAN_RAW) {
-		/* BCM, ISO-TP and J1939 are not emulated. */
+	bool bcm = base == SOCK_DGRAM && protocol == CAN_BCM;
+	if (!bcm && (base != SOCK_RAW || protocol != CAN_RAW)) {
+		/* ISO-TP and J1939 are not emulated. */
 		errno = EPROTONOSUPPORT;
 		return -1;
 	}
@@ -560,6 +563,7 @@ EXPORT int socket(int domain, int type, int protocol)
 	}
 	/* Kernel defaults: loopback on, one filter that passes everything. */
 	vs->refs = 1;
+	vs->bcm = bcm;
 	vs->flags = HV_OPT_LOOPBACK;
 	vs->nfilters = 1;
 	vs->filters = calloc(1, sizeof(struct can_filter));
@@ -579,7 +583,7 @@ EXPORT int socket(int domain, int type, int protocol)
 	int err = table_set(fd, vs);
 	/* Join the hub at once where there is one, so an unbound socket polls as
 	 * writable, as the kernel's does; without a hub bind() connects later. */
-	if (!err)
+	if (!err && !bcm)
 		hub_attach(vs, fd, HV_IFINDEX_TXONLY);
 	pthread_mutex_unlock(&lock);
 	if (err) {
@@ -660,6 +664,10 @@ EXPORT int bind(int fd, __CONST_SOCKADDR_ARG uaddr, socklen_t len)
 	struct vsock *vs = lookup(fd);
 	if (!vs)
 		return get_bind()(fd, addr, len);
+	if (vs->bcm) {
+		errno = EOPNOTSUPP; /* CAN_BCM sockets are bound with connect() */
+		return -1;
+	}
 	pthread_mutex_lock(&lock);
 	int err = vs_bind(vs, fd, addr, len);
 	pthread_mutex_unlock(&lock);
@@ -670,10 +678,56 @@ EXPORT int bind(int fd, __CONST_SOCKADDR_ARG uaddr, socklen_t len)
 	return 0;
 }
 
+/* connect() binds a CAN_BCM socket to its interface. */
+static int bcm_connect(struct vsock *vs, int fd, const struct sockaddr *addr, socklen_t len)
+{
+	const struct sockaddr_can *ca = (const struct sockaddr_can *)addr;
+	if (!addr || len < RAW_MIN_NAMELEN || ca->can_family != AF_CAN)
+		return EINVAL;
+	if (vs->connected)
+		return EISCONN;
+	if (ca->can_ifindex <= 0)
+		return ENODEV; /* an "any" BCM socket would need an address per message */
+	int err = hub_connect(fd);
+	if (err)
+		return (err == ENOENT || err == ECONNREFUSED) ? ENODEV : err;
+	struct hv_bind_req req;
+	memset(&req, 0, sizeof(req));
+	req.hdr.magic = HV_MAGIC;
+	req.hdr.op = HV_OP_BCM_BIND;
+	req.ifindex = ca->can_ifindex;
+	struct hv_reply rep;
+	ssize_t n = -1;
+	if (get_send()(fd, &req, sizeof(req), MSG_NOSIGNAL) == (ssize_t)sizeof(req))
+		n = hub_recv(fd, &rep, sizeof(rep));
+	if (n != (ssize_t)sizeof(rep) || rep.hdr.op != HV_OP_REPLY || rep.err) {
+		err = (n == (ssize_t)sizeof(rep) && rep.err) ? rep.err : ENODEV;
+		replace_socket(fd);
+		return err;
+	}
+	vs->connected = true;
+	vs->bound = true;
+	vs->ifindex = rep.ifindex;
+	vs->mtu = rep.mtu;
+	vs->token = rep.token;
+	return 0;
+}
+
 EXPORT int connect(int fd, __CONST_SOCKADDR_ARG uaddr, socklen_t len)
 {
 	const struct sockaddr *addr = SA_CONST(uaddr);
-	if (lookup(fd)) {
+	struct vsock *vs = lookup(fd);
+	if (vs && vs->bcm) {
+		pthread_mutex_lock(&lock);
+		int err = bcm_connect(vs, fd, addr, len);
+		pthread_mutex_unlock(&lock);
+		if (err) {
+			errno = err;
+			return -1;
+		}
+		return 0;
+	}
+	if (vs) {
 		errno = EOPNOTSUPP; /* CAN_RAW has no connect */
 		return -1;
 	}
@@ -851,7 +905,9 @@ EXPORT int getsockopt(int fd, int level, int name, void *val, socklen_t *len)
 		return get_getsockopt()(fd, level, name, val, len);
 	int err;
 	if (level == SOL_SOCKET && (name == SO_DOMAIN || name == SO_TYPE || name == SO_PROTOCOL)) {
-		int v = name == SO_DOMAIN ? AF_CAN : name == SO_TYPE ? SOCK_RAW : CAN_RAW;
+		int v = name == SO_DOMAIN ? AF_CAN
+			: name == SO_TYPE ? (vs->bcm ? SOCK_DGRAM : SOCK_RAW)
+					  : (vs->bcm ? CAN_BCM : CAN_RAW);
 		err = put_int(val, len, v);
 	} else if (level == SOL_CAN_RAW) {
 		pthread_mutex_lock(&lock);
@@ -1034,6 +1090,27 @@ static int add_drop_cmsg(const struct msghdr *umsg, struct msghdr *mh, uint32_t 
 static ssize_t vs_recv(struct vsock *vs, int fd, const struct iovec *iov, int iovcnt, int flags,
 		       struct sockaddr *addr, socklen_t *addrlen, struct msghdr *umsg)
 {
+	if (vs->bcm) {
+		/* BCM notifications arrive as plain bcm_msg_head messages. */
+		struct msghdr mh = { .msg_iov = (struct iovec *)iov, .msg_iovlen = (size_t)iovcnt };
+		if (umsg) {
+			mh.msg_control = umsg->msg_control;
+			mh.msg_controllen = umsg->msg_controllen;
+		}
+		ssize_t n = get_recvmsg()(fd, &mh, flags);
+		if (n == 0 && iov_total(iov, iovcnt) > 0) {
+			errno = ENODEV;
+			return -1;
+		}
+		if (umsg && n >= 0) {
+			umsg->msg_controllen = mh.msg_controllen;
+			umsg->msg_flags = mh.msg_flags;
+			umsg->msg_namelen = 0;
+		}
+		if (addrlen)
+			*addrlen = 0;
+		return n;
+	}
 	if (!vs->bound) {
 		/* An unbound CAN_RAW socket is silent: it never becomes readable. */
 		int fl = get_fcntl()(fd, F_GETFL);
@@ -1111,10 +1188,46 @@ static ssize_t vs_recv(struct vsock *vs, int fd, const struct iovec *iov, int io
 	return (ssize_t)done;
 }
 
+/* A message written to a CAN_BCM socket: the hub applies it and answers
+ * with the errno the kernel's bcm_sendmsg() would give. */
+static ssize_t bcm_send(struct vsock *vs, const struct iovec *iov, int iovcnt)
+{
+	static __thread char buf[sizeof(struct hv_bcm_req) + sizeof(struct bcm_msg_head) + 256 * CANFD_MTU];
+	size_t size = iov_total(iov, iovcnt);
+	if (!vs->connected) {
+		errno = ENOTCONN;
+		return -1;
+	}
+	if (size < sizeof(struct bcm_msg_head) || size > sizeof(buf) - sizeof(struct hv_bcm_req)) {
+		errno = EINVAL;
+		return -1;
+	}
+	struct hv_bcm_req req = { { HV_MAGIC, HV_OP_BCM_MSG }, vs->token };
+	memcpy(buf, &req, sizeof(req));
+	size_t off = sizeof(req);
+	for (int i = 0; i < iovcnt; i++) {
+		memcpy(buf + off, iov[i].iov_base, iov[i].iov_len);
+		off += iov[i].iov_len;
+	}
+	struct hv_reply rep;
+	ssize_t n = hub_request(buf, off, &rep, sizeof(rep));
+	if (n != (ssize_t)sizeof(rep) || rep.hdr.op != HV_OP_REPLY) {
+		errno = ENODEV;
+		return -1;
+	}
+	if (rep.err) {
+		errno = rep.err == HV_ERR_UNKNOWN_TOKEN ? ENODEV : rep.err;
+		return -1;
+	}
+	return (ssize_t)size;
+}
+
 /* Check and send one frame; addr picks an interface as sendto() does. */
 static ssize_t vs_send(struct vsock *vs, int fd, const struct iovec *iov, int iovcnt, int flags,
 		       const struct sockaddr *addr, socklen_t alen)
 {
+	if (vs->bcm)
+		return bcm_send(vs, iov, iovcnt);
 	int32_t ifindex = vs->bound ? vs->ifindex : 0;
 	if (addr) {
 		const struct sockaddr_can *ca = (const struct sockaddr_can *)addr;

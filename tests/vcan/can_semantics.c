@@ -9,6 +9,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <linux/can.h>
+#include <linux/can/bcm.h>
 #include <linux/can/error.h>
 #include <linux/can/raw.h>
 #include <linux/sockios.h>
@@ -715,6 +716,75 @@ static int case_inherited(int s, int d)
 	return 0;
 }
 
+/* A BCM message with up to two frames (a byte buffer: ISO C forbids
+ * embedding bcm_msg_head's flexible array in a struct). */
+#define BCM_MSG_MAX (sizeof(struct bcm_msg_head) + 2 * sizeof(struct can_frame))
+
+static ssize_t bcm_write(int b, uint32_t opcode, uint32_t flags, uint32_t count, long ival1_us, long ival2_us,
+			 canid_t id, uint32_t nframes, const canid_t *frame_ids)
+{
+	unsigned char buf[BCM_MSG_MAX];
+	struct bcm_msg_head head;
+	memset(buf, 0, sizeof(buf));
+	memset(&head, 0, sizeof(head));
+	head.opcode = opcode;
+	head.flags = flags;
+	head.count = count;
+	head.ival1.tv_usec = ival1_us;
+	head.ival2.tv_usec = ival2_us;
+	head.can_id = id;
+	head.nframes = nframes;
+	memcpy(buf, &head, sizeof(head));
+	for (uint32_t i = 0; i < nframes && i < 2; i++) {
+		struct can_frame cf = { .can_id = frame_ids[i], .len = 1, .data = { (uint8_t)i } };
+		memcpy(buf + sizeof(head) + i * sizeof(cf), &cf, sizeof(cf));
+	}
+	return write(b, buf, sizeof(head) + nframes * sizeof(struct can_frame));
+}
+
+/* The transmit side of CAN_BCM: one-shot and cyclic sends, TX_EXPIRED,
+ * TX_READ/TX_STATUS, TX_DELETE and their errors. */
+static int case_bcm_tx(void)
+{
+	int b = socket(PF_CAN, SOCK_DGRAM, CAN_BCM), rx = open_raw(if0, 0);
+	CHECK(b >= 0 && rx >= 0, "open");
+	struct sockaddr_can addr = { .can_family = AF_CAN, .can_ifindex = ifindex_of(if0) };
+	CHECK(bcm_write(b, TX_SEND, 0, 0, 0, 0, 0, 1, (canid_t[]){ 0x10 }) < 0 && errno == ENOTCONN,
+	      "write before connect");
+	CHECK(connect(b, (struct sockaddr *)&addr, sizeof(addr)) == 0, "connect");
+	canid_t one[] = { 0x10 };
+	CHECK(bcm_write(b, TX_SEND, 0, 0, 0, 0, 0, 1, one) > 0, "TX_SEND");
+	struct canfd_frame f;
+	int flags = 0;
+	CHECK(recv_frame(rx, &f, 1000, &flags, NULL) == CAN_MTU && f.can_id == 0x10 && (flags & MSG_DONTROUTE),
+	      "the TX_SEND frame, local");
+	CHECK(bcm_write(b, TX_READ, 0, 0, 0, 0, 0x77, 0, NULL) < 0 && errno == EINVAL, "TX_READ of no task");
+	canid_t two[] = { 0x78, 0x79 };
+	CHECK(bcm_write(b, TX_SETUP, SETTIMER | STARTTIMER | TX_COUNTEVT, 3, 5000, 0, 0x77, 2, two) > 0,
+	      "TX_SETUP count 3");
+	canid_t want[] = { 0x78, 0x79, 0x78 };
+	if (expect_ids(rx, want, 3))
+		return 1;
+	unsigned char note[BCM_MSG_MAX];
+	struct bcm_msg_head nh;
+	struct can_frame nf;
+	CHECK(readable(b, 1000) == 1 && read(b, note, sizeof(note)) == (ssize_t)sizeof(nh), "a notification");
+	memcpy(&nh, note, sizeof(nh));
+	CHECK(nh.opcode == TX_EXPIRED && nh.can_id == 0x77, "TX_EXPIRED when the count runs out");
+	CHECK(bcm_write(b, TX_READ, 0, 0, 0, 0, 0x77, 0, NULL) > 0, "TX_READ");
+	CHECK(readable(b, 1000) == 1 && read(b, note, sizeof(note)) == (ssize_t)sizeof(note), "TX_STATUS size");
+	memcpy(&nh, note, sizeof(nh));
+	memcpy(&nf, note + sizeof(nh) + sizeof(nf), sizeof(nf));
+	CHECK(nh.opcode == TX_STATUS && nh.nframes == 2 && nf.can_id == 0x79, "TX_STATUS content");
+	CHECK(bcm_write(b, TX_DELETE, 0, 0, 0, 0, 0x77, 0, NULL) > 0, "TX_DELETE");
+	CHECK(bcm_write(b, TX_DELETE, 0, 0, 0, 0, 0x77, 0, NULL) < 0 && errno == EINVAL, "TX_DELETE again");
+	CHECK(write(b, &note, 10) < 0 && errno == EINVAL, "short BCM message");
+	CHECK(bind(b, (struct sockaddr *)&addr, sizeof(addr)) < 0 && errno == EOPNOTSUPP, "bind on BCM");
+	close(b);
+	close(rx);
+	return 0;
+}
+
 /* Bind and then wait to be killed: a client that crashes. */
 static int case_hang(void)
 {
@@ -753,6 +823,7 @@ static const struct named_case cases[] = {
 	{ "rebind_after_restart", case_rebind_after_restart },
 	{ "iface_recreated", case_iface_recreated },
 	{ "inherit", case_inherit },
+	{ "bcm_tx", case_bcm_tx },
 };
 
 int main(int argc, char **argv)

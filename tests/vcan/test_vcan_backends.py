@@ -101,7 +101,7 @@ def test_unmodified_binary_via_child_env(setup: CanSetup) -> None:
 @pytest.mark.parametrize("case", ["loopback", "own_msgs", "filters", "join_filters",
                                   "error_frames", "poll_epoll_select", "nonblocking",
                                   "unbound_and_rebind", "batch_calls", "drop_count",
-                                  "before_bind"])
+                                  "before_bind", "bcm_tx"])
 def test_c_semantics(setup: CanSetup, semantics_binary: Path, case: str) -> None:
     a_name, b_name = _names(setup)
     result = subprocess.run([str(semantics_binary), case, a_name, b_name], env=setup.child_env(),

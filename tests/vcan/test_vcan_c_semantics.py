@@ -31,6 +31,7 @@ CASES = [
     "batch_calls",
     "drop_count",
     "before_bind",
+    "bcm_tx",
 ]
 
 

@@ -155,3 +155,42 @@ def test_socketcan_threads_and_notifier(namespace: VcanNamespace) -> None:
     assert child.returncode == 0, err
     want = sorted(base + i for base in (0x100, 0x300, 0x500) for i in range(100))
     assert json.loads(out) == want
+
+
+PERIODIC_CHILD = r"""
+import sys, time, can
+bus = can.Bus(interface="socketcan", channel="vcan0")
+forever = bus.send_periodic(can.Message(arbitration_id=0x321, data=[1, 2], is_extended_id=False),
+                            period=0.01)
+counted = bus.send_periodic(can.Message(arbitration_id=0x322, data=[9], is_extended_id=False),
+                            period=0.01, duration=0.05)
+time.sleep(0.15)
+forever.modify_data(can.Message(arbitration_id=0x321, data=[3, 4], is_extended_id=False))
+time.sleep(0.1)
+forever.stop()
+print("stopped", flush=True)
+sys.stdin.readline()
+bus.shutdown()
+"""
+
+
+def test_socketcan_send_periodic_uses_bcm(namespace: VcanNamespace) -> None:
+    """python-can's socketcan send_periodic runs on CAN_BCM (TX_SETUP/TX_DELETE) in the hub."""
+    with namespace.bus("vcan0") as rx:
+        child = subprocess.Popen([sys.executable, "-c", PERIODIC_CHILD], env=namespace.child_env(),
+                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True)
+        assert child.stdout is not None and child.stdin is not None
+        line = child.stdout.readline()
+        assert line.strip() == "stopped", line + child.stderr.read()
+        got = []
+        while (msg := rx.recv(0.2)) is not None:  # drain what was sent before the stop
+            got.append((msg.arbitration_id, bytes(msg.data)))
+        after_stop = rx.recv(0.3)
+        child.stdin.write("\n")
+        child.stdin.flush()
+        _, err = child.communicate(timeout=10)
+    assert child.returncode == 0, err
+    assert got.count((0x322, b"\x09")) == 5  # duration 0.05 s / period 0.01 s: count 5
+    assert (0x321, b"\x01\x02") in got and (0x321, b"\x03\x04") in got  # modify_data took
+    assert after_stop is None  # stop() deleted the task
