@@ -11,13 +11,16 @@ Each level runs a fresh campaign of short baseline runs (open space, no fault,
 * campaign overhead: the worker slots' time not spent inside a run process
   (planning, commits, scheduling, the tail where slots sit idle), per run;
 * degraded: runs whose `timing` verdict failed (the machine could not keep
-  up with real time) -- beyond that point more workers buy nothing.
+  up with real time) -- beyond that point more workers buy nothing;
+* cpu s/run: CPU time of a run's processes (bench, DUT, CAN hub): the CPU
+  ceiling is cores x 3600 / that runs per hour, whatever the worker count.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -44,9 +47,11 @@ def measure(workers: int, runs: int, seconds: float, folder: Path) -> dict[str, 
 
     campaign = load_campaign(_campaign_file(folder, runs, seconds))
     load0 = os.getloadavg()[0]
+    cpu0 = _children_cpu()
     t0 = time.monotonic()
     run_campaign(campaign, folder / "out", workers=workers)
     wall = time.monotonic() - t0
+    cpu = _children_cpu() - cpu0
     with CampaignStore(store_path(folder / "out")) as store:
         final = store.final_runs()
     done = [r for r in final if r.record is not None]
@@ -60,7 +65,13 @@ def measure(workers: int, runs: int, seconds: float, folder: Path) -> dict[str, 
             "ideal_per_h": workers * 3600 / seconds,
             "process_overhead_s": (elapsed - own) / n,
             "campaign_overhead_s": (wall * min(workers, n) - elapsed) / n,
-            "degraded": degraded, "load": load0}
+            "degraded": degraded, "load": load0, "cpu_per_run_s": cpu / n}
+
+
+def _children_cpu() -> float:
+    # Run processes and what they waited for (DUT, CAN hub): the runs' whole CPU cost.
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def main(args: argparse.Namespace) -> int:
@@ -70,7 +81,7 @@ def main(args: argparse.Namespace) -> int:
           f"{os.cpu_count()} CPUs; load average at start of each level shown")
     print(f"{'workers':>7} {'runs':>5} {'wall s':>7} {'runs/h':>7} {'ideal/h':>8} "
           f"{'process ovh s':>13} {'campaign ovh s':>14} {'degraded':>8} {'crashed':>7} "
-          f"{'load':>5}")
+          f"{'cpu s/run':>9} {'load':>5}")
     for workers in WORKER_LEVELS:
         runs = max(4, 2 * workers)
         with tempfile.TemporaryDirectory(prefix="perf-campaign-") as tmp:
@@ -78,5 +89,5 @@ def main(args: argparse.Namespace) -> int:
         print(f"{f['workers']:>7} {f['runs']:>5} {f['wall_s']:>7.1f} {f['runs_per_h']:>7.0f} "
               f"{f['ideal_per_h']:>8.0f} {f['process_overhead_s']:>13.2f} "
               f"{f['campaign_overhead_s']:>14.2f} {f['degraded']:>8} {f['crashed']:>7} "
-              f"{f['load']:>5.1f}", flush=True)
+              f"{f['cpu_per_run_s']:>9.2f} {f['load']:>5.1f}", flush=True)
     return 0
