@@ -17,8 +17,8 @@ all: $(HUB) $(LIB) $(PERF)
 $(BUILD):
 	mkdir -p $@
 
-$(HUB): hub.c hilvcan_proto.h | $(BUILD)
-	$(CC) $(WARN) $(CFLAGS) -o $@ hub.c
+$(HUB): hub.c bcm.c hub.h hilvcan_proto.h | $(BUILD)
+	$(CC) $(WARN) $(CFLAGS) -o $@ hub.c bcm.c
 
 # Benchmark probe: plain SocketCAN, no hilvcan headers.
 $(PERF): perf.c | $(BUILD)
