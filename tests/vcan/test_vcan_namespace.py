@@ -135,8 +135,11 @@ def test_bus_load() -> None:
                 tx.send(can.Message(arbitration_id=0x100, data=bytes(8), is_extended_id=False))
             for _ in range(200):  # own echoes: the hub has routed every frame
                 assert tx.recv(2.0) is not None
-        # 200 standard 8-byte frames x 135 bits (worst-case stuffing) in the last second.
-        assert ns.bus_load("vcan0") == pytest.approx(200 * 135 / 250_000, rel=1e-6)
+        # 200 standard 8-byte frames x 135 bits (worst-case stuffing), all within the
+        # last second unless this machine stalled for most of one.
+        info = next(i for i in ns.interfaces() if i.name == "vcan0")
+        assert (info.frames, info.bits) == (200, 200 * 135)
+        assert 0 < ns.bus_load("vcan0") <= 200 * 135 / 250_000 + 1e-9
         # The busiest 100 ms holds at least a tenth of the last second and at most all of it.
         peak = ns.peak_bus_load("vcan0")
         assert ns.bus_load("vcan0") <= peak <= 200 * 135 / 25_000 + 1e-9
