@@ -253,3 +253,20 @@ def test_cli_refuses_to_mix_campaigns_in_one_folder(tmp_path: Path, capsys) -> N
     # --summary-only reads what the store holds without running anything.
     assert main(["campaign", str(path), "--out", str(out), "--summary-only"]) == 1
     assert (out / "campaign.html").exists() and (out / "summary.json").exists()
+
+
+def test_fault_parameters_are_factors_too(tmp_path: Path) -> None:
+    c = campaign(tmp_path, "grid", 72)
+    runs = plan(c)
+    rows = plan_rows(runs, {r.key: [] for r in runs})
+    # Every pop-up right under the nose fails; nothing else does.
+    finished = [FinalRun(r.key, DONE, 1,
+                         _record("collision") if r.fault and r.fault.get("ahead") == 0.15
+                         else _record(), {}) for r in runs]
+    s = summarise(c.name, rows, finished)
+    ahead = {r.level: r for r in s.rates if r.factor == "world_popup.ahead"}
+    assert set(ahead) == {"0.15", "1.5"}
+    assert ahead["0.15"].rate == 1.0 and ahead["1.5"].rate == 0.0
+    assert ahead["0.15"].ci_low > 0.7  # 16 of 16: the interval is well away from 0
+    duration = {r.level for r in s.rates if r.factor == "sonar_off.duration"}
+    assert duration == {"[0.25, 0.5)", "[0.75, 1]"}  # grid of 2: the two ends of the range

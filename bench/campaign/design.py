@@ -14,7 +14,7 @@ import itertools
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -24,6 +24,8 @@ from bench.scenario import Scenario
 
 #: The fault level of a run without an injected fault.
 NO_FAULT = "none"
+#: A range factor's levels in the summary: this many equal bins.
+RANGE_BINS = 3
 
 
 @dataclass(frozen=True)
@@ -37,12 +39,25 @@ class PlannedRun:
     seed: int
     fault_name: str  # the [[faults]] entry's name, or NO_FAULT
     fault: Mapping[str, Any] | None  # the concrete fault table
+    #: "<entry>.<field>" -> level label of each field the entry varies (ranges binned).
+    fault_levels: Mapping[str, str] = field(default_factory=dict)
 
     def factors(self) -> dict[str, Any]:
         """The run's factor levels, for per-factor summaries."""
         return {"scenario": self.scenario.name, "driver": self.driver.name,
                 "fault": self.fault_name, "seed": self.seed,
-                "target": self.fault["target"] if self.fault else NO_FAULT}
+                "target": self.fault["target"] if self.fault else NO_FAULT,
+                **self.fault_levels}
+
+
+def level_label(levels: Levels, value: Any) -> str:
+    """A value's level for the summary: itself for a list, its third of a range."""
+    if isinstance(levels, Range) and levels.hi > levels.lo:
+        width = (levels.hi - levels.lo) / RANGE_BINS
+        i = min(int((float(value) - levels.lo) / width), RANGE_BINS - 1)
+        lo, hi = levels.lo + i * width, levels.lo + (i + 1) * width
+        return f"[{lo:.4g}, {hi:.4g}{']' if i == RANGE_BINS - 1 else ')'}"
+    return str(value)
 
 
 def _pick(levels: Levels, u: float) -> Any:
@@ -136,8 +151,11 @@ def plan(c: Campaign) -> list[PlannedRun]:
         seen[key] = seen.get(key, 0) + 1
         if seen[key] > 1:
             key = f"{key}-{seen[key]}"
+        labels = {} if f is None else {f"{f.name}.{k}": level_label(f.fields[k], values[k])
+                                       for k in f.varying()}
         runs.append(PlannedRun(key=key, index=i, scenario=s, driver=d, seed=int(seed),
-                               fault_name=NO_FAULT if f is None else f.name, fault=table))
+                               fault_name=NO_FAULT if f is None else f.name, fault=table,
+                               fault_levels=labels))
     return runs
 
 

@@ -157,9 +157,8 @@ def summarise(name: str, plan: Iterable[PlanRow], finished: Iterable[FinalRun]) 
         cls = classify(run)
         counts[cls] += 1
         overall.add(cls)
-        for factor in FACTORS:
-            level = str(p.factors[factor])
-            rates.setdefault((factor, level), Rate(factor, level)).add(cls)
+        for factor, level in p.factors.items():  # FACTORS, then "<fault>.<field>" ones
+            rates.setdefault((factor, str(level)), Rate(factor, str(level))).add(cls)
         cell = cells[(p.factors["fault"] if not p.fault else p.fault["kind"],
                       p.factors["scenario"], p.factors["driver"])]
         cell.finished += 1
@@ -177,7 +176,8 @@ def summarise(name: str, plan: Iterable[PlanRow], finished: Iterable[FinalRun]) 
                             "error": run.outcome.get("error", "")[:2000]})
     for r in [overall, *rates.values()]:
         r.close()
-    ordered = sorted(rates.values(), key=lambda r: (FACTORS.index(r.factor), r.level))
+    ordered = sorted(rates.values(), key=lambda r: (
+        FACTORS.index(r.factor) if r.factor in FACTORS else len(FACTORS), r.factor, r.level))
     failing.sort(key=lambda f: (f.cls != FAIL, by_key[f.key].index))
     return Summary(name, len(plan), len(runs), counts, overall, ordered,
                    sorted(cells.values(), key=lambda c: (c.fault, c.scenario, c.driver)),
