@@ -270,3 +270,33 @@ def test_fault_parameters_are_factors_too(tmp_path: Path) -> None:
     assert ahead["0.15"].ci_low > 0.7  # 16 of 16: the interval is well away from 0
     duration = {r.level for r in s.rates if r.factor == "sonar_off.duration"}
     assert duration == {"[0.25, 0.5)", "[0.75, 1]"}  # grid of 2: the two ends of the range
+
+
+def test_a_missing_controller_is_refused_at_load(tmp_path: Path) -> None:
+    text = (BASE % ("lhs", 4)).replace("[run]\n", '[run]\ncontroller = "/no/such/dut {can}"\n')
+    with pytest.raises(CampaignError, match="not found") as err:
+        load_campaign(write(tmp_path, text))
+    assert err.value.field == "run.controller"
+
+
+def test_engine_retries_a_crash_once_then_records_it_crashed(tmp_path: Path) -> None:
+    from bench.campaign.engine import run_campaign
+
+    # Runs that overstay their timeout are killed: a bench crash, every attempt.
+    text = (BASE % ("lhs", 2)).replace("[run]\n", "[run]\ntimeout_s = 0.5\n")
+    c = load_campaign(write(tmp_path, text))
+    seen: list[tuple[str, int, bool]] = []
+    result = run_campaign(c, tmp_path / "out", workers=2,
+                          on_outcome=lambda o, final, done, n: seen.append(
+                              (o.key, o.attempt, final)))
+    assert result.planned == result.finished == 2 and result.ran == 4
+    keys = [r.key for r in plan(c)]
+    assert sorted(seen) == sorted([(k, 1, False) for k in keys] + [(k, 2, True) for k in keys])
+    with CampaignStore(tmp_path / "out" / "campaign.sqlite") as store:
+        final = store.final_runs()
+        assert [(r.status, r.attempts) for r in final] == [(CRASHED, 2), (CRASHED, 2)]
+        assert all(r.outcome["error"].startswith("TIMEOUT") for r in final)
+        s = summarise(c.name, store.plan(), final)
+    assert s.counts["crashed"] == 2 and len(s.crashed) == 2
+    again = run_campaign(c, tmp_path / "out", workers=2)  # resume: nothing left to do
+    assert again.ran == 0 and again.already_done == 2

@@ -315,6 +315,13 @@ def load_campaign(path: Path | str) -> Campaign:
     if controller is not None and not isinstance(controller, str):
         raise _fail(path, "run.controller", f"must be a command template string "
                                             f"(got {controller!r})")
+    if controller is not None:
+        from bench.nodes.dut import DutCommandError, render_command
+
+        try:
+            render_command(controller, "vcan0", "/dev/null", 230400)
+        except DutCommandError as exc:
+            raise _fail(path, "run.controller", str(exc)) from None
 
     design = raw.get("design", {})
     if not isinstance(design, Mapping):
