@@ -262,18 +262,23 @@ static int hub_list(struct iface_list *out)
 	return count;
 }
 
+/* Heap, not stack or TLS: every thread of every preloaded program would pay for it. */
 static bool find_iface(const char *name, int32_t ifindex, struct hv_iface_info *found)
 {
-	static __thread struct iface_list list;
-	int n = hub_list(&list);
-	for (int i = 0; i < n; i++) {
-		const struct hv_iface_info *it = &list.info[i];
+	struct iface_list *list = malloc(sizeof(*list));
+	if (!list)
+		return false;
+	int n = hub_list(list);
+	bool hit = false;
+	for (int i = 0; i < n && !hit; i++) {
+		const struct hv_iface_info *it = &list->info[i];
 		if ((name && strncmp(it->name, name, IFNAMSIZ) == 0) || (!name && it->ifindex == ifindex)) {
 			*found = *it;
-			return true;
+			hit = true;
 		}
 	}
-	return false;
+	free(list);
+	return hit;
 }
 
 static void fill_opts(const struct vsock *vs, struct hv_sockopts *o)
@@ -948,14 +953,15 @@ EXPORT char *if_indextoname(unsigned int ifindex, char buf[IF_NAMESIZE])
  * glibc's if_freenameindex() frees the result as it frees its own. */
 EXPORT struct if_nameindex *if_nameindex(void)
 {
-	static __thread struct iface_list list;
-	int hub = hub_list(&list);
+	struct iface_list *list = malloc(sizeof(*list));
+	int hub = list ? hub_list(list) : 0;
 	struct if_nameindex *kernel = get_if_nameindex()();
 	size_t nk = 0;
 	while (kernel && (kernel[nk].if_index || kernel[nk].if_name))
 		nk++;
 	struct if_nameindex *out = calloc(nk + (size_t)hub + 1, sizeof(*out));
 	if (!out) {
+		free(list);
 		if (kernel)
 			get_if_freenameindex()(kernel);
 		errno = ENOBUFS;
@@ -967,9 +973,10 @@ EXPORT struct if_nameindex *if_nameindex(void)
 		out[n].if_name = strdup(kernel[i].if_name);
 	}
 	for (int i = 0; i < hub; i++, n++) {
-		out[n].if_index = (unsigned)list.info[i].ifindex;
-		out[n].if_name = strndup(list.info[i].name, IFNAMSIZ - 1);
+		out[n].if_index = (unsigned)list->info[i].ifindex;
+		out[n].if_name = strndup(list->info[i].name, IFNAMSIZ - 1);
 	}
+	free(list);
 	if (kernel)
 		get_if_freenameindex()(kernel);
 	for (size_t i = 0; i < n; i++) {
@@ -1192,14 +1199,19 @@ static ssize_t vs_recv(struct vsock *vs, int fd, const struct iovec *iov, int io
  * with the errno the kernel's bcm_sendmsg() would give. */
 static ssize_t bcm_send(struct vsock *vs, const struct iovec *iov, int iovcnt)
 {
-	static __thread char buf[sizeof(struct hv_bcm_req) + sizeof(struct bcm_msg_head) + 256 * CANFD_MTU];
+	const size_t cap = sizeof(struct hv_bcm_req) + sizeof(struct bcm_msg_head) + 256 * CANFD_MTU;
 	size_t size = iov_total(iov, iovcnt);
 	if (!vs->connected) {
 		errno = ENOTCONN;
 		return -1;
 	}
-	if (size < sizeof(struct bcm_msg_head) || size > sizeof(buf) - sizeof(struct hv_bcm_req)) {
+	if (size < sizeof(struct bcm_msg_head) || size > cap - sizeof(struct hv_bcm_req)) {
 		errno = EINVAL;
+		return -1;
+	}
+	char *buf = malloc(cap);
+	if (!buf) {
+		errno = ENOMEM;
 		return -1;
 	}
 	struct hv_bcm_req req = { { HV_MAGIC, HV_OP_BCM_MSG }, vs->token };
@@ -1211,6 +1223,7 @@ static ssize_t bcm_send(struct vsock *vs, const struct iovec *iov, int iovcnt)
 	}
 	struct hv_reply rep;
 	ssize_t n = hub_request(buf, off, &rep, sizeof(rep));
+	free(buf);
 	if (n != (ssize_t)sizeof(rep) || rep.hdr.op != HV_OP_REPLY) {
 		errno = ENODEV;
 		return -1;
