@@ -137,7 +137,7 @@ def test_mcap_has_a_channel_per_key_and_every_sample(runs_out: Path,  # noqa: F8
     assert [(k, p) for k, p, _ in got] == samples
     for _, p, log_time in got:
         if "t" in p:
-            assert log_time == round(p["t"] * 1e9)
+            assert log_time == max(0, round(p["t"] * 1e9))
     outlines = [p["outline"] for k, p, _ in got if k == "world/contact" and p["outline"]]
     assert outlines  # the collision's outlines survive the trip
 

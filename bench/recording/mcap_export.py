@@ -111,8 +111,10 @@ def export_mcap(run_dir: Path, out: Path | None = None) -> Path:
         for key, p in samples:
             t = p.get("t") if isinstance(p, Mapping) else None
             # Samples without a time keep the last one seen; MCAP needs a log time for each.
-            if isinstance(t, int | float) and not isinstance(t, bool) and t >= 0:
-                last_ns = round(t * 1e9)
+            # A frame received a hair before t = 0 (negative sim time) is logged at 0: MCAP
+            # times are unsigned.
+            if isinstance(t, int | float) and not isinstance(t, bool):
+                last_ns = max(0, round(t * 1e9))
             writer.add_message(channel_id=channels[key], log_time=last_ns, publish_time=last_ns,
                                sequence=sequence[key],
                                data=json.dumps(p, separators=(",", ":")).encode())
