@@ -104,9 +104,18 @@ def stop_clearance(series: Series, scenario: Scenario) -> Verdict | None:
                    {"clearance": c, "v": last["v"], "stopped": stopped})
 
 
+#: A command may answer any demand this recent (the DUT's input timeout).
+ANSWER_WINDOW_S = 0.1
+
+
 def _demand_before(demands: list[Mapping[str, Any]], times: list[float], t: float):
-    i = bisect.bisect_right(times, t) - 1
-    return demands[max(i - 1, 0):i + 1] if i >= 0 else []
+    """The demands a command at `t` may be answering: those of the last 100 ms, or else
+    the latest before it (a keep-alive command repeats the last demand it acted on)."""
+    i = bisect.bisect_right(times, t)
+    j = bisect.bisect_left(times, t - ANSWER_WINDOW_S)
+    if j < i:
+        return demands[j:i]
+    return demands[i - 1:i] if i > 0 else []
 
 
 def _preserves(d: float, c: float) -> bool:

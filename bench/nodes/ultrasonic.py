@@ -41,8 +41,10 @@ class UltrasonicNode(Node):
         self.clock = ctx.options.get("clock")
         self.scan_sent_at: list[float] = []  # when each scan's bytes left for the pty
         # The bytes as they went down the line, for pymavlink's tools (MAVLink .tlog).
+        # The epoch is read at first write: the clock starts after the nodes do.
+        clock = self.clock
         self.tlog = TlogWriter(ctx.run_dir / TLOG_NAME,
-                               epoch_s=self.clock.epoch_at_zero if self.clock else 0.0)
+                               epoch_s=(lambda: clock.epoch_at_zero) if clock else 0.0)
 
     def _write(self, data: bytes, t: float) -> None:
         if self.fd is None:
