@@ -179,6 +179,7 @@ def run_scenario(
     with contextlib.ExitStack() as stack:
         # A private namespace per run (a short /tmp path: AF_UNIX paths are limited).
         can_setup = stack.enter_context(open_can(opts.can_backend, [channel]))
+        can_info = {"kind": can_setup.kind, "reason": getattr(can_setup, "reason", "")}
         master, slave, slave_path = _open_pty(opts.baud)
         stack.callback(os.close, master)
         stack.callback(os.close, slave)
@@ -232,7 +233,8 @@ def run_scenario(
         dut=opts.controller or "external",
         run_id=run_id, run_dir=str(run_dir), verdicts=verdicts, metrics=metrics(series),
         timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded),
-                "nodes": node_figures, "nice": nice, "bench_cpu_s": round(_cpu_now() - cpu0, 3)},
+                "nodes": node_figures, "nice": nice, "can_backend": can_info,
+                "bench_cpu_s": round(_cpu_now() - cpu0, 3)},
         wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3),
         faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
     )

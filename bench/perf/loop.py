@@ -90,7 +90,7 @@ def main(args: argparse.Namespace) -> int:
         record = result.as_record()
         a = analyse(Path(result.run_dir), record)
     print(f"closed loop, scenario {scenario.name}, {seconds:.0f} s real time, "
-          f"CAN {record['timing'].get('can_backend', 'auto')}")
+          f"CAN {record['timing']['can_backend']['kind']}")
     print(f"  loop latency JOYSTICK_DEMAND -> MOTOR_COMMAND (wire to wire): {_pct(a['loop'])}")
     cpu = a["dut_cpu_per_command_us"]
     print(f"    of which DUT compute (CPU time per command):  "
