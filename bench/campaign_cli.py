@@ -30,6 +30,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="runs side by side on this machine (default 2)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
                    help="run on an existing Dask distributed cluster instead")
+    p.add_argument("--launcher", choices=("fork", "exec"), default=None,
+                   help="how a run process starts: forked from a warm fork server (default "
+                        "with --workers) or a fresh interpreter (default, and the only choice, "
+                        "with --scheduler)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="campaign folder: store, run folders, campaign.html "
                         "(default: out/campaign-<name>)")
@@ -74,6 +78,17 @@ def _executor(address: str | None) -> Executor | None:
     return client.get_executor(pure=False)
 
 
+def _launcher(args: argparse.Namespace) -> str:
+    from bench.campaign.execute import EXEC, FORK
+
+    if args.scheduler is not None:
+        if args.launcher == FORK:
+            raise BadInput("--launcher fork cannot be used with --scheduler: Dask workers are "
+                           "daemonic processes and may not fork runs; use --launcher exec")
+        return EXEC
+    return args.launcher or FORK
+
+
 def _print_plan(campaign) -> int:
     from bench.campaign.design import fault_arg, plan
 
@@ -102,6 +117,7 @@ def _run(campaign, args: argparse.Namespace, out: Path, console: Console) -> Non
     from bench.campaign.execute import CRASHED
     from bench.campaign.store import StoreMismatch
 
+    _launcher(args)  # a bad combination exits 2 before anything starts
     executor = _executor(args.scheduler)
     tally = {"fail": 0, "crashed": 0}
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -125,7 +141,7 @@ def _run(campaign, args: argparse.Namespace, out: Path, console: Console) -> Non
 
         try:
             result = run_campaign(campaign, out, executor=executor, workers=args.workers,
-                                  on_outcome=on_outcome)
+                                  on_outcome=on_outcome, launcher=_launcher(args))
         except StoreMismatch as exc:
             raise BadInput(str(exc)) from None
     if result.already_done:

@@ -116,15 +116,17 @@ def _finished(db: Path) -> int:
 
 
 def _run_processes(out: Path) -> list[str]:
-    """Command lines of live processes started for runs of this campaign."""
+    """Live processes writing into this campaign's folder: run processes (forked or
+    exec'd, their stdout is the run's log), their DUTs (stdout recorded with the run)."""
     found = []
     for pid in filter(str.isdigit, os.listdir("/proc")):
         try:
+            target = os.readlink(f"/proc/{pid}/fd/1")
             cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
         except OSError:
             continue
-        if "bench.campaign.child" in cmd and str(out) in cmd:
-            found.append(cmd)
+        if target.startswith(str(out)):
+            found.append(f"{pid}: {cmd} > {target}")
     return found
 
 
@@ -137,7 +139,8 @@ def test_sigkill_halfway_then_resume_records_every_run_exactly_once(tmp_path: Pa
     proc = subprocess.Popen(_campaign_cmd(path, out, "--workers", "4"), env=_env(),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        while _finished(db) < 8:
+        # Kill with runs in flight: they are what this test is about.
+        while _finished(db) < 8 or not _run_processes(out):
             assert proc.poll() is None, proc.stderr.read().decode()
             time.sleep(0.2)
     finally:

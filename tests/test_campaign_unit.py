@@ -197,19 +197,22 @@ def test_coverage_counts_planned_and_finished_per_cell(tmp_path: Path) -> None:
     assert len(s.coverage) == 3 * 2 * 2
 
 
-def test_a_run_that_crashes_the_bench_is_a_crashed_outcome(tmp_path: Path) -> None:
+@pytest.mark.parametrize("launcher", ["exec", "fork"])
+def test_a_run_that_crashes_the_bench_is_a_crashed_outcome(tmp_path: Path,
+                                                           launcher: str) -> None:
     # A scenario the bench cannot load: `hilbench run` exits 2 and writes no record.
     task = RunTask(key="bad", run_dir=str(tmp_path / "bad"), scenario_toml="duration = -1\n",
-                   seed=0)
+                   seed=0, launcher=launcher)
     out = execute_run(task)
     assert out.status == CRASHED and out.record is None and out.returncode == 2
     assert "BENCH_CRASHED" in out.error and "duration" in out.error
 
 
-def test_a_run_over_its_timeout_is_killed_and_crashed(tmp_path: Path) -> None:
+@pytest.mark.parametrize("launcher", ["exec", "fork"])
+def test_a_run_over_its_timeout_is_killed_and_crashed(tmp_path: Path, launcher: str) -> None:
     scenario = (Path(__file__).parents[1] / "bench/scenarios/basic/open_space.toml").read_text()
     task = RunTask(key="slow", run_dir=str(tmp_path / "slow"), scenario_toml=scenario,
-                   seed=0, timeout_s=1.0)
+                   seed=0, timeout_s=1.0, launcher=launcher)
     out = execute_run(task)
     assert out.status == CRASHED and out.error.startswith("TIMEOUT")
     assert out.returncode is not None  # the run process was reaped, not left behind

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bench.campaign.design import PlannedRun, fault_arg, plan, plan_digest
-from bench.campaign.execute import CRASHED, RunOutcome, execute_run, make_task
+from bench.campaign.execute import CRASHED, EXEC, RunOutcome, execute_run, make_task
 from bench.campaign.spec import Campaign
 from bench.campaign.store import STORE_FILE, CampaignStore, PlanRow
 
@@ -53,10 +53,13 @@ def _crash_outcome(key: str, attempt: int, exc: BaseException) -> RunOutcome:
 
 
 def run_campaign(campaign: Campaign, out_dir: Path, executor: Executor | None = None,
-                 workers: int = 1, on_outcome: OnOutcome | None = None) -> CampaignRun:
+                 workers: int = 1, on_outcome: OnOutcome | None = None,
+                 launcher: str = EXEC) -> CampaignRun:
     """Run every planned run the store does not hold yet; returns what this start did.
 
     `executor` None: a local pool of `workers` threads, each driving one run process.
+    `launcher`: EXEC starts a fresh interpreter per run (works on any executor); FORK
+    forks runs from a warm fork server (cheaper; not inside daemonic Dask workers).
     Raises StoreMismatch when `out_dir` holds another plan.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -76,7 +79,7 @@ def run_campaign(campaign: Campaign, out_dir: Path, executor: Executor | None = 
             futures: dict[Future, tuple[str, int]] = {}
 
             def submit(key: str, attempt: int) -> None:
-                task = make_task(by_key[key], campaign, out_dir, attempt)
+                task = make_task(by_key[key], campaign, out_dir, attempt, launcher)
                 futures[pool.submit(execute_run, task)] = (key, attempt)
 
             for r in pending:

@@ -11,13 +11,17 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import fcntl
+import functools
 import json
+import multiprocessing
+import multiprocessing.context
 import os
 import shutil
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -38,6 +42,13 @@ TERM_GRACE_S = 10.0
 JUDGED_EXITS = (0, 1)
 
 DONE, CRASHED = "done", "crashed"
+#: Exit status of a run process that found its campaign gone before it started.
+EXIT_ORPHANED = 75
+EXEC, FORK = "exec", "fork"
+LAUNCHERS = (EXEC, FORK)
+#: What the fork server imports before forking runs (the whole of `hilbench run`).
+FORK_PRELOAD = ("bench.cli", "bench.run_cli", "bench.runner", "bench.faults.injector",
+                "bench.faults.oracles", "bench.reports.junit", "bench.report_cli")
 
 _PR_SET_PDEATHSIG = 1
 try:
@@ -60,6 +71,7 @@ class RunTask:
     controller: str | None = None  # None: the worker's reference controller
     timeout_s: float = 120.0
     attempt: int = 1
+    launcher: str = "exec"  # EXEC (a fresh interpreter) or FORK (from a warm fork server)
 
 
 @dataclass
@@ -101,13 +113,15 @@ def scenario_text(run: PlannedRun, campaign: Campaign) -> str:
     return header + tomli_w.dumps(raw)
 
 
-def make_task(run: PlannedRun, campaign: Campaign, out_dir: Path, attempt: int = 1) -> RunTask:
+def make_task(run: PlannedRun, campaign: Campaign, out_dir: Path, attempt: int = 1,
+              launcher: str = EXEC) -> RunTask:
     """The task for one planned run, its folder under `out_dir/runs/<key>`."""
     duration = campaign.duration or run.scenario.duration
     timeout = campaign.timeout_s or duration * 4 + 60
     return RunTask(key=run.key, run_dir=str(out_dir / "runs" / run.key),
                    scenario_toml=scenario_text(run, campaign), seed=run.seed,
-                   controller=campaign.controller, timeout_s=timeout, attempt=attempt)
+                   controller=campaign.controller, timeout_s=timeout, attempt=attempt,
+                   launcher=launcher)
 
 
 def run_command(task: RunTask, scenario_path: Path) -> list[str]:
@@ -120,9 +134,16 @@ def run_command(task: RunTask, scenario_path: Path) -> list[str]:
     return args
 
 
-def _die_with_parent() -> None:
-    if _prctl is not None:
-        _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+def die_with_parent(campaign_pid: int) -> None:
+    """SIGTERM this process when its parent dies; exit now if the campaign already has."""
+    if _prctl is None:
+        return
+    _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    # The campaign may have died between our fork and the prctl: then no signal will come.
+    try:
+        os.kill(campaign_pid, 0)
+    except ProcessLookupError:
+        os._exit(EXIT_ORPHANED)
 
 
 def _env() -> dict[str, str]:
@@ -159,29 +180,10 @@ def _execute_locked(task: RunTask, run_dir: Path) -> RunOutcome:
     run_dir.mkdir(parents=True)
     scenario_path = run_dir / SCENARIO_FILE
     scenario_path.write_text(task.scenario_toml, encoding="utf-8")
-    cmd = [sys.executable, "-m", "bench.campaign.child", *run_command(task, scenario_path)]
     host = socket.gethostname()
     log_path = run_dir / LOG_FILE
-    timed_out = False
-    with open(log_path, "wb") as log:
-        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log,
-                                stderr=subprocess.STDOUT, env=_env(),
-                                preexec_fn=_die_with_parent)
-        try:
-            rc: int | None = proc.wait(timeout=task.timeout_s)
-        except subprocess.TimeoutExpired:
-            timed_out = True
-            proc.terminate()
-            try:
-                rc = proc.wait(timeout=TERM_GRACE_S)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                rc = proc.wait()
-        except BaseException:
-            # The worker itself is going down: do not leave the run behind.
-            with contextlib.suppress(ProcessLookupError):
-                proc.terminate()
-            raise
+    launch = _launch_forked if task.launcher == FORK else _launch_exec
+    rc, timed_out = launch(run_command(task, scenario_path), log_path, task.timeout_s)
     elapsed = round(time.monotonic() - t0, 3)
     record = _read_record(run_dir / "results.json")
     if timed_out:
@@ -192,6 +194,71 @@ def _execute_locked(task: RunTask, run_dir: Path) -> RunOutcome:
     why = f"exit status {rc}" if rc is None or rc >= 0 else f"killed by signal {-rc}"
     return RunOutcome(task.key, CRASHED, task.attempt, None, rc, elapsed, host,
                       f"BENCH_CRASHED: {why}, no record\n{_tail(log_path)}")
+
+
+def _launch_exec(args: list[str], log_path: Path, timeout_s: float) -> tuple[int | None, bool]:
+    """A fresh interpreter per run: slower to start, works anywhere (Dask workers too)."""
+    cmd = [sys.executable, "-m", "bench.campaign.child", *args]
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log,
+                                stderr=subprocess.STDOUT, env=_env(),
+                                preexec_fn=functools.partial(die_with_parent, os.getpid()))
+        try:
+            return proc.wait(timeout=timeout_s), False
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+            try:
+                return proc.wait(timeout=TERM_GRACE_S), True
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                return proc.wait(), True
+        except BaseException:
+            # The worker itself is going down: do not leave the run behind.
+            with contextlib.suppress(ProcessLookupError):
+                proc.terminate()
+            raise
+
+
+_fork_lock = threading.Lock()
+_fork_ctx: multiprocessing.context.ForkServerContext | None = None
+
+
+def _fork_context() -> multiprocessing.context.ForkServerContext:
+    global _fork_ctx
+    with _fork_lock:
+        if _fork_ctx is None:
+            ctx = multiprocessing.get_context("forkserver")
+            # Imported once by the fork server; each run forks from it instead of paying
+            # for an interpreter and these imports (about 0.6 CPU-s a run).
+            ctx.set_forkserver_preload(list(FORK_PRELOAD))
+            _fork_ctx = ctx
+        return _fork_ctx
+
+
+def _launch_forked(args: list[str], log_path: Path, timeout_s: float) -> tuple[int | None, bool]:
+    """A run forked from a warm fork server: the same isolation, a much cheaper start."""
+    from bench.campaign.child import run_forked
+
+    proc = _fork_context().Process(target=run_forked, args=(args, str(log_path), os.getpid()),
+                                   name="hilbench-run")
+    proc.start()
+    try:
+        proc.join(timeout_s)
+        if proc.exitcode is not None:
+            return proc.exitcode, False
+        proc.terminate()
+        proc.join(TERM_GRACE_S)
+        if proc.exitcode is None:
+            proc.kill()
+            proc.join()
+        return proc.exitcode, True
+    except BaseException:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+        raise
+    finally:
+        with contextlib.suppress(ValueError):
+            proc.close()
 
 
 def _read_record(path: Path) -> dict[str, Any] | None:
