@@ -35,11 +35,11 @@ def one(kind: str, target: str, start: float = 1.0, duration: float | None = Non
 
 def test_cli_form_round_trips_to_a_table() -> None:
     assert parse_fault_arg("sonar_off:sensor3@4+2.5") == {
-        "kind": "sonar_off", "target": "sensor3", "start": 4.0, "duration": 2.5}
+        "kind": "sonar_off", "target": "sensor3", "start": 4, "duration": 2.5}
     assert parse_fault_arg("can_drop:joystick@1,rate=0.25") == {
-        "kind": "can_drop", "target": "joystick", "start": 1.0, "rate": 0.25}
+        "kind": "can_drop", "target": "joystick", "start": 1, "rate": 0.25}
     assert parse_fault_arg("can_babble:bus@0+1,id=0x010") == {
-        "kind": "can_babble", "target": "bus", "start": 0.0, "duration": 1.0, "id": 16.0}
+        "kind": "can_babble", "target": "bus", "start": 0, "duration": 1, "id": 16}
     assert parse_fault_arg("driver_let_go:driver") == {
         "kind": "driver_let_go", "target": "driver", "start": 0.0}
 

@@ -304,9 +304,11 @@ _CLI = re.compile(r"(?P<kind>[A-Za-z0-9_]+):(?P<target>[A-Za-z0-9_]+)"
                   r"(?:@(?P<start>[^+,]+)(?:\+(?P<duration>[^,]+))?)?(?P<rest>(?:,.*)?)")
 
 
-def _cli_value(text: str) -> float | str:
+def _cli_value(text: str) -> float | int | str:
     try:
-        return float(int(text, 16)) if text.lower().startswith("0x") else float(text)
+        if text.lower().startswith("0x"):
+            return int(text, 16)
+        return int(text) if text.lstrip("+-").isdigit() else float(text)
     except ValueError:
         return text
 
