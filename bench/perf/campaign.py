@@ -2,7 +2,9 @@
 
 Each level runs a fresh campaign of short baseline runs (open space, no fault,
 `--seconds` long, default 2 s) through the real machinery: plan, one
-`hilbench run` process per run, SQLite commits. Figures per level:
+`hilbench run` process per run, SQLite commits; once with runs forked from
+the warm fork server (the `--workers` default) and once with a fresh
+interpreter per run (what Dask workers do). Figures per level:
 
 * runs/h: finished runs over the level's wall time; beside it the ideal
   (workers x 3600 / run length) if a run cost nothing beyond its sim time;
@@ -38,7 +40,8 @@ def _campaign_file(folder: Path, runs: int, seconds: float) -> Path:
     return path
 
 
-def measure(workers: int, runs: int, seconds: float, folder: Path) -> dict[str, float]:
+def measure(workers: int, runs: int, seconds: float, folder: Path,
+            launcher: str = "fork") -> dict[str, float]:
     """One level: run `runs` baseline runs with `workers` side by side; its figures."""
     from bench.campaign.engine import run_campaign, store_path
     from bench.campaign.spec import load_campaign
@@ -49,7 +52,7 @@ def measure(workers: int, runs: int, seconds: float, folder: Path) -> dict[str, 
     load0 = os.getloadavg()[0]
     cpu0 = _children_cpu()
     t0 = time.monotonic()
-    run_campaign(campaign, folder / "out", workers=workers)
+    run_campaign(campaign, folder / "out", workers=workers, launcher=launcher)
     wall = time.monotonic() - t0
     cpu = _children_cpu() - cpu0
     with CampaignStore(store_path(folder / "out")) as store:
@@ -60,7 +63,8 @@ def measure(workers: int, runs: int, seconds: float, folder: Path) -> dict[str, 
     degraded = sum(any(v["name"] == TIMING_VERDICT and not v["passed"]
                        for v in r.record["verdicts"]) for r in done)
     n = max(len(done), 1)
-    return {"workers": workers, "runs": len(final), "crashed": len(final) - len(done),
+    return {"launcher": launcher, "workers": workers, "runs": len(final),
+            "crashed": len(final) - len(done),
             "wall_s": wall, "runs_per_h": len(final) / wall * 3600,
             "ideal_per_h": workers * 3600 / seconds,
             "process_overhead_s": (elapsed - own) / n,
@@ -78,16 +82,19 @@ def main(args: argparse.Namespace) -> int:
     """Print the scaling table (figures only, nothing asserted)."""
     seconds = args.seconds or 2.0
     print(f"campaign scaling: baseline runs of {seconds:g} s sim time (real time), "
-          f"{os.cpu_count()} CPUs; load average at start of each level shown")
-    print(f"{'workers':>7} {'runs':>5} {'wall s':>7} {'runs/h':>7} {'ideal/h':>8} "
-          f"{'process ovh s':>13} {'campaign ovh s':>14} {'degraded':>8} {'crashed':>7} "
-          f"{'cpu s/run':>9} {'load':>5}")
-    for workers in WORKER_LEVELS:
-        runs = max(4, 2 * workers)
-        with tempfile.TemporaryDirectory(prefix="perf-campaign-") as tmp:
-            f = measure(workers, runs, seconds, Path(tmp))
-        print(f"{f['workers']:>7} {f['runs']:>5} {f['wall_s']:>7.1f} {f['runs_per_h']:>7.0f} "
-              f"{f['ideal_per_h']:>8.0f} {f['process_overhead_s']:>13.2f} "
-              f"{f['campaign_overhead_s']:>14.2f} {f['degraded']:>8} {f['crashed']:>7} "
-              f"{f['cpu_per_run_s']:>9.2f} {f['load']:>5.1f}", flush=True)
+          f"{os.cpu_count()} CPUs; load average at the start of each level shown")
+    print(f"{'launcher':>8} {'workers':>7} {'runs':>5} {'wall s':>7} {'runs/h':>7} "
+          f"{'ideal/h':>8} {'process ovh s':>13} {'campaign ovh s':>14} {'degraded':>8} "
+          f"{'crashed':>7} {'cpu s/run':>9} {'load':>5}")
+    for launcher in ("fork", "exec"):
+        for workers in WORKER_LEVELS:
+            runs = max(4, 2 * workers)
+            with tempfile.TemporaryDirectory(prefix="perf-campaign-") as tmp:
+                f = measure(workers, runs, seconds, Path(tmp), launcher)
+            # Forked runs are the fork server's children: their CPU is not ours to count.
+            cpu = "-" if launcher == "fork" else f"{f['cpu_per_run_s']:.2f}"
+            print(f"{launcher:>8} {f['workers']:>7} {f['runs']:>5} {f['wall_s']:>7.1f} "
+                  f"{f['runs_per_h']:>7.0f} {f['ideal_per_h']:>8.0f} "
+                  f"{f['process_overhead_s']:>13.2f} {f['campaign_overhead_s']:>14.2f} "
+                  f"{f['degraded']:>8} {f['crashed']:>7} {cpu:>9} {f['load']:>5.1f}", flush=True)
     return 0
