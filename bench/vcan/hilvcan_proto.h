@@ -54,6 +54,10 @@ enum hv_op {
 	HV_OP_GONE = 9,
 	HV_OP_BCM_BIND = 11, /* first packet of a CAN_BCM socket (an hv_bind_req) */
 	HV_OP_BCM_MSG = 12,  /* one-shot: hv_bcm_req + a bcm_msg_head message */ /* hub -> CAN socket: its interface was removed (a bare hv_hdr) */
+	/* Lockstep (bench/lockstep): is anything in flight? Answered err 0 when every
+	 * connection's queues are empty both ways, EBUSY otherwise (ifindex = how many
+	 * connections are busy). The asking connection stays open for further asks. */
+	HV_OP_QUIET = 13,
 	HV_OP_REPLY = 100,
 };
 

@@ -22,6 +22,8 @@
 #include <string.h>
 #include <sys/epoll.h>
 #include <sys/file.h>
+#include <sys/ioctl.h>
+#include <linux/sockios.h>
 #include <sys/random.h>
 #include <sys/resource.h>
 #include <sys/signalfd.h>
@@ -601,6 +603,25 @@ static bool handle_request(struct client *c, const char *buf, size_t len)
 		int err = owner ? bcm_message(owner, buf + sizeof(*q), len - sizeof(*q)) : HV_ERR_UNKNOWN_TOKEN;
 		reply(c->fd, err, 0, 0, 0);
 		return false;
+	}
+	case HV_OP_QUIET: {
+		/* Single-threaded hub: no frame is half-routed while this runs, so a frame is
+		 * in flight iff it sits unread in some socket queue. SIOCINQ on our end: the
+		 * client sent it, we have not read it; SIOCOUTQ on our end: we sent it, the
+		 * client has not read it (AF_UNIX charges queued skbs to the sender). */
+		int32_t busy = 0;
+		for (size_t i = 0; i < by_fd_len; i++) {
+			const struct client *o = by_fd[i];
+			int inq = 0, outq = 0;
+			if (!o || o == c || o->dead)
+				continue;
+			if (ioctl(o->fd, SIOCINQ, &inq) == 0 && ioctl(o->fd, SIOCOUTQ, &outq) == 0) {
+				if (inq > 0 || outq > 0)
+					busy++;
+			}
+		}
+		reply(c->fd, busy ? EBUSY : 0, busy, 0, 0);
+		return true;
 	}
 	case HV_OP_SHUTDOWN:
 		reply(c->fd, 0, 0, 0, 0);
