@@ -19,6 +19,9 @@ class BuildWithNative(build_py):
         vcan = HERE / "bench" / "vcan"
         if (vcan / "Makefile").exists():
             subprocess.run(["make", "-C", str(vcan)], check=True)
+        lockstep = HERE / "bench" / "lockstep"  # the time preload (libhiltime.so)
+        if (lockstep / "Makefile").exists():
+            subprocess.run(["make", "-C", str(lockstep)], check=True)
         super().run()
 
 

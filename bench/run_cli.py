@@ -28,6 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also write the JUnit XML here")
     p.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
     p.add_argument("--can-backend", choices=("auto", "kernel", "userspace"), default="auto")
+    # Lockstep (bench/lockstep): the DUT on virtual time, deterministic, faster than real time.
+    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
+                   help="realtime (paced to the wall clock) or lockstep (virtual time)")
     p.add_argument("--can", default=None, metavar="IFACE",
                    help="CAN interface name (default: vcan0 in a private namespace)")
     p.add_argument("--ultrasonic", default="emulated", metavar="emulated|serial:DEV[@BAUD]")
@@ -106,7 +109,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                           baud=args.baud, zenoh_listen=args.zenoh_listen,
                           zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
                           run_id=args.run_id, ultrasonic=args.ultrasonic,
-                          faults=extra_faults, fault_args=args.fault)
+                          faults=extra_faults, fault_args=args.fault, clock=args.clock)
         with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:
             def progress(t: float, s=scenario, st=status, i=i) -> None:
                 st.update(f"[{i}/{len(scenarios)}] {s.name}: t = {t:5.1f} / {s.duration:.0f} s")

@@ -74,6 +74,7 @@ class RunOptions:
     run_id: str | None = None
     faults: Sequence[Mapping[str, Any]] = ()  # extra faults (the CLI's --fault), as tables
     fault_args: Sequence[str] = ()  # the same faults as typed, to reproduce the run
+    clock: str = "realtime"  # "realtime" | "lockstep" (virtual time, bench/lockstep)
 
 
 @dataclass
@@ -165,7 +166,13 @@ def run_scenario(
     run_dir = opts.out_dir / "runs" / f"{scenario.name}-seed{seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     channel = opts.can_channel or "vcan0"
-    clock = RealTimeClock()
+    # Lockstep (bench/lockstep): the clock is made once the CAN namespace exists.
+    lockstep = opts.clock == "lockstep"
+    if opts.clock != "realtime":
+        from bench.lockstep.seam import check_options
+
+        check_options(opts.clock, opts.remote_nodes, opts.ultrasonic, opts.controller)
+    clock: Any = RealTimeClock()
     fault_specs = [*scenario.faults, *opts.faults]
     names = [n for n in NODE_ORDER if n not in opts.remote_nodes
              and (n != "faults" or fault_specs)]
@@ -178,14 +185,22 @@ def run_scenario(
     cpu0 = _cpu_now()
     with contextlib.ExitStack() as stack:
         # A private namespace per run (a short /tmp path: AF_UNIX paths are limited).
-        can_setup = stack.enter_context(open_can(opts.can_backend, [channel]))
+        can_setup = stack.enter_context(open_can(
+            "userspace" if lockstep and opts.can_backend == "auto" else opts.can_backend,
+            [channel]))
         can_info = {"kind": can_setup.kind, "reason": getattr(can_setup, "reason", "")}
         master, slave, slave_path = _open_pty(opts.baud)
         stack.callback(os.close, master)
         stack.callback(os.close, slave)
         session = stack.enter_context(zenoh.open(zenoh_config(opts.zenoh_listen,
                                                               opts.zenoh_connect)))
-        bus = RunBus(session, run_prefix(run_id))
+        if lockstep:
+            from bench.lockstep.seam import open_lockstep
+
+            clock, bus = open_lockstep(stack, can_setup, session, run_prefix(run_id),
+                                       publish=bool(opts.zenoh_listen or opts.zenoh_connect))
+        else:
+            bus = RunBus(session, run_prefix(run_id))
         stack.callback(bus.close)
         ctx = RunContext(bus=bus, run_dir=run_dir, scenario=scenario, seed=seed,
                          faults=fault_channels(fault_specs, seed),
@@ -199,6 +214,10 @@ def run_scenario(
             for node in nodes:
                 node.start(ctx)
                 started.append(node)
+            if lockstep:
+                from bench.lockstep.seam import wire_serial
+
+                wire_serial(clock, nodes, slave)
             _wait_for_remote_nodes(bus, opts.remote_nodes)
             bus.put(keys.RUN_EVENT, {"t": 0.0, "event": "start", "scenario": scenario.name,
                                      "seed": seed})
@@ -216,11 +235,16 @@ def run_scenario(
         recorder = next(n for n in nodes if isinstance(n, RecorderNode))
         series = dict(recorder.series)
         node_figures = {n.name: f for n in started if (f := n.figures())}
+        lockstep_figures = clock.describe() if lockstep else None
     verdicts = judge(series, scenario)
     if fault_specs:
         from bench.faults.oracles import fault_verdicts
 
         verdicts += fault_verdicts(series, scenario, fault_specs)
+    if lockstep_figures and lockstep_figures["escapes"]:
+        verdicts.append(Verdict("lockstep", False,
+                                f"LOCKSTEP_ESCAPE: the DUT left virtual time "
+                                f"({lockstep_figures['escape_note']})", lockstep_figures))
     timing = {node: asdict(stats) for node, stats in clock.lateness().items()}
     degraded = [n for n, s in timing.items()
                 if s["p99_ms"] > DEGRADED_P99_MS or s["max_ms"] > DEGRADED_MAX_MS]
@@ -234,7 +258,8 @@ def run_scenario(
         run_id=run_id, run_dir=str(run_dir), verdicts=verdicts, metrics=metrics(series),
         timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded),
                 "nodes": node_figures, "nice": nice, "can_backend": can_info,
-                "bench_cpu_s": round(_cpu_now() - cpu0, 3)},
+                "bench_cpu_s": round(_cpu_now() - cpu0, 3),
+                **({"lockstep": lockstep_figures} if lockstep else {})},
         wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3),
         faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
     )
@@ -273,13 +298,17 @@ def _wait_for_remote_nodes(bus: RunBus, names: Sequence[str], timeout: float = 6
         missing.discard(p.get("node"))
 
 
-def _step_loop(nodes: Sequence[Node], clock: RealTimeClock, duration: float,
+def _step_loop(nodes: Sequence[Node], clock: Any, duration: float,
                dut: DutNode | None, bus: RunBus,
                progress: Callable[[float], None] | None) -> float:
     """Step every node on its period until `duration` (or shortly after the DUT exits)."""
     ticks = round(duration / TICK_S)
     every = {n.name: max(1, round(n.period / TICK_S)) for n in nodes}
     world = next((n for n in nodes if isinstance(n, WorldNode)), None)
+    # Lockstep: after a node that feeds the DUT, wait until it has taken that input.
+    settle_after: frozenset[str] = frozenset()
+    if clock.mode == "lockstep":
+        from bench.lockstep.seam import SETTLE_AFTER as settle_after
     clock.start()
     t = 0.0
     for k in range(ticks + 1):
@@ -290,6 +319,8 @@ def _step_loop(nodes: Sequence[Node], clock: RealTimeClock, duration: float,
             if k % every[node.name] == 0:
                 clock.note_step(node.name, t)
                 node.step(t)
+                if node.name in settle_after:
+                    clock.settle()
         if dut is not None and dut.exited_at is not None and t >= dut.exited_at + AFTER_EXIT_S:
             break
         if world is not None and world.first_collision_t is not None and (

@@ -115,7 +115,17 @@ class PowerModuleNode(Node):
         self.receipt_latency: list[float] = []
         self._tick = 0
         self.sender = FaultableSender(self.name, self.can_bus, ctx.faults)
-        self.notifier = can.Notifier(self.can_bus, [self._on_frame], timeout=0.05)
+        # Lockstep (bench/lockstep): no listener thread; the clock drains the socket in the
+        # stepping thread at each settle, and the frame's time is the virtual now.
+        self.lockstep = getattr(self.clock, "mode", "realtime") == "lockstep"
+        if self.lockstep:
+            self.notifier = None
+            self.clock.add_drain(self._drain)
+        else:
+            self.notifier = can.Notifier(self.can_bus, [self._on_frame], timeout=0.05)
+
+    def _drain(self) -> int:
+        return drain_on_virtual_time(self.can_bus, self.clock, [self._on_frame])
 
     def _on_frame(self, msg: can.Message) -> None:
         if msg.arbitration_id != self.command_id or msg.is_error_frame:
@@ -163,6 +173,9 @@ class PowerModuleNode(Node):
             notifier.stop()
             self.notifier = None
             self.can_bus.shutdown()
+        elif getattr(self, "lockstep", False):
+            self.lockstep = False
+            self.can_bus.shutdown()
 
 
 class CanMonitorNode(Node):
@@ -184,8 +197,15 @@ class CanMonitorNode(Node):
         log_path = ctx.run_dir / "can.log"
         self.log_writer = can.CanutilsLogWriter(str(log_path), channel=ctx.can_channel)
         self.listeners.append(self.log_writer)
-        self.notifier = can.Notifier(self.can_bus, self.listeners, timeout=0.05)
         self.clock = ctx.options["clock"]
+        # Lockstep (bench/lockstep): drained by the clock in the stepping thread, virtual stamps.
+        self.lockstep = getattr(self.clock, "mode", "realtime") == "lockstep"
+        if self.lockstep:
+            self.notifier = None
+            self.clock.add_drain(
+                lambda: drain_on_virtual_time(self.can_bus, self.clock, self.listeners))
+        else:
+            self.notifier = can.Notifier(self.can_bus, self.listeners, timeout=0.05)
 
     def step(self, t: float) -> None:
         while not self.frames.empty():
@@ -219,6 +239,22 @@ class CanMonitorNode(Node):
             self.log_writer.stop()
             self.can_bus.shutdown()
             self.notifier = None
+        elif getattr(self, "lockstep", False):
+            self.lockstep = False
+            self.step(0.0)
+            self.log_writer.stop()
+            self.can_bus.shutdown()
+
+
+def drain_on_virtual_time(can_bus: can.BusABC, clock: Any, handlers: list[Any]) -> int:
+    """Lockstep: hand every queued frame to `handlers`, stamped with the virtual now."""
+    n = 0
+    while (msg := can_bus.recv(timeout=0)) is not None:
+        msg.timestamp = clock.stamp()
+        for h in handlers:
+            h(msg)  # a can.Listener is callable too
+        n += 1
+    return n
 
 
 def percentiles_ms(values: list[float]) -> dict[str, float] | None:

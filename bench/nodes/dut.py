@@ -85,10 +85,17 @@ class DutNode(Node):
         self.stderr = open(ctx.run_dir / "dut.stderr", "wb")  # noqa: SIM115
         (ctx.run_dir / "dut.cmd").write_text(shlex.join(self.argv) + "\n")
         env = ctx.can.child_env(dict(os.environ)) if ctx.can is not None else dict(os.environ)
+        # Lockstep (bench/lockstep): the DUT's clocks and waits go on the run's virtual time.
+        clock = ctx.options.get("clock")
+        lockstep = getattr(clock, "mode", "realtime") == "lockstep"
+        if lockstep:
+            env = clock.child_env(env, serial_path=ctx.options["pty_path"])
         self.proc = subprocess.Popen(
             self.argv, stdin=subprocess.DEVNULL, stdout=self.stdout, stderr=self.stderr,
             env=env, start_new_session=True,
         )
+        if lockstep:
+            clock.adopt_dut(self.proc)
 
     def step(self, t: float) -> None:
         if self.proc is None or self.exited_at is not None:

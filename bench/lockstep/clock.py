@@ -1,0 +1,283 @@
+"""LockstepClock: the run's virtual time, advanced only when every party is quiescent.
+
+Quiescent means: the bench's own receive hooks have nothing left to take (they
+run here, in the stepping thread, in a fixed order), no CAN frame is queued in
+the userspace hub either way, no serial byte is on its way to the DUT, and the
+DUT sits in an interposed wait (libhiltime.so reports it in the time page).
+Then time jumps to the earliest next event: the runner's next tick or the
+DUT's own deadline, whichever comes first.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import select
+import subprocess
+import termios
+import time
+from collections import defaultdict
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from bench.clock import LatenessStats
+from bench.lockstep import page as pg
+from bench.lockstep.hubquiet import HubQuiet
+
+HERE = Path(__file__).resolve().parent
+LIBRARY = HERE / "build" / "libhiltime.so"
+NS = 1_000_000_000
+#: CLOCK_REALTIME at t = 0 in lockstep: a fixed date (2026-01-01T00:00:00Z), so that
+#: recordings carry no wall-clock data and repeat bit for bit.
+VIRTUAL_EPOCH_S = 1_767_225_600
+#: CLOCK_MONOTONIC at t = 0: well above zero, as on a machine that has been up a while
+#: (some programs treat a zero timestamp as "never").
+MONO0_S = 1000
+#: A DUT that neither blocks in an interposed wait nor exits for this long (wall time)
+#: has escaped virtual time: a raw syscall, a blocking read, a busy loop, a vDSO call.
+ESCAPE_TIMEOUT_S = 5.0
+#: How long the DUT may take from exec to its first interposed wait (wall time).
+HANDSHAKE_TIMEOUT_S = 10.0
+
+
+class LockstepError(RuntimeError):
+    """The DUT cannot be run on virtual time (never attached, or escaped it)."""
+
+
+def library_path() -> Path:
+    """The built preload; a clear error when it has not been built."""
+    if not LIBRARY.exists():
+        raise LockstepError(f"{LIBRARY} is missing: build it with `make -C bench/lockstep`")
+    return LIBRARY
+
+
+class LockstepClock:
+    """Virtual sim time with the `RealTimeClock` interface (bench/clock.py)."""
+
+    mode = "lockstep"
+
+    def __init__(self, directory: Path, escape_timeout_s: float = ESCAPE_TIMEOUT_S) -> None:
+        directory.mkdir(parents=True, exist_ok=True)
+        self.directory = directory
+        self.page = pg.TimePage(directory / "time.page", VIRTUAL_EPOCH_S * NS, MONO0_S * NS)
+        self._wake_path = directory / "time.wake"
+        self._notify_path = directory / "time.notify"
+        for p in (self._wake_path, self._notify_path):
+            with contextlib.suppress(FileNotFoundError):
+                p.unlink()
+            os.mkfifo(p, 0o600)
+        # O_RDWR: a FIFO opened this way never blocks and never sees EOF.
+        self._wake = os.open(self._wake_path, os.O_RDWR | os.O_NONBLOCK | os.O_CLOEXEC)
+        self._notify = os.open(self._notify_path, os.O_RDWR | os.O_NONBLOCK | os.O_CLOEXEC)
+        self.escape_timeout_s = escape_timeout_s
+        self._vnow = 0
+        self._hub: HubQuiet | None = None
+        self._drains: list[Callable[[], int]] = []
+        self._serial: tuple[int, Callable[[], int]] | None = None
+        self._dut: subprocess.Popen[bytes] | None = None
+        self._steps: dict[str, int] = defaultdict(int)
+        self.figures: dict[str, float] = defaultdict(float)
+
+    # ---- wiring (before t = 0) ----
+
+    def child_env(self, env: Mapping[str, str], serial_path: str | None = None) -> dict[str, str]:
+        """The DUT's environment: libhiltime.so preloaded, pointed at this run's page."""
+        out = dict(env)
+        lib = str(library_path())
+        others = [p for p in out.get("LD_PRELOAD", "").replace(":", " ").split() if p != lib]
+        out["LD_PRELOAD"] = " ".join([*others, lib])
+        out["HILTIME_PAGE"] = str(self.page.path)
+        out["HILTIME_WAKE"] = str(self._wake_path)
+        out["HILTIME_NOTIFY"] = str(self._notify_path)
+        if serial_path is not None:
+            out["HILTIME_SERIAL_RDEV"] = str(os.stat(serial_path).st_rdev)
+        return out
+
+    def adopt_dut(self, proc: subprocess.Popen[bytes]) -> None:
+        """Watch this process: time waits for it until it blocks or exits."""
+        self._dut = proc
+
+    def attach_hub(self, directory: Path) -> None:
+        """Count the userspace CAN hub of `directory` in quiescence."""
+        self._hub = HubQuiet(directory)
+
+    def attach_serial(self, slave_fd: int, written: Callable[[], int]) -> None:
+        """Count the DUT's serial port in quiescence: `written()` bytes sent to the pty so far."""
+        self._serial = (slave_fd, written)
+
+    def add_drain(self, drain: Callable[[], int]) -> None:
+        """A bench-side receive hook (returns how much it took), run in order at each settle."""
+        self._drains.append(drain)
+
+    # ---- the clock interface ----
+
+    def start(self) -> None:
+        """t = 0: wait for the DUT to attach and block for the first time."""
+        if self._dut is not None:
+            deadline = time.monotonic() + HANDSHAKE_TIMEOUT_S
+            while self.page.dut().state in (pg.STATE_NONE, pg.STATE_RUNNING):
+                if self._dut.poll() is not None:
+                    break  # exited before t = 0: the run's DUT_EXITED verdict says so
+                if time.monotonic() > deadline:
+                    view = self.page.dut()
+                    what = ("never attached to the time page: a static binary, or LD_PRELOAD "
+                            "dropped" if view.state == pg.STATE_NONE else
+                            "attached but never blocked in an interposed wait")
+                    raise LockstepError(
+                        f"the DUT {what} within {HANDSHAKE_TIMEOUT_S:g} s; it cannot run in "
+                        "lockstep (use --clock realtime)")
+                self._wait_notify(0.01)
+        self.settle()
+
+    def now(self) -> float:
+        """Virtual sim time in seconds."""
+        return self._vnow / NS
+
+    def wait_until(self, t: float) -> None:
+        """Advance virtual time to `t`, stopping at every earlier DUT deadline on the way."""
+        target = round(t * NS)
+        self.settle()
+        while True:
+            deadline = self._dut_deadline()
+            if deadline > target:
+                break
+            self._advance(max(deadline, self._vnow))
+            self._wake_dut()
+            self.settle()
+        self._advance(max(target, self._vnow))
+
+    def wall_to_sim(self, monotonic_s: float) -> float:
+        """Wall readings mean nothing on virtual time: the current sim time."""
+        del monotonic_s
+        return self.now()
+
+    @property
+    def epoch_at_zero(self) -> float:
+        """The fixed virtual date of t = 0."""
+        return float(VIRTUAL_EPOCH_S)
+
+    def epoch_to_sim(self, epoch_s: float) -> float:
+        """Convert a virtual-epoch stamp (frames the bench stamped itself) to sim time."""
+        return epoch_s - VIRTUAL_EPOCH_S
+
+    def stamp(self) -> float:
+        """The epoch-based timestamp of now, for frames received in lockstep."""
+        return VIRTUAL_EPOCH_S + self._vnow / NS
+
+    def note_step(self, node: str, t: float) -> None:
+        """Steps start exactly on schedule in lockstep; only counted."""
+        del t
+        self._steps[node] += 1
+
+    def lateness(self) -> dict[str, LatenessStats]:
+        """All zero: a lockstep step is never late (the figures stay comparable)."""
+        return {n: LatenessStats(0.0, 0.0, 0.0, k) for n, k in self._steps.items()}
+
+    # ---- quiescence ----
+
+    def settle(self) -> None:
+        """Return once nothing is in flight and the DUT is blocked (or gone)."""
+        t0 = time.perf_counter()
+        self.figures["settles"] += 1
+        last_progress = time.monotonic()
+        while True:
+            if any(drain() for drain in self._drains):
+                last_progress = time.monotonic()
+            why = self._busy()
+            if why is None:
+                break
+            if why == "dut":
+                self._wait_notify(0.05)
+            elif why == "serial":
+                time.sleep(0)  # the tty layer moves bytes on a kernel worker; let it run
+            if time.monotonic() - last_progress > self.escape_timeout_s:
+                raise LockstepError(self._stuck_message(why))
+        self.figures["settle_s"] += time.perf_counter() - t0
+
+    def _busy(self) -> str | None:
+        """What keeps the run from being quiescent right now, or None."""
+        dut_live = self._dut is not None and self._dut.poll() is None
+        seq = self.page.seq()
+        view = self.page.dut()
+        if dut_live and view.state != pg.STATE_EXITED and (
+                view.state != pg.STATE_BLOCKED or view.seq != seq or _fifo_bytes(self._wake)):
+            return "dut"
+        if self._serial is not None:
+            fd, written = self._serial
+            unread = _fifo_bytes(fd)
+            if written() - view.serial_rx - unread > 0:
+                return "serial"
+        if self._hub is not None:
+            t0 = time.perf_counter()
+            busy = self._hub.busy()
+            self.figures["hub_asks"] += 1
+            self.figures["hub_s"] += time.perf_counter() - t0
+            if busy:
+                return "hub"
+        if dut_live and self.page.seq() != seq:
+            return "dut"
+        return None
+
+    def _wait_notify(self, timeout: float) -> None:
+        """Sleep until the preload says it blocked (or `timeout`), then drain its notes."""
+        t0 = time.perf_counter()
+        ready, _, _ = select.select([self._notify], [], [], timeout)
+        if ready:
+            with contextlib.suppress(BlockingIOError):
+                os.read(self._notify, 4096)
+        self.figures["dut_wait_s"] += time.perf_counter() - t0
+
+    def _dut_deadline(self) -> int:
+        if self._dut is None or self._dut.poll() is not None:
+            return pg.NO_DEADLINE
+        view = self.page.dut()
+        return view.deadline_ns if view.state == pg.STATE_BLOCKED else pg.NO_DEADLINE
+
+    def _advance(self, ns: int) -> None:
+        self._vnow = ns
+        self.page.set_vnow(ns)
+
+    def _wake_dut(self) -> None:
+        self.figures["dut_wakes"] += 1
+        os.write(self._wake, b"w")
+
+    def _stuck_message(self, why: str) -> str:
+        view = self.page.dut()
+        if why == "dut":
+            state = pg.STATE_NAMES.get(view.state, view.state)
+            return (f"the DUT has not blocked in an interposed wait for "
+                    f"{self.escape_timeout_s:g} s of wall time (state {state}): it "
+                    "escapes lockstep (a raw syscall, a blocking read, a busy loop or a vDSO "
+                    "clock); run it with --clock realtime")
+        if why == "serial":
+            return "serial bytes to the DUT stayed in flight (the DUT stopped reading its port)"
+        return "CAN frames stayed queued in the userspace hub (a reader stopped reading)"
+
+    def escapes(self) -> tuple[int, str]:
+        """How many escapes the preload saw, and the first in words."""
+        return self.page.dut().escapes, self.page.note()
+
+    def describe(self) -> dict[str, Any]:
+        """Figures for results.json: where the wall time of the run's settles went."""
+        view = self.page.dut()
+        return {**{k: round(v, 6) for k, v in self.figures.items()}, "dut_waits": view.waits,
+                "escapes": view.escapes, "escape_note": self.page.note()}
+
+    def close(self) -> None:
+        """Release the page, the FIFOs and the hub connection."""
+        if self._hub is not None:
+            self._hub.close()
+            self._hub = None
+        for fd in (self._wake, self._notify):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        self.page.close()
+
+
+def _fifo_bytes(fd: int) -> int:
+    """Bytes readable on `fd` (FIONREAD), without reading them."""
+    buf = bytearray(4)
+    fcntl.ioctl(fd, termios.FIONREAD, buf)
+    return int.from_bytes(buf, "little")

@@ -1,0 +1,34 @@
+"""Asks the userspace CAN hub whether any frame is in flight (HV_OP_QUIET, hub.c)."""
+
+from __future__ import annotations
+
+import errno
+from pathlib import Path
+
+from bench.vcan import protocol
+
+OP_QUIET = 13  # HV_OP_QUIET in hilvcan_proto.h
+
+
+class HubQuiet:
+    """A kept-open connection to one namespace's hub for quiescence asks."""
+
+    def __init__(self, directory: Path) -> None:
+        self.sock = protocol.connect(directory)
+        self._ask = protocol.HDR.pack(protocol.MAGIC, OP_QUIET)
+        self.asks = 0
+
+    def busy(self) -> int:
+        """How many hub connections have a frame queued either way (0: nothing in flight)."""
+        self.asks += 1
+        self.sock.send(self._ask)
+        data = protocol.recv_reply(self.sock)
+        magic, op, err, busy, *_ = protocol.REPLY.unpack_from(data)
+        if magic != protocol.MAGIC or op != protocol.OP_REPLY:
+            raise protocol.HubError(errno.EPROTO, "malformed quiet reply from hilvcan hub")
+        if err not in (0, errno.EBUSY):
+            raise protocol.HubError(err, "hilvcan hub refused the quiet ask (an old hub?)")
+        return busy if err else 0
+
+    def close(self) -> None:
+        self.sock.close()
