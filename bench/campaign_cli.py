@@ -150,7 +150,8 @@ def _run(campaign, args: argparse.Namespace, out: Path, console: Console) -> Non
                   f"recorded in {out}")
 
 
-def _minimise(campaign, summary, out: Path, count: int, budget: int, console: Console) -> list:
+def _minimise(campaign, summary, out: Path, count: int, budget: int, console: Console,
+              launcher: str) -> list:
     from bench.campaign.design import plan
     from bench.campaign.execute import make_task
     from bench.campaign.minimise import minimise
@@ -162,7 +163,8 @@ def _minimise(campaign, summary, out: Path, count: int, budget: int, console: Co
         if len(cases) >= count or run is None or run.fault is None:
             continue
         console.print(f"minimising {f.key} ({budget} probe runs at most) ...")
-        m = minimise(make_task(run, campaign, out), run.fault, out / "minimised", budget)
+        m = minimise(make_task(run, campaign, out, launcher=launcher), run.fault,
+                     out / "minimised", budget)
         console.print(f"  {m.original} for {m.original_duration:g} s -> {m.fault} for "
                       f"{m.duration:g} s ({len(m.probes)} probes, "
                       f"{'confirmed failing' if m.confirmed else 'NOT confirmed'}): "
@@ -213,7 +215,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         summary = summarise(campaign.name, store.plan(), store.final_runs())
     _print_summary(summary, console)
     cases = [] if args.summary_only else _minimise(campaign, summary, out, args.minimise,
-                                                   args.minimise_budget, console)
+                                                   args.minimise_budget, console,
+                                                   _launcher(args))
     data = summary.as_dict()
     data["minimised"] = [{"key": m.key, "original": m.original, "fault": m.fault,
                           "duration": m.duration, "probes": len(m.probes),

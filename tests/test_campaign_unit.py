@@ -303,3 +303,14 @@ def test_engine_retries_a_crash_once_then_records_it_crashed(tmp_path: Path) -> 
     assert s.counts["crashed"] == 2 and len(s.crashed) == 2
     again = run_campaign(c, tmp_path / "out", workers=2)  # resume: nothing left to do
     assert again.ran == 0 and again.already_done == 2
+
+
+def test_the_shipped_campaigns_load_and_plan() -> None:
+    folder = Path(__file__).parents[1] / "bench" / "campaigns"
+    files = sorted(folder.glob("*.toml"))
+    assert files
+    for f in files:
+        c = load_campaign(f)
+        runs = plan(c)
+        assert 0 < len(runs) <= c.budget
+        assert c.duration is not None and c.duration <= 4  # short runs: CI stays fast
