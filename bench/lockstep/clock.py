@@ -204,10 +204,13 @@ class LockstepClock:
         if dut_live and view.state != pg.STATE_EXITED and (
                 view.state != pg.STATE_BLOCKED or view.seq != seq or _fifo_bytes(self._wake)):
             return "dut"
-        if self._serial is not None:
-            fd, written = self._serial
-            unread = _fifo_bytes(fd)
-            if written() - view.serial_rx - unread > 0:
+        if self._serial is not None and dut_live and (
+                view.state != pg.STATE_BLOCKED or view.watch_serial):
+            # Bytes the DUT has not read are in flight while its wait watches the port (they
+            # will wake it, maybe after the tty layer's worker moves them); a wait that does
+            # not watch the port leaves them for later, which is quiescent.
+            _fd, written = self._serial
+            if written() > view.serial_rx:
                 return "serial"
         if self._hub is not None:
             t0 = time.perf_counter()

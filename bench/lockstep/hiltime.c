@@ -56,6 +56,11 @@ struct vtimer {
 	int64_t interval;
 };
 static struct vtimer timers[MAX_TIMERS];
+/* fds (below MAX_TRACKED_FD) open on the serial port, and epoll sets watching one: a
+ * wait that does not watch the port leaves unread bytes unread, which is quiescent. */
+#define MAX_TRACKED_FD 1024
+static bool serial_fd[MAX_TRACKED_FD];
+static bool epoll_watches_serial[MAX_TRACKED_FD];
 static int epolls_with_wake[MAX_EPOLLS];
 static pthread_mutex_t lock = PTHREAD_MUTEX_INITIALIZER;
 
@@ -101,6 +106,13 @@ static void escape(const char *fmt, ...)
 		vsnprintf(page->note, sizeof(page->note), fmt, ap);
 		va_end(ap);
 	}
+}
+
+static void set_state(uint32_t state, int64_t deadline);
+
+static void set_watch(bool watching)
+{
+	__atomic_store_n(&page->watch_serial, watching ? 1u : 0u, __ATOMIC_SEQ_CST);
 }
 
 static void set_state(uint32_t state, int64_t deadline)
@@ -191,6 +203,83 @@ __attribute__((constructor)) static void hiltime_init(void)
 	set_state(HT_RUNNING, HT_NO_DEADLINE);
 	pthread_atfork(NULL, NULL, on_fork_child);
 	atexit(on_exit_handler);
+}
+
+/* ---- serial port tracking ---- */
+
+static bool is_serial_dev(int fd)
+{
+	struct stat st;
+	return have_serial && fstat(fd, &st) == 0 && S_ISCHR(st.st_mode) && st.st_rdev == serial_rdev;
+}
+
+static int track_open(int fd)
+{
+	if (fd >= 0 && fd < MAX_TRACKED_FD && page) {
+		int saved = errno;
+		serial_fd[fd] = is_serial_dev(fd);
+		errno = saved;
+	}
+	return fd;
+}
+
+static bool watched_serial(int fd)
+{
+	return fd >= 0 && fd < MAX_TRACKED_FD && serial_fd[fd];
+}
+
+#define OPEN_WRAPPER(name)                                                          \
+	EXPORT int name(const char *path, int flags, ...)                           \
+	{                                                                           \
+		static int (*real)(const char *, int, ...);                         \
+		if (!real)                                                          \
+			LOAD(real, #name);                                          \
+		va_list ap;                                                         \
+		va_start(ap, flags);                                                \
+		mode_t mode = (flags & (O_CREAT | O_TMPFILE)) ? va_arg(ap, mode_t) : 0; \
+		va_end(ap);                                                         \
+		return track_open(real(path, flags, mode));                         \
+	}
+OPEN_WRAPPER(open)
+OPEN_WRAPPER(open64)
+
+#define OPENAT_WRAPPER(name)                                                        \
+	EXPORT int name(int dirfd, const char *path, int flags, ...)                \
+	{                                                                           \
+		static int (*real)(int, const char *, int, ...);                    \
+		if (!real)                                                          \
+			LOAD(real, #name);                                          \
+		va_list ap;                                                         \
+		va_start(ap, flags);                                                \
+		mode_t mode = (flags & (O_CREAT | O_TMPFILE)) ? va_arg(ap, mode_t) : 0; \
+		va_end(ap);                                                         \
+		return track_open(real(dirfd, path, flags, mode));                  \
+	}
+OPENAT_WRAPPER(openat)
+OPENAT_WRAPPER(openat64)
+
+EXPORT int __open_2(const char *path, int flags)
+{
+	static int (*real)(const char *, int);
+	if (!real)
+		LOAD(real, "__open_2");
+	return track_open(real(path, flags));
+}
+
+EXPORT int __open64_2(const char *path, int flags)
+{
+	static int (*real)(const char *, int);
+	if (!real)
+		LOAD(real, "__open64_2");
+	return track_open(real(path, flags));
+}
+
+EXPORT int epoll_ctl(int epfd, int op, int fd, struct epoll_event *ev)
+{
+	int r = real_epoll_ctl(epfd, op, fd, ev);
+	if (r == 0 && page && watched_serial(fd) && epfd >= 0 && epfd < MAX_TRACKED_FD)
+		epoll_watches_serial[epfd] = op != EPOLL_CTL_DEL;
+	return r;
 }
 
 /* ---- virtual clocks ---- */
@@ -469,6 +558,10 @@ static int vpoll(struct pollfd *fds, nfds_t n, int64_t deadline, const sigset_t 
 			continue; /* a timer is due: post it and look again */
 		memcpy(local, fds, n * sizeof(*fds));
 		local[n] = (struct pollfd){ .fd = wake_fd, .events = POLLIN, .revents = 0 };
+		bool watching = false;
+		for (nfds_t i = 0; i < n; i++)
+			watching |= (fds[i].events & POLLIN) && watched_serial(fds[i].fd);
+		set_watch(watching);
 		__atomic_fetch_add(&page->waits, 1, __ATOMIC_RELAXED);
 		set_state(HT_BLOCKED, d);
 		r = use_ppoll ? real_ppoll(local, n + 1, NULL, sigmask) : real_poll(local, n + 1, -1);
@@ -576,6 +669,10 @@ static int vselect(int nfds, fd_set *rd, fd_set *wr, fd_set *ex, int64_t deadlin
 		e1 = e0;
 		FD_SET(wake_fd, &r1);
 		int top = nfds > wake_fd ? nfds : wake_fd + 1;
+		bool watching = false;
+		for (int fd = 0; fd < nfds && fd < MAX_TRACKED_FD; fd++)
+			watching |= rd && FD_ISSET(fd, rd) && serial_fd[fd];
+		set_watch(watching);
 		__atomic_fetch_add(&page->waits, 1, __ATOMIC_RELAXED);
 		set_state(HT_BLOCKED, d);
 		r = use_pselect ? real_pselect(top, &r1, &w1, &e1, NULL, sigmask)
@@ -671,6 +768,7 @@ static int vepoll(int epfd, struct epoll_event *ev, int max, int64_t deadline,
 		int64_t d = effective_deadline(deadline);
 		if (d <= now)
 			continue;
+		set_watch(epfd >= 0 && epfd < MAX_TRACKED_FD && epoll_watches_serial[epfd]);
 		__atomic_fetch_add(&page->waits, 1, __ATOMIC_RELAXED);
 		set_state(HT_BLOCKED, d);
 		r = use_pwait ? real_epoll_pwait(epfd, ev, max, -1, sigmask)
@@ -711,6 +809,7 @@ static int vsleep_until(int64_t deadline)
 		if (now >= deadline)
 			return 0;
 		struct pollfd pf = { .fd = wake_fd, .events = POLLIN, .revents = 0 };
+		set_watch(false);
 		__atomic_fetch_add(&page->waits, 1, __ATOMIC_RELAXED);
 		set_state(HT_BLOCKED, effective_deadline(deadline));
 		int r = real_poll(&pf, 1, -1);
@@ -810,9 +909,7 @@ static void before_read(int fd)
 
 static void after_read(int fd, ssize_t n)
 {
-	struct stat st;
-	if (n > 0 && page && have_serial && fstat(fd, &st) == 0 && S_ISCHR(st.st_mode) &&
-	    st.st_rdev == serial_rdev)
+	if (n > 0 && page && have_serial && (fd < MAX_TRACKED_FD ? watched_serial(fd) : is_serial_dev(fd)))
 		__atomic_fetch_add(&page->serial_rx, (uint64_t)n, __ATOMIC_SEQ_CST);
 }
 
@@ -852,5 +949,9 @@ EXPORT int close(int fd)
 		if (epolls_with_wake[i] == fd)
 			epolls_with_wake[i] = -1;
 	pthread_mutex_unlock(&lock);
+	if (fd >= 0 && fd < MAX_TRACKED_FD) {
+		serial_fd[fd] = false;
+		epoll_watches_serial[fd] = false;
+	}
 	return real_close(fd);
 }

@@ -36,7 +36,7 @@ struct ht_page {
 	uint64_t serial_rx;    /* bytes the DUT read from the serial port (pty in flight) */
 	uint64_t waits;        /* interposed waits that blocked */
 	uint32_t escapes;      /* things the preload saw but could not put on virtual time */
-	uint32_t pad;
+	uint32_t watch_serial; /* the current wait watches the serial port for input */
 	char note[HT_NOTE_LEN]; /* the first escape, in words */
 };
 

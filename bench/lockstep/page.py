@@ -19,7 +19,7 @@ STATE_NAMES = {0: "not attached", 1: "running", 2: "blocked", 3: "exited"}
 
 _HEAD = struct.Struct("<IIqqq")  # magic, version, vnow, epoch, mono0
 _VNOW = struct.Struct("<q")
-_DUT = struct.Struct("<iIQqQQII")  # pid, state, seq, deadline, serial_rx, waits, escapes, pad
+_DUT = struct.Struct("<iIQqQQII")  # pid state seq deadline serial_rx waits escapes watch_serial
 _DUT_OFFSET = 32
 _NOTE_OFFSET = 80
 
@@ -35,6 +35,7 @@ class DutView:
     serial_rx: int
     waits: int
     escapes: int
+    watch_serial: int  # the DUT's current wait watches its serial port
 
 
 class TimePage:
@@ -60,7 +61,7 @@ class TimePage:
 
     def dut(self) -> DutView:
         """The preload's fields."""
-        return DutView(*_DUT.unpack_from(self._map, _DUT_OFFSET)[:7])
+        return DutView(*_DUT.unpack_from(self._map, _DUT_OFFSET))
 
     def seq(self) -> int:
         return struct.unpack_from("<Q", self._map, _DUT_OFFSET + 8)[0]
