@@ -176,7 +176,9 @@ def _minimise(campaign, summary, out: Path, count: int, budget: int, console: Co
 def _print_summary(summary, console: Console) -> None:
     t = Table(title="failure rate per factor (timing-degraded runs kept apart)")
     for col in ("factor", "level", "runs", "fail", "timing", "crashed", "rate", "95% CI"):
-        t.add_column(col, justify="left" if col in ("factor", "level") else "right")
+        # Fold, not truncate: "<fault>.<field>" factor names are long.
+        t.add_column(col, justify="left" if col in ("factor", "level") else "right",
+                     overflow="fold")
     for r in [summary.overall, *summary.rates]:
         t.add_row(r.factor, r.level, str(r.runs), str(r.failed), str(r.timing), str(r.crashed),
                   f"{100 * r.rate:.0f}%", f"{100 * r.ci_low:.0f}-{100 * r.ci_high:.0f}%")
