@@ -10,7 +10,6 @@ are not supported in lockstep (they would step on their own time).
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from typing import Any
 
@@ -35,11 +34,10 @@ class LockstepBus(RunBus):
             key = zenoh.KeyExpr(self.key(suffix))
             handlers = [h for expr, h in self._handlers if expr.intersects(key)]
             self._routes[suffix] = handlers
-        if handlers:
-            # A JSON round trip, as a Zenoh subscriber would see it: no shared mutable payloads.
-            copy = json.loads(json.dumps(payload, separators=(",", ":")))
-            for h in handlers:
-                h(suffix, copy)
+        # The handlers share the payload object (no JSON round trip: it was most of the cost);
+        # nodes build a fresh payload for every put and never touch it afterwards.
+        for h in handlers:
+            h(suffix, payload)
         if self.publish:
             super().put(suffix, payload)
 

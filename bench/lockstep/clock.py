@@ -77,6 +77,9 @@ class LockstepClock:
         self._drains: list[Callable[[], int]] = []
         self._serial: tuple[int, Callable[[], int]] | None = None
         self._dut: subprocess.Popen[bytes] | None = None
+        # What the last quiescent point saw; equal again means nothing can be in flight.
+        self._quiet_mark: tuple[int, int, int] | None = None
+        self.sent = 0  # CAN frames the bench sent (counted by count_sends)
         self._steps: dict[str, int] = defaultdict(int)
         self.figures: dict[str, float] = defaultdict(float)
 
@@ -106,6 +109,16 @@ class LockstepClock:
     def attach_serial(self, slave_fd: int, written: Callable[[], int]) -> None:
         """Count the DUT's serial port in quiescence: `written()` bytes sent to the pty so far."""
         self._serial = (slave_fd, written)
+
+    def count_sends(self, can_bus: Any) -> None:
+        """Count the frames sent on this bench bus, so a settle with nothing new is free."""
+        send = can_bus.send
+
+        def counted(msg: Any, timeout: float | None = None) -> None:
+            self.sent += 1
+            send(msg, timeout)
+
+        can_bus.send = counted
 
     def add_drain(self, drain: Callable[[], int]) -> None:
         """A bench-side receive hook (returns how much it took), run in order at each settle."""
@@ -138,7 +151,7 @@ class LockstepClock:
     def wait_until(self, t: float) -> None:
         """Advance virtual time to `t`, stopping at every earlier DUT deadline on the way."""
         target = round(t * NS)
-        self.settle()
+        # The caller settled after its last step that fed the DUT (the runner does).
         while True:
             deadline = self._dut_deadline()
             if deadline > target:
@@ -179,6 +192,9 @@ class LockstepClock:
 
     def settle(self) -> None:
         """Return once nothing is in flight and the DUT is blocked (or gone)."""
+        if self._quiet_mark is not None and self._quiet_mark == self._mark():
+            self.figures["settles_free"] += 1
+            return
         t0 = time.perf_counter()
         self.figures["settles"] += 1
         last_progress = time.monotonic()
@@ -195,6 +211,12 @@ class LockstepClock:
             if time.monotonic() - last_progress > self.escape_timeout_s:
                 raise LockstepError(self._stuck_message(why))
         self.figures["settle_s"] += time.perf_counter() - t0
+        self._quiet_mark = self._mark()
+
+    def _mark(self) -> tuple[int, int, int]:
+        """(DUT state changes, bench CAN frames sent, serial bytes written) so far."""
+        written = self._serial[1]() if self._serial is not None else 0
+        return self.page.seq(), self.sent, written
 
     def _busy(self) -> str | None:
         """What keeps the run from being quiescent right now, or None."""
@@ -244,6 +266,7 @@ class LockstepClock:
 
     def _wake_dut(self) -> None:
         self.figures["dut_wakes"] += 1
+        self._quiet_mark = None
         os.write(self._wake, b"w")
 
     def _stuck_message(self, why: str) -> str:

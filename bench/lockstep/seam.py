@@ -55,9 +55,11 @@ def open_lockstep(stack: contextlib.ExitStack, can_setup: Any, session: zenoh.Se
 
 
 def wire_serial(clock: LockstepClock, nodes: Sequence[Any], slave_fd: int) -> None:
-    """Count the emulated ultrasonic's pty bytes in quiescence."""
+    """Count the emulated ultrasonic's pty bytes and the nodes' CAN sends in quiescence."""
     from bench.nodes.ultrasonic import UltrasonicNode
 
     for node in nodes:
         if isinstance(node, UltrasonicNode):
             clock.attach_serial(slave_fd, lambda n=node: n.bytes_written)
+        if getattr(node, "can_bus", None) is not None:
+            clock.count_sends(node.can_bus)
