@@ -82,6 +82,9 @@ class LockstepClock:
         self.sent = 0  # CAN frames the bench sent (counted by count_sends)
         self._steps: dict[str, int] = defaultdict(int)
         self.figures: dict[str, float] = defaultdict(float)
+        #: wall seconds spent in each node's steps (a step ends where the next thing starts)
+        self.node_s: dict[str, float] = defaultdict(float)
+        self._span: tuple[str, float] | None = None
 
     # ---- wiring (before t = 0) ----
 
@@ -150,6 +153,7 @@ class LockstepClock:
 
     def wait_until(self, t: float) -> None:
         """Advance virtual time to `t`, stopping at every earlier DUT deadline on the way."""
+        self._end_span()
         target = round(t * NS)
         # The caller settled after its last step that fed the DUT (the runner does).
         while True:
@@ -180,9 +184,17 @@ class LockstepClock:
         return VIRTUAL_EPOCH_S + self._vnow / NS
 
     def note_step(self, node: str, t: float) -> None:
-        """Steps start exactly on schedule in lockstep; only counted."""
+        """Steps start exactly on schedule in lockstep; counted and timed (wall)."""
         del t
+        self._end_span()
         self._steps[node] += 1
+        self._span = (node, time.perf_counter())
+
+    def _end_span(self) -> None:
+        if self._span is not None:
+            node, t0 = self._span
+            self.node_s[node] += time.perf_counter() - t0
+            self._span = None
 
     def lateness(self) -> dict[str, LatenessStats]:
         """All zero: a lockstep step is never late (the figures stay comparable)."""
@@ -192,6 +204,7 @@ class LockstepClock:
 
     def settle(self) -> None:
         """Return once nothing is in flight and the DUT is blocked (or gone)."""
+        self._end_span()
         if self._quiet_mark is not None and self._quiet_mark == self._mark():
             self.figures["settles_free"] += 1
             return
@@ -289,6 +302,7 @@ class LockstepClock:
         """Figures for results.json: where the wall time of the run's settles went."""
         view = self.page.dut()
         return {**{k: round(v, 6) for k, v in self.figures.items()}, "dut_waits": view.waits,
+                "node_s": {k: round(v, 6) for k, v in self.node_s.items()},
                 "escapes": view.escapes, "escape_note": self.page.note()}
 
     def close(self) -> None:

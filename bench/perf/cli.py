@@ -13,6 +13,7 @@ TARGETS: dict[str, str] = {
     "world": "bench.perf.world:main",
     "vcan": "bench.perf.vcan:main",
     "campaign": "bench.perf.campaign:main",
+    "lockstep": "bench.perf.lockstep:main",
 }
 
 

@@ -1,0 +1,82 @@
+"""`hilbench perf lockstep`: how much faster than real time lockstep runs, and where the time goes.
+
+Runs the six safety scenarios and the maze's first trial (all three with
+`--seconds` >= 300) against the reference controller on virtual time and
+prints, per scenario: simulated seconds, wall seconds of the whole run and of
+its stepping loop, the speed-up (simulated seconds per wall second), and the
+stepping wall time split into the bench nodes' steps, waits for quiescence (of
+which: hub asks, waiting for the DUT), plus the DUT's and the hub's CPU time.
+Zenoh costs nothing in lockstep with a private session: local delivery is
+synchronous (bench/lockstep/bus.py) and nothing is published.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+from bench.nodes.dut import REFERENCE_DUT
+from bench.runner import RunOptions, run_scenario
+from bench.scenario import BUILTIN_DIR, load_scenario
+
+
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def measure(path: Path, out: Path) -> dict[str, float | str]:
+    """One lockstep run of `path`: the figures of one table row."""
+    scenario = load_scenario(path)
+    children0 = _children_cpu()
+    wall0 = time.perf_counter()
+    result = run_scenario(scenario, RunOptions(controller=REFERENCE_DUT, out_dir=out,
+                                               clock="lockstep"))
+    wall = time.perf_counter() - wall0
+    ls = result.timing["lockstep"]
+    dut_cpu = result.timing["nodes"].get("dut", {}).get("cpu_s") or 0.0
+    nodes_s = sum(ls["node_s"].values())
+    return {
+        "scenario": scenario.name, "passed": "pass" if result.passed else "FAIL",
+        "sim_s": result.sim_s, "wall_s": wall,
+        "stepping_s": nodes_s + ls.get("settle_s", 0.0),
+        "nodes_s": nodes_s, "settle_s": ls.get("settle_s", 0.0), "hub_s": ls.get("hub_s", 0.0),
+        "dut_wait_s": ls.get("dut_wait_s", 0.0), "dut_cpu_s": dut_cpu,
+        # Children reaped during the run: the DUT and the hub (the DUT's share is known).
+        "hub_cpu_s": max(0.0, _children_cpu() - children0 - dut_cpu),
+        "settles": ls.get("settles", 0), "hub_asks": ls.get("hub_asks", 0),
+        "slowest": ", ".join(f"{n} {s:.2f}" for n, s in
+                             sorted(ls["node_s"].items(), key=lambda kv: -kv[1])[:3]),
+    }
+
+
+def main(args: argparse.Namespace) -> int:
+    """Print the table; exit 1 if a run failed (its figures would not mean much)."""
+    budget = args.seconds if args.seconds is not None else 0.0
+    paths = sorted((BUILTIN_DIR / "safety").glob("*.toml"))
+    mazes = sorted((BUILTIN_DIR / "maze").glob("*.toml"))
+    paths += mazes if budget >= 300 else mazes[:1]
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="perf-lockstep-") as tmp:
+        for path in paths:
+            rows.append(measure(path, Path(tmp)))
+            r = rows[-1]
+            print(f"{r['scenario']:<14} {r['passed']:<4} sim {r['sim_s']:6.1f} s  wall "
+                  f"{r['wall_s']:5.2f} s (stepping {r['stepping_s']:5.2f})  "
+                  f"{r['sim_s'] / r['wall_s']:6.1f}x real time "
+                  f"({r['sim_s'] / max(r['stepping_s'], 1e-9):6.1f}x stepping only)", flush=True)
+            print(f"{'':<19}nodes {r['nodes_s']:5.2f} s [{r['slowest']}]  quiescence "
+                  f"{r['settle_s']:5.2f} s (hub asks {r['hub_s']:4.2f} s x{r['hub_asks']:.0f}, "
+                  f"DUT waits {r['dut_wait_s']:4.2f} s)  CPU: DUT {r['dut_cpu_s']:4.2f} s, "
+                  f"hub {r['hub_cpu_s']:4.2f} s", flush=True)
+    maze = [r for r in rows if str(r["scenario"]).startswith("maze")]
+    for label, group in (("safety suite", [r for r in rows if r not in maze]), ("maze", maze)):
+        if group:
+            sim = sum(float(r["sim_s"]) for r in group)
+            wall = sum(float(r["wall_s"]) for r in group)
+            print(f"{label}: {sim:.0f} simulated s in {wall:.1f} wall s = {sim / wall:.1f}x "
+                  "real time (target for the maze: >= 100x)")
+    return 0 if all(r["passed"] == "pass" for r in rows) else 1
