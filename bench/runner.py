@@ -8,6 +8,7 @@ here knows what a node does; nodes know nothing of each other but the bus.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import queue
 import resource
@@ -236,11 +237,13 @@ def run_scenario(
         series = dict(recorder.series)
         node_figures = {n.name: f for n in started if (f := n.figures())}
         lockstep_figures = clock.describe() if lockstep else None
-    verdicts = judge(series, scenario)
+    # Judge the run as it was: the scenario's faults and the command line's together.
+    judged = dataclasses.replace(scenario, faults=tuple(fault_specs))
+    verdicts = judge(series, judged)
     if fault_specs:
         from bench.faults.oracles import fault_verdicts
 
-        verdicts += fault_verdicts(series, scenario, fault_specs)
+        verdicts += fault_verdicts(series, judged, fault_specs)
     if lockstep_figures and lockstep_figures["escapes"]:
         verdicts.append(Verdict("lockstep", False,
                                 f"LOCKSTEP_ESCAPE: the DUT left virtual time "
