@@ -135,6 +135,21 @@ def make_nodes(names: Sequence[str], dut_template: str | None,
     return [factories[n]() for n in NODE_ORDER if n in names]
 
 
+def _apply_supersedes(verdicts: list[Verdict]) -> list[Verdict]:
+    """A fault oracle that finds a core failure physically unavoidable (a pop-up inside
+    the stopping distance) replaces that core verdict: it is not the controller's fault."""
+    excused = {v.data.get("supersedes"): v for v in verdicts
+               if v.passed and v.data.get("supersedes")}
+    out = []
+    for v in verdicts:
+        by = excused.get(v.name)
+        if by is not None and not v.passed:
+            v = Verdict(v.name, True, f"{v.detail} -- excused: {by.detail}",
+                        {**v.data, "excused_by": by.name})
+        out.append(v)
+    return out
+
+
 def fault_channels(specs: Sequence[Mapping[str, Any]], seed: int) -> Channels:
     """The run's fault hooks: pass-through without faults, the injector with them."""
     if not specs:
@@ -244,6 +259,7 @@ def run_scenario(
         from bench.faults.oracles import fault_verdicts
 
         verdicts += fault_verdicts(series, judged, fault_specs)
+        verdicts = _apply_supersedes(verdicts)
     if lockstep_figures and lockstep_figures["escapes"]:
         verdicts.append(Verdict("lockstep", False,
                                 f"LOCKSTEP_ESCAPE: the DUT left virtual time "
