@@ -9,11 +9,13 @@ TESTDIR := ../../tests/lockstep
 
 LIB := $(BUILD)/libhiltime.so
 TIMER_DUT := $(BUILD)/timer-dut
+# The same program linked statically: the preload cannot reach it (the refusal test).
+TIMER_DUT_STATIC := $(BUILD)/timer-dut-static
 
 .PHONY: all clean
 
 # The timer test DUT only where the tests are (not in an installed package).
-all: $(LIB) $(if $(wildcard $(TESTDIR)/timer_dut.c),$(TIMER_DUT))
+all: $(LIB) $(if $(wildcard $(TESTDIR)/timer_dut.c),$(TIMER_DUT) $(TIMER_DUT_STATIC))
 
 $(BUILD):
 	mkdir -p $@
@@ -24,6 +26,9 @@ $(LIB): hiltime.c hiltime_page.h | $(BUILD)
 
 $(TIMER_DUT): $(TESTDIR)/timer_dut.c | $(BUILD)
 	$(CC) $(WARN) $(CFLAGS) -o $@ $<
+
+$(TIMER_DUT_STATIC): $(TESTDIR)/timer_dut.c | $(BUILD)
+	$(CC) $(WARN) $(CFLAGS) -static -o $@ $<
 
 clean:
 	rm -rf $(BUILD)

@@ -58,7 +58,8 @@ class LockstepClock:
 
     mode = "lockstep"
 
-    def __init__(self, directory: Path, escape_timeout_s: float = ESCAPE_TIMEOUT_S) -> None:
+    def __init__(self, directory: Path, escape_timeout_s: float = ESCAPE_TIMEOUT_S,
+                 handshake_timeout_s: float = HANDSHAKE_TIMEOUT_S) -> None:
         directory.mkdir(parents=True, exist_ok=True)
         self.directory = directory
         self.page = pg.TimePage(directory / "time.page", VIRTUAL_EPOCH_S * NS, MONO0_S * NS)
@@ -72,6 +73,7 @@ class LockstepClock:
         self._wake = os.open(self._wake_path, os.O_RDWR | os.O_NONBLOCK | os.O_CLOEXEC)
         self._notify = os.open(self._notify_path, os.O_RDWR | os.O_NONBLOCK | os.O_CLOEXEC)
         self.escape_timeout_s = escape_timeout_s
+        self.handshake_timeout_s = handshake_timeout_s
         self._vnow = 0
         self._hub: HubQuiet | None = None
         self._drains: list[Callable[[], int]] = []
@@ -85,6 +87,7 @@ class LockstepClock:
         #: wall seconds spent in each node's steps (a step ends where the next thing starts)
         self.node_s: dict[str, float] = defaultdict(float)
         self._span: tuple[str, float] | None = None
+        self._final: dict[str, Any] | None = None  # describe() as it was at close()
 
     # ---- wiring (before t = 0) ----
 
@@ -132,7 +135,7 @@ class LockstepClock:
     def start(self) -> None:
         """t = 0: wait for the DUT to attach and block for the first time."""
         if self._dut is not None:
-            deadline = time.monotonic() + HANDSHAKE_TIMEOUT_S
+            deadline = time.monotonic() + self.handshake_timeout_s
             while self.page.dut().state in (pg.STATE_NONE, pg.STATE_RUNNING):
                 if self._dut.poll() is not None:
                     break  # exited before t = 0: the run's DUT_EXITED verdict says so
@@ -142,7 +145,7 @@ class LockstepClock:
                             "dropped" if view.state == pg.STATE_NONE else
                             "attached but never blocked in an interposed wait")
                     raise LockstepError(
-                        f"the DUT {what} within {HANDSHAKE_TIMEOUT_S:g} s; it cannot run in "
+                        f"the DUT {what} within {self.handshake_timeout_s:g} s; it cannot run in "
                         "lockstep (use --clock realtime)")
                 self._wait_notify(0.01)
         self.settle()
@@ -296,17 +299,23 @@ class LockstepClock:
 
     def escapes(self) -> tuple[int, str]:
         """How many escapes the preload saw, and the first in words."""
-        return self.page.dut().escapes, self.page.note()
+        d = self.describe()
+        return d["escapes"], d["escape_note"]
 
     def describe(self) -> dict[str, Any]:
         """Figures for results.json: where the wall time of the run's settles went."""
+        if self._final is not None:
+            return self._final
         view = self.page.dut()
         return {**{k: round(v, 6) for k, v in self.figures.items()}, "dut_waits": view.waits,
                 "node_s": {k: round(v, 6) for k, v in self.node_s.items()},
                 "escapes": view.escapes, "escape_note": self.page.note()}
 
     def close(self) -> None:
-        """Release the page, the FIFOs and the hub connection."""
+        """Release the page, the FIFOs and the hub connection (figures stay readable)."""
+        if self._final is not None:
+            return
+        self._final = self.describe()
         if self._hub is not None:
             self._hub.close()
             self._hub = None

@@ -44,6 +44,9 @@
 #define WAKE_TAG 0x48494c54494d4557ull
 
 static struct ht_page *page;
+/* A second process (a fork, or another program exec'd by one) runs on real time; it keeps
+ * the page only to report it if it waits on a timeout, which would mix two clocks. */
+static struct ht_page *shadow;
 static int wake_fd = -1;
 static int notify_fd = -1; /* written once per block, so the runner sleeps instead of spinning */
 static dev_t serial_rdev;
@@ -98,14 +101,23 @@ static void *next_sym(const char *name)
 
 static void escape(const char *fmt, ...)
 {
-	if (!page)
+	struct ht_page *p = page ? page : shadow;
+	if (!p)
 		return;
-	if (__atomic_fetch_add(&page->escapes, 1, __ATOMIC_SEQ_CST) == 0) {
+	if (__atomic_fetch_add(&p->escapes, 1, __ATOMIC_SEQ_CST) == 0) {
 		va_list ap;
 		va_start(ap, fmt);
-		vsnprintf(page->note, sizeof(page->note), fmt, ap);
+		vsnprintf(p->note, sizeof(p->note), fmt, ap);
 		va_end(ap);
 	}
+}
+
+/* A timed wait in a second process: on real time, so say so. */
+static void secondary_wait(const char *call, bool timed)
+{
+	if (shadow && timed)
+		escape("pid %d (not the DUT's main process) waits in %s() on real time; only one "
+		       "process can be on virtual time", (int)getpid(), call);
 }
 
 static void set_state(uint32_t state, int64_t deadline);
@@ -132,8 +144,9 @@ static void on_exit_handler(void)
 
 static void on_fork_child(void)
 {
-	/* Two processes cannot share one wait slot; the child is off virtual time. */
-	escape("pid %d forked; only one process can be on virtual time", (int)getppid());
+	/* Two processes cannot share one wait slot: the child is off virtual time. Harmless
+	 * unless it waits on a timeout (a shell's subshell that execs and exits is fine). */
+	shadow = page;
 	page = NULL;
 }
 
@@ -193,12 +206,14 @@ __attribute__((constructor)) static void hiltime_init(void)
 		serial_rdev = (dev_t)strtoull(rdev, NULL, 10);
 		have_serial = true;
 	}
+	int32_t other = __atomic_load_n(&p->pid, __ATOMIC_SEQ_CST);
+	/* The same pid again is an execve of the DUT: still one process. Another live pid
+	 * attached first: this one is a helper (e.g. a wrapper script's child) on real time. */
+	if (other != 0 && other != getpid() && kill(other, 0) == 0) {
+		shadow = p;
+		return;
+	}
 	page = p;
-	int32_t other = __atomic_load_n(&page->pid, __ATOMIC_SEQ_CST);
-	/* The same pid again is an execve of the DUT: still one process. */
-	if (other != 0 && other != getpid() && kill(other, 0) == 0)
-		escape("pid %d and pid %d both on virtual time; only one process is supported",
-		       (int)other, (int)getpid());
 	__atomic_store_n(&page->pid, (int32_t)getpid(), __ATOMIC_SEQ_CST);
 	set_state(HT_RUNNING, HT_NO_DEADLINE);
 	pthread_atfork(NULL, NULL, on_fork_child);
@@ -421,8 +436,10 @@ static int64_t next_timer(void)
 EXPORT int timerfd_create(int clk, int flags)
 {
 	enum clock_kind k = page ? kind_of(clk) : CLK_REAL;
-	if (k == CLK_REAL)
+	if (k == CLK_REAL) {
+		secondary_wait("timerfd_create", kind_of(clk) != CLK_REAL);
 		return real_timerfd_create(clk, flags);
+	}
 	if (flags & ~(TFD_NONBLOCK | TFD_CLOEXEC)) {
 		errno = EINVAL;
 		return -1;
@@ -586,8 +603,10 @@ static int vpoll(struct pollfd *fds, nfds_t n, int64_t deadline, const sigset_t 
 
 EXPORT int poll(struct pollfd *fds, nfds_t n, int timeout)
 {
-	if (!page || timeout == 0)
+	if (!page || timeout == 0) {
+		secondary_wait("poll", timeout != 0);
 		return real_poll(fds, n, timeout);
+	}
 	return vpoll(fds, n, deadline_after_ms(timeout), NULL, false);
 }
 
@@ -599,8 +618,10 @@ EXPORT int __poll_chk(struct pollfd *fds, nfds_t n, int timeout, size_t fdslen)
 
 EXPORT int ppoll(struct pollfd *fds, nfds_t n, const struct timespec *tmo, const sigset_t *sigmask)
 {
-	if (!page || (tmo && tmo->tv_sec == 0 && tmo->tv_nsec == 0))
+	if (!page || (tmo && tmo->tv_sec == 0 && tmo->tv_nsec == 0)) {
+		secondary_wait("ppoll", !(tmo && tmo->tv_sec == 0 && tmo->tv_nsec == 0));
 		return real_ppoll(fds, n, tmo, sigmask);
+	}
 	return vpoll(fds, n, deadline_after_ts(tmo), sigmask, true);
 }
 
@@ -689,8 +710,10 @@ static int vselect(int nfds, fd_set *rd, fd_set *wr, fd_set *ex, int64_t deadlin
 
 EXPORT int select(int nfds, fd_set *rd, fd_set *wr, fd_set *ex, struct timeval *tv)
 {
-	if (!page || (tv && tv->tv_sec == 0 && tv->tv_usec == 0))
+	if (!page || (tv && tv->tv_sec == 0 && tv->tv_usec == 0)) {
+		secondary_wait("select", !(tv && tv->tv_sec == 0 && tv->tv_usec == 0));
 		return real_select(nfds, rd, wr, ex, tv);
+	}
 	int64_t deadline = tv ? vnow() + (int64_t)tv->tv_sec * NS + (int64_t)tv->tv_usec * 1000
 			      : HT_NO_DEADLINE;
 	int r = vselect(nfds, rd, wr, ex, deadline, NULL, false);
@@ -707,8 +730,10 @@ EXPORT int select(int nfds, fd_set *rd, fd_set *wr, fd_set *ex, struct timeval *
 EXPORT int pselect(int nfds, fd_set *rd, fd_set *wr, fd_set *ex, const struct timespec *tmo,
 		   const sigset_t *sigmask)
 {
-	if (!page || (tmo && tmo->tv_sec == 0 && tmo->tv_nsec == 0))
+	if (!page || (tmo && tmo->tv_sec == 0 && tmo->tv_nsec == 0)) {
+		secondary_wait("pselect", !(tmo && tmo->tv_sec == 0 && tmo->tv_nsec == 0));
 		return real_pselect(nfds, rd, wr, ex, tmo, sigmask);
+	}
 	return vselect(nfds, rd, wr, ex, deadline_after_ts(tmo), sigmask, true);
 }
 
@@ -787,16 +812,20 @@ static int vepoll(int epfd, struct epoll_event *ev, int max, int64_t deadline,
 
 EXPORT int epoll_wait(int epfd, struct epoll_event *ev, int max, int timeout)
 {
-	if (!page || timeout == 0)
+	if (!page || timeout == 0) {
+		secondary_wait("epoll_wait", timeout != 0);
 		return real_epoll_wait(epfd, ev, max, timeout);
+	}
 	return vepoll(epfd, ev, max, deadline_after_ms(timeout), NULL, false);
 }
 
 EXPORT int epoll_pwait(int epfd, struct epoll_event *ev, int max, int timeout,
 		       const sigset_t *sigmask)
 {
-	if (!page || timeout == 0)
+	if (!page || timeout == 0) {
+		secondary_wait("epoll_pwait", timeout != 0);
 		return real_epoll_pwait(epfd, ev, max, timeout, sigmask);
+	}
 	return vepoll(epfd, ev, max, deadline_after_ms(timeout), sigmask, true);
 }
 
@@ -835,6 +864,7 @@ EXPORT int nanosleep(const struct timespec *req, struct timespec *rem)
 {
 	static int (*real)(const struct timespec *, struct timespec *);
 	if (!page) {
+		secondary_wait("nanosleep", true);
 		if (!real)
 			LOAD(real, "nanosleep");
 		return real(req, rem);
@@ -856,6 +886,7 @@ EXPORT int clock_nanosleep(clockid_t clk, int flags, const struct timespec *req,
 	static int (*real)(clockid_t, int, const struct timespec *, struct timespec *);
 	enum clock_kind k = page ? kind_of(clk) : CLK_REAL;
 	if (k == CLK_REAL) {
+		secondary_wait("clock_nanosleep", kind_of(clk) != CLK_REAL);
 		if (!real)
 			LOAD(real, "clock_nanosleep");
 		return real(clk, flags, req, rem);

@@ -1,0 +1,177 @@
+"""Lockstep (issue 9): the timer test DUT on virtual time, refusals, determinism of runs.
+
+The timer DUT (tests/lockstep/timer_dut.c) is driven only by its own timerfd
+and wait timeouts, so on virtual time its output must be its schedule to the
+millisecond, and on real time the same sequence of events.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bench import REPO_ROOT
+from bench.lockstep import LockstepClock, LockstepError
+from bench.lockstep import page as pg
+from bench.scenario import BUILTIN_DIR
+
+BUILD = REPO_ROOT / "bench" / "lockstep" / "build"
+TIMER_DUT = BUILD / "timer-dut"
+WAITS = ("poll", "ppoll", "select", "epoll")
+
+
+@pytest.fixture(scope="session")
+def lockstep_built() -> Path:
+    """The preload and the timer test DUTs, built if needed."""
+    subprocess.run(["make", "-s", "-C", str(REPO_ROOT / "bench" / "lockstep")], check=True)
+    return BUILD
+
+
+def expected_schedule(ticks: int, period: int = 30, timeout: int = 20, nap: int = 5) -> list[str]:
+    """What timer_dut.c must print on an ideal clock (an independent model of its loop)."""
+    out, now, next_tick, seen = [], 0, period, 0
+    while seen < ticks:
+        wake = now + timeout
+        if next_tick <= wake:
+            now = next_tick
+            n = 1
+            next_tick += period
+            seen += n
+            out.append(f"{now} tick {seen} x{n}")
+            if seen % 4 == 0:
+                now += nap
+                out.append(f"{now} nap")
+        else:
+            now = wake
+            out.append(f"{now} timeout")
+    out.append(f"{now} done next_in_ms={next_tick - now}")
+    return out
+
+
+def run_virtual(tmp: Path, argv: list[str], until_s: float = 5.0,
+                **clock_args: float) -> tuple[subprocess.CompletedProcess[str], LockstepClock]:
+    clock = LockstepClock(tmp / "ls", **clock_args)
+    proc = subprocess.Popen(argv, env=clock.child_env(os.environ), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        clock.adopt_dut(proc)
+        clock.start()
+        clock.wait_until(until_s)
+        out, err = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        clock.close()
+    return subprocess.CompletedProcess(argv, proc.returncode, out, err), clock
+
+
+def kinds(lines: list[str]) -> list[str]:
+    return [" ".join(w for w in line.split()[1:] if not w.startswith("next_in_ms"))
+            for line in lines]
+
+
+def test_model_of_the_timer_dut_is_not_trivial() -> None:
+    s = expected_schedule(8)
+    assert s[:4] == ["20 timeout", "30 tick 1 x1", "50 timeout", "60 tick 2 x1"]
+    assert "125 nap" in s and s[-1] == "245 done next_in_ms=25"
+
+
+@pytest.mark.parametrize("wait", WAITS)
+def test_timer_dut_on_virtual_time_keeps_its_schedule_exactly(lockstep_built, tmp_path, wait):
+    done, clock = run_virtual(tmp_path, [str(TIMER_DUT), "--wait", wait, "--ticks", "12"])
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines() == expected_schedule(12)
+    assert clock.now() == 5.0  # time went on to the requested instant after the DUT exited
+
+
+def test_timer_dut_on_real_time_does_the_same_things(lockstep_built) -> None:
+    # Real time is the reference behaviour; it jitters, so only the sequence is compared.
+    done = subprocess.run([str(TIMER_DUT), "--wait", "poll", "--ticks", "8"],
+                          capture_output=True, text=True, timeout=30)
+    assert done.returncode == 0, done.stderr
+    assert kinds(done.stdout.splitlines()) == kinds(expected_schedule(8))
+
+
+def test_virtual_time_runs_far_faster_than_the_dut_schedule(lockstep_built, tmp_path) -> None:
+    # 200 ticks of 30 ms = 6 s of the DUT's time; in lockstep it takes a fraction of that,
+    # so finishing within the communicate() timeout at all shows time was not paced.
+    done, clock = run_virtual(tmp_path, [str(TIMER_DUT), "--ticks", "200"], until_s=7.0)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines() == expected_schedule(200)
+    assert clock.describe()["dut_waits"] >= 200
+
+
+def test_static_binary_is_refused_not_mixed(lockstep_built, tmp_path) -> None:
+    with pytest.raises(LockstepError, match=r"never attached.*static binary"):
+        run_virtual(tmp_path, [str(BUILD / "timer-dut-static"), "--ticks", "1000"],
+                    handshake_timeout_s=1.0)
+
+
+def test_dut_that_never_waits_is_refused(lockstep_built, tmp_path) -> None:
+    # A busy loop in the shell itself: it attaches (the preload loads) but never blocks.
+    with pytest.raises(LockstepError, match="never blocked in an interposed wait"):
+        run_virtual(tmp_path, ["/bin/sh", "-c", "while :; do :; done"], handshake_timeout_s=1.0)
+
+
+def test_second_process_waiting_on_real_time_is_reported(lockstep_built, tmp_path) -> None:
+    # Python as the DUT: the parent sleeps on virtual time, its forked child on real time.
+    code = ("import os, time\n"
+            "pid = os.fork()\n"
+            "if pid == 0:\n    time.sleep(0.01)\n    os._exit(0)\n"
+            "time.sleep(1.5)\nos.waitpid(pid, 0)\nprint('parent done')\n")
+    clock = LockstepClock(tmp_path / "ls")
+    proc = subprocess.Popen([sys.executable, "-c", code], env=clock.child_env(os.environ),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        clock.adopt_dut(proc)
+        clock.start()
+        clock.wait_until(3.0)
+        out, err = proc.communicate(timeout=10)
+        count, note = clock.escapes()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        clock.close()
+    assert proc.returncode == 0 and out.strip() == "parent done", err
+    assert count >= 1
+    assert "not the DUT's main process" in note and "real time" in note
+
+
+def test_page_layout_matches_the_header() -> None:
+    header = (REPO_ROOT / "bench" / "lockstep" / "hiltime_page.h").read_text()
+    assert f"sizeof(struct ht_page) == {pg.SIZE}" in header
+    assert "0x4d544c48u" in header.lower() and pg.MAGIC == 0x4D544C48
+
+
+def _digest(run_dir: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(run_dir.iterdir()) if p.name in ("bus.jsonl", "can.log")
+            or p.suffix == ".tlog"}
+
+
+def test_three_lockstep_runs_give_identical_recordings(bench_built, lockstep_built, tmp_path):
+    digests, verdicts = [], []
+    for i in range(3):
+        out = tmp_path / f"o{i}"
+        proc = subprocess.run([sys.executable, "-m", "bench.cli", "run",
+                               str(BUILTIN_DIR / "safety" / "front_left.toml"), "--clock",
+                               "lockstep", "--out", str(out)], capture_output=True, text=True,
+                              timeout=300, cwd=REPO_ROOT)
+        assert proc.returncode == 0, proc.stderr
+        (run,) = json.loads((out / "results.json").read_text())["runs"]
+        assert run["timing"]["clock"] == "lockstep"
+        digests.append(_digest(Path(run["run_dir"])))
+        verdicts.append([(v["name"], v["passed"], v["detail"]) for v in run["verdicts"]])
+    assert len(digests[0]) == 3  # bus.jsonl, can.log and the MAVLink .tlog
+    assert digests[0] == digests[1] == digests[2]
+    assert verdicts[0] == verdicts[1] == verdicts[2]
+    # No wall-clock data: every CAN frame carries the fixed virtual date.
+    first = (Path(run["run_dir"]) / "can.log").read_text().splitlines()[0]
+    assert first.startswith("(1767225600.000000)")
