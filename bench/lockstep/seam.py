@@ -55,11 +55,24 @@ def open_lockstep(stack: contextlib.ExitStack, can_setup: Any, session: zenoh.Se
 
 
 def wire_serial(clock: LockstepClock, nodes: Sequence[Any], slave_fd: int) -> None:
-    """Count the emulated ultrasonic's pty bytes and the nodes' CAN sends in quiescence."""
+    """Count the emulated ultrasonic's pty bytes and the nodes' CAN sends in quiescence;
+    drain the send-only buses."""
     from bench.nodes.ultrasonic import UltrasonicNode
 
     for node in nodes:
         if isinstance(node, UltrasonicNode):
             clock.attach_serial(slave_fd, lambda n=node: n.bytes_written)
-        if getattr(node, "can_bus", None) is not None:
-            clock.count_sends(node.can_bus)
+        can_bus = getattr(node, "can_bus", None)
+        if can_bus is not None:
+            clock.count_sends(can_bus)
+            if not getattr(node, "lockstep", False):
+                # A send-only bus still receives error frames (python-can asks for all of
+                # them); unread, they would keep the hub busy for ever. Real time drops them.
+                clock.add_drain(lambda b=can_bus: _discard(b))
+
+
+def _discard(can_bus: Any) -> int:
+    n = 0
+    while can_bus.recv(timeout=0) is not None:
+        n += 1
+    return n
