@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.clock import LatenessStats
+from bench.errors import BadInput
 from bench.lockstep import page as pg
 from bench.lockstep.hubquiet import HubQuiet
 
@@ -42,8 +43,8 @@ ESCAPE_TIMEOUT_S = 5.0
 HANDSHAKE_TIMEOUT_S = 10.0
 
 
-class LockstepError(RuntimeError):
-    """The DUT cannot be run on virtual time (never attached, or escaped it)."""
+class LockstepError(BadInput):
+    """The DUT cannot be run on virtual time (it never attached or never blocks): exit 2."""
 
 
 def library_path() -> Path:
@@ -88,6 +89,9 @@ class LockstepClock:
         self.node_s: dict[str, float] = defaultdict(float)
         self._span: tuple[str, float] | None = None
         self._final: dict[str, Any] | None = None  # describe() as it was at close()
+        #: Set when quiescence never came mid-run: from then on time runs free (no waits)
+        #: and the run fails with LOCKSTEP_ESCAPE instead of hanging.
+        self.stuck: str | None = None
 
     # ---- wiring (before t = 0) ----
 
@@ -159,7 +163,7 @@ class LockstepClock:
         self._end_span()
         target = round(t * NS)
         # The caller settled after its last step that fed the DUT (the runner does).
-        while True:
+        while self.stuck is None:
             deadline = self._dut_deadline()
             if deadline > target:
                 break
@@ -208,6 +212,8 @@ class LockstepClock:
     def settle(self) -> None:
         """Return once nothing is in flight and the DUT is blocked (or gone)."""
         self._end_span()
+        if self.stuck is not None:
+            return
         if self._quiet_mark is not None and self._quiet_mark == self._mark():
             self.figures["settles_free"] += 1
             return
@@ -225,7 +231,8 @@ class LockstepClock:
             elif why == "serial":
                 time.sleep(0)  # the tty layer moves bytes on a kernel worker; let it run
             if time.monotonic() - last_progress > self.escape_timeout_s:
-                raise LockstepError(self._stuck_message(why))
+                self.stuck = self._stuck_message(why)
+                return
         self.figures["settle_s"] += time.perf_counter() - t0
         self._quiet_mark = self._mark()
 
@@ -307,9 +314,12 @@ class LockstepClock:
         if self._final is not None:
             return self._final
         view = self.page.dut()
+        escapes, note = view.escapes, self.page.note()
+        if self.stuck is not None:
+            escapes, note = escapes + 1, f"{self.stuck}; {note}" if note else self.stuck
         return {**{k: round(v, 6) for k, v in self.figures.items()}, "dut_waits": view.waits,
                 "node_s": {k: round(v, 6) for k, v in self.node_s.items()},
-                "escapes": view.escapes, "escape_note": self.page.note()}
+                "escapes": escapes, "escape_note": note}
 
     def close(self) -> None:
         """Release the page, the FIFOs and the hub connection (figures stay readable)."""

@@ -1,0 +1,160 @@
+"""End to end in lockstep (issue 9): the same verdicts as real time, on virtual time.
+
+The real controller binary, FMU, userspace CAN and pty, as in test_e2e_safety.py,
+but `--clock lockstep`. Verdicts are compared with the real-time expectations
+(the six safety scenarios pass, the passthrough DUT collides, every fault
+scenario gets the reference verdict of bench/faults/README.md) and, for one
+safety and one fault scenario, with an actual real-time run of the same scenario.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bench import REPO_ROOT
+from bench.faults.oracles import fault_verdicts
+from bench.faults.table import FAULT_SCENARIOS, recorded_series
+from bench.nodes.dut import REFERENCE_DUT
+from bench.runner import RunOptions, run_scenario
+from bench.scenario import BUILTIN_DIR, load_scenario
+
+SAFETY = BUILTIN_DIR / "safety"
+HILBENCH = [sys.executable, "-m", "bench.cli"]
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="session")
+def lockstep_built(bench_built: Path) -> Path:
+    """The preload, built if needed (after the rest of the bench)."""
+    subprocess.run(["make", "-s", "-C", str(REPO_ROOT / "bench" / "lockstep")], check=True)
+    return bench_built
+
+
+def hilbench(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*HILBENCH, *args], capture_output=True, text=True, timeout=timeout,
+                          cwd=REPO_ROOT)
+
+
+def results(out: Path) -> list[dict]:
+    return json.loads((out / "results.json").read_text())["runs"]
+
+
+def verdicts(run: dict) -> dict[str, bool]:
+    return {v["name"]: v["passed"] for v in run["verdicts"]}
+
+
+def reference_passes() -> dict[str, bool]:
+    """The fault table's reference verdicts, as test_faults_e2e.py records them."""
+    spec = importlib.util.spec_from_file_location(
+        "faults_e2e", REPO_ROOT / "tests" / "test_faults_e2e.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.REFERENCE_PASSES
+
+
+def test_six_safety_scenarios_pass_in_lockstep(lockstep_built, tmp_path) -> None:
+    out = tmp_path / "out"
+    proc = hilbench("run", str(SAFETY), "--clock", "lockstep", "--out", str(out))
+    runs = results(out)
+    assert len(runs) == 6, proc.stderr
+    failing = {r["scenario"]: [v for v in r["verdicts"] if not v["passed"]]
+               for r in runs if not r["passed"]}
+    assert not failing, f"{failing}\n{proc.stderr}"
+    assert proc.returncode == 0
+    for r in runs:
+        assert r["timing"]["clock"] == "lockstep"
+        assert r["timing"]["lockstep"]["escapes"] == 0
+        assert r["metrics"]["path_length_m"] > 0.5, r["scenario"]
+        assert r["metrics"]["longitudinal_assist_s"] + r["metrics"]["lateral_assist_s"] > 0
+        assert r["sim_s"] == pytest.approx(load_scenario(r["scenario_path"]).duration)
+
+
+@pytest.mark.parametrize("path", [SAFETY / "front_left.toml",
+                                  FAULT_SCENARIOS / "can_silent_joystick.toml"])
+def test_lockstep_gives_the_verdicts_of_a_real_time_run(lockstep_built, tmp_path, path) -> None:
+    runs = {}
+    for clock in ("realtime", "lockstep"):
+        out = tmp_path / clock
+        hilbench("run", str(path), "--clock", clock, "--out", str(out))
+        (runs[clock],) = results(out)
+    real, virtual = runs["realtime"], runs["lockstep"]
+    if real["timing"]["degraded"]:
+        pytest.skip("the real-time run fell behind real time; its verdicts are not a reference")
+    assert verdicts(virtual) == verdicts(real)
+    # The same physics: clearance and path agree to what 10 ms of loop phase can change.
+    assert virtual["metrics"]["min_clearance_m"] == pytest.approx(
+        real["metrics"]["min_clearance_m"], abs=0.03)
+    assert virtual["metrics"]["path_length_m"] == pytest.approx(
+        real["metrics"]["path_length_m"], abs=0.05)
+    assert virtual["wall_s"] < real["wall_s"]
+
+
+def test_every_fault_scenario_gets_the_reference_verdict_in_lockstep(lockstep_built, tmp_path):
+    expected = reference_passes()
+    paths = sorted(FAULT_SCENARIOS.glob("*.toml"))
+    assert {p.stem for p in paths} == set(expected)
+    wrong = {}
+    for p in paths:
+        s = load_scenario(p)
+        run = run_scenario(s, RunOptions(controller=REFERENCE_DUT, out_dir=tmp_path,
+                                         clock="lockstep"))
+        found = fault_verdicts(recorded_series(run.run_dir), s, s.faults)
+        assert all(v.data["exercised"] for v in found), f"{p.stem}: the fault did nothing"
+        passed = all(v.passed for v in found)
+        if passed != expected[p.stem]:
+            wrong[p.stem] = [v.detail for v in found]
+    assert not wrong
+
+
+def test_passthrough_controller_still_collides_in_lockstep(lockstep_built, tmp_path) -> None:
+    passthrough = lockstep_built / "passthrough-dut"
+    out = tmp_path / "out"
+    proc = hilbench("run", str(SAFETY / "ahead.toml"), str(SAFETY / "behind.toml"),
+                    "--clock", "lockstep", "--out", str(out), "--controller",
+                    f"{passthrough} --can {{can}} --ultrasonic {{ultrasonic}} --baud {{baud}}")
+    assert proc.returncode == 1, proc.stderr
+    for r in results(out):
+        assert verdicts(r)["collision"] is False, r
+        collision = next(v for v in r["verdicts"] if v["name"] == "collision")
+        assert collision["data"]["speed"] > 0.05
+        assert "COLLISION" in collision["detail"]
+
+
+def test_dut_that_exits_mid_run_gives_dut_exited_at_its_virtual_time(lockstep_built, tmp_path):
+    out = tmp_path / "out"
+    dying = f"{sys.executable} -c \"import time; time.sleep(2.0); raise SystemExit(3)\""
+    proc = hilbench("run", str(SAFETY / "ahead.toml"), "--clock", "lockstep", "--out", str(out),
+                    "--controller", dying)
+    assert proc.returncode == 1, proc.stderr
+    (run,) = results(out)
+    exited = next(v for v in run["verdicts"] if v["name"] == "DUT_EXITED")
+    assert "exit status 3" in exited["detail"]
+    # Python's time.sleep ran on virtual time: it exited at 2 s to the tick.
+    assert exited["data"]["t"] == pytest.approx(2.0, abs=0.011)
+    assert run["sim_s"] < 3.0
+
+
+def test_lockstep_refuses_what_it_cannot_virtualise(tmp_path) -> None:
+    proc = hilbench("run", str(SAFETY / "ahead.toml"), "--clock", "lockstep", "--out",
+                    str(tmp_path), "--controller", "external")
+    assert proc.returncode == 2
+    assert "--clock lockstep" in proc.stderr and "external" in proc.stderr
+
+
+def test_dut_that_stops_blocking_mid_run_fails_with_lockstep_escape(lockstep_built, tmp_path):
+    # It sleeps on virtual time (so it passes the t = 0 handshake), then spins for ever.
+    out = tmp_path / "out"
+    spinning = f"{sys.executable} -c \"import time; time.sleep(0.5)\nwhile True: pass\""
+    proc = hilbench("run", str(SAFETY / "front_left.toml"), "--clock", "lockstep", "--out",
+                    str(out), "--controller", spinning)
+    assert proc.returncode == 1, proc.stderr
+    (run,) = results(out)
+    escape = next(v for v in run["verdicts"] if v["name"] == "lockstep")
+    assert not escape["passed"]
+    assert "LOCKSTEP_ESCAPE" in escape["detail"] and "busy loop" in escape["detail"]
