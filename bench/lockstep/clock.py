@@ -39,6 +39,9 @@ MONO0_S = 1000
 #: A DUT that neither blocks in an interposed wait nor exits for this long (wall time)
 #: has escaped virtual time: a raw syscall, a blocking read, a busy loop, a vDSO call.
 ESCAPE_TIMEOUT_S = 5.0
+#: How long a settle yields for a blocked DUT to wake on new input before asking the hub.
+#: Only a cost-saver (a DUT that does not wake is then found by the ask); never a verdict.
+WAKE_SPIN_S = 0.0002
 #: How long the DUT may take from exec to its first interposed wait (wall time).
 HANDSHAKE_TIMEOUT_S = 10.0
 
@@ -214,14 +217,19 @@ class LockstepClock:
         self._end_span()
         if self.stuck is not None:
             return
-        if self._quiet_mark is not None and self._quiet_mark == self._mark():
+        mark = self._mark()
+        if self._quiet_mark is not None and self._quiet_mark == mark:
             self.figures["settles_free"] += 1
             return
         t0 = time.perf_counter()
         self.figures["settles"] += 1
+        if self._quiet_mark is not None and self._quiet_mark[0] == mark[0]:
+            # Input went out to a blocked DUT: it is about to wake. Asking the hub now would
+            # only hear "in flight"; a moment's yield usually sees the DUT running instead.
+            self._await_wake(mark[0])
         last_progress = time.monotonic()
         while True:
-            if any(drain() for drain in self._drains):
+            if sum([drain() for drain in self._drains]):  # a list: every drain, every time
                 last_progress = time.monotonic()
             why = self._busy()
             if why is None:
@@ -235,6 +243,13 @@ class LockstepClock:
                 return
         self.figures["settle_s"] += time.perf_counter() - t0
         self._quiet_mark = self._mark()
+
+    def _await_wake(self, seq: int) -> None:
+        t0 = time.perf_counter()
+        end = t0 + WAKE_SPIN_S
+        while self.page.seq() == seq and time.perf_counter() < end:
+            os.sched_yield()
+        self.figures["wake_spin_s"] += time.perf_counter() - t0
 
     def _mark(self) -> tuple[int, int, int]:
         """(DUT state changes, bench CAN frames sent, serial bytes written) so far."""
