@@ -56,8 +56,9 @@ AFTER_EXIT_S = 0.2
 AFTER_COLLISION_S = 1.0
 
 #: Node names, in the order they are stepped within one instant.
-NODE_ORDER = ("dut", "faults", "driver", "joystick", "ultrasonic", "power_module", "plant", "world",
-              "can_monitor", "recorder")
+# What the DUT sees (CAN, serial) goes first so its timing jitters least.
+NODE_ORDER = ("dut", "faults", "driver", "joystick", "power_module", "ultrasonic", "plant",
+              "world", "can_monitor", "recorder")
 
 
 @dataclass
