@@ -80,7 +80,7 @@ class LockstepClock:
         self.handshake_timeout_s = handshake_timeout_s
         self._vnow = 0
         self._hub: HubQuiet | None = None
-        self._drains: list[Callable[[], int]] = []
+        self._drains: list[tuple[Callable[[], int], int | None]] = []
         self._serial: tuple[int, Callable[[], int]] | None = None
         self._dut: subprocess.Popen[bytes] | None = None
         # What the last quiescent point saw; equal again means nothing can be in flight.
@@ -133,9 +133,16 @@ class LockstepClock:
 
         can_bus.send = counted
 
-    def add_drain(self, drain: Callable[[], int]) -> None:
-        """A bench-side receive hook (returns how much it took), run in order at each settle."""
-        self._drains.append(drain)
+    def add_drain(self, drain: Callable[[], int], fileno: int | None = None) -> None:
+        """A bench-side receive hook (returns how much it took), run in order at each settle;
+        with `fileno`, only when that socket is readable (one select() for all of them)."""
+        self._drains.append((drain, fileno))
+
+    def _drain(self) -> int:
+        fds = [fd for _d, fd in self._drains if fd is not None]
+        ready = set(select.select(fds, [], [], 0)[0]) if fds else set()
+        # Registration order, whatever select() returned: the same order on every run.
+        return sum([d() for d, fd in self._drains if fd is None or fd in ready])
 
     # ---- the clock interface ----
 
@@ -229,7 +236,7 @@ class LockstepClock:
             self._await_wake(mark[0])
         last_progress = time.monotonic()
         while True:
-            if sum([drain() for drain in self._drains]):  # a list: every drain, every time
+            if self._drain():
                 last_progress = time.monotonic()
             why = self._busy()
             if why is None:

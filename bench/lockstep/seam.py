@@ -68,7 +68,7 @@ def wire_serial(clock: LockstepClock, nodes: Sequence[Any], slave_fd: int) -> No
             if not getattr(node, "lockstep", False):
                 # A send-only bus still receives error frames (python-can asks for all of
                 # them); unread, they would keep the hub busy for ever. Real time drops them.
-                clock.add_drain(lambda b=can_bus: _discard(b))
+                clock.add_drain(lambda b=can_bus: _discard(b), can_bus.fileno())
 
 
 def _discard(can_bus: Any) -> int:

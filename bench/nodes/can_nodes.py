@@ -120,7 +120,7 @@ class PowerModuleNode(Node):
         self.lockstep = getattr(self.clock, "mode", "realtime") == "lockstep"
         if self.lockstep:
             self.notifier = None
-            self.clock.add_drain(self._drain)
+            self.clock.add_drain(self._drain, self.can_bus.fileno())
         else:
             self.notifier = can.Notifier(self.can_bus, [self._on_frame], timeout=0.05)
 
@@ -203,7 +203,8 @@ class CanMonitorNode(Node):
         if self.lockstep:
             self.notifier = None
             self.clock.add_drain(
-                lambda: drain_on_virtual_time(self.can_bus, self.clock, self.listeners))
+                lambda: drain_on_virtual_time(self.can_bus, self.clock, self.listeners),
+                self.can_bus.fileno())
         else:
             self.notifier = can.Notifier(self.can_bus, self.listeners, timeout=0.05)
 
