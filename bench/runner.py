@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gc
 import os
 import queue
 import resource
@@ -238,7 +239,13 @@ def run_scenario(
             _wait_for_remote_nodes(bus, opts.remote_nodes)
             bus.put(keys.RUN_EVENT, {"t": 0.0, "event": "start", "scenario": scenario.name,
                                      "seed": seed})
-            sim_end = _step_loop(nodes, clock, scenario.duration, dut, bus, progress)
+            # The recording grows to 10^5-10^6 objects; a full cyclic GC pass over it
+            # stalls the tick for tens of ms. Reference counting frees nearly all of it.
+            gc.disable()
+            try:
+                sim_end = _step_loop(nodes, clock, scenario.duration, dut, bus, progress)
+            finally:
+                gc.enable()
             bus.put(keys.RUN_EVENT, {"t": round(sim_end, 6), "event": "end"})
             # Let the last samples of remote nodes reach the recorder.
             time.sleep(0.05 if opts.remote_nodes else 0.0)
