@@ -40,6 +40,7 @@ class UltrasonicNode(Node):
         self.dropped_bytes = 0
         self.clock = ctx.options.get("clock")
         self.scan_sent_at: list[float] = []  # when each scan's bytes left for the pty
+        self._tlog_pending: list[tuple[float, bytes]] = []
         # The bytes as they went down the line, for pymavlink's tools (MAVLink .tlog).
         # The epoch is read at first write: the clock starts after the nodes do.
         clock = self.clock
@@ -52,7 +53,7 @@ class UltrasonicNode(Node):
         data = self.ctx.faults.ultrasonic_bytes(t, data)
         if not data:
             return
-        self.tlog.write(t, data)
+        self._tlog_pending.append((t, data))
         try:
             self.bytes_written += os.write(self.fd, data)
         except BlockingIOError:
@@ -61,9 +62,16 @@ class UltrasonicNode(Node):
         except OSError:
             self.dropped_bytes += len(data)
 
+    def _flush_tlog(self) -> None:
+        # Parsing the stream for the .tlog costs ~1 ms: done after the bytes are on the line.
+        for t, data in self._tlog_pending:
+            self.tlog.write(t, data)
+        self._tlog_pending.clear()
+
     def stop(self) -> None:
         tlog = getattr(self, "tlog", None)
         if tlog is not None:
+            self._flush_tlog()
             tlog.close()
 
     def figures(self) -> dict[str, Any]:
@@ -87,6 +95,7 @@ class UltrasonicNode(Node):
         self._write(self.encoder.scan(round(t * 1000), readings, quality), t)
         if self.clock is not None:
             self.scan_sent_at.append(self.clock.now())
+        self._flush_tlog()
         self.ctx.bus.put(keys.SONAR_SCAN, {
             "t": round(t, 6),
             "d": [None if r is None else round(r, 4) for r in readings],  # as reported
