@@ -16,7 +16,7 @@ setup:
 	./scripts/setup.sh
 
 run: setup
-	hilbench run bench/scenarios/safety --out out/safety
+	$(PYTHON) -m bench run bench/scenarios/safety --out out/safety
 
 test: setup
 	$(PYTHON) -m ruff check .
