@@ -144,6 +144,49 @@ def test_second_process_waiting_on_real_time_is_reported(lockstep_built, tmp_pat
     assert "not the DUT's main process" in note and "real time" in note
 
 
+def run_python_dut(tmp: Path, code: str, until_s: float,
+                   **clock_args: float) -> tuple[str, tuple[int, str]]:
+    clock = LockstepClock(tmp / "ls", **clock_args)
+    proc = subprocess.Popen([sys.executable, "-c", code], env=clock.child_env(os.environ),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        clock.adopt_dut(proc)
+        clock.start()
+        clock.wait_until(until_s)
+        escapes = clock.escapes()
+        if proc.poll() is None:
+            proc.kill()
+        out, _err = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        clock.close()
+    return out, escapes
+
+
+def test_two_threads_sleeping_at_once_share_virtual_time(lockstep_built, tmp_path) -> None:
+    # Both sleep 1 s from t = 0: together they take 1 s of virtual time, not 2.
+    code = ("import threading, time\n"
+            "t0 = time.monotonic()\n"
+            "t = threading.Thread(target=time.sleep, args=(1.0,))\n"
+            "t.start()\ntime.sleep(1.0)\nt.join()\n"
+            "print(round(time.monotonic() - t0, 6))\n")
+    out, (count, note) = run_python_dut(tmp_path, code, 3.0)
+    assert out.strip() == "1.0" and count == 0, note
+
+
+def test_thread_in_an_uninterposed_wait_stops_time_and_is_reported(lockstep_built, tmp_path):
+    # A thread blocked on a lock (a futex: not interposed) may be about to do anything, so
+    # virtual time must not move on the main thread's sleep alone; the runner gives up.
+    code = ("import threading, time\n"
+            "time.sleep(0.1)\n"  # single-threaded so far: passes the t = 0 handshake
+            "threading.Thread(target=threading.Event().wait, daemon=True).start()\n"
+            "time.sleep(1.0)\nprint('slept')\n")
+    out, (count, note) = run_python_dut(tmp_path, code, 2.0, escape_timeout_s=1.0)
+    assert count >= 1 and "has not blocked in an interposed wait" in note, note
+    assert "slept" not in out
+
+
 def test_page_layout_matches_the_header() -> None:
     header = (REPO_ROOT / "bench" / "lockstep" / "hiltime_page.h").read_text()
     assert f"sizeof(struct ht_page) == {pg.SIZE}" in header

@@ -66,6 +66,8 @@ static bool serial_fd[MAX_TRACKED_FD];
 static bool epoll_watches_serial[MAX_TRACKED_FD];
 static int epolls_with_wake[MAX_EPOLLS];
 static pthread_mutex_t lock = PTHREAD_MUTEX_INITIALIZER;
+static pthread_key_t thread_key; /* its destructor counts a thread's exit */
+static void thread_gone(void *unused);
 
 /* ---- the real libc functions ---- */
 
@@ -118,13 +120,6 @@ static void secondary_wait(const char *call, bool timed)
 	if (shadow && timed)
 		escape("pid %d (not the DUT's main process) waits in %s() on real time; only one "
 		       "process can be on virtual time", (int)getpid(), call);
-}
-
-static void set_state(uint32_t state, int64_t deadline);
-
-static void set_watch(bool watching)
-{
-	__atomic_store_n(&page->watch_serial, watching ? 1u : 0u, __ATOMIC_SEQ_CST);
 }
 
 static void set_state(uint32_t state, int64_t deadline)
@@ -216,6 +211,7 @@ __attribute__((constructor)) static void hiltime_init(void)
 	page = p;
 	__atomic_store_n(&page->pid, (int32_t)getpid(), __ATOMIC_SEQ_CST);
 	set_state(HT_RUNNING, HT_NO_DEADLINE);
+	pthread_key_create(&thread_key, thread_gone);
 	pthread_atfork(NULL, NULL, on_fork_child);
 	atexit(on_exit_handler);
 }
@@ -526,6 +522,140 @@ EXPORT int timerfd_gettime(int fd, struct itimerspec *cur)
 
 /* ---- blocking: report the deadline, wait for an fd or the runner's wake ---- */
 
+/* Every thread of the DUT has a slot; the page says BLOCKED only while all live threads
+ * are in an interposed wait, with the earliest of their deadlines. A thread stuck in an
+ * uninterposed wait (a futex, a blocking read) keeps the DUT "running", so virtual time
+ * stops and the runner reports the escape instead of mixing clocks. */
+#define MAX_THREADS 256
+struct tslot {
+	bool used, blocked, watching;
+	int64_t deadline;
+};
+static struct tslot tslots[MAX_THREADS];
+static int live_threads = 1; /* the main thread; pthread_create adds the others */
+static int blocked_threads;
+static __thread int my_slot = -1;
+
+/* Caller holds `lock`. */
+static void publish_locked(void)
+{
+	if (blocked_threads > 0 && blocked_threads >= live_threads) {
+		int64_t d = HT_NO_DEADLINE;
+		bool watching = false;
+		for (int i = 0; i < MAX_THREADS; i++) {
+			if (tslots[i].used && tslots[i].blocked) {
+				d = tslots[i].deadline < d ? tslots[i].deadline : d;
+				watching |= tslots[i].watching;
+			}
+		}
+		__atomic_store_n(&page->watch_serial, watching ? 1u : 0u, __ATOMIC_SEQ_CST);
+		set_state(HT_BLOCKED, d);
+	} else {
+		set_state(HT_RUNNING, HT_NO_DEADLINE);
+	}
+}
+
+static struct tslot *my_tslot_locked(void)
+{
+	if (my_slot < 0) {
+		for (int i = 0; i < MAX_THREADS; i++) {
+			if (!tslots[i].used) {
+				tslots[i] = (struct tslot){ .used = true };
+				my_slot = i;
+				break;
+			}
+		}
+	}
+	return my_slot >= 0 ? &tslots[my_slot] : NULL;
+}
+
+static void block_begin(int64_t deadline, bool watching)
+{
+	pthread_mutex_lock(&lock);
+	struct tslot *t = my_tslot_locked();
+	if (t) {
+		t->blocked = true;
+		t->deadline = deadline;
+		t->watching = watching;
+		blocked_threads++;
+	} else {
+		escape("more than %d threads wait at once", MAX_THREADS);
+	}
+	publish_locked();
+	pthread_mutex_unlock(&lock);
+}
+
+static void block_end(void)
+{
+	pthread_mutex_lock(&lock);
+	struct tslot *t = my_slot >= 0 ? &tslots[my_slot] : NULL;
+	if (t && t->blocked) {
+		t->blocked = false;
+		blocked_threads--;
+	}
+	publish_locked();
+	pthread_mutex_unlock(&lock);
+}
+
+/* ---- threads: counted, so that one running thread keeps virtual time still ---- */
+
+static void thread_gone(void *unused)
+{
+	(void)unused;
+	pthread_mutex_lock(&lock);
+	live_threads--;
+	if (my_slot >= 0) {
+		if (tslots[my_slot].blocked)
+			blocked_threads--;
+		tslots[my_slot].used = false;
+		my_slot = -1;
+	}
+	if (page)
+		publish_locked();
+	pthread_mutex_unlock(&lock);
+}
+
+struct trampoline {
+	void *(*fn)(void *);
+	void *arg;
+};
+
+static void *thread_start(void *p)
+{
+	struct trampoline t = *(struct trampoline *)p;
+	free(p);
+	pthread_setspecific(thread_key, (void *)1); /* non-NULL: the destructor runs at exit */
+	return t.fn(t.arg);
+}
+
+EXPORT int pthread_create(pthread_t *th, const pthread_attr_t *attr, void *(*fn)(void *),
+			  void *arg)
+{
+	static int (*real)(pthread_t *, const pthread_attr_t *, void *(*)(void *), void *);
+	if (!real)
+		LOAD(real, "pthread_create");
+	if (!page)
+		return real(th, attr, fn, arg);
+	struct trampoline *t = malloc(sizeof(*t));
+	if (!t)
+		return EAGAIN;
+	t->fn = fn;
+	t->arg = arg;
+	/* Counted as running from now: the runner must not see "all blocked" while it starts. */
+	pthread_mutex_lock(&lock);
+	live_threads++;
+	pthread_mutex_unlock(&lock);
+	int r = real(th, attr, thread_start, t);
+	if (r != 0) {
+		free(t);
+		pthread_mutex_lock(&lock);
+		live_threads--;
+		publish_locked();
+		pthread_mutex_unlock(&lock);
+	}
+	return r;
+}
+
 static void drain_wake(void)
 {
 	char buf[64];
@@ -578,12 +708,11 @@ static int vpoll(struct pollfd *fds, nfds_t n, int64_t deadline, const sigset_t 
 		bool watching = false;
 		for (nfds_t i = 0; i < n; i++)
 			watching |= (fds[i].events & POLLIN) && watched_serial(fds[i].fd);
-		set_watch(watching);
 		__atomic_fetch_add(&page->waits, 1, __ATOMIC_RELAXED);
-		set_state(HT_BLOCKED, d);
+		block_begin(d, watching);
 		r = use_ppoll ? real_ppoll(local, n + 1, NULL, sigmask) : real_poll(local, n + 1, -1);
 		int saved = errno;
-		set_state(HT_RUNNING, HT_NO_DEADLINE);
+		block_end();
 		drain_wake();
 		errno = saved;
 		if (r < 0)
@@ -693,13 +822,12 @@ static int vselect(int nfds, fd_set *rd, fd_set *wr, fd_set *ex, int64_t deadlin
 		bool watching = false;
 		for (int fd = 0; fd < nfds && fd < MAX_TRACKED_FD; fd++)
 			watching |= rd && FD_ISSET(fd, rd) && serial_fd[fd];
-		set_watch(watching);
 		__atomic_fetch_add(&page->waits, 1, __ATOMIC_RELAXED);
-		set_state(HT_BLOCKED, d);
+		block_begin(d, watching);
 		r = use_pselect ? real_pselect(top, &r1, &w1, &e1, NULL, sigmask)
 				: real_select(top, &r1, &w1, &e1, NULL);
 		int saved = errno;
-		set_state(HT_RUNNING, HT_NO_DEADLINE);
+		block_end();
 		drain_wake();
 		errno = saved;
 		if (r < 0)
@@ -793,13 +921,12 @@ static int vepoll(int epfd, struct epoll_event *ev, int max, int64_t deadline,
 		int64_t d = effective_deadline(deadline);
 		if (d <= now)
 			continue;
-		set_watch(epfd >= 0 && epfd < MAX_TRACKED_FD && epoll_watches_serial[epfd]);
 		__atomic_fetch_add(&page->waits, 1, __ATOMIC_RELAXED);
-		set_state(HT_BLOCKED, d);
+		block_begin(d, epfd >= 0 && epfd < MAX_TRACKED_FD && epoll_watches_serial[epfd]);
 		r = use_pwait ? real_epoll_pwait(epfd, ev, max, -1, sigmask)
 			      : real_epoll_wait(epfd, ev, max, -1);
 		int saved = errno;
-		set_state(HT_RUNNING, HT_NO_DEADLINE);
+		block_end();
 		drain_wake();
 		errno = saved;
 		if (r < 0)
@@ -838,12 +965,11 @@ static int vsleep_until(int64_t deadline)
 		if (now >= deadline)
 			return 0;
 		struct pollfd pf = { .fd = wake_fd, .events = POLLIN, .revents = 0 };
-		set_watch(false);
 		__atomic_fetch_add(&page->waits, 1, __ATOMIC_RELAXED);
-		set_state(HT_BLOCKED, effective_deadline(deadline));
+		block_begin(effective_deadline(deadline), false);
 		int r = real_poll(&pf, 1, -1);
 		int saved = errno;
-		set_state(HT_RUNNING, HT_NO_DEADLINE);
+		block_end();
 		drain_wake();
 		if (r < 0 && saved == EINTR) {
 			errno = EINTR;
