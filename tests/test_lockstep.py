@@ -218,3 +218,47 @@ def test_three_lockstep_runs_give_identical_recordings(bench_built, lockstep_bui
     # No wall-clock data: every CAN frame carries the fixed virtual date.
     first = (Path(run["run_dir"]) / "can.log").read_text().splitlines()[0]
     assert first.startswith("(1767225600.000000)")
+
+
+def test_hub_reports_frames_in_flight_until_they_are_read(lockstep_built) -> None:
+    import can
+
+    from bench.lockstep.hubquiet import HubQuiet
+    from bench.vcan.namespace import VcanNamespace
+
+    with VcanNamespace() as ns:
+        ns.up("vcan0")
+        tx, rx = ns.bus("vcan0"), ns.bus("vcan0")
+        quiet = HubQuiet(ns.directory)
+        try:
+            assert quiet.busy() == 0
+            tx.send(can.Message(arbitration_id=0x101, data=bytes(8), is_extended_id=False))
+            # Queued for rx (and perhaps still for the hub) until rx reads it.
+            assert quiet.busy() >= 1
+            assert rx.recv(timeout=2.0) is not None
+            assert quiet.busy() == 0
+        finally:
+            quiet.close()
+            tx.shutdown()
+            rx.shutdown()
+
+
+def test_lockstep_bus_delivers_synchronously_in_put_order() -> None:
+    import zenoh
+
+    from bench.bus import zenoh_config
+    from bench.lockstep.bus import LockstepBus
+
+    with zenoh.open(zenoh_config()) as session:
+        bus = LockstepBus(session, "hil/test-sync", publish=False)
+        everything = bus.queue("**")
+        latest = bus.latest("plant/state")
+        for i in range(500):
+            bus.put("plant/state", {"t": i})
+            assert latest.get() == {"t": i}  # no thread in between: there at once
+            bus.put("plant/cmd", {"t": i})
+        got = []
+        while not everything.empty():
+            got.append(everything.get())
+        assert got == [(k, {"t": i}) for i in range(500) for k in ("plant/state", "plant/cmd")]
+        bus.close()
