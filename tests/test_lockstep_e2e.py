@@ -158,3 +158,25 @@ def test_dut_that_stops_blocking_mid_run_fails_with_lockstep_escape(lockstep_bui
     escape = next(v for v in run["verdicts"] if v["name"] == "lockstep")
     assert not escape["passed"]
     assert "LOCKSTEP_ESCAPE" in escape["detail"] and "busy loop" in escape["detail"]
+
+
+def test_recordings_do_not_depend_on_machine_load(lockstep_built, tmp_path) -> None:
+    # The same fault scenario (delayed CAN frames) on an idle machine and with both cores
+    # kept busy by two spinning processes: bit-identical recordings.
+    path = FAULT_SCENARIOS / "can_delay.toml"
+    digests = []
+    for loaded in (False, True):
+        hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+                for _ in range(2 if loaded else 0)]
+        try:
+            out = tmp_path / f"loaded{loaded}"
+            proc = hilbench("run", str(path), "--clock", "lockstep", "--out", str(out))
+        finally:
+            for h in hogs:
+                h.kill()
+                h.wait()
+        assert proc.returncode == 0, proc.stderr
+        (run,) = results(out)
+        run_dir = Path(run["run_dir"])
+        digests.append([(run_dir / n).read_bytes() for n in ("bus.jsonl", "can.log")])
+    assert digests[0] == digests[1]
