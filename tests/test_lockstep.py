@@ -262,3 +262,49 @@ def test_lockstep_bus_delivers_synchronously_in_put_order() -> None:
             got.append(everything.get())
         assert got == [(k, {"t": i}) for i in range(500) for k in ("plant/state", "plant/cmd")]
         bus.close()
+
+
+DATED_READER = r'''
+import fcntl, select, socket, struct, time
+s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+s.bind(("vcan0",))
+s.setsockopt(socket.SOL_SOCKET, 35, 1)  # SO_TIMESTAMPNS
+select.select([s], [], [], 10.0)
+data, anc, flags, addr = s.recvmsg(16, 1024)
+print("cmsg", *[struct.unpack("qq", d[:16]) for level, kind, d in anc if kind == 35])
+print("ioctl", struct.unpack("qq", fcntl.ioctl(s, 0x8907, bytes(16))))  # SIOCGSTAMPNS
+print("now", time.time())
+'''
+
+
+def test_received_frames_are_dated_on_virtual_time(lockstep_built) -> None:
+    import can
+
+    from bench.lockstep.clock import VIRTUAL_EPOCH_S
+    from bench.vcan.namespace import VcanNamespace
+
+    with VcanNamespace() as ns:
+        ns.up("vcan0")
+        clock = LockstepClock(ns.directory / "ls")
+        clock.attach_hub(ns.directory)
+        env = clock.child_env(ns.child_env(dict(os.environ)))
+        proc = subprocess.Popen([sys.executable, "-c", DATED_READER], env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        bus = ns.bus("vcan0")
+        try:
+            clock.adopt_dut(proc)
+            clock.count_sends(bus)
+            clock.start()
+            clock.wait_until(1.5)
+            bus.send(can.Message(arbitration_id=0x101, data=bytes(8), is_extended_id=False))
+            clock.settle()
+            clock.wait_until(2.0)
+            out, err = proc.communicate(timeout=10)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            bus.shutdown()
+            clock.close()
+    stamp = f"({VIRTUAL_EPOCH_S + 1}, 500000000)"
+    assert out.splitlines() == [f"cmsg {stamp}", f"ioctl {stamp}",
+                                f"now {VIRTUAL_EPOCH_S + 1.5}"], err

@@ -103,7 +103,8 @@ class LockstepClock:
         out = dict(env)
         lib = str(library_path())
         others = [p for p in out.get("LD_PRELOAD", "").replace(":", " ").split() if p != lib]
-        out["LD_PRELOAD"] = " ".join([*others, lib])
+        # First, so its recvmsg/ioctl see (and re-date) what libhilvcan.so returns.
+        out["LD_PRELOAD"] = " ".join([lib, *others])
         out["HILTIME_PAGE"] = str(self.page.path)
         out["HILTIME_WAKE"] = str(self._wake_path)
         out["HILTIME_NOTIFY"] = str(self._notify_path)

@@ -26,7 +26,9 @@
 #include <sys/epoll.h>
 #include <sys/eventfd.h>
 #include <sys/mman.h>
+#include <sys/ioctl.h>
 #include <sys/select.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/time.h>
 #include <sys/timerfd.h>
@@ -1088,6 +1090,94 @@ EXPORT ssize_t __read_chk(int fd, void *buf, size_t len, size_t buflen)
 	after_read(fd, n);
 	errno = saved;
 	return n;
+}
+
+/* ---- receive timestamps: a packet arrives at the virtual now ----
+ * (The DUT only runs at the instant its input arrived; a packet left queued while the
+ * DUT waited on other fds gets the time it is read, not the time it came.) */
+
+#ifndef SO_TIMESTAMP_NEW
+#define SO_TIMESTAMP_NEW 63
+#define SO_TIMESTAMPNS_NEW 64
+#endif
+#define SIOCGSTAMP_OLD_ 0x8906
+#define SIOCGSTAMPNS_OLD_ 0x8907
+#define SIOCGSTAMP_NEW_ _IOR(0x89, 0x06, long long[2])
+#define SIOCGSTAMPNS_NEW_ _IOR(0x89, 0x07, long long[2])
+
+static void virtual_stamps(struct msghdr *msg)
+{
+	if (!page || !msg || !msg->msg_control || msg->msg_controllen < sizeof(struct cmsghdr))
+		return;
+	const int64_t ns = clock_at(CLK_WALL, vnow());
+	for (struct cmsghdr *c = CMSG_FIRSTHDR(msg); c; c = CMSG_NXTHDR(msg, c)) {
+		if (c->cmsg_level != SOL_SOCKET)
+			continue;
+		if (c->cmsg_type == SCM_TIMESTAMP && c->cmsg_len >= CMSG_LEN(sizeof(struct timeval))) {
+			struct timeval tv = { .tv_sec = ns / NS, .tv_usec = (ns % NS) / 1000 };
+			memcpy(CMSG_DATA(c), &tv, sizeof(tv));
+		} else if (c->cmsg_type == SCM_TIMESTAMPNS &&
+			   c->cmsg_len >= CMSG_LEN(sizeof(struct timespec))) {
+			struct timespec ts = to_ts(ns);
+			memcpy(CMSG_DATA(c), &ts, sizeof(ts));
+		} else if ((c->cmsg_type == SO_TIMESTAMP_NEW || c->cmsg_type == SO_TIMESTAMPNS_NEW) &&
+			   c->cmsg_len >= CMSG_LEN(2 * sizeof(long long))) {
+			long long v[2] = { ns / NS, c->cmsg_type == SO_TIMESTAMP_NEW ? (ns % NS) / 1000
+									  : ns % NS };
+			memcpy(CMSG_DATA(c), v, sizeof(v));
+		}
+	}
+}
+
+EXPORT ssize_t recvmsg(int fd, struct msghdr *msg, int flags)
+{
+	static ssize_t (*real)(int, struct msghdr *, int);
+	if (!real)
+		LOAD(real, "recvmsg");
+	ssize_t n = real(fd, msg, flags);
+	if (n >= 0)
+		virtual_stamps(msg);
+	return n;
+}
+
+EXPORT int recvmmsg(int fd, struct mmsghdr *vec, unsigned int vlen, int flags,
+		    struct timespec *timeout)
+{
+	static int (*real)(int, struct mmsghdr *, unsigned int, int, struct timespec *);
+	if (!real)
+		LOAD(real, "recvmmsg");
+	if (page && timeout)
+		escape("recvmmsg() with a timeout runs on real time");
+	int n = real(fd, vec, vlen, flags, timeout);
+	for (int i = 0; i < n; i++)
+		virtual_stamps(&vec[i].msg_hdr);
+	return n;
+}
+
+EXPORT int ioctl(int fd, unsigned long req, ...)
+{
+	static int (*real)(int, unsigned long, ...);
+	if (!real)
+		LOAD(real, "ioctl");
+	va_list ap;
+	va_start(ap, req);
+	void *arg = va_arg(ap, void *);
+	va_end(ap);
+	int r = real(fd, req, arg);
+	if (r != 0 || !page || !arg)
+		return r;
+	const int64_t ns = clock_at(CLK_WALL, vnow());
+	if (req == SIOCGSTAMP_OLD_) {
+		struct timeval tv = { .tv_sec = ns / NS, .tv_usec = (ns % NS) / 1000 };
+		memcpy(arg, &tv, sizeof(tv));
+	} else if (req == SIOCGSTAMPNS_OLD_) {
+		struct timespec ts = to_ts(ns);
+		memcpy(arg, &ts, sizeof(ts));
+	} else if (req == SIOCGSTAMP_NEW_ || req == SIOCGSTAMPNS_NEW_) {
+		long long v[2] = { ns / NS, req == SIOCGSTAMP_NEW_ ? (ns % NS) / 1000 : ns % NS };
+		memcpy(arg, v, sizeof(v));
+	}
+	return r;
 }
 
 EXPORT int close(int fd)
