@@ -39,9 +39,9 @@ MONO0_S = 1000
 #: A DUT that neither blocks in an interposed wait nor exits for this long (wall time)
 #: has escaped virtual time: a raw syscall, a blocking read, a busy loop, a vDSO call.
 ESCAPE_TIMEOUT_S = 5.0
-#: How long a settle yields for a blocked DUT to wake on new input before asking the hub.
-#: Only a cost-saver (a DUT that does not wake is then found by the ask); never a verdict.
-WAKE_SPIN_S = 0.0002
+#: How long a settle sleeps for a freshly fed DUT to react and block again before asking
+#: the hub. Only a cost-saver (a DUT that does not react is found by the ask anyway).
+WAKE_WAIT_S = 0.0005
 #: How long the DUT may take from exec to its first interposed wait (wall time).
 HANDSHAKE_TIMEOUT_S = 10.0
 
@@ -251,13 +251,21 @@ class LockstepClock:
                 return
         self.figures["settle_s"] += time.perf_counter() - t0
         self._quiet_mark = self._mark()
+        # Old "blocked" notes would end the next settle's wait for a wake at once.
+        with contextlib.suppress(BlockingIOError):
+            os.read(self._notify, 4096)
 
     def _await_wake(self, seq: int) -> None:
+        # Sleep (giving this core to the DUT and the hub) until the DUT blocks again, which
+        # the preload announces on the notify FIFO, or WAKE_WAIT_S passes.
         t0 = time.perf_counter()
-        end = t0 + WAKE_SPIN_S
-        while self.page.seq() == seq and time.perf_counter() < end:
-            os.sched_yield()
-        self.figures["wake_spin_s"] += time.perf_counter() - t0
+        ready, _, _ = select.select([self._notify], [], [], WAKE_WAIT_S)
+        if ready:
+            with contextlib.suppress(BlockingIOError):
+                os.read(self._notify, 4096)
+        self.figures["wake_wait_s"] += time.perf_counter() - t0
+        if self.page.seq() == seq:
+            self.figures["wake_missed"] += 1
 
     def _mark(self) -> tuple[int, int, int]:
         """(DUT state changes, bench CAN frames sent, serial bytes written) so far."""
