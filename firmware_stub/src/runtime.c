@@ -430,7 +430,10 @@ int runtime_main(int argc, char **argv, controller_mode_t mode)
         }
         if (rt.serial_fd >= 0 && (fds[2].revents & POLLIN)) {
             drain_serial(&rt, &ctl);
-        } else if (rt.serial_fd >= 0 && (fds[2].revents & (POLLERR | POLLHUP | POLLNVAL))) {
+        }
+        /* A hung-up tty polls POLLIN|POLLHUP and reads 0 for ever: take what was
+         * left, then treat it as gone, or the loop spins at full CPU. */
+        if (rt.serial_fd >= 0 && (fds[2].revents & (POLLERR | POLLHUP | POLLNVAL))) {
             serial_failed(&rt, &ctl, "hang-up");
         }
     }
