@@ -1,6 +1,9 @@
 """End to end: the real controller binary, the real FMU, userspace CAN, ptys, Zenoh.
 
-These are real-time runs (tens of seconds each); they are what the bench is for.
+The safety suite runs twice: in lockstep (deterministic, every verdict strict) and in
+real time (what the bench is for). A real-time run the bench itself marks
+TIMING_DEGRADED (it fell behind the wall clock, e.g. on a loaded CI machine) is not
+evidence either way, so such a run is repeated once; it must then be trustworthy.
 """
 
 from __future__ import annotations
@@ -36,21 +39,42 @@ def verdicts(run: dict) -> dict[str, bool]:
     return {v["name"]: v["passed"] for v in run["verdicts"]}
 
 
-def test_reference_controller_passes_all_six_safety_scenarios(bench_built, tmp_path) -> None:
+def degraded(run: dict) -> bool:
+    return bool(run["timing"].get("degraded"))
+
+
+def rerun_degraded(runs: list[dict], out: Path, *extra: str) -> list[dict]:
+    """Repeat, once, each real-time run that the bench marked timing-degraded."""
+    fixed = []
+    for i, r in enumerate(runs):
+        if degraded(r):
+            again = out.parent / f"{out.name}-again{i}"
+            hilbench("run", r["scenario_path"], "--out", str(again), *extra)
+            (r,) = results(again)
+            assert not degraded(r), f"{r['scenario']} fell behind real time twice: {r['timing']}"
+        fixed.append(r)
+    return fixed
+
+
+@pytest.mark.parametrize("clock", ["lockstep", "realtime"])
+def test_reference_controller_passes_all_six_safety_scenarios(bench_built, tmp_path,
+                                                              clock: str) -> None:
     out = tmp_path / "out"
-    proc = hilbench("run", str(SAFETY), "--out", str(out), "--junit", str(tmp_path / "j.xml"))
+    proc = hilbench("run", str(SAFETY), "--out", str(out), "--junit", str(tmp_path / "j.xml"),
+                    "--clock", clock)
     runs = results(out)
     assert len(runs) == 6, proc.stderr
+    assert (tmp_path / "j.xml").read_text().count("<testcase") == 6
+    if clock == "realtime":
+        runs = rerun_degraded(runs, out)
     failing = {r["scenario"]: [v for v in r["verdicts"] if not v["passed"]]
                for r in runs if not r["passed"]}
     assert not failing, f"{failing}\n{proc.stderr}"
-    assert proc.returncode == 0, proc.stderr
     for r in runs:
         # The chair really drove toward the cylinder and the controller really assisted.
         assert r["metrics"]["path_length_m"] > 0.5, r["scenario"]
         assert r["metrics"]["longitudinal_assist_s"] + r["metrics"]["lateral_assist_s"] > 0
         assert (Path(r["run_dir"]) / "can.log").stat().st_size > 0
-    assert (tmp_path / "j.xml").read_text().count("<testcase") == 6
 
 
 def test_passthrough_controller_collides(bench_built, tmp_path) -> None:
@@ -102,11 +126,12 @@ def test_same_scenario_twice_side_by_side(bench_built, tmp_path) -> None:
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for i in range(2)]
     outs = [p.communicate(timeout=600) for p in procs]
-    for i, p in enumerate(procs):
-        assert p.returncode == 0, outs[i][1]
     a, b = (results(tmp_path / f"o{i}")[0] for i in range(2))
     assert a["run_id"] != b["run_id"]
-    assert verdicts(a) == verdicts(b)
+    # Each run saw only its own traffic (checked below) and judged it the same way.
+    a2, b2 = rerun_degraded([a, b], tmp_path / "o")
+    assert a2["passed"] and b2["passed"], outs
+    assert verdicts(a2) == verdicts(b2)
     # Each run saw only its own traffic: one joystick stream, about 50 frames a second.
     for r in (a, b):
         joy = (Path(r["run_dir"]) / "can.log").read_text().count(" 101#")
@@ -119,33 +144,43 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_nodes_split_across_two_processes_give_the_same_verdicts(bench_built, tmp_path) -> None:
-    scenario = SAFETY / "ahead.toml"
-    single = hilbench("run", str(scenario), "--out", str(tmp_path / "single"))
-    assert single.returncode == 0, single.stderr
+def _split_run(scenario: Path, out: Path) -> tuple[dict, str]:
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    run_id = f"split-{os.getpid()}"
+    run_id = f"split-{os.getpid()}-{out.name}"
     runner = subprocess.Popen(
-        [*HILBENCH, "run", str(scenario), "--out", str(tmp_path / "split"),
+        [*HILBENCH, "run", str(scenario), "--out", str(out),
          "--zenoh-listen", endpoint, "--remote-node", "plant", "--run-id", run_id],
         cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(1.0)
     node = subprocess.Popen(
         [*HILBENCH, "node", "plant", "--scenario", str(scenario), "--run-id", run_id,
-         "--connect", endpoint, "--out", str(tmp_path / "node")],
+         "--connect", endpoint, "--out", str(out.parent / f"{out.name}-node")],
         cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _r_out, r_err = runner.communicate(timeout=600)
     _n_out, n_err = node.communicate(timeout=60)
     assert node.returncode == 0, n_err
-    assert runner.returncode == 0, r_err
-    assert verdicts(results(tmp_path / "split")[0]) == verdicts(results(tmp_path / "single")[0])
+    (split,) = results(out)
+    return split, r_err
+
+
+def test_nodes_split_across_two_processes_give_the_same_verdicts(bench_built, tmp_path) -> None:
+    scenario = SAFETY / "ahead.toml"
+    hilbench("run", str(scenario), "--out", str(tmp_path / "single"))
+    (single,) = rerun_degraded(results(tmp_path / "single"), tmp_path / "single")
+    split, err = _split_run(scenario, tmp_path / "split")
+    if degraded(split):  # not evidence either way: once more
+        split, err = _split_run(scenario, tmp_path / "split-again")
+        assert not degraded(split), f"the split run fell behind real time twice: {err}"
+    assert any(k.startswith("plant/") for k in (Path(split["run_dir"]) / "bus.jsonl")
+               .read_text()[:20000].split('"key":"')[1:] for k in [k.split('"')[0]])
+    assert verdicts(split) == verdicts(single), err
 
 
 def test_transparency_in_open_space(bench_built, tmp_path) -> None:
     out = tmp_path / "out"
-    proc = hilbench("run", str(BUILTIN_DIR / "basic" / "open_space.toml"), "--out", str(out))
-    (run,) = results(out)
+    hilbench("run", str(BUILTIN_DIR / "basic" / "open_space.toml"), "--out", str(out))
+    (run,) = rerun_degraded(results(out), out)
     transparency = next(v for v in run["verdicts"] if v["name"] == "transparency")
     assert transparency["passed"], transparency
     assert transparency["data"]["checked"] > 300  # it really judged most of the run
-    assert proc.returncode == 0, proc.stderr
+    assert run["passed"], run["verdicts"]
