@@ -14,6 +14,8 @@ def reproduce_command(record: dict[str, Any]) -> str:
     import shlex
 
     parts = ["hilbench", "run", record["scenario_path"], "--seed", str(record["seed"])]
+    if record.get("timing", {}).get("clock") == "lockstep":
+        parts += ["--clock", "lockstep"]
     for fault in record.get("cli_faults", ()):
         parts += ["--fault", fault]
     if record.get("dut") and record["dut"] != "external":
