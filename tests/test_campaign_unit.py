@@ -62,6 +62,7 @@ def campaign(tmp_path: Path, design: str = "lhs", budget: int = 24):
      "faults[0].rate.min"),
     ('seeds = [1, -2]', "seeds[1]"),
     ('[run]\nduration = 0', "run.duration"),
+    ('[run]\nclock = "fast"', "run.clock"),
     ('bogus = 1', "bogus"),
 ])
 def test_bad_campaign_names_the_field(tmp_path: Path, snippet: str, field: str) -> None:
@@ -125,6 +126,19 @@ def test_run_scenario_file_carries_the_overrides(tmp_path: Path) -> None:
     # The fault is in the file (the scenario's oracles judge by its [[faults]]).
     assert raw["faults"][-1] == run.fault and task.fault_args == []
     assert task.run_dir.endswith(f"runs/{run.key}")
+
+
+def test_lockstep_campaign_runs_carry_the_clock(tmp_path: Path) -> None:
+    from bench.campaign.execute import run_command
+
+    c = load_campaign(write(tmp_path, (BASE % ("grid", 72)).replace(
+        "duration = 2.0", 'duration = 2.0\nclock = "lockstep"')))
+    task = make_task(plan(c)[0], c, tmp_path / "out")
+    args = run_command(task, tmp_path / "s.toml")
+    assert args[args.index("--clock") + 1] == "lockstep"
+    assert "--clock" not in run_command(make_task(plan(campaign(tmp_path))[0],
+                                                  campaign(tmp_path), tmp_path / "o"),
+                                        tmp_path / "s.toml")
 
 
 def test_wilson_interval() -> None:

@@ -72,6 +72,7 @@ class RunTask:
     timeout_s: float = 120.0
     attempt: int = 1
     launcher: str = "exec"  # EXEC (a fresh interpreter) or FORK (from a warm fork server)
+    clock: str = "realtime"  # or "lockstep": the DUT on virtual time (bench/lockstep)
 
 
 @dataclass
@@ -121,7 +122,7 @@ def make_task(run: PlannedRun, campaign: Campaign, out_dir: Path, attempt: int =
     return RunTask(key=run.key, run_dir=str(out_dir / "runs" / run.key),
                    scenario_toml=scenario_text(run, campaign), seed=run.seed,
                    controller=campaign.controller, timeout_s=timeout, attempt=attempt,
-                   launcher=launcher)
+                   launcher=launcher, clock=campaign.clock)
 
 
 def run_command(task: RunTask, scenario_path: Path) -> list[str]:
@@ -131,6 +132,8 @@ def run_command(task: RunTask, scenario_path: Path) -> list[str]:
         args += ["--fault", f]
     if task.controller is not None:
         args += ["--controller", task.controller]
+    if task.clock != "realtime":
+        args += ["--clock", task.clock]
     return args
 
 

@@ -137,7 +137,8 @@ class _Prober:
         task = RunTask(key=f"{self.task.key}-probe{len(self.probes):02d}",
                        run_dir=str(probe_dir), scenario_toml=tomli_w.dumps(raw),
                        seed=self.task.seed, controller=self.task.controller,
-                       timeout_s=self.task.timeout_s, launcher=self.task.launcher)
+                       timeout_s=self.task.timeout_s, launcher=self.task.launcher,
+                       clock=self.task.clock)
         out = execute_run(task)
         failed = out.record is not None and controller_failed(out.record)
         names = [v["name"] for v in (out.record or {}).get("verdicts", []) if not v["passed"]]
@@ -150,7 +151,8 @@ class _Prober:
         task = RunTask(key=f"{self.task.key}-confirm", run_dir=str(run_dir),
                        scenario_toml=scenario_file.read_text(encoding="utf-8"),
                        seed=self.task.seed, controller=self.task.controller,
-                       timeout_s=self.task.timeout_s, launcher=self.task.launcher)
+                       timeout_s=self.task.timeout_s, launcher=self.task.launcher,
+                       clock=self.task.clock)
         out = execute_run(task)
         self.confirmed.append(str(run_dir))
         return out.record is not None and controller_failed(out.record)

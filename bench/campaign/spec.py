@@ -12,6 +12,7 @@ A campaign file looks like::
     duration = 3.0                 # overrides every scenario's duration (short CI runs)
     controller = "..."             # DUT template; the reference controller if left out
     timeout_s = 60                 # a run taking longer is killed and counted as crashed
+    clock = "lockstep"             # "realtime" (default) or "lockstep": virtual time, ~20x faster
 
     [design]
     type = "lhs"                   # "grid", "random" or "lhs"
@@ -117,6 +118,7 @@ class Campaign:
     duration: float | None
     controller: str | None
     timeout_s: float | None
+    clock: str = "realtime"
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
 
 
@@ -301,10 +303,13 @@ def load_campaign(path: Path | str) -> Campaign:
     run = raw.get("run", {})
     if not isinstance(run, Mapping):
         raise _fail(path, "run", f"must be a table (got {run!r})")
-    unknown = sorted(set(run) - {"duration", "controller", "timeout_s"})
+    unknown = sorted(set(run) - {"duration", "controller", "timeout_s", "clock"})
     if unknown:
-        raise _fail(path, f"run.{unknown[0]}", "unknown key (known: duration, controller, "
-                                               "timeout_s)")
+        raise _fail(path, f"run.{unknown[0]}", "unknown key (known: clock, duration, "
+                                               "controller, timeout_s)")
+    clock = run.get("clock", "realtime")
+    if clock not in ("realtime", "lockstep"):
+        raise _fail(path, "run.clock", f'must be "realtime" or "lockstep" (got {clock!r})')
     duration = run.get("duration")
     if duration is not None and (not _is_number(duration) or duration <= 0):
         raise _fail(path, "run.duration", f"must be a number of seconds > 0 (got {duration!r})")
@@ -362,7 +367,7 @@ def load_campaign(path: Path | str) -> Campaign:
         drivers=_drivers(path, raw.get("drivers", [SCENARIO_DRIVER])),
         faults=faults, design=kind, budget=budget, baseline=baseline,
         duration=None if duration is None else float(duration), controller=controller,
-        timeout_s=None if timeout_s is None else float(timeout_s), raw=raw,
+        timeout_s=None if timeout_s is None else float(timeout_s), clock=clock, raw=raw,
     )
 
 
