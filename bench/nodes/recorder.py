@@ -12,6 +12,9 @@ from typing import Any
 
 from bench.nodes.base import Node, RunContext
 
+# One encoder for the run: json.dumps with separators builds a new one per call.
+_ENCODE = json.JSONEncoder(separators=(",", ":")).encode
+
 
 class RecorderNode(Node):
     name = "recorder"
@@ -24,14 +27,15 @@ class RecorderNode(Node):
         self.series: dict[str, list[dict[str, Any]]] = defaultdict(list)
 
     def step(self, t: float) -> None:
-        wrote = False
-        while not self.samples.empty():
-            key, payload = self.samples.get()
-            self.series[key].append(payload)
-            self.file.write(json.dumps({"key": key, "p": payload}, separators=(",", ":")))
-            self.file.write("\n")
-            wrote = True
-        if wrote:
+        lines: list[str] = []
+        samples, series = self.samples, self.series
+        while not samples.empty():
+            key, payload = samples.get()
+            series[key].append(payload)
+            lines.append(_ENCODE({"key": key, "p": payload}))
+        if lines:
+            lines.append("")
+            self.file.write("\n".join(lines))
             self.file.flush()
 
     def stop(self) -> None:
