@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import struct
+from typing import Any
+
 from bench import bus as keys
 from bench.nodes.base import Node, RunContext
-from bench.world.geometry import World, chair_outline
+from bench.world.geometry import Contact, World, chair_outline
 
 
 class WorldNode(Node):
@@ -20,13 +23,25 @@ class WorldNode(Node):
         self.first_collision_t: float | None = None
         self.length = ctx.scenario.chair.length
         self.width = ctx.scenario.chair.width
+        # (pose, packed world, outline, contact) of the last check: a stopped chair in an
+        # unchanged world has the same contact, so it is not recomputed.
+        self._last: tuple[bytes, object, Any, Contact | None] | None = None
 
     def step(self, t: float) -> None:
         s = self.state.get()
         if s is None:
             return
-        outline = chair_outline(s["x"], s["y"], s["heading"], self.length, self.width)
-        contact = self.world.clearance(outline)
+        pose = (s["x"], s["y"], s["heading"])
+        # Bitwise, so -0.0 and 0.0 (whose outlines can differ in a zero's sign) do not match.
+        key = struct.pack("3d", *pose)
+        pack = self.world.packed()
+        last = self._last
+        if last is not None and last[0] == key and last[1] is pack:
+            outline, contact = last[2], last[3]
+        else:
+            outline = chair_outline(pose[0], pose[1], pose[2], self.length, self.width)
+            contact = self.world.clearance(outline)
+            self._last = (key, pack, outline, contact)
         if contact is None:
             return
         if contact.distance <= 0.0 and self.first_collision_t is None:
