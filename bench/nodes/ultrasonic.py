@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 from typing import Any
 
 from bench import bus as keys
@@ -40,20 +41,26 @@ class UltrasonicNode(Node):
         self.dropped_bytes = 0
         self.clock = ctx.options.get("clock")
         self.scan_sent_at: list[float] = []  # when each scan's bytes left for the pty
-        self._tlog_pending: list[tuple[float, bytes]] = []
+        # (time, bytes on the line, the encoder's frames if the bytes are exactly those).
+        self._tlog_pending: list[tuple[float, bytes, list[bytes] | None]] = []
+        # (pose bits, packed world, readings) of the last scan: a stopped chair in an
+        # unchanged world reads the same, so the ray casts are not redone.
+        self._last_scan: tuple[bytes, object, Any] | None = None
         # The bytes as they went down the line, for pymavlink's tools (MAVLink .tlog).
         # The epoch is read at first write: the clock starts after the nodes do.
         clock = self.clock
         self.tlog = TlogWriter(ctx.run_dir / TLOG_NAME,
                                epoch_s=(lambda: clock.epoch_at_zero) if clock else 0.0)
 
-    def _write(self, data: bytes, t: float) -> None:
+    def _write(self, frames: list[bytes], t: float) -> None:
         if self.fd is None:
             return
-        data = self.ctx.faults.ultrasonic_bytes(t, data)
+        packed = b"".join(frames)
+        data = self.ctx.faults.ultrasonic_bytes(t, packed)
         if not data:
             return
-        self._tlog_pending.append((t, data))
+        # Untouched by faults: the .tlog can take the frames without parsing them again.
+        self._tlog_pending.append((t, data, frames if data is packed else None))
         try:
             self.bytes_written += os.write(self.fd, data)
         except BlockingIOError:
@@ -64,8 +71,11 @@ class UltrasonicNode(Node):
 
     def _flush_tlog(self) -> None:
         # Parsing the stream for the .tlog costs ~1 ms: done after the bytes are on the line.
-        for t, data in self._tlog_pending:
-            self.tlog.write(t, data)
+        for t, data, frames in self._tlog_pending:
+            if frames is None:
+                self.tlog.write(t, data)
+            else:
+                self.tlog.write_frames(t, frames)
         self._tlog_pending.clear()
 
     def stop(self) -> None:
@@ -84,15 +94,23 @@ class UltrasonicNode(Node):
         if not self.ctx.faults.ultrasonic_plugged(t):
             return
         if t >= self.next_heartbeat:
-            self._write(self.encoder.heartbeat(), t)
+            self._write([self.encoder.heartbeat()], t)
             self.next_heartbeat += HEARTBEAT_PERIOD_S
         s = self.state.get()
         if s is None:
             return
-        distances = self.sonar.scan(self.world, s["x"], s["y"], s["heading"])
+        pose = (s["x"], s["y"], s["heading"])
+        key = struct.pack("3d", *pose)  # bitwise: -0.0 and 0.0 are different poses
+        pack = self.world.packed()
+        last = self._last_scan
+        if last is not None and last[0] == key and last[1] is pack:
+            distances = last[2]
+        else:
+            distances = self.sonar.scan(self.world, *pose)
+            self._last_scan = (key, pack, distances)
         readings, quality = self.ctx.faults.ultrasonic_readings(
             t, [None if math.isinf(d) else float(d) for d in distances], [100] * len(distances))
-        self._write(self.encoder.scan(round(t * 1000), readings, quality), t)
+        self._write(self.encoder.scan_frames(round(t * 1000), readings, quality), t)
         if self.clock is not None:
             self.scan_sent_at.append(self.clock.now())
         self._flush_tlog()

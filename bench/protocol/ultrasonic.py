@@ -80,17 +80,17 @@ class Heartbeat:
 
 
 class _ByteSink:
-    """File-like sink pymavlink writes packed frames into."""
+    """File-like sink pymavlink writes packed frames into (one write per message)."""
 
     def __init__(self) -> None:
-        self.data = bytearray()
+        self.frames: list[bytes] = []
 
     def write(self, buf: bytes) -> None:
-        self.data += buf
+        self.frames.append(bytes(buf))
 
-    def take(self) -> bytes:
-        out = bytes(self.data)
-        self.data.clear()
+    def take_frames(self) -> list[bytes]:
+        out = self.frames
+        self.frames = []
         return out
 
 
@@ -129,7 +129,7 @@ class UltrasonicEncoder:
                 mavlink.MAV_STATE_ACTIVE,
             )
         )
-        return self._sink.take()
+        return b"".join(self._sink.take_frames())
 
     def scan(
         self,
@@ -137,7 +137,16 @@ class UltrasonicEncoder:
         distances_m: Sequence[float | None],
         quality: Sequence[int] | None = None,
     ) -> bytes:
-        """One scan: a DISTANCE_SENSOR per ring sensor, in ring order.
+        """One scan: a DISTANCE_SENSOR per ring sensor, in ring order (see ``scan_frames``)."""
+        return b"".join(self.scan_frames(time_boot_ms, distances_m, quality))
+
+    def scan_frames(
+        self,
+        time_boot_ms: int,
+        distances_m: Sequence[float | None],
+        quality: Sequence[int] | None = None,
+    ) -> list[bytes]:
+        """One scan as its frames: a DISTANCE_SENSOR per ring sensor, in ring order.
 
         A distance of None, nan or beyond 2.8 m is sent as max_distance + 1 (nothing in
         range); below 4 cm it is clipped to 4 cm. `quality` is the signal_quality per sensor
@@ -171,7 +180,7 @@ class UltrasonicEncoder:
                     signal_quality=q,
                 )
             )
-        return self._sink.take()
+        return self._sink.take_frames()
 
 
 def distance_to_cm(distance_m: float | None) -> int:

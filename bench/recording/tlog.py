@@ -8,7 +8,7 @@ its receive time as an 8-byte big-endian count of microseconds.
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO
@@ -21,7 +21,7 @@ TLOG_NAME = "ultrasonic.tlog"
 _MAGICS = (mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2)
 
 
-def _frame_length(buf: bytearray, pos: int) -> int | None:
+def _frame_length(buf: bytes | bytearray, pos: int) -> int | None:
     """Length of the candidate frame at `pos` (a magic byte); None until its header is in."""
     if len(buf) - pos < 3:
         return None
@@ -88,6 +88,26 @@ class TlogWriter:
         del buf[:pos]
         self.messages += done
         return done
+
+    def write_frames(self, timestamp_s: float, frames: Sequence[bytes]) -> int:
+        """Log whole MAVLink frames packed by pymavlink (an encoder's own output) at `timestamp_s`.
+
+        The same record as ``write(timestamp_s, b"".join(frames))`` without decoding each
+        frame again: only each frame's magic byte and length are checked. A frame that does
+        not look whole, or bytes of an earlier write still waiting, take the parsing path.
+        """
+        if self._buf or not all(
+            f and f[0] in _MAGICS and _frame_length(f, 0) == len(f) for f in frames
+        ):
+            return self.write(timestamp_s, b"".join(frames))
+        if not timestamp_s >= 0:  # also catches NaN
+            raise ValueError(f"timestamp_s must be a time >= 0 in seconds (got {timestamp_s!r})")
+        if self.epoch_s is None:
+            self.epoch_s = float(self._epoch())  # type: ignore[operator]
+        stamp = struct.pack(">Q", round((timestamp_s + self.epoch_s) * 1e6))
+        self._file.write(b"".join(stamp + f for f in frames))
+        self.messages += len(frames)
+        return len(frames)
 
     def flush(self) -> None:
         """Push what has been logged to the OS (the runner may call this every step)."""
