@@ -1,13 +1,15 @@
 """End to end: every fault kind against the reference controller (issue 7).
 
-Each built-in fault scenario runs in real time with the real DUT, FMU,
-userspace CAN and pty, and once per world without its faults. For every
+Each built-in fault scenario runs with the real DUT, FMU, userspace CAN and pty
+(in lockstep: virtual time, deterministic; tests/test_lockstep_e2e.py checks that
+lockstep and real time give the same verdicts), and once per world without its
+faults. For every
 fault the test checks that the fault really happened (the injector changed
 something and the recording shows it), that the fault's verdict differs from
 the same oracle on the run without it, and that the reference controller
 gets the verdict the table in bench/faults/README.md records for it, passes
 and failures alike (finding the failures is what the bench is for).
-About 8 minutes of runs.
+About a minute of runs (8 in real time: `hilbench faults table`).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ SCENARIOS = sorted(p.stem for p in FAULT_SCENARIOS.glob("*.toml"))
 @pytest.fixture(scope="module")
 def table(bench_built: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, FaultRow]:
     out = tmp_path_factory.mktemp("faults")
-    rows = fault_table([FAULT_SCENARIOS], out)
+    rows = fault_table([FAULT_SCENARIOS], out, clock="lockstep")
     (out / "table.md").write_text(markdown(rows) + "\n")
     print("\n" + markdown(rows))
     return {r.scenario: r for r in rows}
@@ -62,6 +64,4 @@ def test_fault_is_applied_and_judged(table: dict[str, FaultRow], scenario: str) 
     assert v.data["exercised"], f"the fault did nothing: {v.detail}"
     assert not base.data["exercised"], f"baseline shows the fault: {base.detail}"
     assert row.differs
-    if v.passed != REFERENCE_PASSES[scenario] and row.timing_degraded:
-        pytest.skip(f"bench fell behind real time; verdict not trustworthy: {v.detail}")
     assert v.passed == REFERENCE_PASSES[scenario], v.detail

@@ -9,7 +9,6 @@ safety and one fault scenario, with an actual real-time run of the same scenario
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -18,10 +17,7 @@ from pathlib import Path
 import pytest
 
 from bench import REPO_ROOT
-from bench.faults.oracles import fault_verdicts
-from bench.faults.table import FAULT_SCENARIOS, recorded_series
-from bench.nodes.dut import REFERENCE_DUT
-from bench.runner import RunOptions, run_scenario
+from bench.faults.table import FAULT_SCENARIOS
 from bench.scenario import BUILTIN_DIR, load_scenario
 
 SAFETY = BUILTIN_DIR / "safety"
@@ -47,15 +43,6 @@ def results(out: Path) -> list[dict]:
 
 def verdicts(run: dict) -> dict[str, bool]:
     return {v["name"]: v["passed"] for v in run["verdicts"]}
-
-
-def reference_passes() -> dict[str, bool]:
-    """The fault table's reference verdicts, as test_faults_e2e.py records them."""
-    spec = importlib.util.spec_from_file_location(
-        "faults_e2e", REPO_ROOT / "tests" / "test_faults_e2e.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.REFERENCE_PASSES
 
 
 def test_six_safety_scenarios_pass_in_lockstep(lockstep_built, tmp_path) -> None:
@@ -95,21 +82,8 @@ def test_lockstep_gives_the_verdicts_of_a_real_time_run(lockstep_built, tmp_path
     assert virtual["wall_s"] < real["wall_s"]
 
 
-def test_every_fault_scenario_gets_the_reference_verdict_in_lockstep(lockstep_built, tmp_path):
-    expected = reference_passes()
-    paths = sorted(FAULT_SCENARIOS.glob("*.toml"))
-    assert {p.stem for p in paths} == set(expected)
-    wrong = {}
-    for p in paths:
-        s = load_scenario(p)
-        run = run_scenario(s, RunOptions(controller=REFERENCE_DUT, out_dir=tmp_path,
-                                         clock="lockstep"))
-        found = fault_verdicts(recorded_series(run.run_dir), s, s.faults)
-        assert all(v.data["exercised"] for v in found), f"{p.stem}: the fault did nothing"
-        passed = all(v.passed for v in found)
-        if passed != expected[p.stem]:
-            wrong[p.stem] = [v.detail for v in found]
-    assert not wrong
+# Every fault scenario's reference verdict in lockstep: tests/test_faults_e2e.py (which
+# runs the fault table in lockstep, with the baselines).
 
 
 def test_passthrough_controller_still_collides_in_lockstep(lockstep_built, tmp_path) -> None:

@@ -19,6 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     tp.add_argument("paths", nargs="*", metavar="PATH",
                     help="fault scenarios (default: the built-in bench/scenarios/faults)")
     tp.add_argument("--out", type=Path, default=Path("out-faults"), metavar="DIR")
+    tp.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
+                    help="lockstep: virtual time, the same verdicts, several times faster")
     tp.add_argument("--controller", default=None, metavar="CMD",
                     help="DUT command template (default: the reference controller)")
     tp.set_defaults(func=cmd_table)
@@ -41,6 +43,6 @@ def cmd_table(args: argparse.Namespace) -> int:
     from bench.nodes.dut import REFERENCE_DUT
 
     rows = fault_table(args.paths or [FAULT_SCENARIOS], args.out,
-                       args.controller or REFERENCE_DUT)
+                       args.controller or REFERENCE_DUT, clock=args.clock)
     print(markdown(rows))
     return 0

@@ -62,8 +62,12 @@ def _world_key(s: Scenario) -> str:
 
 
 def fault_table(paths: Sequence[Path | str], out_dir: Path, controller: str | None =
-                REFERENCE_DUT, seed: int | None = None) -> list[FaultRow]:
-    """Run every scenario with its faults and each world's baseline; one row per fault."""
+                REFERENCE_DUT, seed: int | None = None,
+                clock: str = "realtime") -> list[FaultRow]:
+    """Run every scenario with its faults and each world's baseline; one row per fault.
+
+    `clock="lockstep"` runs them on virtual time: the same verdicts, deterministic, and
+    several times faster."""
     from bench.runner import RunOptions, run_scenario
 
     scenarios = [load_scenario(p) for p in discover(list(paths))]
@@ -74,7 +78,7 @@ def fault_table(paths: Sequence[Path | str], out_dir: Path, controller: str | No
             longest[key] = s
     baselines = {key: dataclasses.replace(s, faults=(), name=f"baseline-{i}-{s.name}")
                  for i, (key, s) in enumerate(longest.items())}
-    opts = RunOptions(controller=controller, out_dir=out_dir, seed=seed)
+    opts = RunOptions(controller=controller, out_dir=out_dir, seed=seed, clock=clock)
     base_runs = {key: run_scenario(b, opts) for key, b in baselines.items()}
     rows = []
     for s in scenarios:
