@@ -67,6 +67,36 @@ class DecodedFrame:
     crc_ok: bool
 
 
+@dataclass(frozen=True)
+class _Layout:
+    """One message's encoding, worked out from the DBC once at start-up."""
+
+    message: Message
+    payload: frozenset[str]
+    # (name, scale, offset, lowest raw, highest raw, "MESSAGE.signal") of each payload
+    # signal, in DBC order.
+    fields: tuple[tuple[str, float, float, int, int, str], ...]
+    # The frame with only the CRC signal set to c, as a little-endian integer: the CRC's
+    # bits are its own, so OR-ing this into the body encoded with crc = 0 is the frame.
+    crc_bits: tuple[int, ...]
+
+
+def _layout(message: Message) -> _Layout:
+    payload = frozenset(s.name for s in message.signals if s.name not in (COUNTER_SIGNAL,
+                                                                         CRC_SIGNAL))
+    fields = tuple(
+        (s.name, float(s.scale), float(s.offset), *_raw_limits(s), f"{message.name}.{s.name}")
+        for s in message.signals if s.name in payload
+    )
+    zeros = {s.name: 0 for s in message.signals}
+    crc_bits = tuple(
+        int.from_bytes(message.encode({**zeros, CRC_SIGNAL: c}, scaling=False, strict=True),
+                       "little")
+        for c in range(256)
+    )
+    return _Layout(message, payload, fields, crc_bits)
+
+
 class WheelchairCan:
     """Encoder/decoder for the four messages of the contract, backed by the cantools database."""
 
@@ -86,6 +116,7 @@ class WheelchairCan:
                     f"{path}: message {message.name} must be {FRAME_LENGTH} bytes with "
                     f"'{COUNTER_SIGNAL}' and '{CRC_SIGNAL}' signals (DESIGN 4.1)"
                 )
+        self._layouts: dict[str, _Layout] = {m.name: _layout(m) for m in self.db.messages}
 
     @property
     def message_names(self) -> list[str]:
@@ -112,16 +143,19 @@ class WheelchairCan:
         Values are rounded to the signal's resolution and clipped to its DBC range (a 40 m/s
         demand goes out as 32.767 m/s, not as a wrapped negative). Reserved bytes are 0.
         """
-        message = self._message(name)
-        payload = set(self.payload_signals(name))
-        missing = sorted(payload - signals.keys())
-        if missing:
-            raise ValueError(
-                f"{name}: missing signal(s) {', '.join(missing)}; supply every one of "
-                f"{', '.join(sorted(payload))}"
-            )
-        unknown = sorted(signals.keys() - payload)
-        if unknown:
+        layout = self._layouts.get(name)
+        if layout is None:
+            self._message(name)  # raises, naming the messages there are
+        assert layout is not None
+        payload = layout.payload
+        if signals.keys() != payload:
+            missing = sorted(payload - signals.keys())
+            if missing:
+                raise ValueError(
+                    f"{name}: missing signal(s) {', '.join(missing)}; supply every one of "
+                    f"{', '.join(sorted(payload))}"
+                )
+            unknown = sorted(signals.keys() - payload)
             raise ValueError(
                 f"{name}: unknown signal(s) {', '.join(unknown)}; the message carries "
                 f"{', '.join(sorted(payload))} (counter and crc are added by encode)"
@@ -129,14 +163,18 @@ class WheelchairCan:
         if not 0 <= int(counter) <= 255 or int(counter) != counter:
             raise ValueError(f"{name}: counter must be an integer 0..255, got {counter!r}")
         raw: dict[str, int] = {}
-        for signal in message.signals:
-            if signal.name in payload:
-                raw[signal.name] = _to_raw(signal, float(signals[signal.name]), name)
+        for signal_name, scale, offset, lo_raw, hi_raw, where in layout.fields:
+            raw[signal_name] = _scaled_to_raw(float(signals[signal_name]), scale, offset,
+                                              lo_raw, hi_raw, where)
         raw[COUNTER_SIGNAL] = int(counter)
         raw[CRC_SIGNAL] = 0
-        body = message.encode(raw, scaling=False, padding=False, strict=True)
-        raw[CRC_SIGNAL] = crc8_sae_j1850(body[:CRC_COVERED_BYTES])
-        return message.frame_id, bytes(message.encode(raw, scaling=False, strict=True))
+        # Every raw value is already within its signal's range, so cantools' checks
+        # (strict) would only repeat them.
+        message = layout.message
+        body = message.encode(raw, scaling=False, padding=False, strict=False)
+        frame = int.from_bytes(body, "little") | layout.crc_bits[
+            crc8_sae_j1850(body[:CRC_COVERED_BYTES])]
+        return message.frame_id, frame.to_bytes(FRAME_LENGTH, "little")
 
     def decode(self, frame_id: int, data: bytes) -> DecodedFrame | None:
         """Unpack a received frame; None for an id outside the contract or a length other than 8.
@@ -167,10 +205,8 @@ class WheelchairCan:
             ) from None
 
 
-def _to_raw(signal: Signal, value: float, message_name: str) -> int:
-    """Physical value -> raw integer, rounded to the resolution and clipped to the DBC range."""
-    if math.isnan(value):  # NaN has no sensible raw value; refuse rather than send garbage.
-        raise ValueError(f"{message_name}.{signal.name}: value is NaN; supply a number")
+def _raw_limits(signal: Signal) -> tuple[int, int]:
+    """The lowest and highest raw value of `signal`: its bit field and its DBC range."""
     scale, offset = float(signal.scale), float(signal.offset)
     bits = signal.length
     if signal.is_signed:
@@ -182,6 +218,14 @@ def _to_raw(signal: Signal, value: float, message_name: str) -> int:
         lo_raw = max(lo_raw, math.ceil((signal.minimum - offset) / scale - _SNAP))
     if signal.maximum is not None:
         hi_raw = min(hi_raw, math.floor((signal.maximum - offset) / scale + _SNAP))
+    return lo_raw, hi_raw
+
+
+def _scaled_to_raw(value: float, scale: float, offset: float, lo_raw: int, hi_raw: int,
+                   where: str) -> int:
+    """Physical value -> raw integer, rounded to the resolution and clipped to [lo, hi]."""
+    if math.isnan(value):  # NaN has no sensible raw value; refuse rather than send garbage.
+        raise ValueError(f"{where}: value is NaN; supply a number")
     if math.isinf(value):
         return hi_raw if value > 0 else lo_raw
     return min(max(round((value - offset) / scale), lo_raw), hi_raw)
