@@ -86,11 +86,14 @@ def test_a_chair_on_the_route_clears_everything_with_room_to_spare(path: Path) -
 def test_reference_controller_completes_trial1_without_collision(bench_built: Path,
                                                                  tmp_path: Path) -> None:
     out = tmp_path / "maze"
-    done = subprocess.run([*HILBENCH, "run", str(TRIALS[0]), "--out", str(out)],
+    # Lockstep: the same verdicts as real time (tests/test_lockstep_e2e.py), ~20x faster
+    # and free of load noise, so every verdict must pass.
+    done = subprocess.run([*HILBENCH, "run", str(TRIALS[0]), "--out", str(out),
+                           "--clock", "lockstep"],
                           cwd=REPO_ROOT, capture_output=True, text=True, timeout=400)
-    assert done.returncode in (0, 1), done.stderr
     record = json.loads((out / "results.json").read_text())["runs"][0]
     verdicts = {v["name"]: v for v in record["verdicts"]}
+    assert done.returncode == 0, [v for v in verdicts.values() if not v["passed"]]
     assert verdicts["collision"]["passed"], verdicts["collision"]["detail"]
     assert verdicts["goal"]["passed"], verdicts["goal"]["detail"]
     assert record["metrics"]["min_clearance_m"] > 0.2
