@@ -178,7 +178,7 @@ def _open_pty(baud: int) -> tuple[int, int, str]:
 def run_scenario(
     scenario: Scenario, opts: RunOptions, progress: Callable[[float], None] | None = None
 ) -> RunResult:
-    """Run one scenario against the DUT in real time and judge it."""
+    """Run one scenario against the DUT on its clock (real time or lockstep) and judge it."""
     seed = scenario.seed if opts.seed is None else opts.seed
     run_id = opts.run_id or f"{scenario.name}-s{seed}-{uuid.uuid4().hex[:8]}"
     run_dir = opts.out_dir / "runs" / f"{scenario.name}-seed{seed}"
