@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import fields
 
 from bench import bus as keys
 from bench.nodes.base import Node, RunContext
-from bench.plant.fmu import ChairModel
+from bench.plant.fmu import ChairModel, ChairState
+
+# The state's fields in declaration order (what dataclasses.asdict gives, without its
+# per-value deep copy: they are floats).
+_STATE_FIELDS = tuple(f.name for f in fields(ChairState))
 
 
 class PlantNode(Node):
@@ -41,8 +45,8 @@ class PlantNode(Node):
         state = self.model.do_step(self.period)
         self._publish(t + self.period, state)
 
-    def _publish(self, t: float, state) -> None:
-        sample = asdict(state)
+    def _publish(self, t: float, state: ChairState) -> None:
+        sample = {name: getattr(state, name) for name in _STATE_FIELDS}
         sample["t"] = round(t, 6)
         self.ctx.bus.put(keys.PLANT_STATE, sample)
 

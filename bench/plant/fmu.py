@@ -134,6 +134,9 @@ class ChairModel:
         )
         self._state_values = (fmi2Real * len(state_names))()
         self._input_vrs = [self._variables[n].valueReference for n in INPUT_NAMES]
+        # Made once: fmpy's setReal builds both ctypes arrays on every call.
+        self._input_vr_array = (fmi2ValueReference * len(INPUT_NAMES))(*self._input_vrs)
+        self._input_values = (fmi2Real * len(INPUT_NAMES))()
         self._log: deque[str] = deque(maxlen=1000)
         self._callbacks = self._make_callbacks()
         self._fmu = FMU2Slave(
@@ -172,7 +175,10 @@ class ChairModel:
     def set_inputs(self, v_cmd: float, w_cmd: float, slope: float = 0.0) -> None:
         """Set the commanded v (m/s), w (rad/s) and the slope (rad, nose up) for the next steps."""
         self._require_alive()
-        self._call("set_inputs", self._fmu.setReal, self._input_vrs, [v_cmd, w_cmd, slope])
+        values = self._input_values
+        values[0], values[1], values[2] = v_cmd, w_cmd, slope
+        self._call("set_inputs", self._fmu.fmi2SetReal, self._fmu.component,
+                   self._input_vr_array, len(values), values)
 
     def set_parameter(self, name: str, value: float) -> None:
         """Change a parameter; tunable ones may change mid-run (x0, y0, heading0 only at reset)."""
