@@ -10,6 +10,7 @@ that overlap the chair. This module re-exports the names the bench uses.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -47,11 +48,19 @@ def chair_outline(
     """
     if not (length > 0.0 and width > 0.0):
         raise ValueError(f"chair length and width must be > 0 m, got {length} x {width}")
-    half_l, half_w = 0.5 * length, 0.5 * width
-    body = np.array([[half_l, -half_w], [half_l, half_w], [-half_l, half_w], [-half_l, -half_w]])
+    body = _chair_body(float(length), float(width))
     c, s = math.cos(heading), math.sin(heading)
     rot = np.array([[c, s], [-s, c]])  # row vectors: p @ rot == R p
     return body @ rot + np.array([x, y])
+
+
+@functools.lru_cache(maxsize=64)
+def _chair_body(length: float, width: float) -> np.ndarray:
+    """The outline's corners in the chair's frame (read-only: shared between calls)."""
+    half_l, half_w = 0.5 * length, 0.5 * width
+    body = np.array([[half_l, -half_w], [half_l, half_w], [-half_l, half_w], [-half_l, -half_w]])
+    body.flags.writeable = False
+    return body
 
 
 class World:
