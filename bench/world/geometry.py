@@ -133,7 +133,7 @@ class World:
         adx, ady = ox[nxt] - ox, oy[nxt] - oy
         area2 = float(np.dot(ox, oy[nxt]) - np.dot(ox[nxt], oy))
         turns = adx * ady[nxt] - ady * adx[nxt]
-        if not (np.all(turns >= -1e-12) or np.all(turns <= 1e-12)):
+        if not ((turns >= -1e-12).all() or (turns <= 1e-12).all()):
             raise ValueError("outline must be convex (the chair is a rectangle: chair_outline())")
         a_inv = 1.0 / (adx**2 + ady**2)
         # Obstacle vertices (rows) against the outline's edges (columns).
@@ -142,9 +142,9 @@ class World:
         tv = np.clip((rx * adx + ry * ady) * a_inv, 0.0, 1.0)
         d2v = (rx - tv * adx) ** 2 + (ry - tv * ady) ** 2
         vert_edge = np.argmin(d2v, axis=1)
-        d_vert = np.sqrt(d2v[np.arange(len(d2v)), vert_edge])
+        d_vert = np.sqrt(d2v[pack.vert_rows, vert_edge])
         turn = adx * ry - ady * rx
-        inside = np.all(turn >= 0, axis=1) if area2 > 0 else np.all(turn <= 0, axis=1)
+        inside = (turn >= 0).all(axis=1) if area2 > 0 else (turn <= 0).all(axis=1)
         d_vert = np.where(inside, -1.0, d_vert)  # flag: this core reaches into the chair
         if len(pack.e0x):
             # Outline corners (rows) against the obstacles' edges (columns).
@@ -153,13 +153,13 @@ class World:
             te = np.clip((qx * pack.edx + qy * pack.edy) * pack.e_inv, 0.0, 1.0)
             d2e = (qx - te * pack.edx) ** 2 + (qy - te * pack.edy) ** 2
             edge_corner = np.argmin(d2e, axis=0)
-            d_edge = np.sqrt(d2e[edge_corner, np.arange(d2e.shape[1])])
+            d_edge = np.sqrt(d2e[edge_corner, pack.edge_cols])
             # Proper crossings of outline edge i (corner i -> i+1) with obstacle edges.
             side = pack.edx * qy - pack.edy * qx  # which side of each obstacle edge each corner is
             s_start = adx[:, None] * (pack.e0y[None] - oy[:, None]) - ady[:, None] * (
                 pack.e0x[None] - ox[:, None]
             )
-            e1x, e1y = pack.e0x + pack.edx, pack.e0y + pack.edy
+            e1x, e1y = pack.e_endx, pack.e_endy
             s_end = adx[:, None] * (e1y[None] - oy[:, None]) - ady[:, None] * (
                 e1x[None] - ox[:, None]
             )

@@ -110,6 +110,11 @@ class PackedWorld:
         self.e0x, self.e0y = self.e0[:, 0].copy(), self.e0[:, 1].copy()
         self.edx, self.edy = self.e1[:, 0] - self.e0x, self.e1[:, 1] - self.e0y
         self.e_inv = 1.0 / (self.edx**2 + self.edy**2) if len(self.e0) else np.zeros(0)
+        # The edge ends as the clearance kernel's crossing test computes them (e0 + delta,
+        # which need not equal e1 bit for bit), and row indices: made once, not per call.
+        self.e_endx, self.e_endy = self.e0x + self.edx, self.e0y + self.edy
+        self.vert_rows = np.arange(len(self.vx))
+        self.edge_cols = np.arange(len(self.e0x))
         self.poly_e0, self.poly_e1 = self.e0[self.poly_edges], self.e1[self.poly_edges]
         self.disc_x, self.disc_y, self.disc_r = self.discs.T
         self.side_x, self.side_y, self.side_dx, self.side_dy = self.sides.T
