@@ -108,8 +108,9 @@ class UltrasonicNode(Node):
         else:
             distances = self.sonar.scan(self.world, *pose)
             self._last_scan = (key, pack, distances)
+        truth: list[float] = distances.tolist()  # Python floats: float(d) of each, at once
         readings, quality = self.ctx.faults.ultrasonic_readings(
-            t, [None if math.isinf(d) else float(d) for d in distances], [100] * len(distances))
+            t, [None if math.isinf(d) else d for d in truth], [100] * len(truth))
         self._write(self.encoder.scan_frames(round(t * 1000), readings, quality), t)
         if self.clock is not None:
             self.scan_sent_at.append(self.clock.now())
@@ -118,5 +119,5 @@ class UltrasonicNode(Node):
             "t": round(t, 6),
             "d": [None if r is None else round(r, 4) for r in readings],  # as reported
             "q": quality,
-            "truth": [None if math.isinf(d) else round(float(d), 4) for d in distances],
+            "truth": [None if math.isinf(d) else round(d, 4) for d in truth],
         })
