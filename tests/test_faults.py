@@ -278,11 +278,15 @@ class FakeModel:
 
     def __init__(self) -> None:
         self.defaults = {"tau_v": 0.5, "tau_w": 0.3, "motor_gain_left": 1.0}
-        self._initial_parameters = {"tau_v": 0.6}
+        self.values = {**self.defaults, "tau_v": 0.6}  # the run set tau_v
         self.set: list[tuple[str, float]] = []
+
+    def get_parameter(self, name: str) -> float:
+        return self.values[name]
 
     def set_parameter(self, name: str, value: float) -> None:
         self.set.append((name, value))
+        self.values[name] = value
 
 
 def test_plant_faults_change_and_restore() -> None:

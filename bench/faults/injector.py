@@ -421,7 +421,9 @@ def _plant_changes(s: FaultSpec) -> dict[str, float]:
 
 
 def _parameter_now(model: Any, name: str) -> float:
-    """The parameter's value before the fault: the run's setting, else the FMU default."""
-    initial = getattr(model, "_initial_parameters", {}) or {}
-    defaults = getattr(model, "defaults", {}) or {}
-    return float(initial.get(name, defaults.get(name, 1.0)))
+    """The parameter's value as the fault begins (read from the FMU), to restore after."""
+    getter = getattr(model, "get_parameter", None)
+    if getter is not None:
+        return float(getter(name))
+    defaults = getattr(model, "defaults", {}) or {}  # a stand-in model without the FMI API
+    return float(defaults.get(name, 1.0))
