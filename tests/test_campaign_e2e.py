@@ -4,8 +4,10 @@
   exactly once, no finished run redone, no run process left behind;
 * a Dask LocalCluster (`--scheduler`) gives the same run keys and verdicts
   as `--workers`;
-* minimisation shrinks a pop-up inside the stopping distance (no chair can
-  stop: the reference controller collides) into a smaller case that still fails.
+* minimisation shrinks a known failing case (every echo missed while driving at
+  a cylinder: the reference controller trusts the silent ring and collides)
+  into a smaller case that still fails. (A pop-up inside the stopping distance
+  no longer serves: the bench excuses it as physically unavoidable.)
 """
 
 from __future__ import annotations
@@ -61,20 +63,19 @@ duration = {{min = 0.3, max = 1.0}}
 
 PARITY_CAMPAIGN = f"""
 name = "parity"
-scenarios = ["basic/open_space.toml"]
+scenarios = ["{ROOT / 'bench' / 'campaigns' / 'scenarios' / 'cylinder_near.toml'}"]
 seeds = [1]
 drivers = [{FORWARD}]
 [run]
-duration = 2.5
+duration = 4.0
 [design]
 type = "grid"
 budget = 4
 baseline = true
 [[faults]]
-kind = "world_popup"
-target = "world"
-start = 1.0
-ahead = 0.15
+kind = "sonar_miss"
+target = "all"
+start = 0.5
 [[faults]]
 kind = "can_silent"
 target = "joystick"
@@ -199,7 +200,7 @@ def test_dask_local_cluster_gives_the_same_records_as_workers(tmp_path: Path,
     path = _write(tmp_path, PARITY_CAMPAIGN)
     local = subprocess.run(_campaign_cmd(path, tmp_path / "local", "--workers", "2"),
                            env=_env(), capture_output=True, text=True, timeout=600)
-    assert local.returncode == 1, local.stderr  # the pop-up collides
+    assert local.returncode == 1, local.stderr  # the blind ring collides
     monkeypatch.setenv("PYTHONPATH", _env()["PYTHONPATH"])
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None,
                                   processes=True) as cluster:
@@ -210,21 +211,22 @@ def test_dask_local_cluster_gives_the_same_records_as_workers(tmp_path: Path,
     a, b = _verdicts(tmp_path / "local"), _verdicts(tmp_path / "dask")
     assert len(a) == 4
     assert a == b
-    popup = next(k for k in a if ("fault0:world_popup:world", True) in a[k])
-    assert ("collision", False) in a[popup]
+    blind = next(k for k in a if any(n == "fault0:sonar_miss:all" for n, _ in a[k]))
+    assert ("collision", False) in a[blind]
 
 
 def test_minimise_shrinks_a_known_failing_case_that_still_fails(tmp_path: Path) -> None:
     c = load_campaign(_write(tmp_path, PARITY_CAMPAIGN))
-    run = next(r for r in plan(c) if r.fault_name == "world_popup")
+    run = next(r for r in plan(c) if r.fault_name == "sonar_miss")
     m = minimise(make_task(run, c, tmp_path / "out"), run.fault, tmp_path / "min", budget=6)
     assert m.confirmed, [p.__dict__ for p in m.probes]
     remaining = m.original_duration - m.original["start"]
-    assert (m.fault.get("duration", remaining) < remaining or m.fault["ahead"] > 0.15
+    assert (m.fault.get("duration", remaining) < remaining or m.fault.get("rate", 1.0) < 1.0
             or m.duration < m.original_duration), m
     # The written file replays on its own and is the case that failed.
     case = load_scenario(m.scenario_file)
     assert case.duration == m.duration and dict(case.faults[-1]) == m.fault
     record = json.loads((Path(m.confirm_runs[-1]) / "results.json").read_text())["runs"][0]
-    assert any(v["name"] == "collision" and not v["passed"] for v in record["verdicts"])
+    failed = [v["name"] for v in record["verdicts"] if not v["passed"] and v["name"] != "timing"]
+    assert failed, record["verdicts"]  # it still fails, and not merely on bench timing
     assert record["scenario_path"].endswith("scenario.toml") and record["cli_faults"] == []
