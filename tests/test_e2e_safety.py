@@ -2,8 +2,9 @@
 
 The safety suite runs twice: in lockstep (deterministic, every verdict strict) and in
 real time (what the bench is for). A real-time run the bench itself marks
-TIMING_DEGRADED (it fell behind the wall clock, e.g. on a loaded CI machine) is not
-evidence either way, so such a run is repeated once; it must then be trustworthy.
+TIMING_DEGRADED (it fell behind the wall clock: a loaded CI machine, or a VM that
+stalls everything for ~80 ms now and then, as seen here) is not evidence either way,
+so such a run is repeated, up to twice; it must then be trustworthy.
 """
 
 from __future__ import annotations
@@ -43,15 +44,21 @@ def degraded(run: dict) -> bool:
     return bool(run["timing"].get("degraded"))
 
 
+RETRIES = 2
+
+
 def rerun_degraded(runs: list[dict], out: Path, *extra: str) -> list[dict]:
-    """Repeat, once, each real-time run that the bench marked timing-degraded."""
+    """Repeat (up to RETRIES times) each real-time run the bench marked timing-degraded."""
     fixed = []
     for i, r in enumerate(runs):
-        if degraded(r):
-            again = out.parent / f"{out.name}-again{i}"
+        for attempt in range(RETRIES):
+            if not degraded(r):
+                break
+            again = out.parent / f"{out.name}-again{i}-{attempt}"
             hilbench("run", r["scenario_path"], "--out", str(again), *extra)
             (r,) = results(again)
-            assert not degraded(r), f"{r['scenario']} fell behind real time twice: {r['timing']}"
+        assert not degraded(r), (f"{r['scenario']} fell behind real time "
+                                 f"{RETRIES + 1} times: {r['timing']['lateness_ms']}")
         fixed.append(r)
     return fixed
 
