@@ -183,6 +183,8 @@ def transparency(series: Series, scenario: Scenario) -> Verdict | None:
         return Verdict("transparency", False,
                        f"{len(bad)} of {checked} commands altered with nothing in range; first "
                        f"at t={b['t']:.3f} s", {"violations": len(bad), "checked": checked})
+    if checked == 0:
+        return None  # something was always in range: nothing to judge, so no verdict
     return Verdict("transparency", True,
                    f"{checked} commands with nothing in range passed through unchanged",
                    {"checked": checked})

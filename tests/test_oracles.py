@@ -67,8 +67,8 @@ def test_transparency_only_judged_with_nothing_in_range() -> None:
     bad = [command(t + 0.001, 0.4, 0.2, assist=1) for t, _v, _w in DEMANDS]
     assert not oracles.transparency(series(DEMANDS, bad, scans), SCENARIO).passed
     near = [{"t": 0.05 * k, "d": [1.0] + [None] * 11} for k in range(60)]
-    v = oracles.transparency(series(DEMANDS, bad, near), SCENARIO)
-    assert v.passed and v.data["checked"] == 0
+    # Something always in range: nothing to judge, so no (vacuous) verdict at all.
+    assert oracles.transparency(series(DEMANDS, bad, near), SCENARIO) is None
 
 
 def contact(t: float, clearance: float, v: float = 0.3) -> dict:
