@@ -110,6 +110,7 @@ REAL(ssize_t, writev, (int, const struct iovec *, int))
 REAL(ssize_t, send, (int, const void *, size_t, int))
 REAL(ssize_t, sendto, (int, const void *, size_t, int, const struct sockaddr *, socklen_t))
 REAL(ssize_t, sendmsg, (int, const struct msghdr *, int))
+REAL(int, poll, (struct pollfd *, nfds_t, int))
 REAL(int, recvmmsg, (int, struct mmsghdr *, unsigned int, int, struct timespec *))
 REAL(int, sendmmsg, (int, struct mmsghdr *, unsigned int, int))
 REAL(unsigned int, if_nametoindex, (const char *))
@@ -214,7 +215,10 @@ static ssize_t hub_recv(int fd, void *buf, size_t cap)
 {
 	struct pollfd p = { .fd = fd, .events = POLLIN };
 	for (;;) {
-		int r = poll(&p, 1, HUB_TIMEOUT_MS);
+		/* libc's poll, not the global one: under libhiltime.so (lockstep) a talk with
+		 * the hub is work, not a wait of the program's, so virtual time must not move
+		 * while it lasts (the hub cannot report a connection it has not accepted). */
+		int r = get_poll()(&p, 1, HUB_TIMEOUT_MS);
 		if (r < 0 && errno == EINTR)
 			continue;
 		if (r <= 0) {
