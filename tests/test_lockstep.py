@@ -12,6 +12,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -320,3 +321,36 @@ def test_received_frames_are_dated_on_virtual_time(lockstep_built) -> None:
     stamp = f"({VIRTUAL_EPOCH_S + 1}, 500000000)"
     assert out.splitlines() == [f"cmsg {stamp}", f"ioctl {stamp}",
                                 f"now {VIRTUAL_EPOCH_S + 1.5}"], err
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_hub_stays_hot_only_while_a_lockstep_runner_is_attached() -> None:
+    # The hub spins (yielding) while a quiet-asker is connected, so that lockstep hand-overs
+    # skip the vCPU wake-up; a real-time run's hub must never burn a core.
+    from bench.lockstep.hubquiet import HubQuiet
+    from bench.vcan.namespace import VcanNamespace
+
+    with VcanNamespace() as ns:
+        ns.up("vcan0")
+        pid = ns._hub.pid
+        cold0 = _cpu_s(pid)
+        time.sleep(0.5)
+        cold = _cpu_s(pid) - cold0
+        quiet = HubQuiet(ns.directory)
+        assert quiet.busy() == 0
+        hot0 = _cpu_s(pid)
+        for _ in range(100):  # asks 3 ms apart: within the hub's 5 ms spin window
+            time.sleep(0.003)
+            quiet.busy()
+        hot = _cpu_s(pid) - hot0
+        quiet.close()
+        time.sleep(0.05)
+        after0 = _cpu_s(pid)
+        time.sleep(0.5)
+        after = _cpu_s(pid) - after0
+    assert cold < 0.05 and after < 0.05, (cold, after)
+    assert hot > 0.1, f"the hub slept between asks ({hot:.3f} s of CPU): hot mode is off"

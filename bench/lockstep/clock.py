@@ -39,7 +39,7 @@ MONO0_S = 1000
 #: A DUT that neither blocks in an interposed wait nor exits for this long (wall time)
 #: has escaped virtual time: a raw syscall, a blocking read, a busy loop, a vDSO call.
 ESCAPE_TIMEOUT_S = 5.0
-#: How long a settle sleeps for a freshly fed DUT to react and block again before asking
+#: How long a settle spins for a freshly fed DUT to react and block again before asking
 #: the hub. Only a cost-saver (a DUT that does not react is found by the ask anyway).
 WAKE_WAIT_S = 0.0005
 #: How long the DUT may take from exec to its first interposed wait (wall time).
@@ -256,16 +256,18 @@ class LockstepClock:
             os.read(self._notify, 4096)
 
     def _await_wake(self, seq: int) -> None:
-        # Sleep (giving this core to the DUT and the hub) until the DUT blocks again, which
-        # the preload announces on the notify FIFO, or WAKE_WAIT_S passes.
+        # Input went out to a blocked DUT: spin (yielding the core to the DUT and the hub)
+        # until the preload says it blocked again, or WAKE_WAIT_S passes. Sleeping on the
+        # notify FIFO instead costs a vCPU wake-up (~40 us on a VM) per feed.
         t0 = time.perf_counter()
-        ready, _, _ = select.select([self._notify], [], [], WAKE_WAIT_S)
-        if ready:
-            with contextlib.suppress(BlockingIOError):
-                os.read(self._notify, 4096)
+        end = t0 + WAKE_WAIT_S
+        page = self.page
+        while page.seq() == seq or page.state() == pg.STATE_RUNNING:
+            if time.perf_counter() > end:
+                self.figures["wake_missed"] += 1
+                break
+            os.sched_yield()
         self.figures["wake_wait_s"] += time.perf_counter() - t0
-        if self.page.seq() == seq:
-            self.figures["wake_missed"] += 1
 
     def _mark(self) -> tuple[int, int, int]:
         """(DUT state changes, bench CAN frames sent, serial bytes written) so far."""

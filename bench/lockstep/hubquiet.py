@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import errno
+import os
+import socket
+import time
 from pathlib import Path
 
 from bench.vcan import protocol
 
 OP_QUIET = 13  # HV_OP_QUIET in hilvcan_proto.h
+#: How long an ask spins for the reply before sleeping on it. The hub stays hot while a
+#: runner is attached (hub.c), so the reply comes in microseconds; sleeping for it would
+#: cost a vCPU wake-up (~40 us on a VM), most of an ask.
+SPIN_S = 0.0005
 
 
 class HubQuiet:
@@ -22,13 +29,26 @@ class HubQuiet:
         """How many hub connections have a frame queued either way (0: nothing in flight)."""
         self.asks += 1
         self.sock.send(self._ask)
-        data = protocol.recv_reply(self.sock)
+        data = self._reply()
         magic, op, err, busy, *_ = protocol.REPLY.unpack_from(data)
         if magic != protocol.MAGIC or op != protocol.OP_REPLY:
             raise protocol.HubError(errno.EPROTO, "malformed quiet reply from hilvcan hub")
         if err not in (0, errno.EBUSY):
             raise protocol.HubError(err, "hilvcan hub refused the quiet ask (an old hub?)")
         return busy if err else 0
+
+    def _reply(self) -> bytes:
+        end = time.perf_counter() + SPIN_S
+        while time.perf_counter() < end:
+            try:
+                data = self.sock.recv(4096, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                os.sched_yield()
+                continue
+            if not data:
+                raise protocol.HubError(errno.ENODEV, "hilvcan hub closed the connection")
+            return data
+        return protocol.recv_reply(self.sock)
 
     def close(self) -> None:
         self.sock.close()

@@ -63,6 +63,10 @@ class TimePage:
         """The preload's fields."""
         return DutView(*_DUT.unpack_from(self._map, _DUT_OFFSET))
 
+    def state(self) -> int:
+        """The preload's state alone (cheaper than `dut()` in a spin)."""
+        return struct.unpack_from("<I", self._map, _DUT_OFFSET + 4)[0]
+
     def seq(self) -> int:
         return struct.unpack_from("<Q", self._map, _DUT_OFFSET + 8)[0]
 

@@ -20,6 +20,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sched.h>
 #include <sys/epoll.h>
 #include <sys/file.h>
 #include <sys/ioctl.h>
@@ -262,9 +263,23 @@ static bool wants(const struct client *c, uint32_t can_id)
 	return m >= c->nfilters;
 }
 
+/* Connections that asked HV_OP_QUIET and are still open (lockstep runners). */
+static int quiet_askers;
+/* How long the hub keeps spinning after its last event while one is attached. */
+#define HOT_SPIN_NS 5000000LL
+
+static int64_t monotonic_ns(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (int64_t)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
+
 static void client_close(struct client *c)
 {
 	bcm_free_tasks(c);
+	if (c->asks_quiet)
+		quiet_askers--;
 	if (c->kind == CLIENT_CAN) {
 		size_t s = c->can_slot;
 		can_clients[s] = can_clients[--n_can];
@@ -610,6 +625,10 @@ static bool handle_request(struct client *c, const char *buf, size_t len)
 		 * client sent it, we have not read it; SIOCOUTQ on our end: we sent it, the
 		 * client has not read it (AF_UNIX charges queued skbs to the sender). */
 		int32_t busy = 0;
+		if (!c->asks_quiet) {
+			c->asks_quiet = true;
+			quiet_askers++;
+		}
 		for (size_t i = 0; i < by_fd_len; i++) {
 			const struct client *o = by_fd[i];
 			int inq = 0, outq = 0;
@@ -845,8 +864,21 @@ int main(int argc, char **argv)
 	}
 
 	struct epoll_event events[64];
+	int64_t last_event_ns = monotonic_ns();
 	while (running) {
-		int n = epoll_wait(epfd, events, 64, -1);
+		int n = epoll_wait(epfd, events, 64, quiet_askers > 0 ? 0 : -1);
+		if (n == 0) {
+			/* Hot while a lockstep runner is attached: its bench, this hub and the DUT
+			 * hand work to each other every few microseconds, and waking a sleeping
+			 * vCPU costs ~40 us here (most of a lockstep tick). Spin, yielding the core
+			 * to anyone runnable, until HOT_SPIN_NS pass without an event. */
+			if (monotonic_ns() - last_event_ns < HOT_SPIN_NS) {
+				sched_yield();
+				continue;
+			}
+			n = epoll_wait(epfd, events, 64, -1);
+		}
+		last_event_ns = monotonic_ns();
 		if (n < 0) {
 			if (errno == EINTR)
 				continue;

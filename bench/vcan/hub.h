@@ -53,6 +53,7 @@ struct client {
 	size_t can_slot;
 	struct bcm_task *tasks; /* CLIENT_BCM: its cyclic transmissions */
 	bool dead;
+	bool asks_quiet; /* a lockstep runner: while one is connected the hub stays hot */
 };
 
 extern int epfd;
