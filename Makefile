@@ -2,7 +2,7 @@
 # The two README commands are `make run` and `make test`.
 
 PYTHON ?= python3
-SUBDIRS := fmu bench/vcan bench/lockstep firmware_stub
+SUBDIRS := fmu bench/vcan bench/lockstep bench/world firmware_stub
 
 .PHONY: all setup run test lint clean $(SUBDIRS)
 

@@ -1,8 +1,9 @@
 """Build hook: installing the package builds the C parts the bench itself needs.
 
-The userspace SocketCAN (hub + LD_PRELOAD library, in bench/vcan/) is not a
-Python extension, so it is built with its own Makefile before the Python
-files are collected. This runs for both wheel and editable installs.
+The userspace SocketCAN (hub + LD_PRELOAD library, in bench/vcan/), the
+lockstep time preload and the world kernels (bench/world/, loaded with ctypes)
+are not Python extensions, so each is built with its own Makefile before the
+Python files are collected. This runs for both wheel and editable installs.
 """
 
 import subprocess
@@ -22,6 +23,9 @@ class BuildWithNative(build_py):
         lockstep = HERE / "bench" / "lockstep"  # the time preload (libhiltime.so)
         if (lockstep / "Makefile").exists():
             subprocess.run(["make", "-C", str(lockstep)], check=True)
+        world = HERE / "bench" / "world"  # the clearance and sonar kernels (libworldkernel.so)
+        if (world / "Makefile").exists():
+            subprocess.run(["make", "-C", str(world)], check=True)
         super().run()
 
 

@@ -10,12 +10,14 @@ that overlap the chair. This module re-exports the names the bench uses.
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import math
 from collections.abc import Sequence
 
 import numpy as np
 
+from bench.world import kernel
 from bench.world.contact import Contact, check_outline, obstacle_contact
 from bench.world.packed import PackedWorld, crossing_parity
 from bench.world.ring import CHAIR_LENGTH_M, CHAIR_WIDTH_M
@@ -114,6 +116,17 @@ class World:
 
     def distances(self, outline: np.ndarray) -> np.ndarray:
         """Signed distance from the convex outline to every obstacle, shape (len(obstacles),)."""
+        outline = check_outline(outline)
+        screened = self._kernel_screen(outline)
+        if screened is None:
+            return self.reference_distances(outline)
+        signed, _, exact = screened
+        for k in exact:
+            signed[k] = exact[k].distance
+        return signed
+
+    def reference_distances(self, outline: np.ndarray) -> np.ndarray:
+        """``distances`` by the numpy reference implementation (the C kernel's oracle)."""
         return self._screen(check_outline(outline))[0]
 
     def _screen(self, outline: np.ndarray, depths: bool = True):
@@ -193,8 +206,78 @@ class World:
             signed[overlap] = -np.inf  # only the sign is wanted (collides)
         return signed, (exact, cand, vert_edge, tv, edge_corner, te)
 
+    def _kernel_screen(
+        self, outline: np.ndarray, depths: bool = True
+    ) -> tuple[np.ndarray, int, dict[int, Contact]] | None:
+        """The C screen of every obstacle: (signed, nearest index, exact contacts of overlaps).
+
+        ``signed`` is -inf where the core overlaps (``exact`` then holds the exact
+        contact when ``depths``); the index is the first least of the screened values.
+        None: an outline longer than the kernel takes (the reference path then).
+        """
+        if len(outline) > kernel.HW_MAX_CORNERS:
+            return None
+        pack = self.packed()
+        view = kernel.world_view(pack)
+        rows, flags, best = view.rows_type(), view.flags_type(), ctypes.c_int64()
+        outline = np.ascontiguousarray(outline)
+        got = kernel.library().hw_clearance(
+            view.address, outline.ctypes.data, len(outline), ctypes.addressof(rows),
+            ctypes.addressof(flags), ctypes.addressof(best),
+        )
+        if got < 0:
+            _kernel_error(got)
+        signed = np.frombuffer(rows)[kernel.HW_SIGNED::kernel.HW_ROW][: view.count].copy()
+        exact: dict[int, Contact] = {}
+        if got and depths:
+            for k in np.flatnonzero(np.frombuffer(flags, dtype=np.int8)[: view.count]):
+                # The core overlaps the outline: the depth needs the exact (slower) path.
+                exact[int(k)] = obstacle_contact(outline, pack.source[k], int(k))
+        return signed, best.value, exact
+
     def clearance(self, outline: np.ndarray) -> Contact | None:
         """The obstacle nearest the outline with the exact points; None for an empty world."""
+        outline = _outline_shape(outline)
+        pack = self.packed()
+        if not pack.source:
+            return None
+        if len(outline) > kernel.HW_MAX_CORNERS:
+            return self.reference_clearance(outline)  # checks finiteness itself
+        view = kernel.world_view(pack)
+        lib = kernel.library()
+        rows, flags, best = view.rows_type(), view.flags_type(), ctypes.c_int64()
+        outline = np.ascontiguousarray(outline)
+        address = outline.ctypes.data
+        got = lib.hw_clearance(view.address, address, len(outline), ctypes.addressof(rows),
+                               ctypes.addressof(flags), ctypes.addressof(best))
+        if got < 0:
+            _kernel_error(got)
+        k = best.value
+        if got:
+            # Overlaps: their depths take the exact (slower) path, then the least wins.
+            signed = np.frombuffer(rows)[kernel.HW_SIGNED::kernel.HW_ROW][: view.count].copy()
+            exact: dict[int, Contact] = {}
+            for j in np.flatnonzero(np.frombuffer(flags, dtype=np.int8)[: view.count]):
+                exact[int(j)] = obstacle_contact(outline, pack.source[j], int(j))
+                signed[j] = exact[int(j)].distance
+            k = int(np.argmin(signed))
+            if k in exact:
+                return exact[k]
+        out = (ctypes.c_double * 6)()
+        if lib.hw_contact(view.address, address, len(outline), ctypes.addressof(rows), k,
+                          ctypes.addressof(out)):
+            return Contact(
+                obstacle_index=k,
+                distance=rows[kernel.HW_ROW * k + kernel.HW_SIGNED],
+                point_chair=(out[0], out[1]),
+                point_obstacle=(out[2], out[3]),
+                normal=(out[4], out[5]),
+            )
+        # Cores touching (no direction from a zero gap): the exact path.
+        return obstacle_contact(outline, pack.source[k], k)
+
+    def reference_clearance(self, outline: np.ndarray) -> Contact | None:
+        """``clearance`` by the numpy reference implementation (the C kernel's oracle)."""
         outline = check_outline(outline)
         signed, screen = self._screen(outline)
         if len(signed) == 0:
@@ -237,6 +320,17 @@ class World:
 
     def collides(self, outline: np.ndarray) -> bool:
         """True if the outline touches or overlaps any obstacle."""
+        outline = check_outline(outline)
+        if not self.packed().source:
+            return False
+        screened = self._kernel_screen(outline, depths=False)
+        if screened is None:
+            return self.reference_collides(outline)
+        signed, k, _ = screened
+        return bool(signed[k] <= 0.0)  # -inf where a core overlaps
+
+    def reference_collides(self, outline: np.ndarray) -> bool:
+        """``collides`` by the numpy reference implementation (the C kernel's oracle)."""
         signed = self._screen(check_outline(outline), depths=False)[0]
         return bool(len(signed) and signed.min() <= 0.0)
 
@@ -247,3 +341,20 @@ class World:
             return (0.0, 0.0, 0.0, 0.0)
         lo, hi = pack.boxes[:, :2].min(axis=0), pack.boxes[:, 2:].max(axis=0)
         return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+
+def _outline_shape(outline: np.ndarray) -> np.ndarray:
+    """check_outline without the finiteness test, which the kernel makes (saves a numpy call)."""
+    outline = np.asarray(outline, dtype=float)
+    if outline.ndim != 2 or outline.shape[1] != 2 or outline.shape[0] < 3:
+        return check_outline(outline)  # raises, naming the shape
+    return outline
+
+
+def _kernel_error(code: int) -> None:
+    """Raise what check_outline and the reference screen raise for this kernel error."""
+    if code == kernel.HW_ERR_FINITE:
+        raise ValueError("outline has non-finite corners (NaN or inf in the chair pose?)")
+    if code == kernel.HW_ERR_CONVEX:
+        raise ValueError("outline must be convex (the chair is a rectangle: chair_outline())")
+    raise ValueError(f"outline rejected by the world kernel (code {code})")

@@ -122,6 +122,7 @@ class PackedWorld:
         self.seg_is_circle = self.rounded[:, 5] > 0.5
         denom = self.seg_dx**2 + self.seg_dy**2
         self.seg_inv = np.where(denom > 0, 1.0 / np.where(denom > 0, denom, 1.0), 0.0)
+        self._kernel_view = None  # the C kernels' view (kernel.world_view), made on first use
 
     def replaced(self, index: int, obstacle: Obstacle) -> PackedWorld | None:
         """A copy with obstacle ``index`` swapped, or None if its layout differs."""

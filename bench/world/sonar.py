@@ -25,11 +25,13 @@ vertices between rays, so it reads too far, never too near.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from collections.abc import Sequence
 
 import numpy as np
 
+from bench.world import kernel
 from bench.world.geometry import World
 from bench.world.packed import PackedWorld, crossing_parity
 from bench.world.ring import MAX_RANGE_M, MIN_RANGE_M, SensorSpec, default_ring
@@ -67,6 +69,12 @@ def _ray_hits(
     t_all = np.concatenate(candidates, axis=1)
     first = np.argmin(t_all, axis=1)
     return t_all[np.arange(len(ox)), first], np.concatenate(owners)[first]
+
+
+def _check_pose(x: float, y: float, heading: float) -> None:
+    for field, value in (("x", x), ("y", y), ("heading", heading)):
+        if not math.isfinite(value):
+            raise ValueError(f"scan: chair pose {field} must be finite, got {value}")
 
 
 class SonarRing:
@@ -119,6 +127,10 @@ class SonarRing:
             self._ray_offsets = spread[None, :] * self._half[:, None]  # (N, K)
         else:
             self._ray_offsets = np.stack([-self._half, self._half], axis=1)  # the cone's edges
+        self._kernel = kernel.RingView(
+            self._mount, self._bearing, self._cos_half, self._ray_offsets,
+            method == "rays", self.min_range, self.max_range,
+        )
 
     def poses(self, x: float, y: float, heading: float) -> tuple[np.ndarray, np.ndarray]:
         """World-frame sensor mounting points (N, 2) and beam bearings (N,) for a chair pose."""
@@ -135,9 +147,18 @@ class SonarRing:
         self, world: World, x: float, y: float, heading: float
     ) -> tuple[np.ndarray, np.ndarray]:
         """Readings (N,) as ``scan``, and the index of the obstacle each sensor sees (-1: none)."""
-        for field, value in (("x", x), ("y", y), ("heading", heading)):
-            if not math.isfinite(value):
-                raise ValueError(f"scan: chair pose {field} must be finite, got {value}")
+        _check_pose(x, y, heading)
+        view, ring = kernel.world_view(world.packed()), self._kernel
+        readings, sources = ring.readings_type(), ring.sources_type()
+        kernel.library().hw_scan(view.address, ring.address, x, y, heading,
+                                 ctypes.addressof(readings), ctypes.addressof(sources))
+        return np.frombuffer(readings), np.frombuffer(sources, dtype=np.int64)
+
+    def reference_scan_with_sources(
+        self, world: World, x: float, y: float, heading: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``scan_with_sources`` by the numpy reference implementation (the C kernel's oracle)."""
+        _check_pose(x, y, heading)
         apex, bearing = self.poses(x, y, heading)
         nearest, source = self._nearest(world, apex, bearing)
         out = np.clip(nearest, self.min_range, self.max_range)

@@ -1,0 +1,309 @@
+/* The world's two per-tick kernels in C: the clearance screen and the sonar scan.
+ *
+ * Both mirror the numpy reference in geometry.py (World.reference_*) and sonar.py
+ * (SonarRing.reference_scan_with_sources) operation for operation, in the same
+ * order, so the results agree to the last bit on IEEE doubles (built with
+ * -ffp-contract=off: a fused multiply-add would round differently). Ties are
+ * broken as numpy's argmin does: the first minimum wins (strict less-than).
+ * The arrays are PackedWorld's (packed.py), made contiguous by kernel.py.
+ */
+#include <math.h>
+#include <stdint.h>
+
+#include "worldkernel.h"
+
+/* np.clip(x, lo, hi) as numpy 2 evaluates it (keeps -0.0 and NaN). */
+static double clip(double x, double lo, double hi)
+{
+    if (x < lo)
+        return lo;
+    if (x > hi)
+        return hi;
+    return x;
+}
+
+/* np.maximum(x, 0.0): the second operand unless the first is greater (or NaN). */
+static double max0(double x)
+{
+    return (x > 0.0 || isnan(x)) ? x : 0.0;
+}
+
+int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corners,
+                 double *rows, int8_t *overlap, int64_t *best)
+{
+    const int64_t n = n_corners, count = w->n_obst;
+    double ox[HW_MAX_CORNERS], oy[HW_MAX_CORNERS], adx[HW_MAX_CORNERS], ady[HW_MAX_CORNERS];
+    double a_inv[HW_MAX_CORNERS];
+    if (n < 3 || n > HW_MAX_CORNERS)
+        return HW_ERR_CORNERS;
+    for (int64_t i = 0; i < n; i++) {
+        ox[i] = outline[2 * i];
+        oy[i] = outline[2 * i + 1];
+        if (!isfinite(ox[i]) || !isfinite(oy[i]))
+            return HW_ERR_FINITE;
+    }
+    double dot_a = 0.0, dot_b = 0.0;
+    for (int64_t i = 0; i < n; i++) {
+        const int64_t j = (i + 1) % n;
+        adx[i] = ox[j] - ox[i];
+        ady[i] = oy[j] - oy[i];
+        dot_a += ox[i] * oy[j];
+        dot_b += ox[j] * oy[i];
+    }
+    const double area2 = dot_a - dot_b;
+    int all_left = 1, all_right = 1;
+    for (int64_t i = 0; i < n; i++) {
+        const int64_t j = (i + 1) % n;
+        const double turn = adx[i] * ady[j] - ady[i] * adx[j];
+        all_left &= turn >= -1e-12;
+        all_right &= turn <= 1e-12;
+        a_inv[i] = 1.0 / (adx[i] * adx[i] + ady[i] * ady[i]);
+    }
+    if (!(all_left || all_right))
+        return HW_ERR_CONVEX;
+
+    /* Per obstacle: the least candidate and where it came from (rows: see worldkernel.h). */
+    for (int64_t k = 0; k < count; k++) {
+        rows[HW_ROW * k + HW_SIGNED] = INFINITY;
+        rows[HW_ROW * k + HW_KIND] = -1.0;
+        overlap[k] = 0;
+    }
+    /* Obstacle vertices against the outline's edges. */
+    for (int64_t v = 0; v < w->nv; v++) {
+        double best_d2 = INFINITY, best_t = 0.0;
+        int64_t best_j = 0;
+        int inside_left = 1, inside_right = 1;
+        for (int64_t j = 0; j < n; j++) {
+            const double rx = w->vx[v] - ox[j], ry = w->vy[v] - oy[j];
+            const double t = clip((rx * adx[j] + ry * ady[j]) * a_inv[j], 0.0, 1.0);
+            const double ex = rx - t * adx[j], ey = ry - t * ady[j];
+            const double d2 = ex * ex + ey * ey;
+            if (d2 < best_d2 || j == 0) {
+                best_d2 = d2;
+                best_t = t;
+                best_j = j;
+            }
+            const double turn = adx[j] * ry - ady[j] * rx;
+            inside_left &= turn >= 0;
+            inside_right &= turn <= 0;
+        }
+        const int inside = area2 > 0 ? inside_left : inside_right;
+        const double d = inside ? -1.0 : sqrt(best_d2);
+        double *row = rows + HW_ROW * w->v_owner[v];
+        if (d < row[HW_SIGNED] || row[HW_KIND] < 0) {
+            row[HW_SIGNED] = d;
+            row[HW_KIND] = 0.0;
+            row[HW_INDEX] = (double)v;
+            row[HW_SUB] = (double)best_j;
+            row[HW_T] = best_t;
+        }
+    }
+    /* Outline corners against the obstacles' edges, and proper crossings. */
+    for (int64_t e = 0; e < w->ne; e++) {
+        const double e0x = w->e0x[e], e0y = w->e0y[e], edx = w->edx[e], edy = w->edy[e];
+        double best_d2 = INFINITY, best_t = 0.0, side[HW_MAX_CORNERS];
+        int64_t best_i = 0;
+        for (int64_t i = 0; i < n; i++) {
+            const double qx = ox[i] - e0x, qy = oy[i] - e0y;
+            const double t = clip((qx * edx + qy * edy) * w->e_inv[e], 0.0, 1.0);
+            const double fx = qx - t * edx, fy = qy - t * edy;
+            const double d2 = fx * fx + fy * fy;
+            if (d2 < best_d2 || i == 0) {
+                best_d2 = d2;
+                best_t = t;
+                best_i = i;
+            }
+            side[i] = edx * qy - edy * qx;
+        }
+        int crossed = 0;
+        for (int64_t i = 0; i < n && !crossed; i++) {
+            const int64_t j = (i + 1) % n;
+            const double s_start = adx[i] * (e0y - oy[i]) - ady[i] * (e0x - ox[i]);
+            const double s_end = adx[i] * (w->e_endy[e] - oy[i]) - ady[i] * (w->e_endx[e] - ox[i]);
+            crossed = (side[i] * side[j]) < 0 && (s_start * s_end) < 0;
+        }
+        const double d = crossed ? -1.0 : sqrt(best_d2);
+        double *row = rows + HW_ROW * w->e_owner[e];
+        if (d < row[HW_SIGNED]) {
+            row[HW_SIGNED] = d;
+            row[HW_KIND] = 1.0;
+            row[HW_INDEX] = (double)e;
+            row[HW_SUB] = (double)best_i;
+            row[HW_T] = best_t;
+        }
+    }
+    for (int64_t k = 0; k < count; k++)
+        overlap[k] = rows[HW_ROW * k + HW_SIGNED] < 0.0;
+    /* The chair wholly inside a solid polygon crosses nothing: even-odd test of corner 0. */
+    int parity = 0;
+    for (int64_t p = 0; p < w->npe; p++) {
+        const int64_t e = w->poly_edges[p];
+        const double py = oy[0], y0 = w->e0y[e], y1 = y0 + w->edy[e];
+        const int straddle = (y0 > py) != (y1 > py);
+        const double dy = straddle ? w->edy[e] : 1.0;
+        const double x_at = w->e0x[e] + (py - y0) * w->edx[e] / dy;
+        parity ^= straddle && (ox[0] < x_at);
+        if (p + 1 == w->npe || w->e_owner[w->poly_edges[p + 1]] != w->e_owner[e]) {
+            if (parity)
+                overlap[w->e_owner[e]] = 1;
+            parity = 0;
+        }
+    }
+    int overlaps = 0;
+    int64_t arg = 0;
+    for (int64_t k = 0; k < count; k++) {
+        double *row = rows + HW_ROW * k;
+        row[HW_SIGNED] = row[HW_SIGNED] - w->radius[k];
+        overlaps += overlap[k];
+        if (overlap[k])
+            row[HW_SIGNED] = -INFINITY;
+        if (row[HW_SIGNED] < rows[HW_ROW * arg + HW_SIGNED])
+            arg = k;
+    }
+    *best = arg;
+    return overlaps;
+}
+
+int hw_contact(const struct hw_world *w, const double *outline, int64_t n_corners,
+               const double *rows, int64_t k, double *out)
+{
+    const double *row = rows + HW_ROW * k;
+    const int64_t idx = (int64_t)row[HW_INDEX], sub = (int64_t)row[HW_SUB];
+    const double t = row[HW_T];
+    double chx, chy, cox, coy;
+    if (row[HW_KIND] == 0.0) {
+        const int64_t j1 = (sub + 1) % n_corners;
+        chx = outline[2 * sub] + t * (outline[2 * j1] - outline[2 * sub]);
+        chy = outline[2 * sub + 1] + t * (outline[2 * j1 + 1] - outline[2 * sub + 1]);
+        cox = w->vx[idx];
+        coy = w->vy[idx];
+    } else {
+        chx = outline[2 * sub];
+        chy = outline[2 * sub + 1];
+        cox = w->e0x[idx] + t * (w->e1x[idx] - w->e0x[idx]);
+        coy = w->e0y[idx] + t * (w->e1y[idx] - w->e0y[idx]);
+    }
+    const double gx = chx - cox, gy = chy - coy;
+    const double length = hypot(gx, gy);
+    if (!(length > 1e-9))
+        return 0; /* cores touching: no direction from a zero gap */
+    const double nx = gx / length, ny = gy / length;
+    out[0] = chx;
+    out[1] = chy;
+    out[2] = cox + w->radius[k] * nx;
+    out[3] = coy + w->radius[k] * ny;
+    out[4] = nx;
+    out[5] = ny;
+    return 1;
+}
+
+/* First hit along one ray: distance and owning obstacle (-1: none). */
+static double ray_hit(const struct hw_world *w, double ox, double oy, double ux, double uy,
+                      int64_t *owner)
+{
+    double best = INFINITY;
+    int64_t who = -1;
+    for (int64_t d = 0; d < w->ndisc; d++) {
+        const double wx = ox - w->disc_x[d], wy = oy - w->disc_y[d], r = w->disc_r[d];
+        const double b = wx * ux + wy * uy;
+        const double disc = b * b - (wx * wx + wy * wy - r * r);
+        const double t = -b - sqrt(max0(disc));
+        const double hit = (disc >= 0 && t >= 0) ? t : INFINITY;
+        if (hit < best) {
+            best = hit;
+            who = w->disc_owner[d];
+        }
+    }
+    for (int64_t s = 0; s < w->nside; s++) {
+        const double ex = w->side_dx[s], ey = w->side_dy[s];
+        double den = ux * ey - uy * ex;
+        const int parallel = fabs(den) <= 1e-15;
+        if (parallel)
+            den = 1.0;
+        const double wx = w->side_x[s] - ox, wy = w->side_y[s] - oy;
+        const double t = (wx * ey - wy * ex) / den;
+        const double lam = (wx * uy - wy * ux) / den;
+        const double hit = (!parallel && t >= 0 && lam >= 0 && lam <= 1) ? t : INFINITY;
+        if (hit < best) {
+            best = hit;
+            who = w->side_owner[s];
+        }
+    }
+    *owner = who;
+    return best;
+}
+
+void hw_scan(const struct hw_world *w, const struct hw_ring *ring, double x, double y,
+             double heading, double *readings, int64_t *sources)
+{
+    const double c = cos(heading), s = sin(heading);
+    for (int64_t i = 0; i < ring->n; i++) {
+        const double mx = ring->mount_x[i], my = ring->mount_y[i];
+        const double ax = x + c * mx - s * my, ay = y + s * mx + c * my;
+        const double bearing = ring->bearing[i] + heading;
+        const double bx = cos(bearing), by = sin(bearing), cos_half = ring->cos_half[i];
+        double best = INFINITY;
+        int64_t best_j = 0;
+        /* Each primitive's nearest point: a point of its core segment, minus r. */
+        for (int64_t j = 0; j < w->nseg; j++) {
+            const double rx = ax - w->seg_x[j], ry = ay - w->seg_y[j];
+            const double dx = w->seg_dx[j], dy = w->seg_dy[j];
+            const double t = clip((rx * dx + ry * dy) * w->seg_inv[j], 0.0, 1.0);
+            const double cx = t * dx - rx, cy = t * dy - ry;
+            const double core = sqrt(cx * cx + cy * cy);
+            const double surface = core - w->seg_r[j];
+            const int inside = surface <= 0.0;
+            int in_cone = cx * bx + cy * by >= core * cos_half - 1e-12;
+            if (ring->circles_only)
+                in_cone = in_cone && w->seg_is_circle[j];
+            const double point = (in_cone || inside) ? max0(surface) : INFINITY;
+            if (point < best || j == 0) {
+                best = point;
+                best_j = j;
+            }
+        }
+        int64_t source = isfinite(best) ? w->seg_owner[best_j] : -1;
+        /* The rays: the cone's two edges (exact) or the fan (rays); the first least wins. */
+        double ray_best = INFINITY;
+        int64_t ray_owner = -1;
+        for (int64_t r = 0; r < ring->k; r++) {
+            const double angle = bearing + ring->offsets[i * ring->k + r];
+            int64_t owner;
+            const double hit = ray_hit(w, ax, ay, cos(angle), sin(angle), &owner);
+            if (hit < ray_best || r == 0) {
+                ray_best = hit;
+                ray_owner = owner;
+            }
+        }
+        if (ray_best < best) {
+            best = ray_best;
+            source = ray_owner;
+        }
+        /* An apex inside a solid polygon is inside an obstacle: the reading is 0. */
+        int parity = 0;
+        for (int64_t p = 0; p < w->npe; p++) {
+            const double y0 = w->pe0y[p], y1 = w->pe1y[p];
+            const int straddle = (y0 > ay) != (y1 > ay);
+            const double dy = straddle ? y1 - y0 : 1.0;
+            const double x_at = w->pe0x[p] + (ay - y0) * (w->pe1x[p] - w->pe0x[p]) / dy;
+            parity ^= straddle && (ax < x_at);
+            const int64_t owner = w->e_owner[w->poly_edges[p]];
+            if (p + 1 == w->npe || w->e_owner[w->poly_edges[p + 1]] != owner) {
+                if (parity) {
+                    best = 0.0;
+                    source = owner;
+                    break;
+                }
+                parity = 0;
+            }
+        }
+        const double reading = clip(best, ring->min_range, ring->max_range);
+        if (best > ring->max_range) {
+            readings[i] = INFINITY;
+            sources[i] = -1;
+        } else {
+            readings[i] = reading;
+            sources[i] = source;
+        }
+    }
+}
