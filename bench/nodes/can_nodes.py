@@ -3,7 +3,6 @@ frame on the Zenoh bus. All encoding goes through the DBC (bench.protocol.can_co
 
 from __future__ import annotations
 
-import contextlib
 import queue
 import threading
 from typing import Any
@@ -46,9 +45,12 @@ class FaultableSender:
     def _put(self, out: CanFrameOut) -> None:
         msg = can.Message(arbitration_id=out.frame_id, data=out.data, is_extended_id=False,
                           is_error_frame=out.is_error_frame)
-        # A full or erroring bus drops the frame, as a real controller's would.
-        with contextlib.suppress(can.CanError):
+        # A full or erroring bus drops the frame, as a real controller's would (try rather
+        # than contextlib.suppress: no context manager to build for every frame).
+        try:  # noqa: SIM105
             self.can_bus.send(msg)
+        except can.CanError:
+            pass
 
 
 class JoystickNode(Node):
@@ -59,7 +61,11 @@ class JoystickNode(Node):
 
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
-        self.codec = WheelchairCan()
+        codec = WheelchairCan()
+        self.frame_id = codec.frame_id("JOYSTICK_DEMAND")
+        # The demand sample's keys are the DBC's signal names (v_d, w_d).
+        self.signals = codec.payload_signals("JOYSTICK_DEMAND")
+        self.pack = codec.packer("JOYSTICK_DEMAND")
         self.counter = CounterSender()
         self.demand = ctx.bus.latest(keys.DRIVER_DEMAND)
         # Send-only: a filter on an ID nobody uses keeps the receive queue empty.
@@ -69,11 +75,10 @@ class JoystickNode(Node):
 
     def step(self, t: float) -> None:
         self.sender.flush(t)
-        d = self.demand.get() or {"v_d": 0.0, "w_d": 0.0}
-        frame_id, data = self.codec.encode(
-            "JOYSTICK_DEMAND", {"v_d": d["v_d"], "w_d": d["w_d"]}, self.counter.next()
-        )
-        self.sender.send("JOYSTICK_DEMAND", frame_id, data, t)
+        d = self.demand.get()
+        values = [d[s] for s in self.signals] if d is not None else [0.0] * len(self.signals)
+        self.sender.send("JOYSTICK_DEMAND", self.frame_id,
+                         self.pack(values, self.counter.next()), t)
 
     def stop(self) -> None:
         b = getattr(self, "can_bus", None)
@@ -103,6 +108,10 @@ class PowerModuleNode(Node):
         self.clock = ctx.options["clock"]
         self.state = ctx.bus.latest(keys.PLANT_STATE)
         self.command_id = self.codec.frame_id("MOTOR_COMMAND")
+        self.odometry_id = self.codec.frame_id("ODOMETRY")
+        # The plant state's keys are the DBC's signal names (v, w).
+        self.odometry_signals = self.codec.payload_signals("ODOMETRY")
+        self.pack_odometry = self.codec.packer("ODOMETRY")
         self.can_bus = ctx.can.bus(ctx.can_channel, can_filters=[
             {"can_id": self.command_id, "can_mask": 0x7FF, "extended": False}])
         self._lock = threading.Lock()
@@ -155,11 +164,11 @@ class PowerModuleNode(Node):
         self._tick += 1
         self.sender.flush(t)
         if self._tick % 2 == 1:
-            s = self.state.get() or {"v": 0.0, "w": 0.0}
-            frame_id, data = self.codec.encode(
-                "ODOMETRY", {"v": s["v"], "w": s["w"]}, self.odo_counter.next()
-            )
-            self.sender.send("ODOMETRY", frame_id, data, t)
+            s = self.state.get()
+            names = self.odometry_signals
+            values = [s[n] for n in names] if s is not None else [0.0] * len(names)
+            self.sender.send("ODOMETRY", self.odometry_id,
+                             self.pack_odometry(values, self.odo_counter.next()), t)
 
     def figures(self) -> dict[str, Any]:
         with self._lock:
@@ -191,6 +200,8 @@ class CanMonitorNode(Node):
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
         self.codec = WheelchairCan()
+        # Bus key of each (id, error frame?) seen so far.
+        self._keys: dict[tuple[int, bool], str] = {}
         self.frames: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
         self.can_bus = ctx.can.bus(ctx.can_channel)
         self.listeners: list[can.Listener] = [_QueueListener(self.frames)]
@@ -209,27 +220,33 @@ class CanMonitorNode(Node):
             self.notifier = can.Notifier(self.can_bus, self.listeners, timeout=0.05)
 
     def step(self, t: float) -> None:
-        while not self.frames.empty():
-            msg = self.frames.get()
-            self.ctx.bus.put(keys.CAN_FRAME.format(name=self._name(msg)), self._sample(msg))
+        frames, put, key_of = self.frames, self.ctx.bus.put, self._keys
+        while not frames.empty():
+            msg = frames.get()
+            kind = (msg.arbitration_id, msg.is_error_frame)
+            key = key_of.get(kind)
+            if key is None:
+                key = key_of[kind] = keys.CAN_FRAME.format(name=self._name(msg))
+            put(key, self._sample(msg))
 
     def _name(self, msg: can.Message) -> str:
         if msg.is_error_frame:
             return "ERROR"
-        try:
-            return self.codec.db.get_message_by_frame_id(msg.arbitration_id).name
-        except KeyError:
-            return f"0x{msg.arbitration_id:03X}"
+        name = self.codec.name_of(msg.arbitration_id)
+        return name if name is not None else f"0x{msg.arbitration_id:03X}"
 
     def _sample(self, msg: can.Message) -> dict[str, Any]:
+        data = bytes(msg.data)
         sample: dict[str, Any] = {
             "t": round(self.clock.epoch_to_sim(msg.timestamp), 6),
             "id": msg.arbitration_id,
-            "data": bytes(msg.data).hex(),
+            "data": data.hex(),
         }
-        frame = self.codec.decode(msg.arbitration_id, bytes(msg.data))
+        frame = self.codec.decode(msg.arbitration_id, data)
         if frame is not None:
-            sample.update(signals=frame.signals, counter=frame.counter, crc_ok=frame.crc_ok)
+            sample["signals"] = frame.signals
+            sample["counter"] = frame.counter
+            sample["crc_ok"] = frame.crc_ok
         return sample
 
     def stop(self) -> None:

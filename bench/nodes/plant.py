@@ -9,8 +9,9 @@ from bench.nodes.base import Node, RunContext
 from bench.plant.fmu import ChairModel, ChairState
 
 # The state's fields in declaration order (what dataclasses.asdict gives, without its
-# per-value deep copy: they are floats).
+# per-value deep copy: they are floats); ChairModel.advance returns them in this order.
 _STATE_FIELDS = tuple(f.name for f in fields(ChairState))
+_NO_COMMAND = {"v_cmd": 0.0, "w_cmd": 0.0}
 
 
 class PlantNode(Node):
@@ -28,7 +29,8 @@ class PlantNode(Node):
         self.cmd = ctx.bus.latest(keys.PLANT_CMD)
         self.param_changes = ctx.bus.queue("plant/parameter")
         self.slope = 0.0
-        self._publish(0.0, self.model.state())
+        state = self.model.state()
+        self._publish(0.0, [getattr(state, name) for name in _STATE_FIELDS])
 
     def step(self, t: float) -> None:
         while not self.param_changes.empty():  # mid-run changes (faults): slope, time constants
@@ -40,13 +42,13 @@ class PlantNode(Node):
         extra = self.ctx.faults.plant_step(t, self.model)
         if "slope" in extra:
             self.slope = float(extra["slope"])
-        cmd = self.cmd.get() or {"v_cmd": 0.0, "w_cmd": 0.0}
-        self.model.set_inputs(float(cmd["v_cmd"]), float(cmd["w_cmd"]), self.slope)
-        state = self.model.do_step(self.period)
-        self._publish(t + self.period, state)
+        cmd = self.cmd.get() or _NO_COMMAND
+        model = self.model
+        model.set_inputs(float(cmd["v_cmd"]), float(cmd["w_cmd"]), self.slope)
+        self._publish(t + self.period, model.advance(self.period))
 
-    def _publish(self, t: float, state: ChairState) -> None:
-        sample = {name: getattr(state, name) for name in _STATE_FIELDS}
+    def _publish(self, t: float, values: list[float]) -> None:
+        sample = dict(zip(_STATE_FIELDS, values, strict=True))
         sample["t"] = round(t, 6)
         self.ctx.bus.put(keys.PLANT_STATE, sample)
 

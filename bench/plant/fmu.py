@@ -29,12 +29,16 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
+    fmi2Boolean,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
+    fmi2Component,
     fmi2Real,
+    fmi2True,
     fmi2ValueReference,
+    fmi2Warning,
 )
 
 from bench import REPO_ROOT
@@ -154,6 +158,19 @@ class ChairModel:
             message = f"{instance_name}: fmi2Instantiate failed: {self._last_log()}"
             raise RuntimeError(message) from exc
         self._alive = True
+        # The three calls of every step, bound once straight to the library: fmpy's wrappers
+        # look the function up, check for a call logger and re-convert every argument (~2 us
+        # a call, as much as the FMU's ten substeps). Status codes are checked below.
+        dll = self._fmu.dll
+        self._component = self._fmu.component
+        self._c_set_real = _c_function(dll, "fmi2SetReal", [
+            fmi2Component, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t,
+            ctypes.POINTER(fmi2Real)])
+        self._c_get_real = _c_function(dll, "fmi2GetReal", [
+            fmi2Component, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t,
+            ctypes.POINTER(fmi2Real)])
+        self._c_do_step = _c_function(dll, "fmi2DoStep", [
+            fmi2Component, fmi2Real, fmi2Real, fmi2Boolean])
         try:
             self._start(self._initial_parameters)
         except Exception:
@@ -177,8 +194,8 @@ class ChairModel:
         self._require_alive()
         values = self._input_values
         values[0], values[1], values[2] = v_cmd, w_cmd, slope
-        self._call("set_inputs", self._fmu.fmi2SetReal, self._fmu.component,
-                   self._input_vr_array, len(values), values)
+        if self._c_set_real(self._component, self._input_vr_array, 3, values) > fmi2Warning:
+            raise ValueError(f"{self.instance_name}: set_inputs refused: {self._last_log()}")
 
     def set_parameter(self, name: str, value: float) -> None:
         """Change a parameter; tunable ones may change mid-run (x0, y0, heading0 only at reset)."""
@@ -201,17 +218,34 @@ class ChairModel:
 
     def do_step(self, h: float) -> ChairState:
         """Advance by h seconds from the current time and return the new state."""
+        return ChairState(*self.advance(h))
+
+    def advance(self, h: float) -> list[float]:
+        """Advance by h seconds; the new state as [t, *OUTPUT_NAMES] (do_step without the
+        ChairState, for a caller that steps every 10 ms)."""
         self._require_alive()
-        self._call("do_step", self._fmu.doStep, self._time, h)
-        return self.state()
+        try:
+            status = self._c_do_step(self._component, self._time, h, fmi2True)
+        except ctypes.ArgumentError as exc:
+            raise ValueError(f"{self.instance_name}: do_step: expected numbers, got "
+                             f"{(self._time, h)!r}") from exc
+        if status > fmi2Warning:
+            raise ValueError(f"{self.instance_name}: do_step refused: {self._last_log()}")
+        return self._read()
 
     def state(self) -> ChairState:
         """The current state (time and outputs)."""
         self._require_alive()
+        return ChairState(*self._read())
+
+    def _read(self) -> list[float]:
         values = self._state_values
-        self._fmu.fmi2GetReal(self._fmu.component, self._state_vrs, len(values), values)
-        self._time = values[0]
-        return ChairState(*values)
+        if self._c_get_real(self._component, self._state_vrs, len(values), values) > fmi2Warning:
+            raise ValueError(f"{self.instance_name}: reading the state refused: "
+                             f"{self._last_log()}")
+        out = values[:]
+        self._time = out[0]
+        return out
 
     @property
     def time(self) -> float:
@@ -349,6 +383,14 @@ class ChairModel:
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(callbacks))
         return callbacks
+
+
+def _c_function(dll: ctypes.CDLL, name: str, argtypes: list[Any]) -> Any:
+    """A fresh function pointer for `name` (not fmpy's: its argtypes are fmpy's business)."""
+    function = dll[name]
+    function.argtypes = argtypes
+    function.restype = ctypes.c_int
+    return function
 
 
 def _start_as_float(variable: Any) -> float:

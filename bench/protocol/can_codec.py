@@ -8,6 +8,7 @@ counter/CRC rules the DBC cannot express.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -69,23 +70,38 @@ class DecodedFrame:
 
 @dataclass(frozen=True)
 class _Layout:
-    """One message's encoding, worked out from the DBC once at start-up."""
+    """One message's encoding, worked out from the DBC once at start-up.
+
+    The bench sends and receives every frame through these tables: cantools' own encode and
+    decode cost ~10 us a call, shifting and masking Python ints from the DBC's layout ~2 us.
+    Only little-endian integer signals qualify; a message with any other kind of signal is
+    packed by cantools itself (`fast` False).
+    """
 
     message: Message
     payload: frozenset[str]
-    # (name, scale, offset, lowest raw, highest raw, "MESSAGE.signal") of each payload
-    # signal, in DBC order.
-    fields: tuple[tuple[str, float, float, int, int, str], ...]
+    # (name, scale, offset, lowest raw, highest raw, "MESSAGE.signal", bit shift, bit mask)
+    # of each payload signal, in DBC order.
+    fields: tuple[tuple[str, float, float, int, int, str, int, int], ...]
     # The frame with only the CRC signal set to c, as a little-endian integer: the CRC's
     # bits are its own, so OR-ing this into the body encoded with crc = 0 is the frame.
     crc_bits: tuple[int, ...]
+    fast: bool
+    counter_shift: int
+    crc_shift: int
+    # (name, bit shift, bit mask, sign bit or 0, scale, offset) of each payload signal in
+    # DBC order, for decoding; the scale and offset are the conversion's own objects so the
+    # arithmetic is cantools' (raw * scale + offset).
+    unpack: tuple[tuple[str, int, int, int, float, float], ...]
 
 
 def _layout(message: Message) -> _Layout:
     payload = frozenset(s.name for s in message.signals if s.name not in (COUNTER_SIGNAL,
                                                                          CRC_SIGNAL))
+    fast = all(s.byte_order == "little_endian" and not s.is_float for s in message.signals)
     fields = tuple(
-        (s.name, float(s.scale), float(s.offset), *_raw_limits(s), f"{message.name}.{s.name}")
+        (s.name, float(s.scale), float(s.offset), *_raw_limits(s), f"{message.name}.{s.name}",
+         s.start, (1 << s.length) - 1)
         for s in message.signals if s.name in payload
     )
     zeros = {s.name: 0 for s in message.signals}
@@ -94,7 +110,14 @@ def _layout(message: Message) -> _Layout:
                        "little")
         for c in range(256)
     )
-    return _Layout(message, payload, fields, crc_bits)
+    counter, crc = (message.get_signal_by_name(n) for n in (COUNTER_SIGNAL, CRC_SIGNAL))
+    unpack = tuple(
+        (s.name, s.start, (1 << s.length) - 1, (1 << (s.length - 1)) if s.is_signed else 0,
+         s.conversion.scale, s.conversion.offset)
+        for s in message.signals if s.name in payload
+    )
+    # The trailer is bytes 6 and 7, unsigned (WheelchairCan checks it when loading).
+    return _Layout(message, payload, fields, crc_bits, fast, counter.start, crc.start, unpack)
 
 
 class WheelchairCan:
@@ -116,7 +139,15 @@ class WheelchairCan:
                     f"{path}: message {message.name} must be {FRAME_LENGTH} bytes with "
                     f"'{COUNTER_SIGNAL}' and '{CRC_SIGNAL}' signals (DESIGN 4.1)"
                 )
+            trailer = [message.get_signal_by_name(n) for n in (COUNTER_SIGNAL, CRC_SIGNAL)]
+            if [(s.start, s.length, s.byte_order, s.is_signed) for s in trailer] != [
+                    (48, 8, "little_endian", False), (56, 8, "little_endian", False)]:
+                raise ValueError(
+                    f"{path}: message {message.name}: '{COUNTER_SIGNAL}' must be byte 6 and "
+                    f"'{CRC_SIGNAL}' byte 7, unsigned 8-bit Intel (DESIGN 4.1)"
+                )
         self._layouts: dict[str, _Layout] = {m.name: _layout(m) for m in self.db.messages}
+        self._layout_by_id = {lay.message.frame_id: lay for lay in self._layouts.values()}
 
     @property
     def message_names(self) -> list[str]:
@@ -162,19 +193,30 @@ class WheelchairCan:
             )
         if not 0 <= int(counter) <= 255 or int(counter) != counter:
             raise ValueError(f"{name}: counter must be an integer 0..255, got {counter!r}")
-        raw: dict[str, int] = {}
-        for signal_name, scale, offset, lo_raw, hi_raw, where in layout.fields:
-            raw[signal_name] = _scaled_to_raw(float(signals[signal_name]), scale, offset,
-                                              lo_raw, hi_raw, where)
-        raw[COUNTER_SIGNAL] = int(counter)
-        raw[CRC_SIGNAL] = 0
-        # Every raw value is already within its signal's range, so cantools' checks
-        # (strict) would only repeat them.
-        message = layout.message
-        body = message.encode(raw, scaling=False, padding=False, strict=False)
-        frame = int.from_bytes(body, "little") | layout.crc_bits[
-            crc8_sae_j1850(body[:CRC_COVERED_BYTES])]
-        return message.frame_id, frame.to_bytes(FRAME_LENGTH, "little")
+        return layout.message.frame_id, _pack(layout, [signals[f[0]] for f in layout.fields],
+                                              counter)
+
+    def packer(self, name: str) -> Callable[[Sequence[float], int], bytes]:
+        """A packer for message `name`: (payload values in DBC order, counter) -> 8 bytes.
+
+        The same bytes as `encode` without its per-call checks of the signal names: for a
+        node that sends one message every tick (the order is `payload_signals(name)`).
+        """
+        layout = self._layouts.get(name)
+        if layout is None:
+            self._message(name)
+        assert layout is not None
+        n = len(layout.fields)
+
+        def pack(values: Sequence[float], counter: int) -> bytes:
+            if len(values) != n:
+                raise ValueError(f"{name}: expected {n} values "
+                                 f"({', '.join(self.payload_signals(name))}), got {len(values)}")
+            if not 0 <= int(counter) <= 255 or int(counter) != counter:
+                raise ValueError(f"{name}: counter must be an integer 0..255, got {counter!r}")
+            return _pack(layout, values, counter)
+
+        return pack
 
     def decode(self, frame_id: int, data: bytes) -> DecodedFrame | None:
         """Unpack a received frame; None for an id outside the contract or a length other than 8.
@@ -182,18 +224,31 @@ class WheelchairCan:
         A frame whose CRC does not match is still decoded (crc_ok False) so callers can log
         what arrived; it is not valid and must not be acted on.
         """
-        message = self._by_id.get(frame_id)
-        if message is None or len(data) != FRAME_LENGTH:
+        layout = self._layout_by_id.get(frame_id)
+        if layout is None or len(data) != FRAME_LENGTH:
             return None
-        values = message.decode(bytes(data), decode_choices=False, scaling=True)
-        counter = int(values.pop(COUNTER_SIGNAL))
-        crc = int(values.pop(CRC_SIGNAL))
+        data = bytes(data)
+        if layout.fast:
+            frame = int.from_bytes(data, "little")
+            signals: dict[str, float] = {}
+            for name, shift, mask, sign, scale, offset in layout.unpack:
+                raw = (frame >> shift) & mask
+                if raw & sign:
+                    raw -= sign << 1
+                signals[name] = float(raw * scale + offset)
+            counter = (frame >> layout.counter_shift) & 0xFF
+            crc = (frame >> layout.crc_shift) & 0xFF
+        else:
+            values = layout.message.decode(data, decode_choices=False, scaling=True)
+            counter = int(values.pop(COUNTER_SIGNAL))
+            crc = int(values.pop(CRC_SIGNAL))
+            signals = {k: float(v) for k, v in values.items()}
         return DecodedFrame(
-            name=message.name,
+            name=layout.message.name,
             frame_id=frame_id,
-            signals={k: float(v) for k, v in values.items()},
+            signals=signals,
             counter=counter,
-            crc_ok=crc == crc8_sae_j1850(bytes(data[:CRC_COVERED_BYTES])),
+            crc_ok=crc == crc8_sae_j1850(data[:CRC_COVERED_BYTES]),
         )
 
     def _message(self, name: str) -> Message:
@@ -203,6 +258,28 @@ class WheelchairCan:
             raise ValueError(
                 f"unknown CAN message {name!r}; the contract has {', '.join(self._by_name)}"
             ) from None
+
+
+def _pack(layout: _Layout, values: Sequence[float], counter: int) -> bytes:
+    """The frame of `values` (payload signals in DBC order) with `counter` and its CRC."""
+    if not layout.fast:
+        raw = {f[0]: _scaled_to_raw(float(v), *f[1:6]) for f, v in zip(layout.fields, values,
+                                                                       strict=True)}
+        raw[COUNTER_SIGNAL] = int(counter)
+        raw[CRC_SIGNAL] = 0
+        # Every raw value is already within its signal's range, so cantools' checks
+        # (strict) would only repeat them.
+        body = layout.message.encode(raw, scaling=False, padding=False, strict=False)
+        frame = int.from_bytes(body, "little")
+    else:
+        frame = (int(counter) & 0xFF) << layout.counter_shift
+        for (_n, scale, offset, lo_raw, hi_raw, where, shift, mask), value in zip(
+                layout.fields, values, strict=True):
+            raw = _scaled_to_raw(float(value), scale, offset, lo_raw, hi_raw, where)
+            frame |= (raw & mask) << shift
+        body = frame.to_bytes(FRAME_LENGTH, "little")
+    frame |= layout.crc_bits[crc8_sae_j1850(body[:CRC_COVERED_BYTES])]
+    return frame.to_bytes(FRAME_LENGTH, "little")
 
 
 def _raw_limits(signal: Signal) -> tuple[int, int]:

@@ -8,10 +8,12 @@ bearings and distances. Both use pymavlink's generated `common` dialect for the 
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.generator.mavcrc import x25crc
 
 from bench.protocol.mavlink_framing import MavlinkFramer
 from bench.world.ring import MAX_RANGE_M, MIN_RANGE_M, SensorSpec, default_ring
@@ -117,6 +119,12 @@ class UltrasonicEncoder:
         self._sink = _ByteSink()
         self._mav = mavlink.MAVLink(self._sink, srcSystem=system_id, srcComponent=component_id)
         self._quaternions = [bearing_to_quaternion(s.bearing) for s in self.ring]
+        # The per-sensor constants of a DISTANCE_SENSOR, in its wire order after the three
+        # varying fields (time, distance; quality last), for packing scans without pymavlink.
+        self._constants = [
+            (spec.index, spec.fov, spec.fov, *q) for spec, q in zip(self.ring, self._quaternions,
+                                                                     strict=True)
+        ]
 
     def heartbeat(self) -> bytes:
         """One HEARTBEAT frame: an onboard controller, no autopilot, active."""
@@ -160,16 +168,51 @@ class UltrasonicEncoder:
             raise ValueError(f"quality: expected {n} values (one per sensor), got {len(quality)}")
         if not 0 <= int(time_boot_ms) <= 0xFFFFFFFF:
             raise ValueError(f"time_boot_ms must be 0..2**32-1, got {time_boot_ms}")
-        for k, spec in enumerate(self.ring):
-            q = QUALITY_GOOD if quality is None else int(quality[k])
+        qualities = [QUALITY_GOOD] * n if quality is None else [int(q) for q in quality]
+        for k, q in enumerate(qualities):
             if not 0 <= q <= 100:
                 raise ValueError(f"quality[{k}]: signal_quality must be 0..100, got {q}")
+        cms = [distance_to_cm(d) for d in distances_m]
+        mav = self._mav
+        if mav.signing.sign_outgoing:
+            return self._scan_frames_pymavlink(int(time_boot_ms), cms, qualities)
+        # Packed here rather than by pymavlink (an object, a header and a CRC object per
+        # message: ~20 us each): the same bytes, as tests/test_protocol_ultrasonic_fastpath.py
+        # checks against _scan_frames_pymavlink.
+        frames: list[bytes] = []
+        seq, system, component = mav.seq, mav.srcSystem, mav.srcComponent
+        boot = int(time_boot_ms)
+        for cm, q, (index, hfov, vfov, qw, qx, qy, qz) in zip(cms, qualities, self._constants,
+                                                               strict=True):
+            payload = _DISTANCE_SENSOR.pack(
+                boot, MIN_DISTANCE_CM, MAX_DISTANCE_CM, cm, mavlink.MAV_DISTANCE_SENSOR_ULTRASOUND,
+                index, mavlink.MAV_SENSOR_ROTATION_CUSTOM, COVARIANCE_UNKNOWN, hfov, vfov,
+                qw, qx, qy, qz, q)
+            # MAVLink 2 drops a payload's trailing zero bytes, keeping at least one.
+            payload = payload.rstrip(b"\0") or payload[:1]
+            head = _HEADER_V2.pack(mavlink.PROTOCOL_MARKER_V2, len(payload), 0, 0, seq, system,
+                                   component, _DISTANCE_SENSOR_ID & 0xFFFF,
+                                   _DISTANCE_SENSOR_ID >> 16)
+            body = head + payload
+            crc = x25crc(body[1:] + _DISTANCE_SENSOR_CRC_EXTRA).crc
+            frame = body + _CRC.pack(crc)
+            frames.append(frame)
+            seq = (seq + 1) % 256
+            mav.total_packets_sent += 1
+            mav.total_bytes_sent += len(frame)
+        mav.seq = seq
+        return frames
+
+    def _scan_frames_pymavlink(self, time_boot_ms: int, cms: Sequence[int],
+                               qualities: Sequence[int]) -> list[bytes]:
+        """scan_frames through pymavlink's own packer (signing on; and the tests' reference)."""
+        for k, spec in enumerate(self.ring):
             self._mav.send(
                 self._mav.distance_sensor_encode(
-                    time_boot_ms=int(time_boot_ms),
+                    time_boot_ms=time_boot_ms,
                     min_distance=MIN_DISTANCE_CM,
                     max_distance=MAX_DISTANCE_CM,
-                    current_distance=distance_to_cm(distances_m[k]),
+                    current_distance=cms[k],
                     type=mavlink.MAV_DISTANCE_SENSOR_ULTRASOUND,
                     id=spec.index,
                     orientation=mavlink.MAV_SENSOR_ROTATION_CUSTOM,
@@ -177,10 +220,17 @@ class UltrasonicEncoder:
                     horizontal_fov=spec.fov,
                     vertical_fov=spec.fov,  # a conical beam: as wide as it is high
                     quaternion=self._quaternions[k],
-                    signal_quality=q,
+                    signal_quality=qualities[k],
                 )
             )
         return self._sink.take_frames()
+
+
+_DISTANCE_SENSOR = mavlink.MAVLink_distance_sensor_message.unpacker
+_DISTANCE_SENSOR_ID = mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR
+_DISTANCE_SENSOR_CRC_EXTRA = bytes([mavlink.MAVLink_distance_sensor_message.crc_extra])
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
 
 
 def distance_to_cm(distance_m: float | None) -> int:
