@@ -117,13 +117,12 @@ class World:
     def distances(self, outline: np.ndarray) -> np.ndarray:
         """Signed distance from the convex outline to every obstacle, shape (len(obstacles),)."""
         outline = check_outline(outline)
-        screened = self._kernel_screen(outline)
-        if screened is None:
+        pack = self.packed()  # once: another thread may edit the world meanwhile
+        if not pack.source:
+            return np.zeros(0)
+        if len(outline) > kernel.HW_MAX_CORNERS:
             return self.reference_distances(outline)
-        signed, _, exact = screened
-        for k in exact:
-            signed[k] = exact[k].distance
-        return signed
+        return self._kernel_signed(outline, pack)[0]
 
     def reference_distances(self, outline: np.ndarray) -> np.ndarray:
         """``distances`` by the numpy reference implementation (the C kernel's oracle)."""
@@ -206,34 +205,41 @@ class World:
             signed[overlap] = -np.inf  # only the sign is wanted (collides)
         return signed, (exact, cand, vert_edge, tv, edge_corner, te)
 
-    def _kernel_screen(
-        self, outline: np.ndarray, depths: bool = True
-    ) -> tuple[np.ndarray, int, dict[int, Contact]] | None:
-        """The C screen of every obstacle: (signed, nearest index, exact contacts of overlaps).
+    def _kernel_screen(self, outline: np.ndarray, pack: PackedWorld) -> tuple:
+        """One C screen of every obstacle: (overlap count, rows, flags, nearest, contact, outline).
 
-        ``signed`` is -inf where the core overlaps (``exact`` then holds the exact
-        contact when ``depths``); the index is the first least of the screened values.
-        None: an outline longer than the kernel takes (the reference path then).
+        ``rows`` holds per obstacle the screened signed distance (-inf where the
+        core overlaps, ``flags`` set) and its closest candidate (worldkernel.h);
+        ``contact`` the nearest one's closest pair when nothing overlaps.
         """
-        if len(outline) > kernel.HW_MAX_CORNERS:
-            return None
-        pack = self.packed()
         view = kernel.world_view(pack)
-        rows, flags, best = view.rows_type(), view.flags_type(), ctypes.c_int64()
+        rows, flags = view.rows_type(), view.flags_type()
+        best, contact = ctypes.c_int64(), view.contact_type()
         outline = np.ascontiguousarray(outline)
         got = kernel.library().hw_clearance(
             view.address, outline.ctypes.data, len(outline), ctypes.addressof(rows),
-            ctypes.addressof(flags), ctypes.addressof(best),
+            ctypes.addressof(flags), ctypes.addressof(best), ctypes.addressof(contact),
         )
         if got < 0:
             _kernel_error(got)
-        signed = np.frombuffer(rows)[kernel.HW_SIGNED::kernel.HW_ROW][: view.count].copy()
+        return got, rows, flags, best.value, contact, outline
+
+    def _kernel_signed(
+        self, outline: np.ndarray, pack: PackedWorld, screen: tuple | None = None
+    ) -> tuple[np.ndarray, int, dict[int, Contact], tuple]:
+        """Signed distances by the kernel, the overlaps' depths (and contacts) exact."""
+        if screen is None:
+            screen = self._kernel_screen(outline, pack)
+        got, rows, flags = screen[:3]
+        count = len(pack.source)
+        signed = np.frombuffer(rows)[kernel.HW_SIGNED :: kernel.HW_ROW][:count].copy()
         exact: dict[int, Contact] = {}
-        if got and depths:
-            for k in np.flatnonzero(np.frombuffer(flags, dtype=np.int8)[: view.count]):
+        if got:
+            for k in np.flatnonzero(np.frombuffer(flags, dtype=np.int8)[:count]):
                 # The core overlaps the outline: the depth needs the exact (slower) path.
                 exact[int(k)] = obstacle_contact(outline, pack.source[k], int(k))
-        return signed, best.value, exact
+                signed[k] = exact[int(k)].distance
+        return signed, screen[3], exact, screen
 
     def clearance(self, outline: np.ndarray) -> Contact | None:
         """The obstacle nearest the outline with the exact points; None for an empty world."""
@@ -243,35 +249,22 @@ class World:
             return None
         if len(outline) > kernel.HW_MAX_CORNERS:
             return self.reference_clearance(outline)  # checks finiteness itself
-        view = kernel.world_view(pack)
-        lib = kernel.library()
-        rows, flags, best = view.rows_type(), view.flags_type(), ctypes.c_int64()
-        outline = np.ascontiguousarray(outline)
-        address = outline.ctypes.data
-        got = lib.hw_clearance(view.address, address, len(outline), ctypes.addressof(rows),
-                               ctypes.addressof(flags), ctypes.addressof(best))
-        if got < 0:
-            _kernel_error(got)
-        k = best.value
+        screen = self._kernel_screen(outline, pack)
+        got, rows, _, k, contact, outline = screen
         if got:
             # Overlaps: their depths take the exact (slower) path, then the least wins.
-            signed = np.frombuffer(rows)[kernel.HW_SIGNED::kernel.HW_ROW][: view.count].copy()
-            exact: dict[int, Contact] = {}
-            for j in np.flatnonzero(np.frombuffer(flags, dtype=np.int8)[: view.count]):
-                exact[int(j)] = obstacle_contact(outline, pack.source[j], int(j))
-                signed[j] = exact[int(j)].distance
+            signed, _, exact, _ = self._kernel_signed(outline, pack, screen)
             k = int(np.argmin(signed))
             if k in exact:
                 return exact[k]
-        out = (ctypes.c_double * 6)()
-        if lib.hw_contact(view.address, address, len(outline), ctypes.addressof(rows), k,
-                          ctypes.addressof(out)):
+            contact = kernel.view_contact(pack, outline, rows, k)
+        if contact[kernel.HW_CONTACT_OK]:
             return Contact(
                 obstacle_index=k,
                 distance=rows[kernel.HW_ROW * k + kernel.HW_SIGNED],
-                point_chair=(out[0], out[1]),
-                point_obstacle=(out[2], out[3]),
-                normal=(out[4], out[5]),
+                point_chair=(contact[0], contact[1]),
+                point_obstacle=(contact[2], contact[3]),
+                normal=(contact[4], contact[5]),
             )
         # Cores touching (no direction from a zero gap): the exact path.
         return obstacle_contact(outline, pack.source[k], k)
@@ -321,13 +314,13 @@ class World:
     def collides(self, outline: np.ndarray) -> bool:
         """True if the outline touches or overlaps any obstacle."""
         outline = check_outline(outline)
-        if not self.packed().source:
+        pack = self.packed()
+        if not pack.source:
             return False
-        screened = self._kernel_screen(outline, depths=False)
-        if screened is None:
+        if len(outline) > kernel.HW_MAX_CORNERS:
             return self.reference_collides(outline)
-        signed, k, _ = screened
-        return bool(signed[k] <= 0.0)  # -inf where a core overlaps
+        got, rows, _, k, _, _ = self._kernel_screen(outline, pack)
+        return bool(got) or rows[kernel.HW_ROW * k + kernel.HW_SIGNED] <= 0.0
 
     def reference_collides(self, outline: np.ndarray) -> bool:
         """``collides`` by the numpy reference implementation (the C kernel's oracle)."""

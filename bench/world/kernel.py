@@ -22,6 +22,7 @@ LIBRARY = HERE / "build" / "libworldkernel.so"
 # Mirrors worldkernel.h.
 HW_ROW = 5
 HW_SIGNED, HW_KIND, HW_INDEX, HW_SUB, HW_T = range(HW_ROW)
+HW_CONTACT, HW_CONTACT_OK = 7, 6
 HW_MAX_CORNERS = 64
 HW_ERR_CORNERS = -1
 HW_ERR_CONVEX = -2
@@ -83,7 +84,7 @@ def library() -> ctypes.CDLL:
                 )
             lib = ctypes.CDLL(str(LIBRARY))
             vp = ctypes.c_void_p
-            lib.hw_clearance.argtypes = [vp, vp, _N, vp, vp, vp]
+            lib.hw_clearance.argtypes = [vp, vp, _N, vp, vp, vp, vp]
             lib.hw_clearance.restype = ctypes.c_int
             lib.hw_contact.argtypes = [vp, vp, _N, vp, _N, vp]
             lib.hw_contact.restype = ctypes.c_int
@@ -145,6 +146,7 @@ class WorldView:
         # Per call, fresh output buffers (nodes on other threads may share the pack).
         self.rows_type = ctypes.c_double * (HW_ROW * max(count, 1))
         self.flags_type = ctypes.c_int8 * max(count, 1)
+        self.contact_type = ctypes.c_double * HW_CONTACT
 
 
 def world_view(pack: Any) -> WorldView:
@@ -153,6 +155,17 @@ def world_view(pack: Any) -> WorldView:
     if view is None:
         view = pack._kernel_view = WorldView(pack)
     return view
+
+
+def view_contact(pack: Any, outline: np.ndarray, rows: Any, k: int) -> Any:
+    """hw_contact for obstacle k (outline contiguous): point_chair, point_obstacle, normal, ok."""
+    view = world_view(pack)
+    contact = view.contact_type()
+    contact[HW_CONTACT_OK] = library().hw_contact(
+        view.address, outline.ctypes.data, len(outline), ctypes.addressof(rows), k,
+        ctypes.addressof(contact),
+    )
+    return contact
 
 
 class RingView:

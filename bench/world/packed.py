@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import functools
 import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -151,7 +152,7 @@ class PackedWorld:
         # Not strict: another thread (a fault injector) may append while we compare;
         # the next call then sees the new length.
         return len(obstacles) == len(self.source) and all(
-            a is b for a, b in zip(obstacles, self.source, strict=False)
+            map(operator.is_, obstacles, self.source)  # map: no generator frame per element
         )
 
 

@@ -29,7 +29,7 @@ static double max0(double x)
 }
 
 int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corners,
-                 double *rows, int8_t *overlap, int64_t *best)
+                 double *rows, int8_t *overlap, int64_t *best, double *contact)
 {
     const int64_t n = n_corners, count = w->n_obst;
     double ox[HW_MAX_CORNERS], oy[HW_MAX_CORNERS], adx[HW_MAX_CORNERS], ady[HW_MAX_CORNERS];
@@ -161,6 +161,10 @@ int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corn
             arg = k;
     }
     *best = arg;
+    /* The common case, nothing overlapping: the nearest one's closest pair in the same call. */
+    contact[HW_CONTACT_OK] = 0.0;
+    if (overlaps == 0 && count > 0)
+        contact[HW_CONTACT_OK] = hw_contact(w, outline, n_corners, rows, arg, contact);
     return overlaps;
 }
 

@@ -52,11 +52,16 @@ struct hw_ring {
     double min_range, max_range;
 };
 
+/* hw_contact's output: point_chair, point_obstacle, normal, then whether it is valid. */
+#define HW_CONTACT 7
+#define HW_CONTACT_OK 6
+
 /* Screens every obstacle against the outline (n_corners x 2, row-major). Fills
  * rows (n_obst x HW_ROW) and overlap (n_obst), sets *best to the first least
- * signed distance; returns how many obstacles overlap, or HW_ERR_*. */
+ * signed distance; returns how many obstacles overlap, or HW_ERR_*. When none
+ * overlaps, contact (HW_CONTACT) is hw_contact's for *best. */
 int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corners,
-                 double *rows, int8_t *overlap, int64_t *best);
+                 double *rows, int8_t *overlap, int64_t *best, double *contact);
 
 /* Obstacle k's closest pair from its row: out = point_chair, point_obstacle, normal.
  * Returns 0 when the cores touch (no direction: the caller takes the exact path). */
