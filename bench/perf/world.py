@@ -5,6 +5,8 @@ The world node calls ``World.clearance`` every 10 ms and the ultrasonic node
 variant, clearance while colliding, which takes the exact slow path, and a
 walking person moved before every clearance) on random mixed worlds of
 several sizes, and what share of one core they would take at those rates.
+The C kernels' numpy reference (``World.reference_clearance``,
+``SonarRing.reference_scan_with_sources``) is timed beside them, back to back.
 """
 
 from __future__ import annotations
@@ -79,7 +81,7 @@ def _row(label: str, count: int, times: tuple[np.ndarray, np.ndarray], rate_hz: 
 def main(args: argparse.Namespace) -> int:
     """Print the per-call cost of clearance, collides and scan for several world sizes."""
     total = args.seconds if getattr(args, "seconds", None) else 8.0
-    budget = total / (len(SIZES) * 6)
+    budget = total / (len(SIZES) * 8)
     rng = np.random.default_rng(1)
     poses = [(rng.uniform(-4, 4), rng.uniform(-4, 4), rng.uniform(-math.pi, math.pi))
              for _ in range(256)]
@@ -97,6 +99,9 @@ def main(args: argparse.Namespace) -> int:
         print(_row("clearance (apart)", count,
                    _time_calls(lambda i, w=world, a=apart: w.clearance(a[i % len(a)]), budget),
                    CLEARANCE_HZ))
+        print(_row("  numpy reference", count,
+                   _time_calls(lambda i, w=world, a=apart: w.reference_clearance(a[i % len(a)]),
+                               budget), CLEARANCE_HZ))
         if touching:
             print(_row("clearance (colliding)", count,
                        _time_calls(lambda i, w=world, t=touching: w.clearance(t[i % len(t)]),
@@ -114,6 +119,9 @@ def main(args: argparse.Namespace) -> int:
                    CLEARANCE_HZ))
         print(_row("scan exact", count,
                    _time_calls(lambda i, w=world: exact.scan(w, *pose(i)), budget), SCAN_HZ))
+        print(_row("  numpy reference", count,
+                   _time_calls(lambda i, w=world: exact.reference_scan_with_sources(w, *pose(i)),
+                               budget), SCAN_HZ))
         print(_row("scan rays (9 per beam)", count,
                    _time_calls(lambda i, w=world: fan.scan(w, *pose(i)), budget), SCAN_HZ))
     return 0

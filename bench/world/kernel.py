@@ -28,8 +28,8 @@ HW_ERR_CORNERS = -1
 HW_ERR_CONVEX = -2
 HW_ERR_FINITE = -3
 
-_D = ctypes.POINTER(ctypes.c_double)
-_I = ctypes.POINTER(ctypes.c_int64)
+# Pointers as plain addresses: setting a c_void_p field from an int is cheap.
+_D = _I = ctypes.c_void_p
 _N = ctypes.c_int64
 
 _WORLD_FIELDS: list[tuple[str, Any]] = [
@@ -95,52 +95,81 @@ def library() -> ctypes.CDLL:
     return _lib
 
 
-def _pointer(array: np.ndarray, keep: list, dtype: type) -> Any:
-    """A pointer to a contiguous copy of ``array`` (kept alive in ``keep``)."""
+def _pointer(array: np.ndarray, keep: list, dtype: type) -> int:
+    """The address of a contiguous copy of ``array`` (kept alive in ``keep``)."""
     flat = np.ascontiguousarray(array, dtype=dtype)
     if flat.size == 0:
         flat = np.zeros(1, dtype=dtype)  # a valid address the kernel never reads
     keep.append(flat)
-    return flat.ctypes.data_as(_I if dtype is np.int64 else _D)
+    return flat.ctypes.data
+
+
+# The struct's arrays by kind, in field order: each PackedWorld gets one contiguous float
+# buffer and one int buffer, and the fields point into them (one copy, not forty).
+_FLOATS = ("radius", "vx", "vy", "e0x", "e0y", "e1x", "e1y", "edx", "edy", "e_inv", "e_endx",
+           "e_endy", "pe0x", "pe0y", "pe1x", "pe1y", "seg_x", "seg_y", "seg_dx", "seg_dy",
+           "seg_r", "seg_inv", "disc_x", "disc_y", "disc_r", "side_x", "side_y", "side_dx",
+           "side_dy")
+_INTS = ("v_owner", "e_owner", "poly_edges", "seg_is_circle", "seg_owner", "disc_owner",
+         "side_owner")
+
+
+def _float_arrays(pack: Any) -> dict[str, np.ndarray]:
+    return {
+        "radius": pack.radius, "vx": pack.vx, "vy": pack.vy, "e0x": pack.e0x, "e0y": pack.e0y,
+        "e1x": pack.e1[:, 0], "e1y": pack.e1[:, 1], "edx": pack.edx, "edy": pack.edy,
+        "e_inv": pack.e_inv, "e_endx": pack.e_endx, "e_endy": pack.e_endy,
+        "pe0x": pack.poly_e0[:, 0], "pe0y": pack.poly_e0[:, 1],
+        "pe1x": pack.poly_e1[:, 0], "pe1y": pack.poly_e1[:, 1],
+        "seg_x": pack.seg_x, "seg_y": pack.seg_y, "seg_dx": pack.seg_dx, "seg_dy": pack.seg_dy,
+        "seg_r": pack.seg_r, "seg_inv": pack.seg_inv,
+        "disc_x": pack.disc_x, "disc_y": pack.disc_y, "disc_r": pack.disc_r,
+        "side_x": pack.side_x, "side_y": pack.side_y, "side_dx": pack.side_dx,
+        "side_dy": pack.side_dy,
+    }
+
+
+def _int_arrays(pack: Any) -> dict[str, np.ndarray]:
+    ids = np.arange(len(pack.source))
+    return {
+        "v_owner": np.repeat(ids, np.diff(pack.offsets["verts"]).astype(np.intp)),
+        "e_owner": np.repeat(ids, np.diff(pack.offsets["e0"]).astype(np.intp)),
+        "poly_edges": pack.poly_edges, "seg_is_circle": pack.seg_is_circle,
+        "seg_owner": pack.seg_owner, "disc_owner": pack.disc_owner,
+        "side_owner": pack.side_owner,
+    }
+
+
+def _concatenated(arrays: dict[str, np.ndarray], names: tuple[str, ...],
+                  dtype: type) -> tuple[np.ndarray, dict[str, int]]:
+    """One buffer holding the arrays back to back, and each one's address in it."""
+    parts = [arrays[name] for name in names]
+    # All 1-D already. The leading pad: an empty array still gets a valid address.
+    buffer = np.concatenate([np.zeros(1, dtype=dtype), *parts]).astype(dtype, copy=False)
+    base, step = buffer.ctypes.data, buffer.itemsize
+    addresses, at = {}, 1
+    for name, part in zip(names, parts, strict=True):
+        addresses[name] = base + step * at
+        at += part.size
+    return buffer, addresses
 
 
 class WorldView:
     """A PackedWorld as the C kernels read it: the struct, its address, and scratch types."""
 
     def __init__(self, pack: Any) -> None:
-        keep: list[np.ndarray] = []
-
-        def f(a: np.ndarray) -> Any:
-            return _pointer(a, keep, np.float64)
-
-        def i(a: np.ndarray) -> Any:
-            return _pointer(a, keep, np.int64)
-
+        # The int arrays depend only on the layout, which PackedWorld.replaced keeps: shared.
+        ints = pack._kernel_ints
+        if ints is None:
+            ints = pack._kernel_ints = _concatenated(_int_arrays(pack), _INTS, np.int64)
+        floats = _concatenated(_float_arrays(pack), _FLOATS, np.float64)
+        self._keep = (ints[0], floats[0])
         count = len(pack.source)
-        v_counts = np.diff(pack.offsets["verts"]).astype(np.intp)
-        e_counts = np.diff(pack.offsets["e0"]).astype(np.intp)
-        ids = np.arange(count)
-        e_owner = np.repeat(ids, e_counts)
         self.struct = HwWorld(
-            n_obst=count, radius=f(pack.radius),
-            nv=len(pack.vx), vx=f(pack.vx), vy=f(pack.vy), v_owner=i(np.repeat(ids, v_counts)),
-            ne=len(pack.e0x), e0x=f(pack.e0x), e0y=f(pack.e0y),
-            e1x=f(pack.e1[:, 0]), e1y=f(pack.e1[:, 1]), edx=f(pack.edx), edy=f(pack.edy),
-            e_inv=f(pack.e_inv), e_endx=f(pack.e_endx), e_endy=f(pack.e_endy),
-            e_owner=i(e_owner),
-            npe=len(pack.poly_edges), poly_edges=i(pack.poly_edges),
-            pe0x=f(pack.poly_e0[:, 0]), pe0y=f(pack.poly_e0[:, 1]),
-            pe1x=f(pack.poly_e1[:, 0]), pe1y=f(pack.poly_e1[:, 1]),
-            nseg=len(pack.seg_x), seg_x=f(pack.seg_x), seg_y=f(pack.seg_y),
-            seg_dx=f(pack.seg_dx), seg_dy=f(pack.seg_dy), seg_r=f(pack.seg_r),
-            seg_inv=f(pack.seg_inv), seg_is_circle=i(pack.seg_is_circle),
-            seg_owner=i(pack.seg_owner),
-            ndisc=len(pack.disc_x), disc_x=f(pack.disc_x), disc_y=f(pack.disc_y),
-            disc_r=f(pack.disc_r), disc_owner=i(pack.disc_owner),
-            nside=len(pack.side_x), side_x=f(pack.side_x), side_y=f(pack.side_y),
-            side_dx=f(pack.side_dx), side_dy=f(pack.side_dy), side_owner=i(pack.side_owner),
+            n_obst=count, nv=len(pack.vx), ne=len(pack.e0x), npe=len(pack.poly_edges),
+            nseg=len(pack.seg_x), ndisc=len(pack.disc_x), nside=len(pack.side_x),
+            **floats[1], **ints[1],
         )
-        self._keep = keep
         self.address = ctypes.addressof(self.struct)
         self.count = count
         # Per call, fresh output buffers (nodes on other threads may share the pack).
