@@ -169,16 +169,13 @@ def run_python_dut(tmp: Path, code: str, until_s: float,
     return out, escapes
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "KNOWN BUG, open in issue 9: about 1 run in 10 the two-thread DUT never finishes -- "
-    "virtual time reaches 3 s but the main thread's 1.5 s sleep is not woken (a race in "
-    "the preload's per-thread wait slots around thread start/exit). Single-threaded DUTs, "
-    "such as the reference controller, are not affected."))
 def test_two_threads_sleeping_at_once_share_virtual_time(lockstep_built, tmp_path) -> None:
     # A worker sleeps 1 s and the main thread 1.5 s from t = 0: together they take 1.5 s
     # of virtual time, not 2.5. The main thread sleeps longer on purpose: had it woken
     # first, its join() would wait on a lock (a futex, not interposed: README) while the
     # worker still slept, and virtual time could not move -- a race, not a property.
+    # (Once ~1 run in 10 hung here: one thread took the wake byte meant for both, the
+    # other woke late, and the runner jumped past the main thread's deadline; 60/60 since.)
     code = ("import threading, time\n"
             "t0 = time.monotonic()\n"
             "t = threading.Thread(target=time.sleep, args=(1.0,))\n"

@@ -175,6 +175,12 @@ class LockstepClock:
         target = round(t * NS)
         # The caller settled after its last step that fed the DUT (the runner does).
         while self.stuck is None:
+            if self._dut_running():
+                # A thread of a multi-threaded DUT woke after the last settle (a wake byte
+                # another thread took can still end its wait): its deadline is unknown
+                # until it blocks again, so moving on now could jump past it.
+                self.settle()
+                continue
             deadline = self._dut_deadline()
             if deadline > target:
                 break
@@ -309,6 +315,10 @@ class LockstepClock:
             with contextlib.suppress(BlockingIOError):
                 os.read(self._notify, 4096)
         self.figures["dut_wait_s"] += time.perf_counter() - t0
+
+    def _dut_running(self) -> bool:
+        return (self._dut is not None and self.page.state() == pg.STATE_RUNNING
+                and self._dut.poll() is None)
 
     def _dut_deadline(self) -> int:
         if self._dut is None or self._dut.poll() is not None:
