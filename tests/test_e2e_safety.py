@@ -84,18 +84,8 @@ def test_reference_controller_passes_all_six_safety_scenarios(bench_built, tmp_p
         assert (Path(r["run_dir"]) / "can.log").stat().st_size > 0
 
 
-def test_passthrough_controller_collides(bench_built, tmp_path) -> None:
-    passthrough = bench_built / "passthrough-dut"
-    out = tmp_path / "out"
-    proc = hilbench("run", str(SAFETY / "ahead.toml"), str(SAFETY / "behind.toml"),
-                    "--out", str(out), "--controller",
-                    f"{passthrough} --can {{can}} --ultrasonic {{ultrasonic}} --baud {{baud}}")
-    assert proc.returncode == 1, proc.stderr
-    for r in results(out):
-        assert verdicts(r)["collision"] is False, r
-        collision = next(v for v in r["verdicts"] if v["name"] == "collision")
-        assert collision["data"]["speed"] > 0.05  # it drove into the cylinder
-        assert "COLLISION" in collision["detail"]
+# The passthrough DUT's collisions: tests/test_lockstep_e2e.py (in lockstep; a 16 s
+# real-time twin here showed nothing more).
 
 
 def test_dut_that_exits_mid_run_gives_dut_exited(bench_built, tmp_path) -> None:
@@ -128,17 +118,17 @@ def test_invalid_scenario_exits_2_naming_the_field(tmp_path) -> None:
 
 
 def test_same_scenario_twice_side_by_side(bench_built, tmp_path) -> None:
-    procs = [subprocess.Popen([*HILBENCH, "run", str(SAFETY / "ahead.toml"), "--out",
-                               str(tmp_path / f"o{i}")], cwd=REPO_ROOT,
+    # In lockstep: two runs at once on two cores, each with its own namespace and clock.
+    procs = [subprocess.Popen([*HILBENCH, "run", str(SAFETY / "ahead.toml"), "--clock",
+                               "lockstep", "--out", str(tmp_path / f"o{i}")], cwd=REPO_ROOT,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for i in range(2)]
     outs = [p.communicate(timeout=600) for p in procs]
     a, b = (results(tmp_path / f"o{i}")[0] for i in range(2))
     assert a["run_id"] != b["run_id"]
     # Each run saw only its own traffic (checked below) and judged it the same way.
-    a2, b2 = rerun_degraded([a, b], tmp_path / "o")
-    assert a2["passed"] and b2["passed"], outs
-    assert verdicts(a2) == verdicts(b2)
+    assert a["passed"] and b["passed"], outs
+    assert verdicts(a) == verdicts(b) and a["metrics"] == b["metrics"]
     # Each run saw only its own traffic: one joystick stream, about 50 frames a second.
     for r in (a, b):
         joy = (Path(r["run_dir"]) / "can.log").read_text().count(" 101#")
@@ -185,8 +175,9 @@ def test_nodes_split_across_two_processes_give_the_same_verdicts(bench_built, tm
 
 def test_transparency_in_open_space(bench_built, tmp_path) -> None:
     out = tmp_path / "out"
-    hilbench("run", str(BUILTIN_DIR / "basic" / "open_space.toml"), "--out", str(out))
-    (run,) = rerun_degraded(results(out), out)
+    hilbench("run", str(BUILTIN_DIR / "basic" / "open_space.toml"), "--clock", "lockstep",
+             "--out", str(out))
+    (run,) = results(out)
     transparency = next(v for v in run["verdicts"] if v["name"] == "transparency")
     assert transparency["passed"], transparency
     assert transparency["data"]["checked"] > 300  # it really judged most of the run
