@@ -67,13 +67,14 @@ def recorded_out(root: Path, build: Path) -> Path:
     if "out" in _CACHE:
         return _CACHE["out"]
     root.mkdir(parents=True, exist_ok=True)
-    # One after the other: side by side on a 2-core runner, timing verdicts would fail.
+    # In lockstep: the files these tests read mean the same as in real time, sooner.
     for name, text, dut in (("slalom", SLALOM, "wheelchair-assist"),
                             ("crash", CRASH, "passthrough-dut")):
         scenario = root / f"{name}.toml"
         scenario.write_text(text)
         done = subprocess.run(
-            [*HILBENCH, "run", str(scenario), "--out", str(root / f"out-{name}"),
+            [*HILBENCH, "run", str(scenario), "--clock", "lockstep",
+             "--out", str(root / f"out-{name}"),
              "--controller", _controller(build, dut)],
             cwd=REPO_ROOT, capture_output=True, text=True, timeout=300)
         assert done.returncode in (0, 1), done.stderr
