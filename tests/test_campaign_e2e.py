@@ -45,6 +45,7 @@ seeds = [1, 2, 3]
 drivers = ["scenario", {FORWARD}]
 [run]
 duration = 2.0
+clock = "lockstep"
 [design]
 type = "lhs"
 budget = 24
@@ -68,6 +69,7 @@ seeds = [1]
 drivers = [{FORWARD}]
 [run]
 duration = 4.0
+clock = "lockstep"
 [design]
 type = "grid"
 budget = 4
