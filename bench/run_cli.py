@@ -79,6 +79,17 @@ def _faults(args: argparse.Namespace, scenarios: list) -> list[dict]:
     return extra
 
 
+def _check_distinct_names(scenarios: list) -> None:
+    """Runs live in runs/<name>-seed<N>: two scenarios of one name would share a folder."""
+    first: dict[str, Path] = {}
+    for s in scenarios:
+        if s.name in first and first[s.name] != s.path:
+            raise BadInput(f"{first[s.name]} and {s.path} are both scenario {s.name!r}: their "
+                           "runs would overwrite each other in --out; give one a different "
+                           "`name` (or file name), or run them with separate --out folders")
+        first.setdefault(s.name, s.path)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from bench.nodes.dut import DutCommandError, render_command
     from bench.reports.junit import write_junit
@@ -91,6 +102,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise BadInput(str(exc)) from None
     if not scenarios:
         raise BadInput(f"{' '.join(args.paths)}: no scenario files (*.toml) found")
+    _check_distinct_names(scenarios)
     _check_ultrasonic(args.ultrasonic)
     extra_faults = _faults(args, scenarios)
     controller = None if args.controller == "external" else args.controller

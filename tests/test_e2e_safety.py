@@ -117,6 +117,18 @@ def test_invalid_scenario_exits_2_naming_the_field(tmp_path) -> None:
     assert str(bad) in proc.stderr and "world.obstacles[0].radius" in proc.stderr
 
 
+def test_two_scenarios_of_one_name_are_refused_before_running(tmp_path) -> None:
+    # Both would record into runs/ahead-seed<N>: refused up front, naming both files.
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "ahead.toml").write_text((SAFETY / "ahead.toml").read_text())
+    a, b = tmp_path / "a" / "ahead.toml", tmp_path / "b" / "ahead.toml"
+    proc = hilbench("run", str(a), str(b), "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2
+    assert str(a) in proc.stderr and str(b) in proc.stderr and "name" in proc.stderr
+    assert not (tmp_path / "o" / "runs").exists()
+
+
 def test_same_scenario_twice_side_by_side(bench_built, tmp_path) -> None:
     # In lockstep: two runs at once on two cores, each with its own namespace and clock.
     procs = [subprocess.Popen([*HILBENCH, "run", str(SAFETY / "ahead.toml"), "--clock",
