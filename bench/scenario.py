@@ -183,13 +183,20 @@ def _obstacle(path: Path, table: Any, where: str) -> Obstacle:
     return obstacle
 
 
-def _check_driver(path: Path, spec: Mapping[str, Any]) -> None:
-    # Build the driver once now so a bad spec fails at load time (exit 2), not mid-run.
+def _check_driver(path: Path, spec: Mapping[str, Any], chair: Mapping[str, float]) -> None:
+    # Build the driver once now so a bad spec fails at load time (exit 2), not mid-run,
+    # against the ellipse of this scenario's chair (its v_max/w_max overrides included).
     from bench.drivers import DriverSpecError, make_driver
     from bench.drivers.base import Limits
 
+    defaults = Limits()
     try:
-        make_driver(spec, seed=0, limits=Limits(), where="driver")
+        limits = Limits(v_max=chair.get("v_max", defaults.v_max),
+                        w_max=chair.get("w_max", defaults.w_max))
+    except ValueError as exc:
+        raise ScenarioError(path, "chair.parameters", str(exc)) from None
+    try:
+        make_driver(spec, seed=0, limits=limits, where="driver")
     except DriverSpecError as exc:
         raise ScenarioError(path, "", str(exc)) from None
 
@@ -234,7 +241,7 @@ def load_scenario(path: Path | str) -> Scenario:
     driver = raw.get("driver")
     if not isinstance(driver, Mapping):
         raise ScenarioError(path, "driver", 'is required: a table such as {model = "keypress"}')
-    _check_driver(path, driver)
+    _check_driver(path, driver, chair.parameters)
 
     e = top.sub("expect")
     stop = e.sub("stop_clearance")

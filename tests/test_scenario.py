@@ -101,3 +101,24 @@ def test_discover_expands_folders_and_builtin_names(tmp_path: Path) -> None:
     assert len(discover(["safety"])) == 6
     with pytest.raises(ScenarioError, match="no such file or folder"):
         discover([tmp_path / "missing"])
+
+
+FAST_CHAIR = """
+duration = 2
+[chair.parameters]
+v_max = {v_max}
+[driver]
+model = "keypress"
+v_key = 0.9
+timeline = [{{ t = 0.0, keys = "up" }}]
+"""
+
+
+def test_driver_is_checked_against_this_scenarios_chair(tmp_path: Path) -> None:
+    # v_key 0.9 m/s is outside the default chair's 0.54 m/s ellipse but inside a faster one.
+    assert load_scenario(write(tmp_path, FAST_CHAIR.format(v_max=1.0))).chair.parameters == {
+        "v_max": 1.0}
+    with pytest.raises(ScenarioError, match=r"driver\.v_key.*<= 0\.6"):
+        load_scenario(write(tmp_path, FAST_CHAIR.format(v_max=0.6)))
+    with pytest.raises(ScenarioError, match=r"chair\.parameters"):
+        load_scenario(write(tmp_path, FAST_CHAIR.format(v_max=-1.0)))
