@@ -12,6 +12,9 @@
 
 #include "worldkernel.h"
 
+/* Relative margin of the ray screens: a quotient's rounding is ~1e-16. */
+#define PRUNE 1e-9
+
 /* np.clip(x, lo, hi) as numpy 2 evaluates it (keeps -0.0 and NaN). */
 static double clip(double x, double lo, double hi)
 {
@@ -139,10 +142,10 @@ int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corn
     for (int64_t p = 0; p < w->npe; p++) {
         const int64_t e = w->poly_edges[p];
         const double py = oy[0], y0 = w->e0y[e], y1 = y0 + w->edy[e];
-        const int straddle = (y0 > py) != (y1 > py);
-        const double dy = straddle ? w->edy[e] : 1.0;
-        const double x_at = w->e0x[e] + (py - y0) * w->edx[e] / dy;
-        parity ^= straddle && (ox[0] < x_at);
+        if ((y0 > py) != (y1 > py)) { /* straddles: only then can the ray cross it */
+            const double x_at = w->e0x[e] + (py - y0) * w->edx[e] / w->edy[e];
+            parity ^= ox[0] < x_at;
+        }
         if (p + 1 == w->npe || w->e_owner[w->poly_edges[p + 1]] != w->e_owner[e]) {
             if (parity)
                 overlap[w->e_owner[e]] = 1;
@@ -211,25 +214,34 @@ static double ray_hit(const struct hw_world *w, double ox, double oy, double ux,
         const double wx = ox - w->disc_x[d], wy = oy - w->disc_y[d], r = w->disc_r[d];
         const double b = wx * ux + wy * uy;
         const double disc = b * b - (wx * wx + wy * wy - r * r);
+        if (!(disc >= 0))
+            continue; /* a miss: the reference's inf, which never beats best */
         const double t = -b - sqrt(max0(disc));
-        const double hit = (disc >= 0 && t >= 0) ? t : INFINITY;
-        if (hit < best) {
-            best = hit;
+        if (t >= 0 && t < best) {
+            best = t;
             who = w->disc_owner[d];
         }
     }
     for (int64_t s = 0; s < w->nside; s++) {
         const double ex = w->side_dx[s], ey = w->side_dy[s];
-        double den = ux * ey - uy * ex;
-        const int parallel = fabs(den) <= 1e-15;
-        if (parallel)
-            den = 1.0;
+        const double den = ux * ey - uy * ex;
+        if (fabs(den) <= 1e-15)
+            continue; /* parallel: the reference's inf */
         const double wx = w->side_x[s] - ox, wy = w->side_y[s] - oy;
-        const double t = (wx * ey - wy * ex) / den;
-        const double lam = (wx * uy - wy * ux) / den;
-        const double hit = (!parallel && t >= 0 && lam >= 0 && lam <= 1) ? t : INFINITY;
-        if (hit < best) {
-            best = hit;
+        const double num_t = wx * ey - wy * ex, num_lam = wx * uy - wy * ux;
+        /* Division-free screen: skip only what is clearly (by PRUNE, far beyond one
+         * rounding of the quotient) behind, off the side, or no nearer than best. */
+        const double sign = den > 0 ? 1.0 : -1.0, mag = fabs(den);
+        const double lam_s = sign * num_lam, t_s = sign * num_t;
+        if (lam_s < -PRUNE * mag || lam_s > (1.0 + PRUNE) * mag || t_s < -PRUNE * mag ||
+            t_s > best * mag * (1.0 + PRUNE))
+            continue;
+        const double t = num_t / den;
+        if (!(t >= 0 && t < best))
+            continue; /* behind, or no nearer than the best so far: lam cannot matter */
+        const double lam = num_lam / den;
+        if (lam >= 0 && lam <= 1) {
+            best = t;
             who = w->side_owner[s];
         }
     }
@@ -287,10 +299,10 @@ void hw_scan(const struct hw_world *w, const struct hw_ring *ring, double x, dou
         int parity = 0;
         for (int64_t p = 0; p < w->npe; p++) {
             const double y0 = w->pe0y[p], y1 = w->pe1y[p];
-            const int straddle = (y0 > ay) != (y1 > ay);
-            const double dy = straddle ? y1 - y0 : 1.0;
-            const double x_at = w->pe0x[p] + (ay - y0) * (w->pe1x[p] - w->pe0x[p]) / dy;
-            parity ^= straddle && (ax < x_at);
+            if ((y0 > ay) != (y1 > ay)) { /* straddles: only then can the ray cross it */
+                const double x_at = w->pe0x[p] + (ay - y0) * (w->pe1x[p] - w->pe0x[p]) / (y1 - y0);
+                parity ^= ax < x_at;
+            }
             const int64_t owner = w->e_owner[w->poly_edges[p]];
             if (p + 1 == w->npe || w->e_owner[w->poly_edges[p + 1]] != owner) {
                 if (parity) {
