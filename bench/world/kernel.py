@@ -142,40 +142,62 @@ def _int_arrays(pack: Any) -> dict[str, np.ndarray]:
 
 def _concatenated(arrays: dict[str, np.ndarray], names: tuple[str, ...],
                   dtype: type) -> tuple[np.ndarray, dict[str, int]]:
-    """One buffer holding the arrays back to back, and each one's address in it."""
+    """One buffer holding the arrays back to back, and each one's element offset in it."""
     parts = [arrays[name] for name in names]
     # All 1-D already. The leading pad: an empty array still gets a valid address.
     buffer = np.concatenate([np.zeros(1, dtype=dtype), *parts]).astype(dtype, copy=False)
-    base, step = buffer.ctypes.data, buffer.itemsize
-    addresses, at = {}, 1
+    offsets, at = {}, 1
     for name, part in zip(names, parts, strict=True):
-        addresses[name] = base + step * at
+        offsets[name] = at
         at += part.size
-    return buffer, addresses
+    return buffer, offsets
+
+
+class _Layout:
+    """What depends only on a pack's layout (kept by PackedWorld.replaced, so shared by
+    the packs of a walking person): the int arrays, the float arrays' offsets, the
+    struct with everything but the float pointers, the output buffer types."""
+
+    def __init__(self, pack: Any) -> None:
+        self.ints, int_offsets = _concatenated(_int_arrays(pack), _INTS, np.int64)
+        floats = _concatenated(_float_arrays(pack), _FLOATS, np.float64)[1]
+        self.float_offsets = list(floats.items())
+        base = self.ints.ctypes.data
+        count = len(pack.source)
+        self.template = HwWorld(
+            n_obst=count, nv=len(pack.vx), ne=len(pack.e0x), npe=len(pack.poly_edges),
+            nseg=len(pack.seg_x), ndisc=len(pack.disc_x), nside=len(pack.side_x),
+            **{name: base + 8 * at for name, at in int_offsets.items()},
+        )
+        self.count = count
+        # Per call, fresh output buffers (nodes on other threads may share the pack).
+        self.rows_type = ctypes.c_double * (HW_ROW * max(count, 1))
+        self.flags_type = ctypes.c_int8 * max(count, 1)
 
 
 class WorldView:
     """A PackedWorld as the C kernels read it: the struct, its address, and scratch types."""
 
     def __init__(self, pack: Any) -> None:
-        # The int arrays depend only on the layout, which PackedWorld.replaced keeps: shared.
-        ints = pack._kernel_ints
-        if ints is None:
-            ints = pack._kernel_ints = _concatenated(_int_arrays(pack), _INTS, np.int64)
-        floats = _concatenated(_float_arrays(pack), _FLOATS, np.float64)
-        self._keep = (ints[0], floats[0])
-        count = len(pack.source)
-        self.struct = HwWorld(
-            n_obst=count, nv=len(pack.vx), ne=len(pack.e0x), npe=len(pack.poly_edges),
-            nseg=len(pack.seg_x), ndisc=len(pack.disc_x), nside=len(pack.side_x),
-            **floats[1], **ints[1],
-        )
-        self.address = ctypes.addressof(self.struct)
-        self.count = count
-        # Per call, fresh output buffers (nodes on other threads may share the pack).
-        self.rows_type = ctypes.c_double * (HW_ROW * max(count, 1))
-        self.flags_type = ctypes.c_int8 * max(count, 1)
-        self.contact_type = ctypes.c_double * HW_CONTACT
+        layout = pack._kernel_layout
+        if layout is None:
+            layout = pack._kernel_layout = _Layout(pack)
+        arrays = _float_arrays(pack)
+        floats = np.concatenate([_PAD, *(arrays[name] for name in _FLOATS)])
+        base = floats.ctypes.data
+        struct = HwWorld.from_buffer_copy(layout.template)
+        for name, at in layout.float_offsets:
+            setattr(struct, name, base + 8 * at)
+        self._keep = (layout.ints, floats)
+        self.struct = struct
+        self.address = ctypes.addressof(struct)
+        self.count = layout.count
+        self.rows_type, self.flags_type = layout.rows_type, layout.flags_type
+        self.contact_type = _CONTACT
+
+
+_PAD = np.zeros(1)
+_CONTACT = ctypes.c_double * HW_CONTACT
 
 
 def world_view(pack: Any) -> WorldView:

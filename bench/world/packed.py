@@ -102,7 +102,7 @@ class PackedWorld:
         poly_counts = e_counts[closed]
         self.poly_start = np.concatenate([[0], np.cumsum(poly_counts)[:-1]]).astype(np.intp) \
             if len(poly_counts) else np.zeros(0, np.intp)
-        self._kernel_ints = None  # the C kernels' layout arrays (kernel.py): kept by replaced()
+        self._kernel_layout = None  # the C kernels' layout (kernel.py): kept by replaced()
         self._derive()
 
     def _derive(self) -> None:
