@@ -5,7 +5,9 @@
  * order, so the results agree to the last bit on IEEE doubles (built with
  * -ffp-contract=off: a fused multiply-add would round differently). Ties are
  * broken as numpy's argmin does: the first minimum wins (strict less-than).
- * The arrays are PackedWorld's (packed.py), made contiguous by kernel.py.
+ * Where the C skips work the reference does (a ray's miss, a candidate that is
+ * provably no nearer), the skipped value could not have won, so nothing changes.
+ * The arrays are PackedWorld's (packed.py), copied into one buffer by kernel.py.
  */
 #include <math.h>
 #include <stdint.h>
