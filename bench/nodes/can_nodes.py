@@ -242,11 +242,9 @@ class CanMonitorNode(Node):
             "id": msg.arbitration_id,
             "data": data.hex(),
         }
-        frame = self.codec.decode(msg.arbitration_id, data)
-        if frame is not None:
-            sample["signals"] = frame.signals
-            sample["counter"] = frame.counter
-            sample["crc_ok"] = frame.crc_ok
+        fields = self.codec.unpack(msg.arbitration_id, data)
+        if fields is not None:
+            sample["signals"], sample["counter"], sample["crc_ok"] = fields
         return sample
 
     def stop(self) -> None:

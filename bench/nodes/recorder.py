@@ -1,36 +1,36 @@
 """Recorder: every sample on the run's bus, in arrival order, into `bus.jsonl`.
 
-One JSON object per line, `{"key": ..., "p": payload}`; lines are flushed every
-step so a crash loses at most 10 ms of the record.
+One JSON object per line, `{"key": ..., "p": payload}` (bench.recording.bus_log). Every
+BATCH_STEPS steps the samples go, pickled, down a pipe to a writer process that turns
+them into lines and flushes them: JSON costs ~3 us a sample, pickle ~1, and the writer
+(at a lower priority) runs while the bench waits for the DUT. A crash of the bench loses
+at most the last BATCH_STEPS steps (50 ms; the writer drains the pipe before it exits).
+If the writer cannot start or dies, the recorder writes the file itself, whole, from the
+samples it holds.
 """
 
 from __future__ import annotations
 
-import json
-import queue
+import contextlib
+import fcntl
+import os
+import subprocess
+import sys
 from collections import defaultdict
-from collections.abc import Callable
-from json.encoder import c_make_encoder, encode_basestring_ascii
-from typing import Any
+from pathlib import Path
+from typing import IO, Any
 
 from bench.nodes.base import Node, RunContext
+from bench.recording import bus_log
+from bench.recording.bus_log import BUS_LOG, LineFormatter, pack_batch
 
-_COMPACT = json.JSONEncoder(separators=(",", ":"))
-
-
-def _payload_encoder() -> Callable[[Any], str]:
-    """json.dumps(p, separators=(",", ":")) of a payload, byte for byte, made cheaper.
-
-    JSONEncoder.encode builds a new C encoder on every call (a third of the cost of a
-    bus sample); this one is built once, with the same settings (ASCII, NaN allowed, keys
-    in insertion order). It keeps no record of the containers it is inside: payloads are
-    fresh trees of dicts, lists and scalars, never circular.
-    """
-    if c_make_encoder is None:  # an interpreter without the C accelerator
-        return _COMPACT.encode
-    encode = c_make_encoder(None, _COMPACT.default, encode_basestring_ascii, None, ":", ",",
-                            False, False, True)
-    return lambda payload: "".join(encode(payload, 0))
+#: Steps of samples per batch: each batch wakes the writer, which costs the bench a
+#: context switch or two (measured: one batch a step made the recorder 2x slower).
+BATCH_STEPS = 5
+#: The writer's pipe: room for seconds of samples, so a busy writer never stalls a step.
+PIPE_BYTES = 1 << 20
+#: How long stop() waits for the writer to finish the file.
+WRITER_EXIT_S = 60.0
 
 
 class RecorderNode(Node):
@@ -40,31 +40,95 @@ class RecorderNode(Node):
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
         self.samples = ctx.bus.queue("**")
-        self.file = open(ctx.run_dir / "bus.jsonl", "w", encoding="utf-8")  # noqa: SIM115
+        self.path: Path = ctx.run_dir / BUS_LOG
         self.series: dict[str, list[dict[str, Any]]] = defaultdict(list)
-        self._encode = _payload_encoder()
-        # '{"key":"<key>","p":' of each key seen: the line is that, the payload and "}".
-        self._heads: dict[str, str] = {}
+        #: Every sample in order, for rewriting the file if the writer fails.
+        self.rows: list[tuple[str, Any]] = []
+        self._sent = 0  # rows handed to the writer (or written here) so far
+        self._steps = 0
+        self._writer: subprocess.Popen[bytes] | None = None
+        self._file: IO[str] | None = None  # set when the recorder writes the file itself
+        self._formatter = LineFormatter()
+        self._stopped = False
+        try:
+            self._writer = subprocess.Popen(
+                [sys.executable, "-I", bus_log.__file__, str(self.path)],
+                stdin=subprocess.PIPE)
+        except OSError as exc:
+            self._write_here(f"the bus.jsonl writer did not start ({exc})")
+            return
+        assert self._writer.stdin is not None
+        with contextlib.suppress(OSError):
+            fcntl.fcntl(self._writer.stdin.fileno(), fcntl.F_SETPIPE_SZ, PIPE_BYTES)
 
     def step(self, t: float) -> None:
-        out: list[str] = []
-        get, series, encode, heads = self.samples.get_nowait, self.series, self._encode, self._heads
-        while True:
-            try:
-                key, payload = get()
-            except queue.Empty:
-                break
-            series[key].append(payload)
-            head = heads.get(key)
-            if head is None:
-                head = heads[key] = '{"key":' + encode_basestring_ascii(key) + ',"p":'
-            out.append(head + encode(payload) + "}\n")
-        if out:
-            self.file.write("".join(out))
-            self.file.flush()
+        self._take()
+        self._steps += 1
+        if self._steps % BATCH_STEPS == 0:
+            self._send()
+
+    def _take(self) -> None:
+        samples, rows, series = self.samples, self.rows, self.series
+        while not samples.empty():
+            row = samples.get()
+            rows.append(row)
+            series[row[0]].append(row[1])
+
+    def _send(self) -> None:
+        """Hand the rows not yet sent to the writer (or write them here)."""
+        if self._sent == len(self.rows):
+            return
+        batch = self.rows[self._sent:]
+        self._sent = len(self.rows)
+        if self._file is not None:
+            self._file.write(self._formatter.lines(batch))
+            self._file.flush()
+            return
+        assert self._writer is not None and self._writer.stdin is not None
+        try:
+            _write_all(self._writer.stdin.fileno(), pack_batch(batch))
+        except OSError as exc:
+            self._write_here(f"the bus.jsonl writer went away ({exc})")
+
+    def _write_here(self, why: str) -> None:
+        """From now on write bus.jsonl in this process, starting over with every sample."""
+        print(f"recorder: {why}; writing {self.path} in the bench process", file=sys.stderr)
+        self._end_writer(kill=True)
+        self._file = open(self.path, "w", encoding="utf-8")  # noqa: SIM115 - closed in stop()
+        self._file.write(self._formatter.lines(self.rows[:self._sent]))
+        self._file.flush()
+
+    def _end_writer(self, kill: bool) -> int | None:
+        """Close the writer's pipe and wait for it; its exit status (None if there was none)."""
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return None
+        with contextlib.suppress(OSError):
+            if writer.stdin is not None:
+                writer.stdin.close()
+        if kill:
+            writer.kill()
+        try:
+            return writer.wait(timeout=WRITER_EXIT_S)
+        except subprocess.TimeoutExpired:
+            writer.kill()
+            return writer.wait()
 
     def stop(self) -> None:
-        f = getattr(self, "file", None)
-        if f is not None and not f.closed:
-            self.step(0.0)
-            f.close()
+        if self._stopped or not hasattr(self, "rows"):
+            return
+        self._stopped = True
+        self._take()
+        self._send()
+        if self._writer is not None:
+            status = self._end_writer(kill=False)
+            if status != 0:
+                self._write_here(f"the bus.jsonl writer exited with status {status}")
+        if self._file is not None:
+            self._file.close()
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]

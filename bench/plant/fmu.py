@@ -160,17 +160,19 @@ class ChairModel:
         self._alive = True
         # The three calls of every step, bound once straight to the library: fmpy's wrappers
         # look the function up, check for a call logger and re-convert every argument (~2 us
-        # a call, as much as the FMU's ten substeps). Status codes are checked below.
+        # a call, as much as the FMU's ten substeps). Without argtypes every argument must be
+        # a ctypes object of the C type (made here, the doubles updated in place): a wrong
+        # one would not be caught. Status codes are checked by the callers.
         dll = self._fmu.dll
-        self._component = self._fmu.component
-        self._c_set_real = _c_function(dll, "fmi2SetReal", [
-            fmi2Component, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t,
-            ctypes.POINTER(fmi2Real)])
-        self._c_get_real = _c_function(dll, "fmi2GetReal", [
-            fmi2Component, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t,
-            ctypes.POINTER(fmi2Real)])
-        self._c_do_step = _c_function(dll, "fmi2DoStep", [
-            fmi2Component, fmi2Real, fmi2Real, fmi2Boolean])
+        self._component = fmi2Component(self._fmu.component)
+        self._c_set_real = _c_function(dll, "fmi2SetReal")
+        self._c_get_real = _c_function(dll, "fmi2GetReal")
+        self._c_do_step = _c_function(dll, "fmi2DoStep")
+        self._n_inputs = ctypes.c_size_t(len(INPUT_NAMES))
+        self._n_state = ctypes.c_size_t(len(state_names))
+        self._step_from = fmi2Real()
+        self._step_size = fmi2Real()
+        self._no_set_state = fmi2Boolean(fmi2True)
         try:
             self._start(self._initial_parameters)
         except Exception:
@@ -194,7 +196,8 @@ class ChairModel:
         self._require_alive()
         values = self._input_values
         values[0], values[1], values[2] = v_cmd, w_cmd, slope
-        if self._c_set_real(self._component, self._input_vr_array, 3, values) > fmi2Warning:
+        status = self._c_set_real(self._component, self._input_vr_array, self._n_inputs, values)
+        if status > fmi2Warning:
             raise ValueError(f"{self.instance_name}: set_inputs refused: {self._last_log()}")
 
     def set_parameter(self, name: str, value: float) -> None:
@@ -225,10 +228,13 @@ class ChairModel:
         ChairState, for a caller that steps every 10 ms)."""
         self._require_alive()
         try:
-            status = self._c_do_step(self._component, self._time, h, fmi2True)
-        except ctypes.ArgumentError as exc:
+            self._step_size.value = h
+        except TypeError as exc:
             raise ValueError(f"{self.instance_name}: do_step: expected numbers, got "
                              f"{(self._time, h)!r}") from exc
+        self._step_from.value = self._time
+        status = self._c_do_step(self._component, self._step_from, self._step_size,
+                                 self._no_set_state)
         if status > fmi2Warning:
             raise ValueError(f"{self.instance_name}: do_step refused: {self._last_log()}")
         return self._read()
@@ -240,7 +246,7 @@ class ChairModel:
 
     def _read(self) -> list[float]:
         values = self._state_values
-        if self._c_get_real(self._component, self._state_vrs, len(values), values) > fmi2Warning:
+        if self._c_get_real(self._component, self._state_vrs, self._n_state, values) > fmi2Warning:
             raise ValueError(f"{self.instance_name}: reading the state refused: "
                              f"{self._last_log()}")
         out = values[:]
@@ -385,10 +391,9 @@ class ChairModel:
         return callbacks
 
 
-def _c_function(dll: ctypes.CDLL, name: str, argtypes: list[Any]) -> Any:
-    """A fresh function pointer for `name` (not fmpy's: its argtypes are fmpy's business)."""
+def _c_function(dll: ctypes.CDLL, name: str) -> Any:
+    """A fresh function pointer for `name` returning a status (fmpy's own stays as it is)."""
     function = dll[name]
-    function.argtypes = argtypes
     function.restype = ctypes.c_int
     return function
 

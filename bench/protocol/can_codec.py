@@ -224,6 +224,16 @@ class WheelchairCan:
         A frame whose CRC does not match is still decoded (crc_ok False) so callers can log
         what arrived; it is not valid and must not be acted on.
         """
+        fields = self.unpack(frame_id, data)
+        if fields is None:
+            return None
+        signals, counter, crc_ok = fields
+        return DecodedFrame(name=self._layout_by_id[frame_id].message.name, frame_id=frame_id,
+                            signals=signals, counter=counter, crc_ok=crc_ok)
+
+    def unpack(self, frame_id: int, data: bytes) -> tuple[dict[str, float], int, bool] | None:
+        """`decode` as (signals, counter, crc_ok), without the DecodedFrame: for every frame
+        the bench receives."""
         layout = self._layout_by_id.get(frame_id)
         if layout is None or len(data) != FRAME_LENGTH:
             return None
@@ -243,13 +253,7 @@ class WheelchairCan:
             counter = int(values.pop(COUNTER_SIGNAL))
             crc = int(values.pop(CRC_SIGNAL))
             signals = {k: float(v) for k, v in values.items()}
-        return DecodedFrame(
-            name=layout.message.name,
-            frame_id=frame_id,
-            signals=signals,
-            counter=counter,
-            crc_ok=crc == crc8_sae_j1850(data[:CRC_COVERED_BYTES]),
-        )
+        return signals, counter, crc == crc8_sae_j1850(data[:CRC_COVERED_BYTES])
 
     def _message(self, name: str) -> Message:
         try:
