@@ -173,3 +173,18 @@ def test_missing_library_names_the_make_command(monkeypatch, tmp_path) -> None:
         world.clearance(chair_outline(0.0, 0.0, 0.0))
     with pytest.raises(kernel.WorldKernelMissing, match=r"make -C bench/world"):
         SonarRing().scan(world, 0.0, 0.0, 0.0)
+
+
+def test_a_world_still_copies_and_pickles() -> None:
+    # The kernel's view holds raw addresses; copies and unpickled worlds make their own.
+    import copy
+    import pickle
+
+    world = World([Circle(2.0, 0.0, 0.3), Segment(-1.0, 1.0, 3.0, 1.0, 0.2)])
+    outline = chair_outline(0.0, 0.0, 0.2)
+    want = world.clearance(outline)
+    SonarRing().scan(world, 0.0, 0.0, 0.2)
+    for other in (copy.deepcopy(world), pickle.loads(pickle.dumps(world))):
+        assert other.clearance(outline) == want
+        assert np.array_equal(SonarRing().scan(other, 0.0, 0.0, 0.2),
+                              SonarRing().scan(world, 0.0, 0.0, 0.2))

@@ -126,6 +126,13 @@ class PackedWorld:
         self.seg_inv = np.where(denom > 0, 1.0 / np.where(denom > 0, denom, 1.0), 0.0)
         self._kernel_view = None  # the C kernels' view (kernel.world_view), made on first use
 
+    def __getstate__(self) -> dict:
+        # The kernel's view holds raw addresses (ctypes refuses to pickle those, and
+        # they would be meaningless elsewhere): a copy or an unpickled pack makes its own.
+        state = self.__dict__.copy()
+        state["_kernel_view"] = state["_kernel_layout"] = None
+        return state
+
     def replaced(self, index: int, obstacle: Obstacle) -> PackedWorld | None:
         """A copy with obstacle ``index`` swapped, or None if its layout differs."""
         old, new = _parts(self.source[index]), _parts(obstacle)
@@ -135,6 +142,7 @@ class PackedWorld:
             return None
         # Copy on write: a node on another thread may still be reading this pack.
         patched = copy.copy(self)
+        patched._kernel_layout = self._kernel_layout  # same layout (copy drops kernel state)
         patched.source = (*self.source[:index], obstacle, *self.source[index + 1 :])
         for base in _BASES:
             lo, hi = self.offsets[base][index], self.offsets[base][index + 1]
