@@ -3,16 +3,17 @@ when the writer dies, and after the bench itself is killed."""
 
 from __future__ import annotations
 
+import enum
 import io
 import json
 import math
 import os
-import queue
 import random
 import signal
 import subprocess
 import sys
 import textwrap
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -28,14 +29,18 @@ _DUMPS = json.JSONEncoder(separators=(",", ":")).encode
 
 
 class _Bus:
-    """The one call the recorder makes on the run's bus."""
+    """The one call the recorder makes on the run's bus; put() plays the other nodes."""
 
     def __init__(self) -> None:
-        self.q: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        self.handlers: list[Callable[[str, Any], None]] = []
 
-    def queue(self, suffix: str) -> queue.SimpleQueue[tuple[str, Any]]:
+    def subscribe(self, suffix: str, handler: Callable[[str, Any], None]) -> None:
         assert suffix == "**"
-        return self.q
+        self.handlers.append(handler)
+
+    def put(self, sample: tuple[str, Any]) -> None:
+        for h in self.handlers:
+            h(*sample)
 
 
 def _recorder(tmp_path: Path) -> tuple[RecorderNode, _Bus]:
@@ -60,7 +65,7 @@ def _value(rng: random.Random, depth: int = 0) -> Any:
     if pick == 5:
         return round(rng.uniform(-5, 5), 6)
     if pick == 6:
-        return np.float64(rng.uniform(-1, 1))  # not marshallable: goes as its JSON
+        return rng.uniform(-1e-9, 1e-9)
     if pick == 7:
         return rng.randrange(256)
     if pick in (8, 9):
@@ -105,11 +110,12 @@ def test_recorder_file_and_series(tmp_path: Path) -> None:
     i = 0
     while i < len(samples):
         for s in samples[i:i + rng.randrange(12)]:
-            bus.q.put(s)
+            bus.put(s)
             i += 1
         node.step(i * 0.01)
     node.stop()
     node.stop()
+    assert node.writing_here is None  # the writer process wrote it all
     assert (tmp_path / "bus.jsonl").read_text(encoding="utf-8") == _expected(samples)
     assert sum(len(v) for v in node.series.values()) == len(samples)
     assert [p for k, p in samples if k == "clock"] == node.series["clock"]
@@ -121,7 +127,7 @@ def test_a_writer_that_dies_is_replaced_without_losing_a_line(tmp_path: Path) ->
     node, bus = _recorder(tmp_path)
     samples = _samples(4, 600)
     for k, s in enumerate(samples):
-        bus.q.put(s)
+        bus.put(s)
         node.step(k * 0.01)
         if k == 200:
             assert node._writer is not None
@@ -136,7 +142,7 @@ def test_no_writer_process_at_all(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     node, bus = _recorder(tmp_path)
     samples = _samples(5, 300)
     for k, s in enumerate(samples):
-        bus.q.put(s)
+        bus.put(s)
         node.step(k * 0.01)
     node.stop()
     assert (tmp_path / "bus.jsonl").read_text(encoding="utf-8") == _expected(samples)
@@ -151,7 +157,7 @@ def test_a_killed_bench_loses_at_most_the_unsent_steps(tmp_path: Path) -> None:
         from tests.test_recording_recorder import _recorder
         node, bus = _recorder(Path({str(tmp_path)!r}))
         for k in range(103):
-            bus.q.put(("clock", {{"t": k / 100}}))
+            bus.put(("clock", {{"t": k / 100}}))
             node.step(k / 100)
         os.kill(os.getpid(), signal.SIGKILL)
     """)
@@ -166,3 +172,26 @@ def test_a_killed_bench_loses_at_most_the_unsent_steps(tmp_path: Path) -> None:
         subprocess.run(["sleep", "0.05"], check=True)
     assert lines == [_DUMPS({"key": "clock", "p": {"t": k / 100}})
                      for k in range(103 - 103 % BATCH_STEPS)]
+
+
+class _Code(enum.IntEnum):
+    READY = 3
+
+
+def test_types_marshal_refuses_or_mangles_still_give_the_same_json(tmp_path: Path) -> None:
+    node, bus = _recorder(tmp_path)
+    samples: list[tuple[str, dict[str, Any]]] = [
+        ("dut/event", {"t": k / 100, "code": _Code.READY}) for k in range(20)]
+    for k, s in enumerate(samples):
+        bus.put(s)
+        node.step(k / 100)
+    assert node.writing_here is None  # an IntEnum goes as its JSON: the writer carries on
+    # numpy floats would reach the writer as bytes: it fails, the recorder takes over.
+    more = [("world/contact", {"t": 0.2 + k / 100, "clearance": np.float64(k / 7)})
+            for k in range(20)]
+    for k, s in enumerate(more):
+        bus.put(s)
+        node.step(0.2 + k / 100)
+    node.stop()
+    assert node.writing_here is not None
+    assert (tmp_path / "bus.jsonl").read_text(encoding="utf-8") == _expected(samples + more)

@@ -1,15 +1,15 @@
 """A run's bus.jsonl (the recorder's file): writing it, and reading it back into samples.
 
 One JSON object per line, `{"key": ..., "p": payload}`, compact separators. The recorder
-hands batches of samples (pickled) down a pipe to a writer process running this file as a
-script, `python -I bus_log.py PATH`, which turns them into lines and flushes every batch;
-it imports only the standard library (and whatever a payload's types need, numpy say).
+hands batches of samples (marshalled) down a pipe to a writer process running this file
+as a script, `python -I -S bus_log.py PATH`, which turns them into lines and flushes every
+batch; it imports nothing but the standard library, so it starts in milliseconds.
 """
 
 from __future__ import annotations
 
 import json
-import pickle
+import marshal
 import sys
 from collections import defaultdict
 from collections.abc import Callable, Iterator, Sequence
@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 BUS_LOG = "bus.jsonl"
-#: Bytes of the length that precedes each pickled batch on the writer's pipe.
+#: Bytes of the length that precedes each marshalled batch on the writer's pipe.
 BATCH_HEADER = 4
 
 _COMPACT = json.JSONEncoder(separators=(",", ":"))
@@ -60,18 +60,18 @@ class LineFormatter:
 
 
 def pack_batch(rows: list[tuple[str, Any]]) -> bytes:
-    """One batch for the writer's pipe: its length, then `rows` pickled.
+    """One batch for the writer's pipe: its length, then `rows` marshalled.
 
-    Pickle keeps every type as it is (a numpy float stays one and encodes to the same
-    JSON); marshal, 2x cheaper, would turn anything with a buffer (numpy scalars) into
-    bytes without a word. What pickle refuses goes as its JSON read back, which the
-    writer encodes to the same text.
+    marshal (2.5x cheaper than pickle) takes the built-in types; what it refuses (an
+    IntEnum, say) goes as its JSON read back, which the writer encodes to the same text.
+    Anything with a buffer it turns into bytes (a numpy float64 would be), which JSON
+    cannot encode: the writer then fails, and the recorder writes the file itself from
+    the samples as they were.
     """
     try:
-        blob = pickle.dumps(rows, protocol=pickle.HIGHEST_PROTOCOL)
-    except (pickle.PicklingError, TypeError, AttributeError):
-        blob = pickle.dumps([(k, json.loads(_COMPACT.encode(p))) for k, p in rows],
-                            protocol=pickle.HIGHEST_PROTOCOL)
+        blob = marshal.dumps(rows)
+    except ValueError:
+        blob = marshal.dumps([(k, json.loads(_COMPACT.encode(p))) for k, p in rows])
     return len(blob).to_bytes(BATCH_HEADER, "little") + blob
 
 
@@ -89,7 +89,7 @@ def write_batches(pipe: BinaryIO, path: Path) -> int:
             blob = pipe.read(size)
             if len(blob) != size:
                 break
-            rows = pickle.loads(blob)  # our own pipe, from the bench
+            rows = marshal.loads(blob)
             f.write(formatter.lines(rows))
             f.flush()
             n += len(rows)
@@ -130,7 +130,7 @@ def load_series(run_dir: Path) -> dict[str, list[dict[str, Any]]]:
 
 if __name__ == "__main__":
     if len(sys.argv) != 2:
-        sys.exit("usage: python -I bus_log.py PATH < batches (the recorder starts this)")
+        sys.exit("usage: python -I -S bus_log.py PATH < batches (the recorder starts this)")
     import os
     import signal
 
