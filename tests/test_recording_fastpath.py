@@ -36,3 +36,18 @@ def test_write_frames_logs_what_write_would(tmp_path: Path) -> None:
         b.write(2.0, blob[:30])
         assert a.write_frames(2.0, [blob[30:]]) == b.write(2.0, blob[30:]) == 12
     assert fast.read_bytes() == slow.read_bytes()
+
+
+def test_write_frames_on_odd_frames_matches_write(tmp_path: Path) -> None:
+    # Frames the inline check refuses (short, a byte too many, noise, a frame cut short)
+    # and none at all: the same record as the parsing path.
+    enc = UltrasonicEncoder()
+    good = enc.scan_frames(0, [1.0] * 12)
+    cases = [[], good[:2], [good[2] + b"\x00"], good[3:5], [b"\x00junk"], good[5:7],
+             [good[7], good[8][:-1]], good[9:], [good[0][:2]]]
+    fast, slow = tmp_path / "fast.tlog", tmp_path / "slow.tlog"
+    with TlogWriter(fast) as a, TlogWriter(slow) as b:
+        for k, frames in enumerate(cases):
+            t = 0.05 * k
+            assert a.write_frames(t, frames) == b.write(t, b"".join(frames))
+    assert fast.read_bytes() == slow.read_bytes()

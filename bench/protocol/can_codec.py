@@ -279,10 +279,18 @@ def _pack(layout: _Layout, values: Sequence[float], counter: int) -> bytes:
         frame = (int(counter) & 0xFF) << layout.counter_shift
         for (_n, scale, offset, lo_raw, hi_raw, where, shift, mask), value in zip(
                 layout.fields, values, strict=True):
-            raw = _scaled_to_raw(float(value), scale, offset, lo_raw, hi_raw, where)
+            value = float(value)
+            if value - value == 0.0:  # finite: _scaled_to_raw inlined (it is every frame)
+                raw = round((value - offset) / scale)
+                raw = lo_raw if raw < lo_raw else hi_raw if raw > hi_raw else raw
+            else:
+                raw = _scaled_to_raw(value, scale, offset, lo_raw, hi_raw, where)
             frame |= (raw & mask) << shift
         body = frame.to_bytes(FRAME_LENGTH, "little")
-    frame |= layout.crc_bits[crc8_sae_j1850(body[:CRC_COVERED_BYTES])]
+    crc = _CRC8_INIT
+    for byte in body[:CRC_COVERED_BYTES]:
+        crc = _CRC8_TABLE[crc ^ byte]
+    frame |= layout.crc_bits[crc ^ _CRC8_XOROUT]
     return frame.to_bytes(FRAME_LENGTH, "little")
 
 

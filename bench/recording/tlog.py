@@ -19,6 +19,9 @@ TLOG_NAME = "ultrasonic.tlog"
 
 
 _MAGICS = (mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2)
+_V2 = mavlink.PROTOCOL_MARKER_V2
+_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
+_V2_FIXED = mavlink.HEADER_LEN_V2 + 2  # header and CRC around the payload
 
 
 def _frame_length(buf: bytes | bytearray, pos: int) -> int | None:
@@ -96,16 +99,24 @@ class TlogWriter:
         frame again: only each frame's magic byte and length are checked. A frame that does
         not look whole, or bytes of an earlier write still waiting, take the parsing path.
         """
-        if self._buf or not all(
-            f and f[0] in _MAGICS and _frame_length(f, 0) == len(f) for f in frames
-        ):
+        if self._buf:
+            return self.write(timestamp_s, b"".join(frames))
+        for f in frames:
+            # An unsigned MAVLink 2 frame (what the encoder makes) is checked inline: this
+            # runs for every scan. Anything else is measured by _frame_length.
+            if len(f) >= 3 and f[0] == _V2 and not f[2] & _SIGNED:
+                if len(f) == _V2_FIXED + f[1]:
+                    continue
+            elif f and f[0] in _MAGICS and _frame_length(f, 0) == len(f):
+                continue
             return self.write(timestamp_s, b"".join(frames))
         if not timestamp_s >= 0:  # also catches NaN
             raise ValueError(f"timestamp_s must be a time >= 0 in seconds (got {timestamp_s!r})")
         if self.epoch_s is None:
             self.epoch_s = float(self._epoch())  # type: ignore[operator]
         stamp = struct.pack(">Q", round((timestamp_s + self.epoch_s) * 1e6))
-        self._file.write(b"".join(stamp + f for f in frames))
+        if frames:
+            self._file.write(stamp + stamp.join(frames))
         self.messages += len(frames)
         return len(frames)
 
