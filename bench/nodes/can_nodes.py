@@ -139,14 +139,15 @@ class PowerModuleNode(Node):
     def _on_frame(self, msg: can.Message) -> None:
         if msg.arbitration_id != self.command_id or msg.is_error_frame:
             return
-        frame = self.codec.decode(msg.arbitration_id, bytes(msg.data))
+        signals, counter, crc_ok = self.codec.unpack(msg.arbitration_id, bytes(msg.data)) or (
+            None, 0, False)
         now = self.clock.now()
         with self._lock:
-            if frame is None or not frame.crc_ok or not self.check.accept(frame.counter):
+            if signals is None or not crc_ok or not self.check.accept(counter):
                 self.rejected += 1
                 return
-            self.v_cmd = frame.signals["v_cmd"]
-            self.w_cmd = frame.signals["w_cmd"]
+            self.v_cmd = signals["v_cmd"]
+            self.w_cmd = signals["w_cmd"]
             self.last_valid_t = now
             self.accepted += 1
             if msg.timestamp:
