@@ -29,11 +29,25 @@ from bench.vcan import protocol
 
 _BIND_HEAD = struct.Struct("<IIiIQ")
 _SETOPT_HEAD = struct.Struct("<IIQ")
+#: struct can_frame's header as python-can packs it: can_id, len, flags, pad, len8_dlc.
+_CLASSIC_HEAD = struct.Struct("=IBB1xB")
 MSG_CONFIRM = 0x800
 CANFD_BRS = 0x01
 CANFD_ESI = 0x02
 ANY_CHANNELS = ("", "any")
 CAN_ERR_MASK = 0x1FFFFFFF
+
+
+def frame_bytes(msg: can.Message) -> bytes:
+    """`build_can_frame(msg)`: the same bytes, without its per-frame logging calls for the
+    common classic data frame."""
+    if msg.is_fd or msg.is_remote_frame or msg.is_error_frame:
+        return build_can_frame(msg)
+    data = bytes(msg.data)
+    flags = (CANFD_BRS if msg.bitrate_switch else 0) | (CANFD_ESI if msg.error_state_indicator
+                                                        else 0)
+    can_id = msg.arbitration_id | (CAN_EFF_FLAG if msg.is_extended_id else 0)
+    return _CLASSIC_HEAD.pack(can_id, len(data), flags, msg.dlc) + data.ljust(8, b"\0")
 
 
 class HilVcanBus(can.BusABC):
@@ -144,18 +158,31 @@ class HilVcanBus(can.BusABC):
         sock = self._sock
         if sock is None:
             raise can.CanOperationError("hilvcan bus is shut down")
+        size = protocol.CANFD_MTU + protocol.RX_TRAILER.size
         try:
-            ready, _, _ = select.select([sock], [], [], timeout)
-        except (OSError, ValueError) as exc:
-            raise can.CanOperationError(f"hilvcan: select failed: {exc}") from exc
-        if not ready:
-            return None, self._is_filtered
-        try:
-            data = sock.recv(protocol.CANFD_MTU + protocol.RX_TRAILER.size)
+            # A frame already waiting needs no select() (the common case in a busy run).
+            data = sock.recv(size, socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            data = None
         except OSError as exc:
             raise can.CanOperationError(
                 f"hilvcan: receive failed: {exc.strerror}", exc.errno
             ) from exc
+        if data is None:
+            if timeout == 0:
+                return None, self._is_filtered
+            try:
+                ready, _, _ = select.select([sock], [], [], timeout)
+            except (OSError, ValueError) as exc:
+                raise can.CanOperationError(f"hilvcan: select failed: {exc}") from exc
+            if not ready:
+                return None, self._is_filtered
+            try:
+                data = sock.recv(size)
+            except OSError as exc:
+                raise can.CanOperationError(
+                    f"hilvcan: receive failed: {exc.strerror}", exc.errno
+                ) from exc
         if not data:
             raise can.CanOperationError(
                 f"hilvcan: interface {self.channel!r} is gone (the hub stopped)", errno.ENODEV
@@ -212,7 +239,7 @@ class HilVcanBus(can.BusABC):
             raise can.CanOperationError(
                 f"hilvcan: classic frame with {len(msg.data)} data bytes (max 8)", errno.EINVAL
             )
-        frame = build_can_frame(msg)
+        frame = frame_bytes(msg)
         target = msg.channel if msg.channel not in (None, "") else self.channel
         if target in ANY_CHANNELS:
             raise can.CanOperationError(
@@ -222,6 +249,13 @@ class HilVcanBus(can.BusABC):
         if target != self.channel:
             ifindex = self._ifindex_of(str(target))
             frame = protocol.SENDTO_HDR.pack(ifindex, protocol.MAGIC) + frame
+        try:
+            sock.send(frame, socket.MSG_DONTWAIT)  # room in the queue: no select() needed
+            return
+        except BlockingIOError:
+            pass
+        except OSError as exc:
+            raise can.CanOperationError(f"hilvcan: send failed: {exc.strerror}", exc.errno) from exc
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             remaining = None if deadline is None else max(0.0, deadline - time.monotonic())

@@ -57,3 +57,28 @@ def test_python_mirror_matches_header(tmp_path: Path) -> None:
     assert c["OPT_FD_FRAMES"] == protocol.OPT_FD_FRAMES
     assert c["OP_INJECT"] == protocol.OP_INJECT
     assert c["OP_GONE"] == protocol.OP_GONE
+
+
+def test_frame_bytes_are_python_cans_on_random_messages() -> None:
+    # The bench's send path packs classic data frames itself (cheaper): byte for byte
+    # what python-can's socketcan interface would write, FD/remote/error frames included.
+    import random
+
+    import can
+    from can.interfaces.socketcan.socketcan import build_can_frame
+
+    from bench.vcan.pycan import frame_bytes
+
+    rng = random.Random(7)
+    for _ in range(5000):
+        ext, fd = rng.random() < 0.5, rng.random() < 0.2
+        n = rng.choice([0, 1, 8, 12, 64]) if fd else rng.randint(0, 8)
+        msg = can.Message(arbitration_id=rng.getrandbits(29 if ext else 11), is_extended_id=ext,
+                          is_fd=fd, data=bytes(rng.getrandbits(8) for _ in range(n)),
+                          is_remote_frame=not fd and rng.random() < 0.1,
+                          is_error_frame=rng.random() < 0.05,
+                          bitrate_switch=rng.random() < 0.2,
+                          error_state_indicator=rng.random() < 0.2)
+        if not fd and rng.random() < 0.2:
+            msg.dlc = rng.randint(0, 15)
+        assert frame_bytes(msg) == build_can_frame(msg), msg
