@@ -12,7 +12,7 @@ A campaign file looks like::
     duration = 3.0                 # overrides every scenario's duration (short CI runs)
     controller = "..."             # DUT template; the reference controller if left out
     timeout_s = 60                 # a run taking longer is killed and counted as crashed
-    clock = "lockstep"             # "realtime" (default) or "lockstep": virtual time, ~20x faster
+    clock = "lockstep"             # "realtime" (default) or "lockstep": virtual time, ~40x faster
 
     [design]
     type = "lhs"                   # "grid", "random" or "lhs"
