@@ -16,7 +16,7 @@ setup:
 	./scripts/setup.sh
 
 run: setup
-	$(PYTHON) -m bench run bench/scenarios/safety --out out/safety
+	$(PYTHON) -m bench run bench/scenarios/safety --out out/safety --repeat-degraded 2
 
 test: setup
 	$(PYTHON) -m ruff check .

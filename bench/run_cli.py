@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from rich.console import Console
 
@@ -43,6 +44,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--run-id", default=None, help="fix the run's Zenoh key prefix hil/<id>")
     p.add_argument("--fault", action="append", default=[], metavar="KIND:TARGET@START+DUR,k=v",
                    help="add a fault to every run (see bench/faults/README.md)")
+    p.add_argument("--repeat-degraded", type=int, default=1, metavar="N",
+                   help="repeat a real-time run that fell behind the wall clock "
+                        "(TIMING_DEGRADED: not evidence either way) up to N times (default 1; "
+                        "the record lists the attempts it discarded)")
     p.set_defaults(func=cmd_run)
 
     lp = sub.add_parser("list", help="print the built-in scenarios")
@@ -79,6 +84,14 @@ def _faults(args: argparse.Namespace, scenarios: list) -> list[dict]:
     return extra
 
 
+def _degraded_attempt(result: Any) -> dict[str, Any]:
+    """What results.json keeps of a run repeated for TIMING_DEGRADED."""
+    lateness = result.timing["lateness_ms"]
+    return {"run_id": result.run_id, "wall_s": result.wall_s,
+            "max_ms": max(s["max_ms"] for s in lateness.values()),
+            "verdicts": {v.name: v.passed for v in result.verdicts}}
+
+
 def _check_distinct_names(scenarios: list) -> None:
     """Runs live in runs/<name>-seed<N>: two scenarios of one name would share a folder."""
     first: dict[str, Path] = {}
@@ -103,6 +116,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not scenarios:
         raise BadInput(f"{' '.join(args.paths)}: no scenario files (*.toml) found")
     _check_distinct_names(scenarios)
+    if args.repeat_degraded < 0:
+        raise BadInput(f"--repeat-degraded {args.repeat_degraded}: give 0 (never) or more")
     _check_ultrasonic(args.ultrasonic)
     extra_faults = _faults(args, scenarios)
     controller = None if args.controller == "external" else args.controller
@@ -122,11 +137,22 @@ def cmd_run(args: argparse.Namespace) -> int:
                           zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
                           run_id=args.run_id, ultrasonic=args.ultrasonic,
                           faults=extra_faults, fault_args=args.fault, clock=args.clock)
-        with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:
-            def progress(t: float, s=scenario, st=status, i=i) -> None:
-                st.update(f"[{i}/{len(scenarios)}] {s.name}: t = {t:5.1f} / {s.duration:.0f} s")
-            result = run_scenario(scenario, opts, progress)
+        discarded: list[dict] = []
+        while True:
+            with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:
+                def progress(t: float, s=scenario, st=status, i=i) -> None:
+                    st.update(f"[{i}/{len(scenarios)}] {s.name}: t = {t:5.1f} / "
+                              f"{s.duration:.0f} s")
+                result = run_scenario(scenario, opts, progress)
+            if not result.timing.get("degraded") or len(discarded) >= args.repeat_degraded:
+                break
+            discarded.append(_degraded_attempt(result))
+            console.print(f"[yellow]TIMING_DEGRADED[/] {scenario.name}: the bench fell behind "
+                          f"real time (max {discarded[-1]['max_ms']:.0f} ms late); repeating "
+                          f"({len(discarded)}/{args.repeat_degraded})")
         record = result.as_record()
+        if discarded:
+            record["degraded_attempts"] = discarded
         records.append(record)
         write_results(args.out / "results.json", records)  # after every run: nothing lost
         mark = "[green]PASS[/]" if result.passed else "[red]FAIL[/]"
