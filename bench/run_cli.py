@@ -47,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--repeat-degraded", type=int, default=1, metavar="N",
                    help="repeat a real-time run that fell behind the wall clock "
                         "(TIMING_DEGRADED: not evidence either way) up to N times (default 1; "
-                        "the record lists the attempts it discarded)")
+                        "the record lists the attempts it discarded; never with --remote-node)")
     p.set_defaults(func=cmd_run)
 
     lp = sub.add_parser("list", help="print the built-in scenarios")
@@ -144,12 +144,14 @@ def cmd_run(args: argparse.Namespace) -> int:
                     st.update(f"[{i}/{len(scenarios)}] {s.name}: t = {t:5.1f} / "
                               f"{s.duration:.0f} s")
                 result = run_scenario(scenario, opts, progress)
-            if not result.timing.get("degraded") or len(discarded) >= args.repeat_degraded:
+            # A split run is not repeated: its remote nodes left when their run ended.
+            repeats = 0 if args.remote_node else args.repeat_degraded
+            if not result.timing.get("degraded") or len(discarded) >= repeats:
                 break
             discarded.append(_degraded_attempt(result))
             console.print(f"[yellow]TIMING_DEGRADED[/] {scenario.name}: the bench fell behind "
                           f"real time (max {discarded[-1]['max_ms']:.0f} ms late); repeating "
-                          f"({len(discarded)}/{args.repeat_degraded})")
+                          f"({len(discarded)}/{repeats})")
         record = result.as_record()
         if discarded:
             record["degraded_attempts"] = discarded

@@ -76,3 +76,10 @@ def test_zero_repeats_keeps_the_first_run(runs, tmp_path) -> None:
 def test_negative_repeats_are_bad_input(tmp_path, capsys) -> None:
     assert cli.main(["run", str(AHEAD), "--out", str(tmp_path), "--repeat-degraded", "-1"]) == 2
     assert "--repeat-degraded" in capsys.readouterr().err
+
+
+def test_a_split_run_is_not_repeated(runs, tmp_path) -> None:
+    # Its remote nodes ended with the first attempt: a repeat would wait for them in vain.
+    runs += [True]
+    assert cli.main(["run", str(AHEAD), "--out", str(tmp_path), "--remote-node", "plant"]) == 1
+    assert "degraded_attempts" not in _record(tmp_path)
