@@ -175,7 +175,8 @@ def test_two_threads_sleeping_at_once_share_virtual_time(lockstep_built, tmp_pat
     # first, its join() would wait on a lock (a futex, not interposed: README) while the
     # worker still slept, and virtual time could not move -- a race, not a property.
     # (Once ~1 run in 10 hung here: one thread took the wake byte meant for both, the
-    # other woke late, and the runner jumped past the main thread's deadline; 60/60 since.)
+    # other woke late, and the runner jumped past the main thread's deadline -- first by
+    # reading the page twice, then by reading a torn (state, deadline): 200/200 since.)
     code = ("import threading, time\n"
             "t0 = time.monotonic()\n"
             "t = threading.Thread(target=time.sleep, args=(1.0,))\n"

@@ -175,13 +175,17 @@ class LockstepClock:
         target = round(t * NS)
         # The caller settled after its last step that fed the DUT (the runner does).
         while self.stuck is None:
-            if self._dut_running():
-                # A thread of a multi-threaded DUT woke after the last settle (a wake byte
-                # another thread took can still end its wait): its deadline is unknown
-                # until it blocks again, so moving on now could jump past it.
+            # One reading of the page decides: a thread of a multi-threaded DUT can wake
+            # after the last settle (a wake byte another thread took still ends its wait),
+            # and its deadline is unknown until it blocks again -- read twice, "blocked"
+            # then "running: no deadline", and time would jump past it.
+            live = self._dut is not None and self._dut.poll() is None
+            view = self.page.dut() if live else None
+            if view is not None and view.state == pg.STATE_RUNNING:
                 self.settle()
                 continue
-            deadline = self._dut_deadline()
+            deadline = (view.deadline_ns if view is not None and view.state == pg.STATE_BLOCKED
+                        else pg.NO_DEADLINE)
             if deadline > target:
                 break
             self._advance(max(deadline, self._vnow))
@@ -268,7 +272,7 @@ class LockstepClock:
         t0 = time.perf_counter()
         end = t0 + WAKE_WAIT_S
         page = self.page
-        while page.seq() == seq or page.state() == pg.STATE_RUNNING:
+        while (now := page.seq()) == seq or now % 2 or page.state() == pg.STATE_RUNNING:
             if time.perf_counter() > end:
                 self.figures["wake_missed"] += 1
                 break
@@ -315,16 +319,6 @@ class LockstepClock:
             with contextlib.suppress(BlockingIOError):
                 os.read(self._notify, 4096)
         self.figures["dut_wait_s"] += time.perf_counter() - t0
-
-    def _dut_running(self) -> bool:
-        return (self._dut is not None and self.page.state() == pg.STATE_RUNNING
-                and self._dut.poll() is None)
-
-    def _dut_deadline(self) -> int:
-        if self._dut is None or self._dut.poll() is not None:
-            return pg.NO_DEADLINE
-        view = self.page.dut()
-        return view.deadline_ns if view.state == pg.STATE_BLOCKED else pg.NO_DEADLINE
 
     def _advance(self, ns: int) -> None:
         self._vnow = ns

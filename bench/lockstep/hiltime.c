@@ -126,6 +126,9 @@ static void secondary_wait(const char *call, bool timed)
 
 static void set_state(uint32_t state, int64_t deadline)
 {
+	/* A seqlock: seq is odd while the pair changes, so the runner never acts on a torn
+	 * (state, deadline) -- "blocked" with the deadline of a moment before or after. */
+	__atomic_fetch_add(&page->seq, 1, __ATOMIC_SEQ_CST);
 	__atomic_store_n(&page->deadline_ns, deadline, __ATOMIC_SEQ_CST);
 	__atomic_store_n(&page->state, state, __ATOMIC_SEQ_CST);
 	__atomic_fetch_add(&page->seq, 1, __ATOMIC_SEQ_CST);

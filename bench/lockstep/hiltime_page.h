@@ -10,7 +10,7 @@
 #include <stdint.h>
 
 #define HT_MAGIC 0x4d544c48u /* "HLTM" little-endian */
-#define HT_VERSION 1u
+#define HT_VERSION 2u
 #define HT_NO_DEADLINE INT64_MAX
 #define HT_NOTE_LEN 160
 
@@ -31,7 +31,7 @@ struct ht_page {
 	/* Written by the preload. */
 	int32_t pid;
 	uint32_t state;        /* enum ht_state */
-	uint64_t seq;          /* +1 after every state change: the runner's consistency check */
+	uint64_t seq;          /* seqlock: odd while state/deadline change, +2 per change */
 	int64_t deadline_ns;   /* valid while HT_BLOCKED; HT_NO_DEADLINE = fds only */
 	uint64_t serial_rx;    /* bytes the DUT read from the serial port (pty in flight) */
 	uint64_t waits;        /* interposed waits that blocked */

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 MAGIC = 0x4D544C48  # "HLTM"
-VERSION = 1
+VERSION = 2
 NO_DEADLINE = 2**63 - 1
 SIZE = 240
 NOTE_LEN = 160
@@ -60,8 +60,13 @@ class TimePage:
         return _VNOW.unpack_from(self._map, 8)[0]
 
     def dut(self) -> DutView:
-        """The preload's fields."""
-        return DutView(*_DUT.unpack_from(self._map, _DUT_OFFSET))
+        """The preload's fields, state and deadline from the same moment (seq is a
+        seqlock: odd while the preload changes them)."""
+        while True:
+            before = self.seq()
+            view = DutView(*_DUT.unpack_from(self._map, _DUT_OFFSET))
+            if before % 2 == 0 and view.seq == before and self.seq() == before:
+                return view
 
     def state(self) -> int:
         """The preload's state alone (cheaper than `dut()` in a spin)."""
