@@ -5,12 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
 
 from bench.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput
 from bench.scenario import BUILTIN_DIR, ScenarioError, builtin_scenarios, discover, load_scenario
+
+if TYPE_CHECKING:
+    from bench.runner import RunResult
 
 DEFAULT_OUT = Path("out")
 
@@ -84,7 +87,7 @@ def _faults(args: argparse.Namespace, scenarios: list) -> list[dict]:
     return extra
 
 
-def _degraded_attempt(result: Any) -> dict[str, Any]:
+def _degraded_attempt(result: RunResult) -> dict[str, Any]:
     """What results.json keeps of a run repeated for TIMING_DEGRADED."""
     lateness = result.timing["lateness_ms"]
     return {"run_id": result.run_id, "wall_s": result.wall_s,

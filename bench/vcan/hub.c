@@ -266,14 +266,7 @@ static bool wants(const struct client *c, uint32_t can_id)
 /* Connections that asked HV_OP_QUIET and are still open (lockstep runners). */
 static int quiet_askers;
 /* How long the hub keeps spinning after its last event while one is attached. */
-#define HOT_SPIN_NS 5000000LL
-
-static int64_t monotonic_ns(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (int64_t)ts.tv_sec * 1000000000LL + ts.tv_nsec;
-}
+#define HOT_SPIN_NS 5000000ULL
 
 static void client_close(struct client *c)
 {
@@ -864,7 +857,7 @@ int main(int argc, char **argv)
 	}
 
 	struct epoll_event events[64];
-	int64_t last_event_ns = monotonic_ns();
+	uint64_t last_event_ns = now_ns(CLOCK_MONOTONIC);
 	while (running) {
 		int n = epoll_wait(epfd, events, 64, quiet_askers > 0 ? 0 : -1);
 		if (n == 0) {
@@ -872,13 +865,13 @@ int main(int argc, char **argv)
 			 * hand work to each other every few microseconds, and waking a sleeping
 			 * vCPU costs ~40 us here (most of a lockstep tick). Spin, yielding the core
 			 * to anyone runnable, until HOT_SPIN_NS pass without an event. */
-			if (monotonic_ns() - last_event_ns < HOT_SPIN_NS) {
+			if (now_ns(CLOCK_MONOTONIC) - last_event_ns < HOT_SPIN_NS) {
 				sched_yield();
 				continue;
 			}
 			n = epoll_wait(epfd, events, 64, -1);
 		}
-		last_event_ns = monotonic_ns();
+		last_event_ns = now_ns(CLOCK_MONOTONIC);
 		if (n < 0) {
 			if (errno == EINTR)
 				continue;
