@@ -1,10 +1,9 @@
-"""The recorder's bus.jsonl: the same bytes json.dumps gives, through its writer process,
-when the writer dies, and after the bench itself is killed."""
+"""The recorder's bus.jsonl: every sample reads back as it was put, whatever its types,
+also after the bench itself is killed, and a full disk is named."""
 
 from __future__ import annotations
 
 import enum
-import io
 import json
 import math
 import os
@@ -20,12 +19,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from bench.nodes import recorder as recorder_module
 from bench.nodes.base import RunContext
 from bench.nodes.recorder import BATCH_STEPS, RecorderNode
-from bench.recording.bus_log import LineFormatter, iter_samples, pack_batch, write_batches
-
-_DUMPS = json.JSONEncoder(separators=(",", ":")).encode
+from bench.recording.bus_log import BusLogWriter, LineEncoder, iter_samples
 
 
 class _Bus:
@@ -86,21 +82,49 @@ def _samples(seed: int, n: int) -> list[tuple[str, dict[str, Any]]]:
     return [(rng.choice(keys), _payload(rng)) for _ in range(n)]
 
 
-def _expected(samples: list[tuple[str, dict[str, Any]]]) -> str:
-    return "".join(_DUMPS({"key": k, "p": p}) + "\n" for k, p in samples)
+def _plain(value: Any) -> Any:
+    """What a value reads back as: JSON has no NaN or tuples, numpy scalars are numbers."""
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, enum.IntEnum):
+        return int(value)
+    return value
 
 
-def test_lines_are_json_dumps_byte_for_byte() -> None:
+def _read_back(path: Path) -> list[tuple[str, Any]]:
+    return [(row["key"], row["p"]) for row in map(json.loads, path.read_text("utf-8").splitlines())]
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal, telling -0.0 from 0.0 (a recording must keep the sign of a zero)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b and math.copysign(1, a) == math.copysign(1, b)
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return type(a) is type(b) and a == b
+
+
+def _assert_recorded(path: Path, samples: list[tuple[str, Any]]) -> None:
+    got = _read_back(path)
+    assert len(got) == len(samples)
+    for (k, p), (gk, gp) in zip(samples, got, strict=True):
+        assert gk == k and _same(gp, _plain(p)), (k, p, gp)
+
+
+def test_lines_read_back_as_the_samples_were_put() -> None:
     samples = _samples(1, 5000)
-    assert LineFormatter().lines(samples) == _expected(samples)
-
-
-def test_batches_through_a_pipe_are_the_same_lines(tmp_path: Path) -> None:
-    samples = _samples(2, 3000)
-    stream = b"".join(pack_batch(samples[i:i + 7]) for i in range(0, len(samples), 7))
-    torn = pack_batch(samples[:3])[:-1]  # the bench died in the middle of a batch
-    assert write_batches(io.BytesIO(stream + torn), tmp_path / "b.jsonl") == len(samples)
-    assert (tmp_path / "b.jsonl").read_text(encoding="utf-8") == _expected(samples)
+    data = LineEncoder().lines(samples)
+    lines = data.decode("utf-8").splitlines(keepends=True)
+    assert len(lines) == len(samples) and all(line.endswith("}\n") for line in lines)
+    rows = [json.loads(line) for line in lines]  # plain JSON: no NaN, no Infinity
+    for (k, p), row in zip(samples, rows, strict=True):
+        assert row["key"] == k and _same(row["p"], _plain(p))
 
 
 def test_recorder_file_and_series(tmp_path: Path) -> None:
@@ -115,42 +139,26 @@ def test_recorder_file_and_series(tmp_path: Path) -> None:
         node.step(i * 0.01)
     node.stop()
     node.stop()
-    assert node.writing_here is None  # the writer process wrote it all
-    assert (tmp_path / "bus.jsonl").read_text(encoding="utf-8") == _expected(samples)
+    _assert_recorded(tmp_path / "bus.jsonl", samples)
     assert sum(len(v) for v in node.series.values()) == len(samples)
     assert [p for k, p in samples if k == "clock"] == node.series["clock"]
-    # And the readers read it: non-finite floats and all.
+    # And the bench's own reader reads it.
     assert len(list(iter_samples(tmp_path))) == len(samples)
 
 
-def test_a_writer_that_dies_is_replaced_without_losing_a_line(tmp_path: Path) -> None:
+def test_each_batch_is_in_the_file_as_soon_as_its_step_ends(tmp_path: Path) -> None:
     node, bus = _recorder(tmp_path)
-    samples = _samples(4, 600)
-    for k, s in enumerate(samples):
-        bus.put(s)
-        node.step(k * 0.01)
-        if k == 200:
-            assert node._writer is not None
-            node._writer.kill()
-            node._writer.wait()
+    for k in range(3 * BATCH_STEPS):
+        bus.put(("clock", {"t": k / 100}))
+        node.step(k / 100)
+        written = (k + 1) - (k + 1) % BATCH_STEPS
+        assert len(_read_back(tmp_path / "bus.jsonl")) == written
     node.stop()
-    assert (tmp_path / "bus.jsonl").read_text(encoding="utf-8") == _expected(samples)
 
 
-def test_no_writer_process_at_all(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(recorder_module.sys, "executable", str(tmp_path / "no-python"))
-    node, bus = _recorder(tmp_path)
-    samples = _samples(5, 300)
-    for k, s in enumerate(samples):
-        bus.put(s)
-        node.step(k * 0.01)
-    node.stop()
-    assert (tmp_path / "bus.jsonl").read_text(encoding="utf-8") == _expected(samples)
-
-
-def test_a_killed_bench_loses_at_most_the_unsent_steps(tmp_path: Path) -> None:
-    # A bench process records 103 steps of one sample each, then dies by SIGKILL: the
-    # writer still writes every batch it was sent, which is all but the last few steps.
+def test_a_killed_bench_loses_at_most_the_unwritten_steps(tmp_path: Path) -> None:
+    # A bench process records 103 steps of one sample each, then dies by SIGKILL: every
+    # batch it wrote is in the file, which is all but the last few steps.
     script = textwrap.dedent(f"""
         import os, signal
         from pathlib import Path
@@ -164,34 +172,35 @@ def test_a_killed_bench_loses_at_most_the_unsent_steps(tmp_path: Path) -> None:
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
     proc = subprocess.run([sys.executable, "-c", script], env=env, timeout=60)
     assert proc.returncode == -signal.SIGKILL
-    path = tmp_path / "bus.jsonl"
-    for _ in range(200):  # the orphaned writer finishes on its own
-        lines = path.read_text(encoding="utf-8").splitlines() if path.exists() else []
-        if len(lines) == 103 - 103 % BATCH_STEPS:
-            break
-        subprocess.run(["sleep", "0.05"], check=True)
-    assert lines == [_DUMPS({"key": "clock", "p": {"t": k / 100}})
-                     for k in range(103 - 103 % BATCH_STEPS)]
+    _assert_recorded(tmp_path / "bus.jsonl",
+                     [("clock", {"t": k / 100}) for k in range(103 - 103 % BATCH_STEPS)])
 
 
 class _Code(enum.IntEnum):
     READY = 3
 
 
-def test_types_marshal_refuses_or_mangles_still_give_the_same_json(tmp_path: Path) -> None:
+def test_enums_numpy_scalars_and_big_ints_are_recorded(tmp_path: Path) -> None:
     node, bus = _recorder(tmp_path)
     samples: list[tuple[str, dict[str, Any]]] = [
-        ("dut/event", {"t": k / 100, "code": _Code.READY}) for k in range(20)]
+        ("dut/event", {"t": k / 100, "code": _Code.READY}) for k in range(10)]
+    samples += [("world/contact", {"t": 0.1 + k / 100, "clearance": np.float64(k / 7)})
+                for k in range(10)]
+    # orjson refuses ints beyond 64 bits: that payload goes through the standard library,
+    # its NaN written as null like orjson's.
+    samples += [("big", {"n": 1 << 70, "x": math.nan, "v": (1.5, -0.0)})]
     for k, s in enumerate(samples):
         bus.put(s)
         node.step(k / 100)
-    assert node.writing_here is None  # an IntEnum goes as its JSON: the writer carries on
-    # numpy floats would reach the writer as bytes: it fails, the recorder takes over.
-    more = [("world/contact", {"t": 0.2 + k / 100, "clearance": np.float64(k / 7)})
-            for k in range(20)]
-    for k, s in enumerate(more):
-        bus.put(s)
-        node.step(0.2 + k / 100)
     node.stop()
-    assert node.writing_here is not None
-    assert (tmp_path / "bus.jsonl").read_text(encoding="utf-8") == _expected(samples + more)
+    _assert_recorded(tmp_path / "bus.jsonl", samples)
+
+
+def test_a_full_disk_is_named_with_the_file(tmp_path: Path) -> None:
+    if not Path("/dev/full").exists():
+        pytest.skip("no /dev/full on this machine")
+    log = BusLogWriter(Path("/dev/full"))
+    with pytest.raises(OSError, match="/dev/full: cannot write the bus recording"):
+        log.write([("clock", {"t": 0.0})])
+    log.close()
+    log.close()

@@ -1,99 +1,105 @@
 """A run's bus.jsonl (the recorder's file): writing it, and reading it back into samples.
 
-One JSON object per line, `{"key": ..., "p": payload}`, compact separators. The recorder
-hands batches of samples (marshalled) down a pipe to a writer process running this file
-as a script, `python -I -S bus_log.py PATH`, which turns them into lines and flushes every
-batch; it imports nothing but the standard library, so it starts in milliseconds.
+One JSON object per line, `{"key": ..., "p": payload}`, compact, UTF-8. Payloads are
+encoded with orjson (~0.6 us a sample, 5x less than the standard library's json), so the
+recorder can write every batch from the stepping thread without a helper process. orjson
+writes floats in their shortest form (`4.29e-5`) and non-finite floats as `null` (JSON
+has no NaN); a payload it refuses (an int beyond 64 bits, a key that is not a string)
+goes through the standard library's compact encoder instead, so nothing is dropped.
 """
 
 from __future__ import annotations
 
 import json
-import marshal
-import sys
+import math
+import os
 from collections import defaultdict
-from collections.abc import Callable, Iterator, Sequence
-from json.encoder import c_make_encoder, encode_basestring_ascii
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
+
+import orjson
 
 BUS_LOG = "bus.jsonl"
-#: Bytes of the length that precedes each marshalled batch on the writer's pipe.
-BATCH_HEADER = 4
 
-_COMPACT = json.JSONEncoder(separators=(",", ":"))
-
-
-def payload_encoder() -> Callable[[Any], str]:
-    """json.dumps(p, separators=(",", ":")) of a payload, byte for byte, made cheaper.
-
-    JSONEncoder.encode builds a new C encoder on every call (a third of the cost of a
-    bus sample); this one is built once, with the same settings (ASCII, NaN allowed, keys
-    in insertion order). It keeps no record of the containers it is inside: payloads are
-    fresh trees of dicts, lists and scalars, never circular.
-    """
-    if c_make_encoder is None:  # an interpreter without the C accelerator
-        return _COMPACT.encode
-    encode = c_make_encoder(None, _COMPACT.default, encode_basestring_ascii, None, ":", ",",
-                            False, False, True)
-    return lambda payload: "".join(encode(payload, 0))
+_COMPACT = json.JSONEncoder(separators=(",", ":"), ensure_ascii=False)
+#: numpy scalars and arrays are written as numbers and lists, not refused.
+_ORJSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
 
 
-class LineFormatter:
-    """Turns (key, payload) samples into bus.jsonl lines."""
+def _fallback(payload: Any) -> bytes:
+    """What orjson refuses, through the standard library, with non-finite floats as null
+    as orjson writes them (so a NaN reads back the same whichever encoder wrote it)."""
+    return _COMPACT.encode(_finite(payload)).encode()
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
+class LineEncoder:
+    """Turns (key, payload) samples into bus.jsonl lines (bytes)."""
 
     def __init__(self) -> None:
-        self._encode = payload_encoder()
-        # '{"key":"<key>","p":' of each key seen: a line is that, the payload and "}".
-        self._heads: dict[str, str] = {}
+        # b'{"key":"<key>","p":' of each key seen: a line is that, the payload and b"}\n".
+        self._heads: dict[str, bytes] = {}
 
-    def lines(self, rows: Sequence[tuple[str, Any]]) -> str:
+    def lines(self, rows: Sequence[tuple[str, Any]]) -> bytes:
         """The lines of `rows`, each ending in a newline."""
-        out: list[str] = []
-        heads, encode = self._heads, self._encode
+        heads = self._heads
+        dumps, options = orjson.dumps, _ORJSON_OPTIONS
+        out: list[bytes] = []
         for key, payload in rows:
             head = heads.get(key)
             if head is None:
-                head = heads[key] = '{"key":' + encode_basestring_ascii(key) + ',"p":'
-            out.append(head + encode(payload) + "}\n")
-        return "".join(out)
+                head = heads[key] = b'{"key":' + orjson.dumps(key) + b',"p":'
+            try:
+                body = dumps(payload, option=options)
+            except TypeError:  # orjson.JSONEncodeError: a big int, a non-string key, ...
+                body = _fallback(payload)
+            out.append(head + body + b"}\n")
+        return b"".join(out)
 
 
-def pack_batch(rows: list[tuple[str, Any]]) -> bytes:
-    """One batch for the writer's pipe: its length, then `rows` marshalled.
+class BusLogWriter:
+    """Appends batches of samples to a bus.jsonl as they come, one write() per batch.
 
-    marshal (2.5x cheaper than pickle) takes the built-in types; what it refuses (an
-    IntEnum, say) goes as its JSON read back, which the writer encodes to the same text.
-    Anything with a buffer it turns into bytes (a numpy float64 would be), which JSON
-    cannot encode: the writer then fails, and the recorder writes the file itself from
-    the samples as they were.
+    Each batch is in the kernel once write() returns, so a bench that dies loses only the
+    samples it had not handed over yet.
     """
-    try:
-        blob = marshal.dumps(rows)
-    except ValueError:
-        blob = marshal.dumps([(k, json.loads(_COMPACT.encode(p))) for k, p in rows])
-    return len(blob).to_bytes(BATCH_HEADER, "little") + blob
 
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._encoder = LineEncoder()
+        self._fd: int | None = os.open(
+            path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND | os.O_CLOEXEC, 0o644)
+        self.samples = 0
 
-def write_batches(pipe: BinaryIO, path: Path) -> int:
-    """The writer's loop: batches from `pipe` to lines in `path` until the pipe closes.
+    def write(self, rows: Sequence[tuple[str, Any]]) -> None:
+        """Append `rows`; OSError (naming the file) if the disk refuses them."""
+        if self._fd is None:
+            raise ValueError(f"{self.path}: the bus log is closed")
+        view = memoryview(self._encoder.lines(rows))
+        try:
+            while view:
+                view = view[os.write(self._fd, view):]
+        except OSError as exc:
+            raise OSError(exc.errno, f"{self.path}: cannot write the bus recording "
+                                     f"({exc.strerror}); free some space or pick another "
+                                     "--out directory") from exc
+        self.samples += len(rows)
 
-    Every batch is flushed to the OS as it arrives. A batch cut short (the bench died
-    mid-write) is dropped. Returns the number of samples written.
-    """
-    formatter = LineFormatter()
-    n = 0
-    with open(path, "w", encoding="utf-8") as f:
-        while len(header := pipe.read(BATCH_HEADER)) == BATCH_HEADER:
-            size = int.from_bytes(header, "little")
-            blob = pipe.read(size)
-            if len(blob) != size:
-                break
-            rows = marshal.loads(blob)
-            f.write(formatter.lines(rows))
-            f.flush()
-            n += len(rows)
-    return n
+    def close(self) -> None:
+        """Close the file (idempotent)."""
+        fd, self._fd = self._fd, None
+        if fd is not None:
+            os.close(fd)
 
 
 def iter_samples(run_dir: Path) -> Iterator[tuple[str, dict[str, Any]]]:
@@ -111,13 +117,20 @@ def iter_samples(run_dir: Path) -> Iterator[tuple[str, dict[str, Any]]]:
         if not line.strip():
             continue
         try:
-            row = json.loads(line)
+            row = _load_line(line)
             key, payload = row["key"], row["p"]
-        except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        except (ValueError, KeyError, TypeError) as exc:
             if n == len(lines) and not line.endswith("\n"):
                 return
             raise ValueError(f"{path}:{n}: not a recorder line {{key, p}} ({exc})") from None
         yield str(key), payload
+
+
+def _load_line(line: str) -> Any:
+    try:
+        return orjson.loads(line)
+    except orjson.JSONDecodeError:
+        return json.loads(line)  # older recordings wrote NaN and Infinity, which orjson refuses
 
 
 def load_series(run_dir: Path) -> dict[str, list[dict[str, Any]]]:
@@ -126,16 +139,3 @@ def load_series(run_dir: Path) -> dict[str, list[dict[str, Any]]]:
     for key, payload in iter_samples(run_dir):
         series[key].append(payload)
     return dict(series)
-
-
-if __name__ == "__main__":
-    if len(sys.argv) != 2:
-        sys.exit("usage: python -I -S bus_log.py PATH < batches (the recorder starts this)")
-    import os
-    import signal
-
-    # Ctrl-C reaches the whole process group: keep writing until the bench closes the pipe.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # Below the bench: woken by a batch, the writer should not preempt the stepping thread.
-    os.nice(10)
-    write_batches(sys.stdin.buffer, Path(sys.argv[1]))
