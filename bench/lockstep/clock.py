@@ -81,6 +81,9 @@ class LockstepClock:
         self._vnow = 0
         self._hub: HubQuiet | None = None
         self._drains: list[tuple[Callable[[], int], int | None]] = []
+        self._drain_poll = select.poll()
+        self._drain_fds = 0
+        self._wake_unread = False  # a wake byte was written that the DUT may not have read
         self._serial: tuple[int, Callable[[], int]] | None = None
         self._dut: subprocess.Popen[bytes] | None = None
         # What the last quiescent point saw; equal again means nothing can be in flight.
@@ -138,11 +141,13 @@ class LockstepClock:
         """A bench-side receive hook (returns how much it took), run in order at each settle;
         with `fileno`, only when that socket is readable (one select() for all of them)."""
         self._drains.append((drain, fileno))
+        if fileno is not None:
+            self._drain_poll.register(fileno, select.POLLIN)
+            self._drain_fds += 1
 
     def _drain(self) -> int:
-        fds = [fd for _d, fd in self._drains if fd is not None]
-        ready = set(select.select(fds, [], [], 0)[0]) if fds else set()
-        # Registration order, whatever select() returned: the same order on every run.
+        ready = {fd for fd, _ev in self._drain_poll.poll(0)} if self._drain_fds else set()
+        # Registration order, whatever poll() returned: the same order on every run.
         return sum([d() for d, fd in self._drains if fd is None or fd in ready])
 
     # ---- the clock interface ----
@@ -286,19 +291,22 @@ class LockstepClock:
 
     def _busy(self) -> str | None:
         """What keeps the run from being quiescent right now, or None."""
-        dut_live = self._dut is not None and self._dut.poll() is None
-        seq = self.page.seq()
-        view = self.page.dut()
-        if dut_live and view.state != pg.STATE_EXITED and (
-                view.state != pg.STATE_BLOCKED or view.seq != seq or _fifo_bytes(self._wake)):
+        page = self.page
+        seq = page.seq()
+        view = page.dut()
+        dut = self._dut
+        # The page says "exited" when the preload's exit hook ran; a DUT killed by a signal
+        # says nothing, so ask the process itself wherever the page's word is not enough.
+        if dut is not None and view.state != pg.STATE_EXITED and (
+                view.state != pg.STATE_BLOCKED or view.seq != seq or self._wake_waiting()
+        ) and dut.poll() is None:
             return "dut"
-        if self._serial is not None and dut_live and (
-                view.state != pg.STATE_BLOCKED or view.watch_serial):
+        if self._serial is not None and (view.state != pg.STATE_BLOCKED or view.watch_serial):
             # Bytes the DUT has not read are in flight while its wait watches the port (they
             # will wake it, maybe after the tty layer's worker moves them); a wait that does
             # not watch the port leaves them for later, which is quiescent.
             _fd, written = self._serial
-            if written() > view.serial_rx:
+            if written() > view.serial_rx and dut is not None and dut.poll() is None:
                 return "serial"
         if self._hub is not None:
             t0 = time.perf_counter()
@@ -307,9 +315,16 @@ class LockstepClock:
             self.figures["hub_s"] += time.perf_counter() - t0
             if busy:
                 return "hub"
-        if dut_live and self.page.seq() != seq:
+        if dut is not None and page.seq() != seq and dut.poll() is None:
             return "dut"
         return None
+
+    def _wake_waiting(self) -> bool:
+        """A wake byte is still unread (only asked of the FIFO after a wake was written)."""
+        if not self._wake_unread:
+            return False
+        self._wake_unread = _fifo_bytes(self._wake) > 0
+        return self._wake_unread
 
     def _wait_notify(self, timeout: float) -> None:
         """Sleep until the preload says it blocked (or `timeout`), then drain its notes."""
@@ -327,6 +342,7 @@ class LockstepClock:
     def _wake_dut(self) -> None:
         self.figures["dut_wakes"] += 1
         self._quiet_mark = None
+        self._wake_unread = True
         os.write(self._wake, b"w")
 
     def _stuck_message(self, why: str) -> str:

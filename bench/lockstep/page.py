@@ -5,8 +5,8 @@ from __future__ import annotations
 import mmap
 import os
 import struct
-from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 MAGIC = 0x4D544C48  # "HLTM"
 VERSION = 2
@@ -24,8 +24,7 @@ _DUT_OFFSET = 32
 _NOTE_OFFSET = 80
 
 
-@dataclass(frozen=True)
-class DutView:
+class DutView(NamedTuple):
     """One consistent-enough read of the preload's side of the page."""
 
     pid: int
@@ -64,7 +63,7 @@ class TimePage:
         seqlock: odd while the preload changes them)."""
         while True:
             before = self.seq()
-            view = DutView(*_DUT.unpack_from(self._map, _DUT_OFFSET))
+            view = DutView._make(_DUT.unpack_from(self._map, _DUT_OFFSET))
             if before % 2 == 0 and view.seq == before and self.seq() == before:
                 return view
 

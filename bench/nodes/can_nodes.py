@@ -265,11 +265,14 @@ class CanMonitorNode(Node):
 
 def drain_on_virtual_time(can_bus: can.BusABC, clock: Any, handlers: list[Any]) -> int:
     """Lockstep: hand every queued frame to `handlers`, stamped with the virtual now."""
+    # The userspace CAN's bus takes a frame without BusABC.recv's timing loop.
+    recv = getattr(can_bus, "recv_nowait", None) or (lambda: can_bus.recv(timeout=0))
+    calls = [getattr(h, "on_message_received", h) for h in handlers]
     n = 0
-    while (msg := can_bus.recv(timeout=0)) is not None:
+    while (msg := recv()) is not None:
         msg.timestamp = clock.stamp()
-        for h in handlers:
-            h(msg)  # a can.Listener is callable too
+        for call in calls:
+            call(msg)
         n += 1
     return n
 

@@ -195,6 +195,15 @@ class HilVcanBus(can.BusABC):
             )
         return self._to_message(data), self._is_filtered
 
+    def recv_nowait(self) -> can.Message | None:
+        """`recv(timeout=0)` without BusABC's timing loop: the next frame waiting, or None.
+
+        Lockstep drains its sockets with this many times a tick (bench/lockstep)."""
+        msg, already_filtered = self._recv_internal(0)
+        if msg is not None and (already_filtered or self._matches_filters(msg)):
+            return msg
+        return None
+
     def _to_message(self, data: bytes) -> can.Message:
         frame = data[: -protocol.RX_TRAILER.size]
         ts_ns, ifindex, flags, _drops, _ = protocol.RX_TRAILER.unpack_from(data, len(frame))
