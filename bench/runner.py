@@ -330,24 +330,27 @@ def _step_loop(nodes: Sequence[Node], clock: Any, duration: float,
                progress: Callable[[float], None] | None) -> float:
     """Step every node on its period until `duration` (or shortly after the DUT exits)."""
     ticks = round(duration / TICK_S)
-    every = {n.name: max(1, round(n.period / TICK_S)) for n in nodes}
     world = next((n for n in nodes if isinstance(n, WorldNode)), None)
     # Lockstep: after a node that feeds the DUT, wait until it has taken that input.
     settle_after: frozenset[str] = frozenset()
     if clock.mode == "lockstep":
         from bench.lockstep.seam import SETTLE_AFTER as settle_after
+    # (node, its step, every how many ticks, settle after it?) in stepping order.
+    plan = [(n.name, n.step, max(1, round(n.period / TICK_S)), n.name in settle_after)
+            for n in nodes]
+    note_step, settle, wait_until, put = clock.note_step, clock.settle, clock.wait_until, bus.put
     clock.start()
     t = 0.0
     for k in range(ticks + 1):
         t = k * TICK_S
-        clock.wait_until(t)
-        bus.put(keys.CLOCK, {"t": round(t, 6)})
-        for node in nodes:
-            if k % every[node.name] == 0:
-                clock.note_step(node.name, t)
-                node.step(t)
-                if node.name in settle_after:
-                    clock.settle()
+        wait_until(t)
+        put(keys.CLOCK, {"t": round(t, 6)})
+        for name, step, every, settles in plan:
+            if k % every == 0:
+                note_step(name, t)
+                step(t)
+                if settles:
+                    settle()
         if dut is not None and dut.exited_at is not None and t >= dut.exited_at + AFTER_EXIT_S:
             break
         if world is not None and world.first_collision_t is not None and (

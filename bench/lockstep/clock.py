@@ -219,9 +219,12 @@ class LockstepClock:
     def note_step(self, node: str, t: float) -> None:
         """Steps start exactly on schedule in lockstep; counted and timed (wall)."""
         del t
-        self._end_span()
+        now = time.perf_counter()
+        span = self._span
+        if span is not None:
+            self.node_s[span[0]] += now - span[1]
         self._steps[node] += 1
-        self._span = (node, time.perf_counter())
+        self._span = (node, now)
 
     def _end_span(self) -> None:
         if self._span is not None:
