@@ -254,6 +254,51 @@ def test_hub_reports_frames_in_flight_until_they_are_read(lockstep_built) -> Non
             rx.shutdown()
 
 
+def test_settled_ask_routes_first_and_leaves_the_askers_own_queues_to_it(
+        lockstep_built, tmp_path: Path) -> None:
+    # HV_OP_QUIET_SETTLED: frames queued to the asking process's own sockets are its to
+    # drain (not "in flight"); a frame queued to another process's socket is.
+    import can
+
+    from bench.lockstep.hubquiet import HubQuiet
+    from bench.vcan.namespace import VcanNamespace
+
+    frame = can.Message(arbitration_id=0x101, data=bytes(8), is_extended_id=False)
+    with VcanNamespace() as ns:
+        ns.up("vcan0")
+        tx, rx = ns.bus("vcan0"), ns.bus("vcan0")
+        quiet = HubQuiet(ns.directory)
+        other = None
+        try:
+            assert quiet.settled_busy() == 0
+            tx.send(frame)
+            assert quiet.settled_busy() == 0  # routed, and queued only to our own rx
+            assert rx.recv(timeout=2.0) is not None
+            # Another process's socket that does not read: its queued frame is in flight.
+            ready = tmp_path / "ready"
+            other = subprocess.Popen([sys.executable, "-c", (
+                "import sys, time, pathlib\n"
+                "from bench.vcan.pycan import HilVcanBus\n"
+                f"bus = HilVcanBus(channel='vcan0', namespace={str(ns.directory)!r})\n"
+                f"pathlib.Path({str(ready)!r}).touch()\n"
+                "time.sleep(60)\n")], cwd=REPO_ROOT)
+            deadline = time.monotonic() + 20
+            while not ready.exists():
+                assert time.monotonic() < deadline and other.poll() is None
+                time.sleep(0.02)
+            tx.send(frame)
+            assert quiet.settled_busy() >= 1
+            assert quiet.busy() >= 1  # the plain ask agrees
+            assert rx.recv(timeout=2.0) is not None
+        finally:
+            if other is not None:
+                other.kill()
+                other.wait()
+            quiet.close()
+            tx.shutdown()
+            rx.shutdown()
+
+
 def test_lockstep_bus_delivers_synchronously_in_put_order() -> None:
     import zenoh
 

@@ -255,11 +255,14 @@ class LockstepClock:
             self._await_wake(mark[0])
         last_progress = time.monotonic()
         while True:
-            if self._drain():
-                last_progress = time.monotonic()
             why = self._busy()
             if why is None:
+                # The hub has routed all it could read and the DUT is blocked: what the hub
+                # queued to the bench's own sockets is all there is, and is taken now.
+                self._drain()
                 break
+            if self._drain():
+                last_progress = time.monotonic()
             if why == "dut":
                 self._wait_notify(0.05)
             elif why == "serial":
@@ -313,7 +316,7 @@ class LockstepClock:
                 return "serial"
         if self._hub is not None:
             t0 = time.perf_counter()
-            busy = self._hub.busy()
+            busy = self._hub.settled_busy()
             self.figures["hub_asks"] += 1
             self.figures["hub_s"] += time.perf_counter() - t0
             if busy:

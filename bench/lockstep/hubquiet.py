@@ -11,6 +11,7 @@ from pathlib import Path
 from bench.vcan import protocol
 
 OP_QUIET = 13  # HV_OP_QUIET in hilvcan_proto.h
+OP_QUIET_SETTLED = 14  # HV_OP_QUIET_SETTLED
 #: How long an ask spins for the reply before sleeping on it. The hub stays hot while a
 #: runner is attached (hub.c), so the reply comes in microseconds; sleeping for it would
 #: cost a vCPU wake-up (~40 us on a VM), most of an ask.
@@ -23,12 +24,21 @@ class HubQuiet:
     def __init__(self, directory: Path) -> None:
         self.sock = protocol.connect(directory)
         self._ask = protocol.HDR.pack(protocol.MAGIC, OP_QUIET)
+        self._ask_settled = protocol.HDR.pack(protocol.MAGIC, OP_QUIET_SETTLED)
         self.asks = 0
 
     def busy(self) -> int:
         """How many hub connections have a frame queued either way (0: nothing in flight)."""
+        return self._asked(self._ask)
+
+    def settled_busy(self) -> int:
+        """Like `busy`, answered once the hub has routed all it could read, and not counting
+        frames queued to this process's own sockets (drain them after a 0)."""
+        return self._asked(self._ask_settled)
+
+    def _asked(self, ask: bytes) -> int:
         self.asks += 1
-        self.sock.send(self._ask)
+        self.sock.send(ask)
         data = self._reply()
         magic, op, err, busy, *_ = protocol.REPLY.unpack_from(data)
         if magic != protocol.MAGIC or op != protocol.OP_REPLY:

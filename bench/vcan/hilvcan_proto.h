@@ -58,8 +58,15 @@ enum hv_op {
 	 * connection's queues are empty both ways, EBUSY otherwise (ifindex = how many
 	 * connections are busy). The asking connection stays open for further asks. */
 	HV_OP_QUIET = 13,
+	/* Lockstep, as HV_OP_QUIET but answered only once the hub has routed everything it
+	 * can read (at most HV_SETTLE_PASSES event passes later), and not counting frames
+	 * queued to the asker's own process (SO_PEERCRED): those the asker drains itself
+	 * after the answer. One ask and one drain settle a lockstep instant. */
+	HV_OP_QUIET_SETTLED = 14,
 	HV_OP_REPLY = 100,
 };
+
+#define HV_SETTLE_PASSES 16
 
 /* hv_sockopts.flags */
 #define HV_OPT_LOOPBACK 0x1u

@@ -268,11 +268,16 @@ static int quiet_askers;
 /* How long the hub keeps spinning after its last event while one is attached. */
 #define HOT_SPIN_NS 5000000ULL
 
+/* Connections with an HV_OP_QUIET_SETTLED ask waiting for its answer. */
+static int settles_pending;
+
 static void client_close(struct client *c)
 {
 	bcm_free_tasks(c);
 	if (c->asks_quiet)
 		quiet_askers--;
+	if (c->settle_pending)
+		settles_pending--;
 	if (c->kind == CLIENT_CAN) {
 		size_t s = c->can_slot;
 		can_clients[s] = can_clients[--n_can];
@@ -446,6 +451,60 @@ static void iface_down(struct iface *it)
 	it->used = false;
 }
 
+static pid_t peer_pid(int fd)
+{
+	struct ucred cred;
+	socklen_t len = sizeof(cred);
+	return getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cred, &len) == 0 ? cred.pid : -1;
+}
+
+/* Connections other than `asker` with a frame queued either way. Single-threaded hub:
+ * no frame is half-routed while this runs, so a frame is in flight iff it sits unread
+ * in some socket queue. SIOCINQ on our end: the client sent it, we have not read it;
+ * SIOCOUTQ on our end: we sent it, the client has not read it (AF_UNIX charges queued
+ * skbs to the sender). With `skip_own_out`, frames queued to the asker's own process
+ * do not count: it drains them itself. */
+static int32_t busy_connections(const struct client *asker, bool skip_own_out)
+{
+	int32_t busy = 0;
+	for (size_t i = 0; i < by_fd_len; i++) {
+		const struct client *o = by_fd[i];
+		int inq = 0, outq = 0;
+		if (!o || o == asker || o->dead)
+			continue;
+		if (ioctl(o->fd, SIOCINQ, &inq) != 0 || ioctl(o->fd, SIOCOUTQ, &outq) != 0)
+			continue;
+		if (skip_own_out && outq > 0 && asker->pid > 0) {
+			struct client *peer = (struct client *)o;
+			if (!peer->pid)
+				peer->pid = peer_pid(peer->fd);
+			if (peer->pid == asker->pid)
+				outq = 0;
+		}
+		if (inq > 0 || outq > 0)
+			busy++;
+	}
+	return busy;
+}
+
+/* Answer every waiting HV_OP_QUIET_SETTLED ask (the hub has nothing left to read, or
+ * gave up waiting for that after HV_SETTLE_PASSES passes). */
+static void answer_settles(void)
+{
+	for (size_t i = 0; i < by_fd_len && settles_pending > 0; i++) {
+		struct client *c = by_fd[i];
+		if (!c || !c->settle_pending)
+			continue;
+		c->settle_pending = false;
+		settles_pending--;
+		if (c->dead)
+			continue;
+		int32_t busy = busy_connections(c, true);
+		reply(c->fd, busy ? EBUSY : 0, busy, 0, 0);
+	}
+	settles_pending = 0;
+}
+
 /* Handle the first packet of a connection. Returns false to close it. */
 static bool handle_request(struct client *c, const char *buf, size_t len)
 {
@@ -613,28 +672,26 @@ static bool handle_request(struct client *c, const char *buf, size_t len)
 		return false;
 	}
 	case HV_OP_QUIET: {
-		/* Single-threaded hub: no frame is half-routed while this runs, so a frame is
-		 * in flight iff it sits unread in some socket queue. SIOCINQ on our end: the
-		 * client sent it, we have not read it; SIOCOUTQ on our end: we sent it, the
-		 * client has not read it (AF_UNIX charges queued skbs to the sender). */
-		int32_t busy = 0;
 		if (!c->asks_quiet) {
 			c->asks_quiet = true;
 			quiet_askers++;
 		}
-		for (size_t i = 0; i < by_fd_len; i++) {
-			const struct client *o = by_fd[i];
-			int inq = 0, outq = 0;
-			if (!o || o == c || o->dead)
-				continue;
-			if (ioctl(o->fd, SIOCINQ, &inq) == 0 && ioctl(o->fd, SIOCOUTQ, &outq) == 0) {
-				if (inq > 0 || outq > 0)
-					busy++;
-			}
-		}
+		int32_t busy = busy_connections(c, false);
 		reply(c->fd, busy ? EBUSY : 0, busy, 0, 0);
 		return true;
 	}
+	case HV_OP_QUIET_SETTLED:
+		if (!c->asks_quiet) {
+			c->asks_quiet = true;
+			quiet_askers++;
+		}
+		if (!c->pid)
+			c->pid = peer_pid(c->fd);
+		if (!c->settle_pending) {
+			c->settle_pending = true;
+			settles_pending++;
+		}
+		return true; /* answered by answer_settles() once nothing is left to read */
 	case HV_OP_SHUTDOWN:
 		reply(c->fd, 0, 0, 0, 0);
 		running = false;
@@ -858,8 +915,19 @@ int main(int argc, char **argv)
 
 	struct epoll_event events[64];
 	uint64_t last_event_ns = now_ns(CLOCK_MONOTONIC);
+	int settle_passes = 0;
 	while (running) {
-		int n = epoll_wait(epfd, events, 64, quiet_askers > 0 ? 0 : -1);
+		int n = epoll_wait(epfd, events, 64, quiet_askers > 0 || settles_pending ? 0 : -1);
+		if (n == 0 && settles_pending) {
+			answer_settles(); /* everything readable has been routed */
+			settle_passes = 0;
+			last_event_ns = now_ns(CLOCK_MONOTONIC);
+			continue;
+		}
+		if (n > 0 && settles_pending && ++settle_passes >= HV_SETTLE_PASSES) {
+			answer_settles(); /* a client that never stops sending: the answer is "busy" */
+			settle_passes = 0;
+		}
 		if (n == 0) {
 			/* Hot while a lockstep runner is attached: its bench, this hub and the DUT
 			 * hand work to each other every few microseconds, and waking a sleeping

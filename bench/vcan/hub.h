@@ -54,6 +54,8 @@ struct client {
 	struct bcm_task *tasks; /* CLIENT_BCM: its cyclic transmissions */
 	bool dead;
 	bool asks_quiet; /* a lockstep runner: while one is connected the hub stays hot */
+	bool settle_pending; /* asked HV_OP_QUIET_SETTLED, not answered yet */
+	pid_t pid; /* the peer's process (SO_PEERCRED), 0 until asked for */
 };
 
 extern int epfd;
