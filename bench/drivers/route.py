@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -34,24 +35,30 @@ class Route:
         self.cumulative = np.r_[0.0, np.cumsum(self.leg_lengths)]
         self.length = float(self.cumulative[-1])
         self.progress = 0.0
+        # The same numbers as Python floats: the per-step scalar arithmetic below is the
+        # same IEEE arithmetic either way, and several times cheaper without numpy scalars.
+        self._points: list[tuple[float, float]] = [(float(px), float(py))
+                                                   for px, py in self.points.tolist()]
+        self._legs: list[float] = self.leg_lengths.tolist()
+        self._cumulative: list[float] = self.cumulative.tolist()
 
     def point_at(self, s: float) -> tuple[float, float]:
         """The point at arc length `s` (clamped to the route's ends)."""
         s = min(max(s, 0.0), self.length)
-        last_leg = len(self.leg_lengths) - 1
-        i = min(int(np.searchsorted(self.cumulative, s, side="right")) - 1, last_leg)
-        u = (s - self.cumulative[i]) / self.leg_lengths[i]
-        a, b = self.points[i], self.points[i + 1]
-        return float(a[0] + u * (b[0] - a[0])), float(a[1] + u * (b[1] - a[1]))
+        i = min(bisect.bisect_right(self._cumulative, s) - 1, len(self._legs) - 1)
+        u = (s - self._cumulative[i]) / self._legs[i]
+        a, b = self._points[i], self._points[i + 1]
+        return a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])
 
     def update_progress(self, x: float, y: float, window: float) -> float:
         """Advance progress to the chair's projection within `window` metres ahead; return it."""
         best_s, best_d = self.progress, math.inf
-        for i, length in enumerate(self.leg_lengths):
-            s0 = self.cumulative[i]
+        points, cumulative = self._points, self._cumulative
+        for i, length in enumerate(self._legs):
+            s0 = cumulative[i]
             if s0 + length < self.progress or s0 > self.progress + window:
                 continue
-            a, b = self.points[i], self.points[i + 1]
+            a, b = points[i], points[i + 1]
             u = ((x - a[0]) * (b[0] - a[0]) + (y - a[1]) * (b[1] - a[1])) / (length * length)
             u = min(1.0, max(0.0, u))
             s = min(max(s0 + u * length, self.progress), self.progress + window)
@@ -84,7 +91,7 @@ def pursue(
     bearing = wrap_angle(math.atan2(dy, dx) - heading) if distance > 1e-9 else 0.0
     # kappa = 2 sin(alpha) / L_d; the floor keeps the arc finite when the point is close.
     curvature = 2.0 * math.sin(bearing) / max(distance, 0.25 * lookahead)
-    end = route.points[-1]
+    end = route._points[-1]
     return PursuitTarget(
         curvature=curvature,
         bearing=bearing,
