@@ -463,24 +463,28 @@ static pid_t peer_pid(int fd)
  * in some socket queue. SIOCINQ on our end: the client sent it, we have not read it;
  * SIOCOUTQ on our end: we sent it, the client has not read it (AF_UNIX charges queued
  * skbs to the sender). With `skip_own_out`, frames queued to the asker's own process
- * do not count: it drains them itself. */
-static int32_t busy_connections(const struct client *asker, bool skip_own_out)
+ * do not count: it drains them itself. `idle`: epoll has just found nothing readable,
+ * so every SIOCINQ is 0 and only the out-queues need asking. */
+static int32_t busy_connections(const struct client *asker, bool skip_own_out, bool idle)
 {
 	int32_t busy = 0;
 	for (size_t i = 0; i < by_fd_len; i++) {
-		const struct client *o = by_fd[i];
+		struct client *o = by_fd[i];
 		int inq = 0, outq = 0;
 		if (!o || o == asker || o->dead)
 			continue;
-		if (ioctl(o->fd, SIOCINQ, &inq) != 0 || ioctl(o->fd, SIOCOUTQ, &outq) != 0)
-			continue;
-		if (skip_own_out && outq > 0 && asker->pid > 0) {
-			struct client *peer = (struct client *)o;
-			if (!peer->pid)
-				peer->pid = peer_pid(peer->fd);
-			if (peer->pid == asker->pid)
-				outq = 0;
+		if (skip_own_out && asker->pid > 0) {
+			if (!o->pid)
+				o->pid = peer_pid(o->fd);
+			/* Frames to the asker's own sockets are its to drain; and when epoll has just
+			 * said nothing is readable, nothing is unread on our side either. */
+			if (o->pid == asker->pid && idle)
+				continue;
 		}
+		if ((!idle && ioctl(o->fd, SIOCINQ, &inq) != 0) || ioctl(o->fd, SIOCOUTQ, &outq) != 0)
+			continue;
+		if (skip_own_out && asker->pid > 0 && o->pid == asker->pid)
+			outq = 0;
 		if (inq > 0 || outq > 0)
 			busy++;
 	}
@@ -489,7 +493,7 @@ static int32_t busy_connections(const struct client *asker, bool skip_own_out)
 
 /* Answer every waiting HV_OP_QUIET_SETTLED ask (the hub has nothing left to read, or
  * gave up waiting for that after HV_SETTLE_PASSES passes). */
-static void answer_settles(void)
+static void answer_settles(bool idle)
 {
 	for (size_t i = 0; i < by_fd_len && settles_pending > 0; i++) {
 		struct client *c = by_fd[i];
@@ -499,7 +503,7 @@ static void answer_settles(void)
 		settles_pending--;
 		if (c->dead)
 			continue;
-		int32_t busy = busy_connections(c, true);
+		int32_t busy = busy_connections(c, true, idle);
 		reply(c->fd, busy ? EBUSY : 0, busy, 0, 0);
 	}
 	settles_pending = 0;
@@ -676,7 +680,7 @@ static bool handle_request(struct client *c, const char *buf, size_t len)
 			c->asks_quiet = true;
 			quiet_askers++;
 		}
-		int32_t busy = busy_connections(c, false);
+		int32_t busy = busy_connections(c, false, false);
 		reply(c->fd, busy ? EBUSY : 0, busy, 0, 0);
 		return true;
 	}
@@ -919,13 +923,13 @@ int main(int argc, char **argv)
 	while (running) {
 		int n = epoll_wait(epfd, events, 64, quiet_askers > 0 || settles_pending ? 0 : -1);
 		if (n == 0 && settles_pending) {
-			answer_settles(); /* everything readable has been routed */
+			answer_settles(true); /* everything readable has been routed */
 			settle_passes = 0;
 			last_event_ns = now_ns(CLOCK_MONOTONIC);
 			continue;
 		}
 		if (n > 0 && settles_pending && ++settle_passes >= HV_SETTLE_PASSES) {
-			answer_settles(); /* a client that never stops sending: the answer is "busy" */
+			answer_settles(false); /* a client that never stops sending: "busy" */
 			settle_passes = 0;
 		}
 		if (n == 0) {
