@@ -338,7 +338,8 @@ def _step_loop(nodes: Sequence[Node], clock: Any, duration: float,
     # (node, its step, every how many ticks, settle after it?) in stepping order.
     plan = [(n.name, n.step, max(1, round(n.period / TICK_S)), n.name in settle_after)
             for n in nodes]
-    note_step, settle, wait_until, put = clock.note_step, clock.settle, clock.wait_until, bus.put
+    note_step, wait_until, put = clock.note_step, clock.wait_until, bus.put
+    settle = getattr(clock, "settle", None)  # lockstep only: `settles` is False otherwise
     clock.start()
     t = 0.0
     for k in range(ticks + 1):
@@ -350,7 +351,7 @@ def _step_loop(nodes: Sequence[Node], clock: Any, duration: float,
                 note_step(name, t)
                 step(t)
                 if settles:
-                    settle()
+                    settle()  # type: ignore[misc]
         if dut is not None and dut.exited_at is not None and t >= dut.exited_at + AFTER_EXIT_S:
             break
         if world is not None and world.first_collision_t is not None and (
