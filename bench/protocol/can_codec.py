@@ -7,6 +7,7 @@ counter/CRC rules the DBC cannot express.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -120,6 +121,34 @@ def _layout(message: Message) -> _Layout:
     return _Layout(message, payload, fields, crc_bits, fast, counter.start, crc.start, unpack)
 
 
+@functools.lru_cache(maxsize=8)
+def _load(path: str, mtime_ns: int) -> tuple[Database, dict[str, Message], dict[int, Message],
+                                              dict[str, _Layout], dict[int, _Layout]]:
+    """The database at `path` parsed and checked once per version of the file (~9 ms a
+    parse; a run opens it in three nodes). Shared read-only between WheelchairCan objects."""
+    del mtime_ns  # part of the cache key: an edited file is parsed again
+    db: Database = cantools.database.load_file(path)
+    by_name: dict[str, Message] = {m.name: m for m in db.messages}
+    by_id: dict[int, Message] = {m.frame_id: m for m in db.messages}
+    for message in db.messages:
+        names = {s.name for s in message.signals}
+        if message.length != FRAME_LENGTH or not {COUNTER_SIGNAL, CRC_SIGNAL} <= names:
+            raise ValueError(
+                f"{path}: message {message.name} must be {FRAME_LENGTH} bytes with "
+                f"'{COUNTER_SIGNAL}' and '{CRC_SIGNAL}' signals (DESIGN 4.1)"
+            )
+        trailer = [message.get_signal_by_name(n) for n in (COUNTER_SIGNAL, CRC_SIGNAL)]
+        if [(s.start, s.length, s.byte_order, s.is_signed) for s in trailer] != [
+                (48, 8, "little_endian", False), (56, 8, "little_endian", False)]:
+            raise ValueError(
+                f"{path}: message {message.name}: '{COUNTER_SIGNAL}' must be byte 6 and "
+                f"'{CRC_SIGNAL}' byte 7, unsigned 8-bit Intel (DESIGN 4.1)"
+            )
+    layouts: dict[str, _Layout] = {m.name: _layout(m) for m in db.messages}
+    layout_by_id = {lay.message.frame_id: lay for lay in layouts.values()}
+    return db, by_name, by_id, layouts, layout_by_id
+
+
 class WheelchairCan:
     """Encoder/decoder for the four messages of the contract, backed by the cantools database."""
 
@@ -129,25 +158,8 @@ class WheelchairCan:
             raise FileNotFoundError(
                 f"CAN database not found at {path}; pass dbc= the path of wheelchair.dbc"
             )
-        self.db: Database = cantools.database.load_file(str(path))
-        self._by_name: dict[str, Message] = {m.name: m for m in self.db.messages}
-        self._by_id: dict[int, Message] = {m.frame_id: m for m in self.db.messages}
-        for message in self.db.messages:
-            names = {s.name for s in message.signals}
-            if message.length != FRAME_LENGTH or not {COUNTER_SIGNAL, CRC_SIGNAL} <= names:
-                raise ValueError(
-                    f"{path}: message {message.name} must be {FRAME_LENGTH} bytes with "
-                    f"'{COUNTER_SIGNAL}' and '{CRC_SIGNAL}' signals (DESIGN 4.1)"
-                )
-            trailer = [message.get_signal_by_name(n) for n in (COUNTER_SIGNAL, CRC_SIGNAL)]
-            if [(s.start, s.length, s.byte_order, s.is_signed) for s in trailer] != [
-                    (48, 8, "little_endian", False), (56, 8, "little_endian", False)]:
-                raise ValueError(
-                    f"{path}: message {message.name}: '{COUNTER_SIGNAL}' must be byte 6 and "
-                    f"'{CRC_SIGNAL}' byte 7, unsigned 8-bit Intel (DESIGN 4.1)"
-                )
-        self._layouts: dict[str, _Layout] = {m.name: _layout(m) for m in self.db.messages}
-        self._layout_by_id = {lay.message.frame_id: lay for lay in self._layouts.values()}
+        (self.db, self._by_name, self._by_id, self._layouts,
+         self._layout_by_id) = _load(str(path.resolve()), path.stat().st_mtime_ns)
 
     @property
     def message_names(self) -> list[str]:
