@@ -1,7 +1,8 @@
 """`hilbench perf lockstep`: how much faster than real time lockstep runs, and where the time goes.
 
 Runs the six safety scenarios and the maze's first trial (all three with
-`--seconds` >= 300) against the reference controller on virtual time and
+`--seconds` >= 300) against the reference controller on virtual time, each
+`--repeat` times (the fastest run is reported, with the median), and
 prints, per scenario: simulated seconds, wall seconds of the whole run and of
 its stepping loop, the speed-up (simulated seconds per wall second), and the
 stepping wall time split into the bench nodes' steps, waits for quiescence (of
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import resource
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -59,15 +61,23 @@ def main(args: argparse.Namespace) -> int:
     paths = sorted((BUILTIN_DIR / "safety").glob("*.toml"))
     mazes = sorted((BUILTIN_DIR / "maze").glob("*.toml"))
     paths += mazes if budget >= 300 else mazes[:1]
+    repeat = getattr(args, "repeat", 1)
     rows = []
+    medians: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix="perf-lockstep-") as tmp:
         for path in paths:
-            rows.append(measure(path, Path(tmp)))
-            r = rows[-1]
+            runs = [measure(path, Path(tmp)) for _ in range(repeat)]
+            r = min(runs, key=lambda run: float(run["wall_s"]))
+            r["passed"] = "pass" if all(run["passed"] == "pass" for run in runs) else "FAIL"
+            medians[str(r["scenario"])] = statistics.median(float(run["wall_s"]) for run in runs)
+            rows.append(r)
+            best = f" best of {repeat}, median {medians[str(r['scenario'])]:.2f} s" if (
+                repeat > 1) else ""
             print(f"{r['scenario']:<14} {r['passed']:<4} sim {r['sim_s']:6.1f} s  wall "
                   f"{r['wall_s']:5.2f} s (stepping {r['stepping_s']:5.2f})  "
                   f"{r['sim_s'] / r['wall_s']:6.1f}x real time "
-                  f"({r['sim_s'] / max(r['stepping_s'], 1e-9):6.1f}x stepping only)", flush=True)
+                  f"({r['sim_s'] / max(r['stepping_s'], 1e-9):6.1f}x stepping only){best}",
+                  flush=True)
             print(f"{'':<19}nodes {r['nodes_s']:5.2f} s [{r['slowest']}]  quiescence "
                   f"{r['settle_s']:5.2f} s (hub asks {r['hub_s']:4.2f} s x{r['hub_asks']:.0f}, "
                   f"DUT waits {r['dut_wait_s']:4.2f} s)  CPU: DUT {r['dut_cpu_s']:4.2f} s, "
@@ -77,6 +87,8 @@ def main(args: argparse.Namespace) -> int:
         if group:
             sim = sum(float(r["sim_s"]) for r in group)
             wall = sum(float(r["wall_s"]) for r in group)
+            typical = sum(medians[str(r["scenario"])] for r in group)
+            median = f" (median runs: {sim / typical:.1f}x)" if repeat > 1 else ""
             print(f"{label}: {sim:.0f} simulated s in {wall:.1f} wall s = {sim / wall:.1f}x "
-                  "real time (target for the maze: >= 100x)")
+                  f"real time{median} (target for the maze: >= 100x)")
     return 0 if all(r["passed"] == "pass" for r in rows) else 1
