@@ -139,7 +139,7 @@ class LockstepClock:
 
     def add_drain(self, drain: Callable[[], int], fileno: int | None = None) -> None:
         """A bench-side receive hook (returns how much it took), run in order at each settle;
-        with `fileno`, only when that socket is readable (one select() for all of them)."""
+        with `fileno`, only when that socket is readable (one poll() for all of them)."""
         self._drains.append((drain, fileno))
         if fileno is not None:
             self._drain_poll.register(fileno, select.POLLIN)
@@ -261,6 +261,7 @@ class LockstepClock:
                 # queued to the bench's own sockets is all there is, and is taken now.
                 self._drain()
                 break
+            # Meanwhile keep the bench's sockets from filling up while a slow DUT reacts.
             if self._drain():
                 last_progress = time.monotonic()
             if why == "dut":

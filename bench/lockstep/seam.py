@@ -57,6 +57,7 @@ def open_lockstep(stack: contextlib.ExitStack, can_setup: Any, session: zenoh.Se
 def wire_serial(clock: LockstepClock, nodes: Sequence[Any], slave_fd: int) -> None:
     """Count the emulated ultrasonic's pty bytes and the nodes' CAN sends in quiescence;
     drain the send-only buses."""
+    from bench.nodes.can_nodes import drain_on_virtual_time
     from bench.nodes.ultrasonic import UltrasonicNode
 
     for node in nodes:
@@ -67,12 +68,6 @@ def wire_serial(clock: LockstepClock, nodes: Sequence[Any], slave_fd: int) -> No
             clock.count_sends(can_bus)
             if not getattr(node, "lockstep", False):
                 # A send-only bus still receives error frames (python-can asks for all of
-                # them); unread, they would keep the hub busy for ever. Real time drops them.
-                clock.add_drain(lambda b=can_bus: _discard(b), can_bus.fileno())
-
-
-def _discard(can_bus: Any) -> int:
-    n = 0
-    while can_bus.recv(timeout=0) is not None:
-        n += 1
-    return n
+                # them); unread, they would fill its queue. Real time drops them too.
+                clock.add_drain(lambda b=can_bus: drain_on_virtual_time(b, clock, []),
+                                can_bus.fileno())

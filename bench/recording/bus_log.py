@@ -79,7 +79,6 @@ class BusLogWriter:
         self._encoder = LineEncoder()
         self._fd: int | None = os.open(
             path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND | os.O_CLOEXEC, 0o644)
-        self.samples = 0
 
     def write(self, rows: Sequence[tuple[str, Any]]) -> None:
         """Append `rows`; OSError (naming the file) if the disk refuses them."""
@@ -93,7 +92,6 @@ class BusLogWriter:
             raise OSError(exc.errno, f"{self.path}: cannot write the bus recording "
                                      f"({exc.strerror}); free some space or pick another "
                                      "--out directory") from exc
-        self.samples += len(rows)
 
     def close(self) -> None:
         """Close the file (idempotent)."""

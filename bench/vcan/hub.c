@@ -506,7 +506,6 @@ static void answer_settles(bool idle)
 		int32_t busy = busy_connections(c, true, idle);
 		reply(c->fd, busy ? EBUSY : 0, busy, 0, 0);
 	}
-	settles_pending = 0;
 }
 
 /* Handle the first packet of a connection. Returns false to close it. */
