@@ -146,9 +146,12 @@ class LockstepClock:
             self._drain_fds += 1
 
     def _drain(self) -> int:
+        t0 = time.perf_counter()
         ready = {fd for fd, _ev in self._drain_poll.poll(0)} if self._drain_fds else set()
         # Registration order, whatever poll() returned: the same order on every run.
-        return sum([d() for d, fd in self._drains if fd is None or fd in ready])
+        taken = sum([d() for d, fd in self._drains if fd is None or fd in ready])
+        self.figures["drain_s"] += time.perf_counter() - t0
+        return taken
 
     # ---- the clock interface ----
 

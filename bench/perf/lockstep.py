@@ -6,7 +6,10 @@ Runs the six safety scenarios and the maze's first trial (all three with
 prints, per scenario: simulated seconds, wall seconds of the whole run and of
 its stepping loop, the speed-up (simulated seconds per wall second), and the
 stepping wall time split into the bench nodes' steps, waits for quiescence (of
-which: hub asks, waiting for the DUT), plus the DUT's and the hub's CPU time.
+which: hub asks, waiting for the DUT, draining the bench's CAN sockets), plus the
+DUT's and the hub's CPU time, and what the bench's own work alone costs: the
+run's wall time less its waits for the DUT and the hub, the ceiling of the
+speed-up while the bench's nodes stay as they are.
 Zenoh costs nothing in lockstep with a private session: local delivery is
 synchronous (bench/lockstep/bus.py) and nothing is published.
 """
@@ -46,13 +49,23 @@ def measure(path: Path, out: Path) -> dict[str, float | str]:
         "sim_s": result.sim_s, "wall_s": wall,
         "stepping_s": nodes_s + ls.get("settle_s", 0.0),
         "nodes_s": nodes_s, "settle_s": ls.get("settle_s", 0.0), "hub_s": ls.get("hub_s", 0.0),
-        "dut_wait_s": ls.get("dut_wait_s", 0.0), "dut_cpu_s": dut_cpu,
+        "drain_s": ls.get("drain_s", 0.0),
+        # Waiting for the DUT to take its input and block again (spinning, then sleeping).
+        "dut_wait_s": ls.get("wake_wait_s", 0.0) + ls.get("dut_wait_s", 0.0),
+        "dut_cpu_s": dut_cpu,
         # Children reaped during the run: the DUT and the hub (the DUT's share is known).
         "hub_cpu_s": max(0.0, _children_cpu() - children0 - dut_cpu),
         "settles": ls.get("settles", 0), "hub_asks": ls.get("hub_asks", 0),
         "slowest": ", ".join(f"{n} {s:.2f}" for n, s in
                              sorted(ls["node_s"].items(), key=lambda kv: -kv[1])[:3]),
     }
+
+
+def _bench_own_s(row: dict[str, float | str]) -> float:
+    """The run's wall time less its waits for the DUT and the hub: what the bench's own work
+    (nodes, CAN drains, checks, start and end) costs, whatever the DUT and the hub did."""
+    waits = float(row["hub_s"]) + float(row["dut_wait_s"])
+    return max(float(row["wall_s"]) - waits, 1e-9)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -80,8 +93,11 @@ def main(args: argparse.Namespace) -> int:
                   flush=True)
             print(f"{'':<19}nodes {r['nodes_s']:5.2f} s [{r['slowest']}]  quiescence "
                   f"{r['settle_s']:5.2f} s (hub asks {r['hub_s']:4.2f} s x{r['hub_asks']:.0f}, "
-                  f"DUT waits {r['dut_wait_s']:4.2f} s)  CPU: DUT {r['dut_cpu_s']:4.2f} s, "
-                  f"hub {r['hub_cpu_s']:4.2f} s", flush=True)
+                  f"DUT waits {r['dut_wait_s']:4.2f} s, bench CAN drains {r['drain_s']:4.2f} s)"
+                  f"  CPU: DUT {r['dut_cpu_s']:4.2f} s, hub {r['hub_cpu_s']:4.2f} s", flush=True)
+            own = _bench_own_s(r)
+            print(f"{'':<19}the bench's own work {own:5.2f} s: {r['sim_s'] / own:6.1f}x real "
+                  "time at most, were the DUT and the hub free", flush=True)
     maze = [r for r in rows if str(r["scenario"]).startswith("maze")]
     for label, group in (("safety suite", [r for r in rows if r not in maze]), ("maze", maze)):
         if group:
@@ -89,6 +105,8 @@ def main(args: argparse.Namespace) -> int:
             wall = sum(float(r["wall_s"]) for r in group)
             typical = sum(medians[str(r["scenario"])] for r in group)
             median = f" (median runs: {sim / typical:.1f}x)" if repeat > 1 else ""
+            own = sum(_bench_own_s(r) for r in group)
             print(f"{label}: {sim:.0f} simulated s in {wall:.1f} wall s = {sim / wall:.1f}x "
-                  f"real time{median} (target for the maze: >= 100x)")
+                  f"real time{median}; the bench's own work alone {own:.1f} s = "
+                  f"{sim / own:.1f}x (target for the maze: >= 100x)")
     return 0 if all(r["passed"] == "pass" for r in rows) else 1
