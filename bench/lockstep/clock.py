@@ -26,6 +26,7 @@ from bench.clock import LatenessStats
 from bench.errors import BadInput
 from bench.lockstep import page as pg
 from bench.lockstep.hubquiet import HubQuiet
+from bench.lockstep.spin import Spin
 
 HERE = Path(__file__).resolve().parent
 LIBRARY = HERE / "build" / "libhiltime.so"
@@ -80,6 +81,7 @@ class LockstepClock:
         self.handshake_timeout_s = handshake_timeout_s
         self._vnow = 0
         self._hub: HubQuiet | None = None
+        self.spin = Spin()  # spin-waits, or sleeps while the machine is contended
         self._drains: list[tuple[Callable[[], int], int | None]] = []
         self._drain_poll = select.poll()
         self._drain_fds = 0
@@ -121,7 +123,7 @@ class LockstepClock:
 
     def attach_hub(self, directory: Path) -> None:
         """Count the userspace CAN hub of `directory` in quiescence."""
-        self._hub = HubQuiet(directory)
+        self._hub = HubQuiet(directory, self.spin)
 
     def attach_serial(self, slave_fd: int, written: Callable[[], int]) -> None:
         """Count the DUT's serial port in quiescence: `written()` bytes sent to the pty so far."""
@@ -284,14 +286,14 @@ class LockstepClock:
         # Input went out to a blocked DUT: spin (yielding the core to the DUT and the hub)
         # until the preload says it blocked again, or WAKE_WAIT_S passes. Sleeping on the
         # notify FIFO instead costs a vCPU wake-up (~40 us on a VM) per feed.
+        # On a contended machine, no spinning: the settle then sleeps on the notify FIFO.
         t0 = time.perf_counter()
         end = t0 + WAKE_WAIT_S
-        page = self.page
+        page, spin = self.page, self.spin
         while (now := page.seq()) == seq or now % 2 or page.state() == pg.STATE_RUNNING:
-            if time.perf_counter() > end:
+            if time.perf_counter() > end or not (spin.hot() and spin.yield_core()):
                 self.figures["wake_missed"] += 1
                 break
-            os.sched_yield()
         self.figures["wake_wait_s"] += time.perf_counter() - t0
 
     def _mark(self) -> tuple[int, int, int]:
@@ -381,6 +383,7 @@ class LockstepClock:
         if self.stuck is not None:
             escapes, note = escapes + 1, f"{self.stuck}; {note}" if note else self.stuck
         return {**{k: round(v, 6) for k, v in self.figures.items()}, "dut_waits": view.waits,
+                "spin_gave_way": self.spin.gave_way,
                 "node_s": {k: round(v, 6) for k, v in self.node_s.items()},
                 "escapes": escapes, "escape_note": note}
 

@@ -3,26 +3,28 @@
 from __future__ import annotations
 
 import errno
-import os
 import socket
 import time
 from pathlib import Path
 
+from bench.lockstep.spin import Spin
 from bench.vcan import protocol
 
 OP_QUIET = 13  # HV_OP_QUIET in hilvcan_proto.h
 OP_QUIET_SETTLED = 14  # HV_OP_QUIET_SETTLED
 #: How long an ask spins for the reply before sleeping on it. The hub stays hot while a
 #: runner is attached (hub.c), so the reply comes in microseconds; sleeping for it would
-#: cost a vCPU wake-up (~40 us on a VM), most of an ask.
+#: cost a vCPU wake-up (~40 us on a VM), most of an ask. No spinning on a contended
+#: machine (bench/lockstep/spin.py).
 SPIN_S = 0.0005
 
 
 class HubQuiet:
     """A kept-open connection to one namespace's hub for quiescence asks."""
 
-    def __init__(self, directory: Path) -> None:
+    def __init__(self, directory: Path, spin: Spin | None = None) -> None:
         self.sock = protocol.connect(directory)
+        self.spin = spin if spin is not None else Spin()
         self._ask = protocol.HDR.pack(protocol.MAGIC, OP_QUIET)
         self._ask_settled = protocol.HDR.pack(protocol.MAGIC, OP_QUIET_SETTLED)
         self.asks = 0
@@ -48,12 +50,14 @@ class HubQuiet:
         return busy if err else 0
 
     def _reply(self) -> bytes:
+        spin = self.spin
         end = time.perf_counter() + SPIN_S
-        while time.perf_counter() < end:
+        while spin.hot() and time.perf_counter() < end:
             try:
                 data = self.sock.recv(4096, socket.MSG_DONTWAIT)
             except BlockingIOError:
-                os.sched_yield()
+                if not spin.yield_core():
+                    break  # a contended machine: sleep on the reply instead
                 continue
             if not data:
                 raise protocol.HubError(errno.ENODEV, "hilvcan hub closed the connection")

@@ -9,7 +9,9 @@ stepping wall time split into the bench nodes' steps, waits for quiescence (of
 which: hub asks, waiting for the DUT, draining the bench's CAN sockets), plus the
 DUT's and the hub's CPU time, and what the bench's own work alone costs: the
 run's wall time less its waits for the DUT and the hub, the ceiling of the
-speed-up while the bench's nodes stay as they are.
+speed-up while the bench's nodes stay as they are. Last, two maze runs side by
+side, as a campaign's two workers run them: each one's wall time and the runs
+per second against one run at a time.
 Zenoh costs nothing in lockstep with a private session: local delivery is
 synchronous (bench/lockstep/bus.py) and nothing is published.
 """
@@ -17,11 +19,14 @@ synchronous (bench/lockstep/bus.py) and nothing is published.
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
+import multiprocessing
 import resource
 import statistics
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from bench.nodes.dut import REFERENCE_DUT
 from bench.runner import RunOptions, run_scenario
@@ -68,6 +73,25 @@ def _bench_own_s(row: dict[str, float | str]) -> float:
     return max(float(row["wall_s"]) - waits, 1e-9)
 
 
+def _measure_in_step(path: str, out: str, barrier: Any) -> float:
+    """One run in a child process, started together with the others: its wall seconds."""
+    barrier.wait()
+    return float(measure(Path(path), Path(out))["wall_s"])
+
+
+def side_by_side(path: Path, out: Path, runs: int = 2) -> list[float]:
+    """`runs` lockstep runs of `path` at once (fresh interpreters, started together):
+    the wall seconds of each. Spinning pays only on an idle machine (bench/lockstep/spin.py);
+    this shows what a campaign's parallel workers get."""
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process with Zenoh's threads
+    with ctx.Manager() as manager:
+        barrier = manager.Barrier(runs)
+        with concurrent.futures.ProcessPoolExecutor(runs, mp_context=ctx) as pool:
+            futures = [pool.submit(_measure_in_step, str(path), str(out / f"side{k}"), barrier)
+                       for k in range(runs)]
+            return [f.result() for f in futures]
+
+
 def main(args: argparse.Namespace) -> int:
     """Print the table; exit 1 if a run failed (its figures would not mean much)."""
     budget = args.seconds if args.seconds is not None else 0.0
@@ -98,6 +122,14 @@ def main(args: argparse.Namespace) -> int:
             own = _bench_own_s(r)
             print(f"{'':<19}the bench's own work {own:5.2f} s: {r['sim_s'] / own:6.1f}x real "
                   "time at most, were the DUT and the hub free", flush=True)
+        maze_rows = [r for r in rows if str(r["scenario"]).startswith("maze")]
+        if maze_rows:
+            alone = medians[str(maze_rows[0]["scenario"])]
+            walls = side_by_side(mazes[0], Path(tmp))
+            print(f"two maze runs side by side (a campaign's two workers): "
+                  f"{' and '.join(f'{w:.2f}' for w in walls)} s wall, "
+                  f"{len(walls) / max(walls):.2f} runs/s; one at a time {1 / alone:.2f} runs/s "
+                  f"(median {alone:.2f} s)", flush=True)
     maze = [r for r in rows if str(r["scenario"]).startswith("maze")]
     for label, group in (("safety suite", [r for r in rows if r not in maze]), ("maze", maze)):
         if group:

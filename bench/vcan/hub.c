@@ -267,6 +267,11 @@ static bool wants(const struct client *c, uint32_t can_id)
 static int quiet_askers;
 /* How long the hub keeps spinning after its last event while one is attached. */
 #define HOT_SPIN_NS 5000000ULL
+/* A yield that returns later than this gave the core to someone who needed it (another
+ * run on a busy machine): spinning there costs the others whole time slices, so the
+ * hub sleeps between events for CONTENDED_COLD_NS before it tries spinning again. */
+#define CONTENDED_YIELD_NS 200000ULL
+#define CONTENDED_COLD_NS 20000000ULL
 
 /* Connections with an HV_OP_QUIET_SETTLED ask waiting for its answer. */
 static int settles_pending;
@@ -918,6 +923,7 @@ int main(int argc, char **argv)
 
 	struct epoll_event events[64];
 	uint64_t last_event_ns = now_ns(CLOCK_MONOTONIC);
+	uint64_t cold_until_ns = 0; /* no hot spinning before this (a contended machine) */
 	int settle_passes = 0;
 	while (running) {
 		int n = epoll_wait(epfd, events, 64, quiet_askers > 0 || settles_pending ? 0 : -1);
@@ -935,10 +941,15 @@ int main(int argc, char **argv)
 			/* Hot while a lockstep runner is attached: its bench, this hub and the DUT
 			 * hand work to each other every few microseconds, and waking a sleeping
 			 * vCPU costs ~40 us here (most of a lockstep tick). Spin, yielding the core
-			 * to anyone runnable, until HOT_SPIN_NS pass without an event. */
-			if (now_ns(CLOCK_MONOTONIC) - last_event_ns < HOT_SPIN_NS) {
+			 * to anyone runnable, until HOT_SPIN_NS pass without an event -- unless the
+			 * machine is contended: a core nobody else wants is the only one worth it. */
+			uint64_t before = now_ns(CLOCK_MONOTONIC);
+			if (before - last_event_ns < HOT_SPIN_NS && before >= cold_until_ns) {
 				sched_yield();
-				continue;
+				uint64_t after = now_ns(CLOCK_MONOTONIC);
+				if (after - before < CONTENDED_YIELD_NS)
+					continue;
+				cold_until_ns = after + CONTENDED_COLD_NS;
 			}
 			n = epoll_wait(epfd, events, 64, -1);
 		}
