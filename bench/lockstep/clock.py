@@ -285,8 +285,8 @@ class LockstepClock:
     def _await_wake(self, seq: int) -> None:
         # Input went out to a blocked DUT: spin (yielding the core to the DUT and the hub)
         # until the preload says it blocked again, or WAKE_WAIT_S passes. Sleeping on the
-        # notify FIFO instead costs a vCPU wake-up (~40 us on a VM) per feed.
-        # On a contended machine, no spinning: the settle then sleeps on the notify FIFO.
+        # notify FIFO instead costs a vCPU wake-up (~40 us on a VM) per feed -- except on a
+        # contended machine (spin.py), where the settle goes straight to that sleep.
         t0 = time.perf_counter()
         end = t0 + WAKE_WAIT_S
         page, spin = self.page, self.spin

@@ -122,15 +122,13 @@ def main(args: argparse.Namespace) -> int:
             own = _bench_own_s(r)
             print(f"{'':<19}the bench's own work {own:5.2f} s: {r['sim_s'] / own:6.1f}x real "
                   "time at most, were the DUT and the hub free", flush=True)
-        maze_rows = [r for r in rows if str(r["scenario"]).startswith("maze")]
-        if maze_rows:
-            alone = medians[str(maze_rows[0]["scenario"])]
-            walls = side_by_side(mazes[0], Path(tmp))
-            print(f"two maze runs side by side (a campaign's two workers): "
-                  f"{' and '.join(f'{w:.2f}' for w in walls)} s wall, "
-                  f"{len(walls) / max(walls):.2f} runs/s; one at a time {1 / alone:.2f} runs/s "
-                  f"(median {alone:.2f} s)", flush=True)
-    maze = [r for r in rows if str(r["scenario"]).startswith("maze")]
+        maze = [r for r in rows if str(r["scenario"]).startswith("maze")]
+        alone = medians[str(maze[0]["scenario"])]  # the first trial is always measured
+        walls = side_by_side(mazes[0], Path(tmp))
+        print(f"two maze runs side by side (a campaign's two workers): "
+              f"{' and '.join(f'{w:.2f}' for w in walls)} s wall, "
+              f"{len(walls) / max(walls):.2f} runs/s; one at a time {1 / alone:.2f} runs/s "
+              f"(median {alone:.2f} s)", flush=True)
     for label, group in (("safety suite", [r for r in rows if r not in maze]), ("maze", maze)):
         if group:
             sim = sum(float(r["sim_s"]) for r in group)
