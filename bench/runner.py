@@ -228,8 +228,13 @@ def run_scenario(
                                   "pty_path": slave_path})
         dut = next((n for n in nodes if isinstance(n, DutNode)), None)
         started: list[Node] = []
+        # In real time the DUT starts first: its exec and start-up overlap the bench's (the
+        # FMU's loading), so it is listening by t = 0. In lockstep it starts last, once every
+        # bench socket that hears it is bound: what it sends before its first wait (at
+        # t = 0) would otherwise be recorded or not depending on how fast it came up.
+        start_order = [n for n in nodes if n is not dut] + [dut] if lockstep and dut else nodes
         try:
-            for node in nodes:
+            for node in start_order:
                 node.start(ctx)
                 started.append(node)
             if lockstep:
@@ -253,12 +258,12 @@ def run_scenario(
                 if isinstance(node, RecorderNode):
                     node.step(sim_end)
         finally:
-            for node in reversed(started):
+            for node in reversed([n for n in nodes if n in started]):
                 with contextlib.suppress(Exception):
                     node.stop()
         recorder = next(n for n in nodes if isinstance(n, RecorderNode))
         series = dict(recorder.series)
-        node_figures = {n.name: f for n in started if (f := n.figures())}
+        node_figures = {n.name: f for n in nodes if n in started and (f := n.figures())}
         lockstep_figures = clock.describe() if lockstep else None
     # Judge the run as it was: the scenario's faults and the command line's together.
     judged = dataclasses.replace(scenario, faults=tuple(fault_specs))

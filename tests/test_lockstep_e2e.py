@@ -18,6 +18,8 @@ import pytest
 
 from bench import REPO_ROOT
 from bench.faults.table import FAULT_SCENARIOS
+from bench.lockstep.clock import VIRTUAL_EPOCH_S
+from bench.protocol.can_codec import WheelchairCan
 from bench.scenario import BUILTIN_DIR, load_scenario
 
 SAFETY = BUILTIN_DIR / "safety"
@@ -154,3 +156,28 @@ def test_recordings_do_not_depend_on_machine_load(lockstep_built, tmp_path) -> N
         run_dir = Path(run["run_dir"])
         digests.append([(run_dir / n).read_bytes() for n in ("bus.jsonl", "can.log")])
     assert digests[0] == digests[1]
+
+
+def test_every_frame_the_dut_sends_is_recorded_from_its_first(lockstep_built, tmp_path) -> None:
+    # The controller sends a MOTOR_COMMAND as soon as it is up, before its first wait. The
+    # bench's sockets must be listening by then, whatever the machine's speed: a run that
+    # heard it only when the DUT happened to start slowly differed by one frame.
+    out = tmp_path / "out"
+    proc = hilbench("run", str(SAFETY / "ahead.toml"), "--clock", "lockstep", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    (run,) = results(out)
+    run_dir = Path(run["run_dir"])
+    stats = dict(f.split("=") for f in (run_dir / "dut.stderr").read_text()
+                 .split("wheelchair: stats ", 1)[1].split())
+    codec = WheelchairCan()
+    # candump lines: "(<epoch stamp>) vcan0 <id>#<data> R"
+    logged = [(float(stamp.strip("()")), frame.split("#")[0]) for stamp, _if, frame, *_ in
+              (line.split() for line in (run_dir / "can.log").read_text().splitlines())]
+    for name, stat in (("MOTOR_COMMAND", "motor_commands_sent"),
+                       ("CONTROLLER_STATUS", "status_sent")):
+        ids = [f"{codec.frame_id(name):03X}" == i for _t, i in logged]
+        assert sum(ids) == int(stats[stat]), name
+    assert run["metrics"]["motor_commands"] == int(stats["motor_commands_sent"])
+    # ... and the first, sent during its start-up, is dated t = 0.
+    motor = f"{codec.frame_id('MOTOR_COMMAND'):03X}"
+    assert next(t for t, i in logged if i == motor) == VIRTUAL_EPOCH_S
