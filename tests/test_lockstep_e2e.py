@@ -14,6 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import can
 import pytest
 
 from bench import REPO_ROOT
@@ -170,14 +171,12 @@ def test_every_frame_the_dut_sends_is_recorded_from_its_first(lockstep_built, tm
     stats = dict(f.split("=") for f in (run_dir / "dut.stderr").read_text()
                  .split("wheelchair: stats ", 1)[1].split())
     codec = WheelchairCan()
-    # candump lines: "(<epoch stamp>) vcan0 <id>#<data> R"
-    logged = [(float(stamp.strip("()")), frame.split("#")[0]) for stamp, _if, frame, *_ in
-              (line.split() for line in (run_dir / "can.log").read_text().splitlines())]
+    logged = list(can.CanutilsLogReader(str(run_dir / "can.log")))
     for name, stat in (("MOTOR_COMMAND", "motor_commands_sent"),
                        ("CONTROLLER_STATUS", "status_sent")):
-        ids = [f"{codec.frame_id(name):03X}" == i for _t, i in logged]
-        assert sum(ids) == int(stats[stat]), name
+        frame_id = codec.frame_id(name)
+        assert sum(m.arbitration_id == frame_id for m in logged) == int(stats[stat]), name
     assert run["metrics"]["motor_commands"] == int(stats["motor_commands_sent"])
     # ... and the first, sent during its start-up, is dated t = 0.
-    motor = f"{codec.frame_id('MOTOR_COMMAND'):03X}"
-    assert next(t for t, i in logged if i == motor) == VIRTUAL_EPOCH_S
+    motor = codec.frame_id("MOTOR_COMMAND")
+    assert next(m for m in logged if m.arbitration_id == motor).timestamp == VIRTUAL_EPOCH_S
