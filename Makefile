@@ -2,21 +2,35 @@
 # The two README commands are `make run` and `make test`.
 
 PYTHON ?= python3
-SUBDIRS := fmu bench/vcan bench/lockstep bench/world firmware_stub
+PACKAGE := src/hilbench
+DATA := $(PACKAGE)/data
+SUBDIRS := fmu $(PACKAGE)/vcan $(PACKAGE)/lockstep $(PACKAGE)/world firmware_stub
 
-.PHONY: all setup run test lint clean $(SUBDIRS)
+.PHONY: all setup run test lint clean package-native $(SUBDIRS)
 
-all: $(SUBDIRS)
+all: $(SUBDIRS) package-native
 
 $(SUBDIRS):
-	$(MAKE) -C $@
+	$(MAKE) -C $@ PYTHON=$(PYTHON)
+
+# What the package itself ships (the wheel's build hook calls this): the
+# libraries it loads, and the FMU and reference controller copied into
+# $(DATA), where hilbench.resources finds them. No AVR or fuzz builds.
+package-native:
+	$(MAKE) -C $(PACKAGE)/vcan PYTHON=$(PYTHON)
+	$(MAKE) -C $(PACKAGE)/lockstep PYTHON=$(PYTHON)
+	$(MAKE) -C $(PACKAGE)/world PYTHON=$(PYTHON)
+	$(MAKE) -C fmu build/wheelchair.fmu PYTHON=$(PYTHON)
+	$(MAKE) -C firmware_stub build/wheelchair-assist PYTHON=$(PYTHON)
+	install -D -m 0644 fmu/build/wheelchair.fmu $(DATA)/wheelchair.fmu
+	install -D -m 0755 firmware_stub/build/wheelchair-assist $(DATA)/bin/wheelchair-assist
 
 # Installs system packages (if missing) and the Python package, then builds.
 setup:
 	./scripts/setup.sh
 
 run: setup
-	$(PYTHON) -m bench run bench/scenarios/safety --out out/safety --repeat-degraded 2
+	$(PYTHON) -m hilbench run safety --out out/safety --repeat-degraded 2
 
 test: setup
 	$(PYTHON) -m ruff check .
@@ -27,3 +41,4 @@ lint:
 
 clean:
 	for d in $(SUBDIRS); do $(MAKE) -C $$d clean; done
+	rm -rf $(DATA)

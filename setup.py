@@ -1,12 +1,14 @@
-"""Build hook: installing the package builds the C parts the bench itself needs.
+"""Build hook: building the package builds every C part it ships.
 
-The userspace SocketCAN (hub + LD_PRELOAD library, in bench/vcan/), the
-lockstep time preload and the world kernels (bench/world/, loaded with ctypes)
-are not Python extensions, so each is built with its own Makefile before the
-Python files are collected. This runs for both wheel and editable installs.
+The userspace SocketCAN (hub + LD_PRELOAD library), the lockstep time
+preload, the world kernels, the chair FMU and the reference controller are
+not Python extensions, so the top Makefile's `package-native` target builds
+them and copies the FMU and the controller into `src/hilbench/data/` before
+the Python files are collected. This runs for wheel and editable installs.
 """
 
 import subprocess
+import sys
 from pathlib import Path
 
 from setuptools import setup
@@ -17,15 +19,8 @@ HERE = Path(__file__).resolve().parent
 
 class BuildWithNative(build_py):
     def run(self) -> None:
-        vcan = HERE / "bench" / "vcan"
-        if (vcan / "Makefile").exists():
-            subprocess.run(["make", "-C", str(vcan)], check=True)
-        lockstep = HERE / "bench" / "lockstep"  # the time preload (libhiltime.so)
-        if (lockstep / "Makefile").exists():
-            subprocess.run(["make", "-C", str(lockstep)], check=True)
-        world = HERE / "bench" / "world"  # the clearance and sonar kernels (libworldkernel.so)
-        if (world / "Makefile").exists():
-            subprocess.run(["make", "-C", str(world)], check=True)
+        subprocess.run(["make", "-C", str(HERE), "package-native", f"PYTHON={sys.executable}"],
+                       check=True)
         super().run()
 
 

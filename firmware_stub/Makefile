@@ -13,7 +13,7 @@ FUZZ_SECONDS ?= 15
 BUILD := build
 GEN := $(BUILD)/gen
 OBJ := $(BUILD)/obj
-DBC := ../protocols/wheelchair.dbc
+DBC := ../src/hilbench/protocol/wheelchair.dbc
 CORPUS := ../tests/firmware/corpus
 CTESTS := ../tests/firmware
 

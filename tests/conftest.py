@@ -6,8 +6,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
-from bench import REPO_ROOT
+from support import REPO_ROOT
 
 
 def _make(directory: str) -> None:
@@ -31,8 +30,8 @@ def firmware_built() -> Path:
 @pytest.fixture(scope="session")
 def vcan_built() -> Path:
     """The userspace SocketCAN (hub + preload), built if needed."""
-    _make("bench/vcan")
-    return REPO_ROOT / "bench" / "vcan" / "build"
+    _make("src/hilbench/vcan")
+    return REPO_ROOT / "src" / "hilbench" / "vcan" / "build"
 
 
 @pytest.fixture(scope="session")

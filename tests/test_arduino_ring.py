@@ -13,22 +13,22 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
+from support import REPO_ROOT
 
-from bench import REPO_ROOT
-from bench.protocol.ultrasonic import (
+from hilbench.protocol.ultrasonic import (
     NOTHING_IN_RANGE_CM,
     Heartbeat,
     Reading,
     UltrasonicDecoder,
     UltrasonicEncoder,
 )
-from bench.world.ring import default_ring
+from hilbench.world.ring import default_ring
 
 ARDUINO = REPO_ROOT / "firmware_stub" / "arduino"
 RING_SIM = ARDUINO / "build" / "host" / "ring_sim"
 
 # Per-sensor targets for the simulated board, and what the stream must say about them.
-# 272 cm is the farthest a 3-group schedule can time (protocols/ultrasonic-mavlink.md).
+# 272 cm is the farthest a 3-group schedule can time (docs/contracts/ultrasonic-mavlink.md).
 TARGETS = ["40", "100", "none", "250", "272", "broken", "4", "1", "300", "150", "275", "60"]
 
 

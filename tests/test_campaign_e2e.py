@@ -24,12 +24,12 @@ from pathlib import Path
 
 import pytest
 
-from bench.campaign.design import plan
-from bench.campaign.execute import make_task
-from bench.campaign.minimise import minimise
-from bench.campaign.spec import load_campaign
-from bench.campaign.store import CampaignStore
-from bench.scenario import load_scenario
+from hilbench.campaign.design import plan
+from hilbench.campaign.execute import make_task
+from hilbench.campaign.minimise import minimise
+from hilbench.campaign.spec import load_campaign
+from hilbench.campaign.store import CampaignStore
+from hilbench.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
@@ -64,7 +64,7 @@ duration = {{min = 0.3, max = 1.0}}
 
 PARITY_CAMPAIGN = f"""
 name = "parity"
-scenarios = ["{ROOT / 'bench' / 'campaigns' / 'scenarios' / 'cylinder_near.toml'}"]
+scenarios = ["{ROOT / "src" / "hilbench" / "campaigns" / 'scenarios' / 'cylinder_near.toml'}"]
 seeds = [1]
 drivers = [{FORWARD}]
 [run]
@@ -102,7 +102,7 @@ def _env() -> dict[str, str]:
 
 
 def _campaign_cmd(path: Path, out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "bench", "campaign", str(path), "--out", str(out),
+    return [sys.executable, "-m", "hilbench", "campaign", str(path), "--out", str(out),
             "--minimise", "0", "--no-progress", *extra]
 
 

@@ -8,13 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from bench.campaign.design import NO_FAULT, fault_arg, plan, plan_digest
-from bench.campaign.engine import plan_rows
-from bench.campaign.execute import CRASHED, DONE, RunOutcome, RunTask, execute_run, make_task
-from bench.campaign.spec import CampaignError, load_campaign
-from bench.campaign.store import CampaignStore, FinalRun, StoreMismatch
-from bench.campaign.summary import FAIL, PASS, TIMING, classify, summarise, wilson
-from bench.faults.spec import parse_fault_arg, validate_spec
+from hilbench.campaign.design import NO_FAULT, fault_arg, plan, plan_digest
+from hilbench.campaign.engine import plan_rows
+from hilbench.campaign.execute import CRASHED, DONE, RunOutcome, RunTask, execute_run, make_task
+from hilbench.campaign.spec import CampaignError, load_campaign
+from hilbench.campaign.store import CampaignStore, FinalRun, StoreMismatch
+from hilbench.campaign.summary import FAIL, PASS, TIMING, classify, summarise, wilson
+from hilbench.faults.spec import parse_fault_arg, validate_spec
+from hilbench.resources import CAMPAIGNS_DIR, SCENARIOS_DIR
 
 BASE = """
 name = "t"
@@ -129,7 +130,7 @@ def test_run_scenario_file_carries_the_overrides(tmp_path: Path) -> None:
 
 
 def test_lockstep_campaign_runs_carry_the_clock(tmp_path: Path) -> None:
-    from bench.campaign.execute import run_command
+    from hilbench.campaign.execute import run_command
 
     c = load_campaign(write(tmp_path, (BASE % ("grid", 72)).replace(
         "duration = 2.0", 'duration = 2.0\nclock = "lockstep"')))
@@ -224,7 +225,7 @@ def test_a_run_that_crashes_the_bench_is_a_crashed_outcome(tmp_path: Path,
 
 @pytest.mark.parametrize("launcher", ["exec", "fork"])
 def test_a_run_over_its_timeout_is_killed_and_crashed(tmp_path: Path, launcher: str) -> None:
-    scenario = (Path(__file__).parents[1] / "bench/scenarios/basic/open_space.toml").read_text()
+    scenario = (SCENARIOS_DIR / "basic" / "open_space.toml").read_text()
     task = RunTask(key="slow", run_dir=str(tmp_path / "slow"), scenario_toml=scenario,
                    seed=0, timeout_s=1.0, launcher=launcher)
     out = execute_run(task)
@@ -233,7 +234,7 @@ def test_a_run_over_its_timeout_is_killed_and_crashed(tmp_path: Path, launcher: 
 
 
 def test_cli_bad_file_exits_2_naming_the_field(tmp_path: Path, capsys) -> None:
-    from bench.cli import main
+    from hilbench.cli import main
 
     bad = write(tmp_path, BASE % ("sobol", 5))
     assert main(["campaign", str(bad), "--out", str(tmp_path / "o")]) == 2
@@ -243,7 +244,7 @@ def test_cli_bad_file_exits_2_naming_the_field(tmp_path: Path, capsys) -> None:
 
 
 def test_cli_plan_lists_every_run(tmp_path: Path, capsys) -> None:
-    from bench.cli import main
+    from hilbench.cli import main
 
     path = write(tmp_path, BASE % ("lhs", 9))
     assert main(["campaign", str(path), "--plan"]) == 0
@@ -253,7 +254,7 @@ def test_cli_plan_lists_every_run(tmp_path: Path, capsys) -> None:
 
 
 def test_cli_refuses_to_mix_campaigns_in_one_folder(tmp_path: Path, capsys) -> None:
-    from bench.cli import main
+    from hilbench.cli import main
 
     c = campaign(tmp_path, "lhs", 4)
     runs = plan(c)
@@ -297,7 +298,7 @@ def test_a_missing_controller_is_refused_at_load(tmp_path: Path) -> None:
 
 
 def test_engine_retries_a_crash_once_then_records_it_crashed(tmp_path: Path) -> None:
-    from bench.campaign.engine import run_campaign
+    from hilbench.campaign.engine import run_campaign
 
     # Runs that overstay their timeout are killed: a bench crash, every attempt.
     text = (BASE % ("lhs", 2)).replace("[run]\n", "[run]\ntimeout_s = 0.5\n")
@@ -320,7 +321,7 @@ def test_engine_retries_a_crash_once_then_records_it_crashed(tmp_path: Path) -> 
 
 
 def test_the_shipped_campaigns_load_and_plan() -> None:
-    folder = Path(__file__).parents[1] / "bench" / "campaigns"
+    folder = CAMPAIGNS_DIR
     files = sorted(folder.glob("*.toml"))
     assert files
     for f in files:

@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from bench.drivers import MODELS, Driver, DriverView, Limits, make_driver
-from bench.world.geometry import Circle, Segment
+from hilbench.drivers import MODELS, Driver, DriverView, Limits, make_driver
+from hilbench.world.geometry import Circle, Segment
 
 LIMITS = Limits(v_max=0.54, w_max=1.0)
 DT = 0.02

@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from bench.drivers import DriverView, Limits, make_driver
+from hilbench.drivers import DriverView, Limits, make_driver
 
-fmu = pytest.importorskip("bench.plant.fmu")
-geometry = pytest.importorskip("bench.world.geometry")
+fmu = pytest.importorskip("hilbench.plant.fmu")
+geometry = pytest.importorskip("hilbench.world.geometry")
 
 if not fmu.default_fmu_path().exists():
     pytest.skip("chair FMU not built (make -C fmu)", allow_module_level=True)

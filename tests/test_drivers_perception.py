@@ -7,8 +7,8 @@ from types import SimpleNamespace
 
 import pytest
 
-from bench.drivers.perception import arc_point, free_run, nearest_point
-from bench.world.geometry import Circle, Polygon, Segment
+from hilbench.drivers.perception import arc_point, free_run, nearest_point
+from hilbench.world.geometry import Circle, Polygon, Segment
 
 
 def test_nearest_point_of_each_shape() -> None:

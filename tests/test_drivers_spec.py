@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from bench.drivers import MODELS, Driver, DriverSpecError, DriverView, Limits, make_driver
-from bench.world.geometry import Circle
+from hilbench.drivers import MODELS, Driver, DriverSpecError, DriverView, Limits, make_driver
+from hilbench.world.geometry import Circle
 
 LIMITS = Limits()
 ROUTE = [[3.0, 0.0], [3.0, 3.0]]

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from bench.drivers import DriverView, Limits, make_driver
-from bench.drivers.blind import sample_ellipse
+from hilbench.drivers import DriverView, Limits, make_driver
+from hilbench.drivers.blind import sample_ellipse
 
 LIMITS = Limits(v_max=0.54, w_max=1.0)
 RINGS, SECTORS = 5, 5  # 25 equal-area cells -> 24 degrees of freedom (even: exact p-value)

@@ -18,12 +18,12 @@ import time
 from pathlib import Path
 
 import pytest
+from support import REPO_ROOT
 
-from bench import REPO_ROOT
-from bench.scenario import BUILTIN_DIR
+from hilbench.scenario import BUILTIN_DIR
 
 SAFETY = BUILTIN_DIR / "safety"
-HILBENCH = [sys.executable, "-m", "bench.cli"]
+HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 pytestmark = pytest.mark.slow
 
 

@@ -8,17 +8,17 @@ import statistics
 import numpy as np
 import pytest
 
-from bench.faults.injector import (
+from hilbench.faults.injector import (
     CAN_ERR_BUSOFF,
     CAN_ERR_RESTARTED,
     PARKED,
     make_channels,
 )
-from bench.faults.serial_line import split_frames, uart_misread
-from bench.faults.spec import KINDS, FaultSpecError, kinds_table, parse_fault_arg, validate_spec
-from bench.protocol.can_codec import CounterSender, WheelchairCan
-from bench.protocol.ultrasonic import Reading, UltrasonicDecoder, UltrasonicEncoder
-from bench.world.geometry import Circle, World
+from hilbench.faults.serial_line import split_frames, uart_misread
+from hilbench.faults.spec import KINDS, FaultSpecError, kinds_table, parse_fault_arg, validate_spec
+from hilbench.protocol.can_codec import CounterSender, WheelchairCan
+from hilbench.protocol.ultrasonic import Reading, UltrasonicDecoder, UltrasonicEncoder
+from hilbench.world.geometry import Circle, World
 
 CODEC = WheelchairCan()
 
@@ -274,7 +274,7 @@ def test_world_popup_and_crossing() -> None:
 
 
 class FakeModel:
-    """What the plant faults use of bench.plant.fmu.ChairModel."""
+    """What the plant faults use of hilbench.plant.fmu.ChairModel."""
 
     def __init__(self) -> None:
         self.defaults = {"tau_v": 0.5, "tau_w": 0.3, "motor_gain_left": 1.0}
@@ -337,7 +337,7 @@ def test_events_and_description() -> None:
 
 
 def test_rewrite_reading_changes_only_the_reading() -> None:
-    from bench.faults.serial_line import rewrite_reading
+    from hilbench.faults.serial_line import rewrite_reading
 
     enc = UltrasonicEncoder()
     pieces, _ = split_frames(enc.heartbeat() + enc.scan(50, [1.0] * 11 + [None]))

@@ -7,14 +7,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from support import REPO_ROOT
 
-from bench import REPO_ROOT
-
-AHEAD = REPO_ROOT / "bench" / "scenarios" / "safety" / "ahead.toml"
+AHEAD = REPO_ROOT / "src" / "hilbench" / "scenarios" / "safety" / "ahead.toml"
 
 
 def hilbench(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "bench.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "hilbench.cli", *args], capture_output=True,
                           text=True, timeout=120, cwd=REPO_ROOT)
 
 

@@ -7,7 +7,7 @@ faults. For every
 fault the test checks that the fault really happened (the injector changed
 something and the recording shows it), that the fault's verdict differs from
 the same oracle on the run without it, and that the reference controller
-gets the verdict the table in bench/faults/README.md records for it, passes
+gets the verdict the table in src/hilbench/faults/README.md records for it, passes
 and failures alike (finding the failures is what the bench is for).
 About a minute of runs (8 in real time: `hilbench faults table`).
 """
@@ -18,11 +18,11 @@ from pathlib import Path
 
 import pytest
 
-from bench.faults.table import FAULT_SCENARIOS, FaultRow, fault_table, markdown
+from hilbench.faults.table import FAULT_SCENARIOS, FaultRow, fault_table, markdown
 
 pytestmark = pytest.mark.slow
 
-#: The reference controller's verdict per fault scenario (bench/faults/README.md).
+#: The reference controller's verdict per fault scenario (src/hilbench/faults/README.md).
 REFERENCE_PASSES = {
     "sonar_off_one": True, "sonar_off_all": True, "sonar_stuck": False, "sonar_noise": True,
     "sonar_ghost": False, "sonar_miss": False, "sonar_delay": True, "sonar_unplug": True,
@@ -48,8 +48,8 @@ def table(bench_built: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[s
 
 
 def test_every_kind_has_a_scenario() -> None:
-    from bench.faults.spec import KINDS
-    from bench.scenario import load_scenario
+    from hilbench.faults.spec import KINDS
+    from hilbench.scenario import load_scenario
 
     covered = {f["kind"] for p in FAULT_SCENARIOS.glob("*.toml")
                for f in load_scenario(p).faults}

@@ -12,18 +12,18 @@ from types import SimpleNamespace
 import can
 import zenoh
 
-from bench.bus import RunBus, zenoh_config
-from bench.faults.injector import CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, make_channels
-from bench.nodes.base import RunContext
-from bench.nodes.fault_node import FAULT_EVENT, FaultNode
-from bench.scenario import load_scenario
-from bench.world.geometry import World
+from hilbench.bus import RunBus, zenoh_config
+from hilbench.faults.injector import CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, make_channels
+from hilbench.nodes.base import RunContext
+from hilbench.nodes.fault_node import FAULT_EVENT, FaultNode
+from hilbench.scenario import load_scenario
+from hilbench.world.geometry import World
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 class VirtualCan:
-    """What the nodes use of bench.vcan.backend's CanSetup, on python-can's virtual bus."""
+    """What the nodes use of hilbench.vcan.backend's CanSetup, on python-can's virtual bus."""
 
     def __init__(self) -> None:
         self.channel = f"faults-{uuid.uuid4().hex[:8]}"
@@ -46,7 +46,7 @@ def test_fault_node_sends_extra_frames_places_obstacles_and_reports(tmp_path: Pa
         bus = RunBus(session, f"hil/{uuid.uuid4().hex[:8]}")
         events = bus.queue(FAULT_EVENT)
         ctx = RunContext(bus=bus, run_dir=tmp_path, seed=0, can=setup, faults=faults,
-                         scenario=load_scenario(REPO / "bench/scenarios/safety/ahead.toml"),
+                         scenario=load_scenario(REPO / "src/hilbench/scenarios/safety/ahead.toml"),
                          options={"world": world,
                                   "limits": SimpleNamespace(v_max=0.54, w_max=1.0)})
         node = FaultNode()

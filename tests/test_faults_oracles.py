@@ -6,8 +6,8 @@ from __future__ import annotations
 from types import SimpleNamespace
 from typing import Any
 
-from bench.faults.oracles import fault_verdicts
-from bench.protocol.can_codec import WheelchairCan
+from hilbench.faults.oracles import fault_verdicts
+from hilbench.protocol.can_codec import WheelchairCan
 
 CODEC = WheelchairCan()
 SCENARIO = SimpleNamespace(chair=SimpleNamespace(parameters={}))

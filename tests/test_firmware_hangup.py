@@ -11,7 +11,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from bench.vcan.namespace import VcanNamespace
+from hilbench.vcan.namespace import VcanNamespace
 
 
 def _cpu_seconds(pid: int) -> float:

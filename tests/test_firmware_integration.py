@@ -5,7 +5,7 @@ and the ultrasonic ring (a real MAVLink stream from UltrasonicEncoder on a
 pty); every MOTOR_COMMAND the DUT sends is checked against the rules:
 condition (7), transparency, Algorithm 1/2 assistance, safe stops and
 frame rejection. The DUT binary is the unmodified build; CAN reaches it
-through bench.vcan's LD_PRELOAD library because this kernel has no vcan.
+through hilbench.vcan's LD_PRELOAD library because this kernel has no vcan.
 """
 
 from __future__ import annotations
@@ -26,19 +26,21 @@ import can
 import cantools
 import pytest
 
+from hilbench.resources import DBC_PATH
+
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware_stub"
 ASSIST = FIRMWARE / "build" / "wheelchair-assist"
 PASSTHROUGH = FIRMWARE / "build" / "passthrough-dut"
-DBC = cantools.database.load_file(str(ROOT / "protocols" / "wheelchair.dbc"))
+DBC = cantools.database.load_file(str(DBC_PATH))
 IFACE = "vcan0"
 RING_SIZE = 12
 
 vcan_namespace = pytest.importorskip(
-    "bench.vcan.namespace", reason="bench.vcan (userspace SocketCAN) is not importable yet"
+    "hilbench.vcan.namespace", reason="hilbench.vcan (userspace SocketCAN) is not importable yet"
 )
 ultrasonic = pytest.importorskip(
-    "bench.protocol.ultrasonic", reason="bench.protocol.ultrasonic is not importable yet"
+    "hilbench.protocol.ultrasonic", reason="hilbench.protocol.ultrasonic is not importable yet"
 )
 
 

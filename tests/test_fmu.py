@@ -1,7 +1,7 @@
 """The chair-dynamics FMU, through fmpy: FMI conformance, closed-form physics, bad input.
 
 Every test runs the real fmu/build/wheelchair.fmu (built by the session
-fixture), either through bench.plant.ChairModel or through fmpy's FMU2Slave
+fixture), either through hilbench.plant.ChairModel or through fmpy's FMU2Slave
 directly where the FMI-level behaviour (status codes, logging) is the point.
 """
 
@@ -26,9 +26,9 @@ from fmpy.fmi2 import (
     fmi2Error,
 )
 from fmpy.validation import validate_fmu, validate_model_description
+from support import REPO_ROOT
 
-from bench import REPO_ROOT
-from bench.plant import ChairModel, ChairState, default_fmu_path
+from hilbench.plant import ChairModel, ChairState, default_fmu_path
 
 G = 9.80665
 DEFAULTS = {
@@ -558,7 +558,7 @@ def test_wrong_guid_is_refused_with_a_message(chair_fmu: Path) -> None:
 
 
 def test_wrapper_errors_name_the_field_and_the_fix(chair_fmu: Path, tmp_path: Path) -> None:
-    with pytest.raises(FileNotFoundError, match="make -C fmu"):
+    with pytest.raises(FileNotFoundError, match="run `make`"):
         ChairModel(tmp_path / "missing.fmu")
     with pytest.raises(ValueError, match="'tau_x'"):
         ChairModel(chair_fmu, parameters={"tau_x": 1.0})
@@ -587,7 +587,7 @@ def test_wrapper_errors_name_the_field_and_the_fix(chair_fmu: Path, tmp_path: Pa
 def test_perf_fmu_prints_its_figures(chair_fmu: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from argparse import Namespace
 
-    from bench.perf.fmu import main
+    from hilbench.perf.fmu import main
 
     assert main(Namespace(seconds=0.05)) == 0
     out = capsys.readouterr().out

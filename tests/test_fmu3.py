@@ -12,8 +12,7 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
-
-from bench import REPO_ROOT
+from support import REPO_ROOT
 
 FMU2 = REPO_ROOT / "fmu" / "build" / "wheelchair.fmu"
 FMU3 = REPO_ROOT / "fmu" / "build" / "wheelchair-fmi3.fmu"

@@ -14,8 +14,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
-from bench import REPO_ROOT
+from support import REPO_ROOT
 
 FUZZER = REPO_ROOT / "fmu" / "build" / "fuzz_fmi2"
 

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import REPO_ROOT
 
-from bench import REPO_ROOT
-from bench.plant import ChairModel, default_fmu_path
+from hilbench.plant import ChairModel, default_fmu_path
 
 G = 9.80665
 NODES, WEIGHTS = np.polynomial.legendre.leggauss(8)

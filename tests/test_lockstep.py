@@ -16,13 +16,13 @@ import time
 from pathlib import Path
 
 import pytest
+from support import REPO_ROOT
 
-from bench import REPO_ROOT
-from bench.lockstep import LockstepClock, LockstepError
-from bench.lockstep import page as pg
-from bench.scenario import BUILTIN_DIR
+from hilbench.lockstep import LockstepClock, LockstepError
+from hilbench.lockstep import page as pg
+from hilbench.scenario import BUILTIN_DIR
 
-BUILD = REPO_ROOT / "bench" / "lockstep" / "build"
+BUILD = REPO_ROOT / "src" / "hilbench" / "lockstep" / "build"
 TIMER_DUT = BUILD / "timer-dut"
 WAITS = ("poll", "ppoll", "select", "epoll")
 
@@ -30,7 +30,7 @@ WAITS = ("poll", "ppoll", "select", "epoll")
 @pytest.fixture(scope="session")
 def lockstep_built() -> Path:
     """The preload and the timer test DUTs, built if needed."""
-    subprocess.run(["make", "-s", "-C", str(REPO_ROOT / "bench" / "lockstep")], check=True)
+    subprocess.run(["make", "-s", "-C", str(REPO_ROOT / "src/hilbench/lockstep")], check=True)
     return BUILD
 
 
@@ -199,7 +199,7 @@ def test_thread_in_an_uninterposed_wait_stops_time_and_is_reported(lockstep_buil
 
 
 def test_page_layout_matches_the_header() -> None:
-    header = (REPO_ROOT / "bench" / "lockstep" / "hiltime_page.h").read_text()
+    header = (REPO_ROOT / "src" / "hilbench" / "lockstep" / "hiltime_page.h").read_text()
     assert f"sizeof(struct ht_page) == {pg.SIZE}" in header
     assert "0x4d544c48u" in header.lower() and pg.MAGIC == 0x4D544C48
 
@@ -214,7 +214,7 @@ def test_three_lockstep_runs_give_identical_recordings(bench_built, lockstep_bui
     digests, verdicts = [], []
     for i in range(3):
         out = tmp_path / f"o{i}"
-        proc = subprocess.run([sys.executable, "-m", "bench.cli", "run",
+        proc = subprocess.run([sys.executable, "-m", "hilbench.cli", "run",
                                str(BUILTIN_DIR / "safety" / "front_left.toml"), "--clock",
                                "lockstep", "--out", str(out)], capture_output=True, text=True,
                               timeout=300, cwd=REPO_ROOT)
@@ -234,8 +234,8 @@ def test_three_lockstep_runs_give_identical_recordings(bench_built, lockstep_bui
 def test_hub_reports_frames_in_flight_until_they_are_read(lockstep_built) -> None:
     import can
 
-    from bench.lockstep.hubquiet import HubQuiet
-    from bench.vcan.namespace import VcanNamespace
+    from hilbench.lockstep.hubquiet import HubQuiet
+    from hilbench.vcan.namespace import VcanNamespace
 
     with VcanNamespace() as ns:
         ns.up("vcan0")
@@ -260,8 +260,8 @@ def test_settled_ask_routes_first_and_leaves_the_askers_own_queues_to_it(
     # drain (not "in flight"); a frame queued to another process's socket is.
     import can
 
-    from bench.lockstep.hubquiet import HubQuiet
-    from bench.vcan.namespace import VcanNamespace
+    from hilbench.lockstep.hubquiet import HubQuiet
+    from hilbench.vcan.namespace import VcanNamespace
 
     frame = can.Message(arbitration_id=0x101, data=bytes(8), is_extended_id=False)
     with VcanNamespace() as ns:
@@ -278,7 +278,7 @@ def test_settled_ask_routes_first_and_leaves_the_askers_own_queues_to_it(
             ready = tmp_path / "ready"
             other = subprocess.Popen([sys.executable, "-c", (
                 "import sys, time, pathlib\n"
-                "from bench.vcan.pycan import HilVcanBus\n"
+                "from hilbench.vcan.pycan import HilVcanBus\n"
                 f"bus = HilVcanBus(channel='vcan0', namespace={str(ns.directory)!r})\n"
                 f"pathlib.Path({str(ready)!r}).touch()\n"
                 "time.sleep(60)\n")], cwd=REPO_ROOT)
@@ -302,8 +302,8 @@ def test_settled_ask_routes_first_and_leaves_the_askers_own_queues_to_it(
 def test_lockstep_bus_delivers_synchronously_in_put_order() -> None:
     import zenoh
 
-    from bench.bus import zenoh_config
-    from bench.lockstep.bus import LockstepBus
+    from hilbench.bus import zenoh_config
+    from hilbench.lockstep.bus import LockstepBus
 
     with zenoh.open(zenoh_config()) as session:
         bus = LockstepBus(session, "hil/test-sync", publish=False)
@@ -336,8 +336,8 @@ print("now", time.time())
 def test_received_frames_are_dated_on_virtual_time(lockstep_built) -> None:
     import can
 
-    from bench.lockstep.clock import VIRTUAL_EPOCH_S
-    from bench.vcan.namespace import VcanNamespace
+    from hilbench.lockstep.clock import VIRTUAL_EPOCH_S
+    from hilbench.vcan.namespace import VcanNamespace
 
     with VcanNamespace() as ns:
         ns.up("vcan0")
@@ -374,8 +374,8 @@ def _cpu_s(pid: int) -> float:
 def test_hub_stays_hot_only_while_a_lockstep_runner_is_attached() -> None:
     # The hub spins (yielding) while a quiet-asker is connected, so that lockstep hand-overs
     # skip the vCPU wake-up; a real-time run's hub must never burn a core.
-    from bench.lockstep.hubquiet import HubQuiet
-    from bench.vcan.namespace import VcanNamespace
+    from hilbench.lockstep.hubquiet import HubQuiet
+    from hilbench.vcan.namespace import VcanNamespace
 
     with VcanNamespace() as ns:
         ns.up("vcan0")

@@ -3,7 +3,7 @@
 The real controller binary, FMU, userspace CAN and pty, as in test_e2e_safety.py,
 but `--clock lockstep`. Verdicts are compared with the real-time expectations
 (the six safety scenarios pass, the passthrough DUT collides, every fault
-scenario gets the reference verdict of bench/faults/README.md) and, for one
+scenario gets the reference verdict of src/hilbench/faults/README.md) and, for one
 safety and one fault scenario, with an actual real-time run of the same scenario.
 """
 
@@ -16,22 +16,22 @@ from pathlib import Path
 
 import can
 import pytest
+from support import REPO_ROOT
 
-from bench import REPO_ROOT
-from bench.faults.table import FAULT_SCENARIOS
-from bench.lockstep.clock import VIRTUAL_EPOCH_S
-from bench.protocol.can_codec import WheelchairCan
-from bench.scenario import BUILTIN_DIR, load_scenario
+from hilbench.faults.table import FAULT_SCENARIOS
+from hilbench.lockstep.clock import VIRTUAL_EPOCH_S
+from hilbench.protocol.can_codec import WheelchairCan
+from hilbench.scenario import BUILTIN_DIR, load_scenario
 
 SAFETY = BUILTIN_DIR / "safety"
-HILBENCH = [sys.executable, "-m", "bench.cli"]
+HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="session")
 def lockstep_built(bench_built: Path) -> Path:
     """The preload, built if needed (after the rest of the bench)."""
-    subprocess.run(["make", "-s", "-C", str(REPO_ROOT / "bench" / "lockstep")], check=True)
+    subprocess.run(["make", "-s", "-C", str(REPO_ROOT / "src/hilbench/lockstep")], check=True)
     return bench_built
 
 

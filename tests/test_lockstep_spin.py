@@ -1,4 +1,4 @@
-"""bench/lockstep/spin.py: spin-waits that give way to sleeping on a contended machine.
+"""src/hilbench/lockstep/spin.py: spin-waits that give way to sleeping on a contended machine.
 
 Checked with real scheduling: a child process pins itself to one CPU, first alone, then
 beside a busy loop pinned to the same CPU, and reports what its yields saw.
@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 PROBE = textwrap.dedent("""
     import json, os, subprocess, sys, time
-    from bench.lockstep.spin import Spin
+    from hilbench.lockstep.spin import Spin
     cpu = min(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {cpu})
     alone = Spin()

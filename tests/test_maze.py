@@ -10,14 +10,14 @@ import sys
 from pathlib import Path
 
 import pytest
+from support import REPO_ROOT
 
-from bench import REPO_ROOT
-from bench.scenario import BUILTIN_DIR, load_scenario
-from bench.world.geometry import Circle, Segment, World, chair_outline
+from hilbench.scenario import BUILTIN_DIR, load_scenario
+from hilbench.world.geometry import Circle, Segment, World, chair_outline
 
 MAZE = BUILTIN_DIR / "maze"
 TRIALS = [MAZE / f"trial{i}.toml" for i in (1, 2, 3)]
-HILBENCH = [sys.executable, "-m", "bench.cli"]
+HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 
 
 def _route(path: Path) -> list[tuple[float, float]]:
@@ -97,7 +97,7 @@ def test_reference_controller_completes_trial1_without_collision(bench_built: Pa
     assert verdicts["collision"]["passed"], verdicts["collision"]["detail"]
     assert verdicts["goal"]["passed"], verdicts["goal"]["detail"]
     assert record["metrics"]["min_clearance_m"] > 0.2
-    from bench.reports.html import write_report
+    from hilbench.reports.html import write_report
 
     html = write_report(out).read_text()
     assert 'id="maze-figures"' in html and "97.8" in html

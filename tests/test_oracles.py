@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from bench import oracles
-from bench.scenario import load_scenario
+from hilbench import oracles
+from hilbench.scenario import load_scenario
 
 SCENARIO = load_scenario(Path(oracles.__file__).parent / "scenarios" / "safety" / "ahead.toml")
 

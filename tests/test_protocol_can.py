@@ -1,4 +1,4 @@
-"""The CAN contract (DESIGN 4.1) through bench.protocol.can_codec."""
+"""The CAN contract (DESIGN 4.1) through hilbench.protocol.can_codec."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import zlib
 
 import pytest
 
-from bench.protocol.can_codec import (
+from hilbench.protocol.can_codec import (
     CounterCheck,
     CounterSender,
     FrameValidator,

@@ -14,7 +14,7 @@ import zlib
 
 import pytest
 
-from bench.protocol.can_codec import WheelchairCan, _raw_limits, _scaled_to_raw, crc8_sae_j1850
+from hilbench.protocol.can_codec import WheelchairCan, _raw_limits, _scaled_to_raw, crc8_sae_j1850
 
 NAMES = ["JOYSTICK_DEMAND", "ODOMETRY", "MOTOR_COMMAND", "CONTROLLER_STATUS"]
 

@@ -1,4 +1,4 @@
-"""MavlinkFramer: byte-wise resynchronising MAVLink framing (bench.protocol.mavlink_framing)."""
+"""MavlinkFramer: byte-wise resynchronising MAVLink framing (hilbench.protocol.mavlink_framing)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import random
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from bench.protocol.mavlink_framing import MavlinkFramer
-from bench.protocol.ultrasonic import UltrasonicEncoder
+from hilbench.protocol.mavlink_framing import MavlinkFramer
+from hilbench.protocol.ultrasonic import UltrasonicEncoder
 
 
 def _frames() -> list[bytes]:

@@ -1,4 +1,4 @@
-"""The ultrasonic MAVLink profile (DESIGN 4.2) through bench.protocol.ultrasonic."""
+"""The ultrasonic MAVLink profile (DESIGN 4.2) through hilbench.protocol.ultrasonic."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from bench.protocol.ultrasonic import (
+from hilbench.protocol.ultrasonic import (
     NOTHING_IN_RANGE_CM,
     Heartbeat,
     Reading,
@@ -22,7 +22,7 @@ from bench.protocol.ultrasonic import (
     distance_to_cm,
     quaternion_to_bearing,
 )
-from bench.world.ring import SensorSpec, default_ring
+from hilbench.world.ring import SensorSpec, default_ring
 
 
 @pytest.fixture
@@ -340,7 +340,7 @@ def test_decoder_on_pure_noise() -> None:
 def test_monitor_prints_scans_and_board_lost() -> None:
     import io
 
-    from bench.protocol.ultrasonic_monitor import monitor
+    from hilbench.protocol.ultrasonic_monitor import monitor
 
     encoder = UltrasonicEncoder()
     chunks = [

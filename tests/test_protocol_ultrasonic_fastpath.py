@@ -7,8 +7,8 @@ import random
 
 import pytest
 
-from bench.protocol.ultrasonic import UltrasonicDecoder, UltrasonicEncoder, distance_to_cm
-from bench.world.ring import default_ring
+from hilbench.protocol.ultrasonic import UltrasonicDecoder, UltrasonicEncoder, distance_to_cm
+from hilbench.world.ring import default_ring
 
 
 def _random_scan(rng: random.Random, n: int) -> tuple[list[float | None], list[int] | None]:

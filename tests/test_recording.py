@@ -13,10 +13,10 @@ from mcap.reader import make_reader
 from pymavlink import mavutil
 from test_report_runs import runs_out  # noqa: F401 - the session fixture
 
-from bench.protocol.ultrasonic import NOTHING_IN_RANGE_CM, UltrasonicEncoder, distance_to_cm
-from bench.recording import TlogWriter, export_mcap, export_tlog
-from bench.recording.bus_log import iter_samples, load_series
-from bench.recording.mcap_export import schema_for
+from hilbench.protocol.ultrasonic import NOTHING_IN_RANGE_CM, UltrasonicEncoder, distance_to_cm
+from hilbench.recording import TlogWriter, export_mcap, export_tlog
+from hilbench.recording.bus_log import iter_samples, load_series
+from hilbench.recording.mcap_export import schema_for
 
 
 def read_tlog(path: Path) -> list[tuple[float, object]]:

@@ -6,8 +6,8 @@ from __future__ import annotations
 import random
 from pathlib import Path
 
-from bench.protocol.ultrasonic import UltrasonicEncoder
-from bench.recording.tlog import TlogWriter
+from hilbench.protocol.ultrasonic import UltrasonicEncoder
+from hilbench.recording.tlog import TlogWriter
 
 
 def test_scan_frames_are_the_scan_split_per_sensor() -> None:

@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from bench.nodes.base import RunContext
-from bench.nodes.recorder import BATCH_STEPS, RecorderNode
-from bench.recording.bus_log import BusLogWriter, LineEncoder, iter_samples
+from hilbench.nodes.base import RunContext
+from hilbench.nodes.recorder import BATCH_STEPS, RecorderNode
+from hilbench.recording.bus_log import BusLogWriter, LineEncoder, iter_samples
 
 
 class _Bus:

@@ -11,16 +11,16 @@ import sys
 from pathlib import Path
 
 import pytest
+from support import REPO_ROOT
 from test_report_runs import records, runs_out  # noqa: F401 - the session fixture
 
-from bench import REPO_ROOT
-from bench.reports import maze, svg
-from bench.reports.headless import check_page, find_chromium
-from bench.reports.html import render, write_report
-from bench.reports.results import reproduce_command
-from bench.reports.run_data import RunView
+from hilbench.reports import maze, svg
+from hilbench.reports.headless import check_page, find_chromium
+from hilbench.reports.html import render, write_report
+from hilbench.reports.results import reproduce_command
+from hilbench.reports.run_data import RunView
 
-HILBENCH = [sys.executable, "-m", "bench.cli"]
+HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 
 
 @pytest.fixture(scope="module")
@@ -162,7 +162,7 @@ def _maze_record(name: str, t_goal: float | None, clearance: float) -> dict:
     goal = ({"name": "goal", "passed": True, "detail": "", "data": {"t": t_goal}}
             if t_goal is not None else
             {"name": "goal", "passed": False, "detail": "not reached", "data": {}})
-    return {"scenario": name, "scenario_path": f"bench/scenarios/maze/{name}.toml",
+    return {"scenario": name, "scenario_path": f"src/hilbench/scenarios/maze/{name}.toml",
             "seed": 1, "dut": "x", "run_id": "r", "run_dir": "/nonexistent/" + name,
             "passed": t_goal is not None, "metrics": {
                 "path_length_m": 27.0, "min_clearance_m": clearance,

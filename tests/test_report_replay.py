@@ -9,20 +9,20 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from support import REPO_ROOT
 from test_report_runs import records, runs_out  # noqa: F401 - the session fixture
 
-from bench import REPO_ROOT
-from bench.drivers import DriverSpecError, DriverView, Limits, make_driver
-from bench.recording.bus_log import load_series
-from bench.recording.replay import (
+from hilbench.drivers import DriverSpecError, DriverView, Limits, make_driver
+from hilbench.recording.bus_log import load_series
+from hilbench.recording.replay import (
     ReplayError,
     dumps_toml,
     recorded_demands,
     write_replay_scenario,
 )
-from bench.scenario import load_scenario
+from hilbench.scenario import load_scenario
 
-HILBENCH = [sys.executable, "-m", "bench.cli"]
+HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 
 
 def _view(t: float) -> DriverView:

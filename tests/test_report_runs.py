@@ -15,10 +15,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from support import REPO_ROOT
 
-from bench import REPO_ROOT
-
-HILBENCH = [sys.executable, "-m", "bench.cli"]
+HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 
 SLALOM = """
 name = "slalom"

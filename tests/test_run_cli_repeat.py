@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from bench import cli, runner
-from bench.oracles import Verdict
-from bench.scenario import BUILTIN_DIR
+from hilbench import cli, runner
+from hilbench.oracles import Verdict
+from hilbench.scenario import BUILTIN_DIR
 
 AHEAD = BUILTIN_DIR / "safety" / "ahead.toml"
 
@@ -41,7 +41,7 @@ def runs(monkeypatch: pytest.MonkeyPatch) -> list[bool]:
         return _result(f"attempt{len(calls)}", degraded)
 
     monkeypatch.setattr(runner, "run_scenario", fake_run)
-    monkeypatch.setattr("bench.report_cli.finish_out_dir", lambda out: None)
+    monkeypatch.setattr("hilbench.report_cli.finish_out_dir", lambda out: None)
     return plan
 
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from bench.scenario import ScenarioError, builtin_scenarios, discover, load_scenario
-from bench.world.geometry import Circle, Polygon, Segment
+from hilbench.scenario import ScenarioError, builtin_scenarios, discover, load_scenario
+from hilbench.world.geometry import Circle, Polygon, Segment
 
 GOOD = """
 description = "demo"

@@ -14,14 +14,19 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from bench.bus import RunBus, zenoh_config
-from bench.clock import RealTimeClock
-from bench.faults.base import Channels
-from bench.faults.injector import make_channels
-from bench.nodes.base import RunContext
-from bench.nodes.serial_proxy import SONAR_REAL, SerialProxyNode, SerialSpecError, parse_serial_spec
-from bench.protocol.ultrasonic import Reading, UltrasonicDecoder
-from bench.scenario import load_scenario
+from hilbench.bus import RunBus, zenoh_config
+from hilbench.clock import RealTimeClock
+from hilbench.faults.base import Channels
+from hilbench.faults.injector import make_channels
+from hilbench.nodes.base import RunContext
+from hilbench.nodes.serial_proxy import (
+    SONAR_REAL,
+    SerialProxyNode,
+    SerialSpecError,
+    parse_serial_spec,
+)
+from hilbench.protocol.ultrasonic import Reading, UltrasonicDecoder
+from hilbench.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -29,7 +34,7 @@ REPO = Path(__file__).resolve().parents[1]
 # 0.5 + 0.1 k metres, written into the pty master it was given, for argv[2] seconds.
 WRITER = r"""
 import os, sys, time
-from bench.protocol.ultrasonic import UltrasonicEncoder
+from hilbench.protocol.ultrasonic import UltrasonicEncoder
 fd, seconds = int(sys.argv[1]), float(sys.argv[2])
 enc = UltrasonicEncoder()
 t0 = time.monotonic()
@@ -104,7 +109,7 @@ def rig(tmp_path: Path):
 
     def start(link: Path, faults: Channels) -> SerialProxyNode:
         ctx = RunContext(bus=bus, run_dir=tmp_path, scenario=load_scenario(
-            REPO / "bench" / "scenarios" / "safety" / "ahead.toml"), seed=0,
+            REPO / "src" / "hilbench" / "scenarios" / "safety" / "ahead.toml"), seed=0,
             pty_master=dut_master, options={"clock": RealTimeClock()}, faults=faults)
         node = SerialProxyNode(str(link), 230400)
         node.start(ctx)

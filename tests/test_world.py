@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from bench.world.geometry import (
+from hilbench.world.geometry import (
     Circle,
     Polygon,
     Segment,
@@ -15,8 +15,8 @@ from bench.world.geometry import (
     chair_outline,
     obstacle_contact,
 )
-from bench.world.ring import default_ring
-from bench.world.sonar import SonarRing
+from hilbench.world.ring import default_ring
+from hilbench.world.sonar import SonarRing
 
 HALF_L, HALF_W = 0.55, 0.33
 RING = default_ring()

@@ -1,4 +1,4 @@
-"""The C world kernels (bench/world/worldkernel.c) against the numpy reference.
+"""The C world kernels (src/hilbench/world/worldkernel.c) against the numpy reference.
 
 Random worlds of every shape kind and random poses (fixed seeds), many of
 them touching or overlapping: clearance, distances, collides and both sonar
@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from bench.world import kernel
-from bench.world.geometry import Circle, Obstacle, Polygon, Segment, World, chair_outline
-from bench.world.sonar import SonarRing
+from hilbench.world import kernel
+from hilbench.world.geometry import Circle, Obstacle, Polygon, Segment, World, chair_outline
+from hilbench.world.sonar import SonarRing
 
 TOL = 1e-12
 
@@ -169,9 +169,9 @@ def test_missing_library_names_the_make_command(monkeypatch, tmp_path) -> None:
     monkeypatch.setattr(kernel, "LIBRARY", tmp_path / "libworldkernel.so")
     monkeypatch.setattr(kernel, "_lib", None)
     world = World([Circle(2.0, 0.0, 0.3)])
-    with pytest.raises(kernel.WorldKernelMissing, match=r"make -C bench/world"):
+    with pytest.raises(kernel.WorldKernelMissing, match=r"make -C src/hilbench/world"):
         world.clearance(chair_outline(0.0, 0.0, 0.0))
-    with pytest.raises(kernel.WorldKernelMissing, match=r"make -C bench/world"):
+    with pytest.raises(kernel.WorldKernelMissing, match=r"make -C src/hilbench/world"):
         SonarRing().scan(world, 0.0, 0.0, 0.0)
 
 

@@ -1,6 +1,6 @@
 """The world model against brute-force dense sampling on random worlds.
 
-The references here share no code with bench.world: obstacles are sampled
+The references here share no code with hilbench.world: obstacles are sampled
 as dense point clouds on their surfaces, and solids are tested point by
 point.
 """
@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from bench.world.geometry import Circle, Obstacle, Polygon, Segment, World, chair_outline
-from bench.world.sonar import SonarRing
+from hilbench.world.geometry import Circle, Obstacle, Polygon, Segment, World, chair_outline
+from hilbench.world.sonar import SonarRing
 
 SPACING = 0.001  # m between surface samples
 
@@ -217,7 +217,7 @@ def test_penetration_depth_is_the_shortest_separating_push(kind, outline, ob, de
 
 @pytest.mark.parametrize("seed", range(20))
 def test_vectorised_distances_match_the_exact_contacts(seed):
-    from bench.world.geometry import obstacle_contact
+    from hilbench.world.geometry import obstacle_contact
 
     rng = np.random.default_rng(200 + seed)
     world = random_world(rng, 10)
@@ -286,8 +286,8 @@ def test_sonar_matches_dense_sampling(world, pose):
 
 @pytest.mark.parametrize("seed", range(10))
 def test_non_convex_polygons_split_into_convex_pieces_that_tile_them(seed):
-    from bench.world.contact import convex_pieces
-    from bench.world.shapes import is_convex
+    from hilbench.world.contact import convex_pieces
+    from hilbench.world.shapes import is_convex
 
     rng = np.random.default_rng(300 + seed)
     while True:

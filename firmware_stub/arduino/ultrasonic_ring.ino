@@ -1,5 +1,5 @@
 // Ultrasonic ring board: 12 HC-SR04 style sensors, MAVLink v2 DISTANCE_SENSOR stream
-// (protocols/ultrasonic-mavlink.md). All logic is plain C under src/ (host-tested with
+// (docs/contracts/ultrasonic-mavlink.md). All logic is plain C under src/ (host-tested with
 // `make test`); this file only hands setup()/loop() to it. Pins: see src/hal_avr.c.
 // Build without the IDE: `make avr`. For the IDE, `make sketch` assembles a folder with the
 // generated MAVLink headers next to the sources (build/sketch/ultrasonic_ring).

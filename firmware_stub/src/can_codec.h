@@ -1,4 +1,4 @@
-/* The wheelchair CAN contract (protocols/wheelchair.dbc) on top of the
+/* The wheelchair CAN contract (src/hilbench/protocol/wheelchair.dbc) on top of the
  * pack/unpack code that `cantools generate_c_source` writes at build time:
  * validity checks (length, CRC, alive counter) and frame builders. */
 #ifndef WHEELCHAIR_CAN_CODEC_H

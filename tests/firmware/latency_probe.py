@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import test_firmware_integration as rig_module
 
-from bench.vcan.namespace import VcanNamespace
+from hilbench.vcan.namespace import VcanNamespace
 
 SAMPLES = 500
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from vcan_helpers import hub_pid, pid_alive
 
-from bench.vcan.namespace import VcanNamespace
+from hilbench.vcan.namespace import VcanNamespace
 
 HERE = Path(__file__).resolve().parent
 

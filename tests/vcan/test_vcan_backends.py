@@ -14,8 +14,8 @@ import can
 import pytest
 from vcan_helpers import require_tool
 
-from bench.vcan.backend import CanSetup, kernel_vcan_available, open_can
-from bench.vcan.hubproc import VcanError
+from hilbench.vcan.backend import CanSetup, kernel_vcan_available, open_can
+from hilbench.vcan.hubproc import VcanError
 
 # Kernel interface names are global to the machine: make them unique per run.
 _TAG = f"{os.getpid() % 100000}"

@@ -12,7 +12,7 @@ import can
 import pytest
 from vcan_helpers import hub_pid
 
-from bench.vcan.namespace import VcanNamespace
+from hilbench.vcan.namespace import VcanNamespace
 
 CASES = [
     "loopback",

@@ -8,7 +8,7 @@ import time
 import can
 from vcan_helpers import require_tool
 
-from bench.vcan.namespace import VcanNamespace
+from hilbench.vcan.namespace import VcanNamespace
 
 
 def _wait_clients(ns: VcanNamespace, name: str, count: int, timeout: float = 5.0) -> None:

@@ -13,8 +13,8 @@ import can
 import pytest
 from vcan_helpers import hub_pid, pid_alive, require_tool
 
-from bench.vcan import protocol
-from bench.vcan.namespace import VcanNamespace
+from hilbench.vcan import protocol
+from hilbench.vcan.namespace import VcanNamespace
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -160,14 +160,14 @@ def _hilbench(*args: str, env: dict[str, str] | None = None) -> subprocess.Compl
     # The `vcan` command alone (its own main builds the same parser hilbench does), so
     # these tests do not depend on every other hilbench command importing cleanly.
     assert args[0] == "vcan"
-    return subprocess.run([sys.executable, "-m", "bench.vcan.cli", *args[1:]], cwd=REPO, env=env,
+    return subprocess.run([sys.executable, "-m", "hilbench.vcan.cli", *args[1:]], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=60)
 
 
 def test_hilbench_registers_vcan() -> None:
-    from bench.cli import _COMMAND_MODULES
+    from hilbench.cli import _COMMAND_MODULES
 
-    assert "bench.vcan.cli" in _COMMAND_MODULES
+    assert "hilbench.vcan.cli" in _COMMAND_MODULES
 
 
 def test_cli_up_status_exec_down(tmp_path: Path) -> None:
@@ -214,7 +214,7 @@ def test_hub_exits_with_its_owner(tmp_path: Path) -> None:
     d = tmp_path / "ns"
     owner = subprocess.run(
         [sys.executable, "-c",
-         "import sys; from bench.vcan.namespace import VcanNamespace; "
+         "import sys; from hilbench.vcan.namespace import VcanNamespace; "
          "VcanNamespace(sys.argv[1]).up('vcan0'); print(open(sys.argv[1] + '/hub.pid').read())",
          str(d)],
         cwd=REPO, capture_output=True, text=True, timeout=30, check=True,

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.vcan import protocol
+from hilbench.vcan import protocol
 
 HEADER_DIR = Path(protocol.__file__).resolve().parent
 
@@ -67,7 +67,7 @@ def test_frame_bytes_are_python_cans_on_random_messages() -> None:
     import can
     from can.interfaces.socketcan.socketcan import build_can_frame
 
-    from bench.vcan.pycan import frame_bytes
+    from hilbench.vcan.pycan import frame_bytes
 
     rng = random.Random(7)
     for _ in range(5000):

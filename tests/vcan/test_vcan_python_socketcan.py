@@ -10,7 +10,7 @@ import time
 import can
 import pytest
 
-from bench.vcan.namespace import VcanNamespace
+from hilbench.vcan.namespace import VcanNamespace
 
 # Runs in the child: a plain python-can socketcan user that knows nothing of hilvcan.
 ECHO_CHILD = r"""

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.vcan import protocol
+from hilbench.vcan import protocol
 
 
 def hub_pid(directory: Path) -> int | None:

@@ -1,4 +1,4 @@
-/* Build-time configuration of the ultrasonic ring board (protocols/ultrasonic-mavlink.md).
+/* Build-time configuration of the ultrasonic ring board (docs/contracts/ultrasonic-mavlink.md).
  * Every value can be overridden with -D on the compiler command line. */
 #ifndef RING_CONFIG_H
 #define RING_CONFIG_H

@@ -1,4 +1,4 @@
-/* From an echo pulse to the reading the profile sends (protocols/ultrasonic-mavlink.md). */
+/* From an echo pulse to the reading the profile sends (docs/contracts/ultrasonic-mavlink.md). */
 #ifndef RING_ECHO_H
 #define RING_ECHO_H
 

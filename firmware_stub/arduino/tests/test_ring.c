@@ -340,7 +340,7 @@ static void test_default_bearings(void)
 
 /* With 3 groups a window is 16366 us from the trigger's due time; the echo pulse starts
  * 460 us after the trigger, so the longest pulse that ends inside the window is ~15900 us:
- * 272 cm. Farther targets read as nothing in range (protocols/ultrasonic-mavlink.md). */
+ * 272 cm. Farther targets read as nothing in range (docs/contracts/ultrasonic-mavlink.md). */
 #define SIM_REACH_CM 272
 
 static const int32_t targets[RING_SENSOR_COUNT] = {

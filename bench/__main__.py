@@ -1,7 +1,0 @@
-"""`python -m bench` is `hilbench`."""
-
-import sys
-
-from bench.cli import main
-
-sys.exit(main())

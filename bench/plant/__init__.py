@@ -1,5 +1,0 @@
-"""The plant: the chair's physics as an FMU (fmu/), driven through fmpy."""
-
-from bench.plant.fmu import ChairModel, ChairState, default_fmu_path
-
-__all__ = ["ChairModel", "ChairState", "default_fmu_path"]

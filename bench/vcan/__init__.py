@@ -1,6 +1,0 @@
-"""Userspace SocketCAN: a hub process, an LD_PRELOAD library and a python-can plugin.
-
-Entry points: `bench.vcan.namespace.VcanNamespace` (interfaces in a private
-namespace), `bench.vcan.backend.open_can` (kernel vcan where available,
-userspace otherwise) and the python-can interface ``hilvcan``.
-"""

@@ -1,0 +1,376 @@
+"""Campaign files: TOML naming scenarios, drivers, seeds, fault factors and a design.
+
+A campaign file looks like::
+
+    name = "smoke"
+    seed = 7                       # seeds the design (random, lhs), not the runs
+    scenarios = ["basic/open_space.toml", "faults/world_popup.toml"]
+    seeds = [1, 2]                 # or {first = 1, count = 10}
+    drivers = ["scenario", {model = "blind", name = "blind"}]
+
+    [run]
+    duration = 3.0                 # overrides every scenario's duration (short CI runs)
+    controller = "..."             # DUT template; the reference controller if left out
+    timeout_s = 60                 # a run taking longer is killed and counted as crashed
+    clock = "lockstep"             # "realtime" (default) or "lockstep": virtual time, ~40x faster
+
+    [design]
+    type = "lhs"                   # "grid", "random" or "lhs"
+    budget = 24                    # most runs a grid may have; exact count for random/lhs
+    baseline = true                # also plan runs without any injected fault
+
+    [[faults]]
+    kind = "world_popup"
+    target = "world"               # or a list of targets
+    start = {min = 0.5, max = 1.5} # a number, a list of levels, or a range
+    ahead = [0.15, 1.0, 2.0]
+
+Errors raise CampaignError naming the file and the dotted field.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hilbench.faults.spec import COMMON_FIELDS, KINDS, FaultSpecError, validate_spec
+from hilbench.scenario import Scenario, ScenarioError, discover, load_scenario
+
+DESIGNS = ("grid", "random", "lhs")
+#: Fields of a [[faults]] entry that are not fault parameters.
+ENTRY_FIELDS = ("name",)
+#: Levels of a range in a grid design unless `levels` says otherwise (its two ends).
+DEFAULT_GRID_LEVELS = 2
+#: The driver entry that keeps the scenario's own driver.
+SCENARIO_DRIVER = "scenario"
+
+
+class CampaignError(ValueError):
+    """A campaign file is unreadable or invalid; str() names the file and the field."""
+
+    def __init__(self, path: Path | str, field_name: str, message: str) -> None:
+        self.path, self.field, self.message = str(path), field_name, message
+        super().__init__(f"{path}: {field_name}: {message}" if field_name else f"{path}: {message}")
+
+
+@dataclass(frozen=True)
+class Range:
+    """A continuous factor: uniform on [lo, hi]; `levels` points in a grid."""
+
+    lo: float
+    hi: float
+    levels: int = DEFAULT_GRID_LEVELS
+
+    def grid(self) -> list[float]:
+        if self.levels == 1:
+            return [round((self.lo + self.hi) / 2, 4)]
+        step = (self.hi - self.lo) / (self.levels - 1)
+        return [round(self.lo + i * step, 4) for i in range(self.levels)]
+
+    def at(self, u: float) -> float:
+        """The value at quantile u in [0, 1), rounded so it reads back exactly from a CLI."""
+        return round(self.lo + u * (self.hi - self.lo), 4)
+
+
+#: One factor's values: a fixed value, a list of levels, or a continuous Range.
+Levels = float | str | list[Any] | Range
+
+
+@dataclass(frozen=True)
+class FaultFactor:
+    """One [[faults]] entry: a kind with its target and parameters as factors."""
+
+    name: str
+    kind: str
+    fields: Mapping[str, Levels]  # target, start, duration and the kind's parameters
+
+    def varying(self) -> list[str]:
+        """The fields that take more than one value, in file order."""
+        return [k for k, v in self.fields.items() if isinstance(v, list | Range)]
+
+
+@dataclass(frozen=True)
+class DriverChoice:
+    """A driver level: a driver table, or None to keep the scenario's own driver."""
+
+    name: str
+    table: Mapping[str, Any] | None
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A validated campaign file."""
+
+    name: str
+    path: Path
+    seed: int
+    scenarios: tuple[Scenario, ...]
+    seeds: tuple[int, ...]
+    drivers: tuple[DriverChoice, ...]
+    faults: tuple[FaultFactor, ...]
+    design: str
+    budget: int
+    baseline: bool
+    duration: float | None
+    controller: str | None
+    timeout_s: float | None
+    clock: str = "realtime"
+    raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
+
+
+def _fail(path: Path, where: str, message: str) -> CampaignError:
+    return CampaignError(path, where, message)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _levels(path: Path, where: str, value: Any) -> Levels:
+    """A factor's values as the file gives them: number/string, list, or {min, max}."""
+    if isinstance(value, Mapping):
+        unknown = sorted(set(value) - {"min", "max", "levels"})
+        if unknown:
+            raise _fail(path, f"{where}.{unknown[0]}", "unknown key in a range "
+                                                       "(known: min, max, levels)")
+        lo, hi = value.get("min"), value.get("max")
+        if not (_is_number(lo) and _is_number(hi)):
+            raise _fail(path, where, f"a range needs numbers min and max (got {dict(value)!r})")
+        if lo > hi:
+            raise _fail(path, f"{where}.min", f"must be <= max ({hi}) (got {lo})")
+        levels = value.get("levels", DEFAULT_GRID_LEVELS)
+        if isinstance(levels, bool) or not isinstance(levels, int) or levels < 1:
+            raise _fail(path, f"{where}.levels", f"must be an integer >= 1 (got {levels!r})")
+        return Range(float(lo), float(hi), levels)
+    if isinstance(value, list):
+        if not value:
+            raise _fail(path, where, "an empty list of levels; give at least one value")
+        for i, v in enumerate(value):
+            if not (_is_number(v) or isinstance(v, str)):
+                raise _fail(path, f"{where}[{i}]", f"must be a number or a string (got {v!r})")
+        return list(value)
+    if _is_number(value) or isinstance(value, str):
+        return value
+    raise _fail(path, where, f"must be a number, a string, a list of levels or a range "
+                             f"{{min = .., max = ..}} (got {value!r})")
+
+
+def _corners(f: FaultFactor) -> list[dict[str, Any]]:
+    """Fault tables at the extremes of every field, to validate each range end once."""
+    lows: dict[str, Any] = {"kind": f.kind}
+    highs: dict[str, Any] = {"kind": f.kind}
+    for k, v in f.fields.items():
+        if isinstance(v, Range):
+            lows[k], highs[k] = v.lo, v.hi
+        elif isinstance(v, list):
+            nums = [x for x in v if _is_number(x)]
+            lows[k] = min(nums) if len(nums) == len(v) else v[0]
+            highs[k] = max(nums) if len(nums) == len(v) else v[-1]
+        else:
+            lows[k] = highs[k] = v
+    tables = [lows, highs]
+    for k, v in f.fields.items():  # every listed string level (targets, choices) too
+        if isinstance(v, list):
+            tables += [{**lows, k: x} for x in v]
+    return tables
+
+
+def _fault_factor(path: Path, i: int, table: Any) -> FaultFactor:
+    where = f"faults[{i}]"
+    if not isinstance(table, Mapping):
+        raise _fail(path, where, f"must be a table such as {{kind = \"sonar_off\", "
+                                 f"target = \"all\", start = 1}} (got {table!r})")
+    kind = table.get("kind")
+    if kind not in KINDS:
+        raise _fail(path, f"{where}.kind", f"unknown fault kind {kind!r}; known kinds: "
+                                           f"{', '.join(KINDS)}")
+    name = table.get("name", kind)
+    if not isinstance(name, str):
+        raise _fail(path, f"{where}.name", f"must be a string (got {name!r})")
+    fields: dict[str, Levels] = {}
+    for key, value in table.items():
+        if key in ("kind", *ENTRY_FIELDS):
+            continue
+        fields[key] = _levels(path, f"{where}.{key}", value)
+    fields.setdefault("start", 0.0)
+    if "target" not in fields:
+        raise _fail(path, f"{where}.target", f"is required; {kind} accepts "
+                                             f"{KINDS[kind].target_text()}")
+    factor = FaultFactor(name, kind, fields)
+    for corner in _corners(factor):
+        try:
+            validate_spec(corner, i, "faults")
+        except FaultSpecError as exc:
+            raise CampaignError(path, exc.field, exc.message) from None
+    return factor
+
+
+def _seeds(path: Path, value: Any) -> tuple[int, ...]:
+    if isinstance(value, Mapping):
+        first, count = value.get("first", 0), value.get("count")
+        if not (isinstance(first, int) and isinstance(count, int)) or first < 0 or count < 1:
+            raise _fail(path, "seeds", f"must be a list of integers or {{first = 0, count = N}} "
+                                       f"with N >= 1 (got {dict(value)!r})")
+        return tuple(range(first, first + count))
+    if not isinstance(value, list) or not value:
+        raise _fail(path, "seeds", f"must be a non-empty list of integers >= 0 (got {value!r})")
+    for i, s in enumerate(value):
+        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+            raise _fail(path, f"seeds[{i}]", f"must be an integer >= 0 (got {s!r})")
+    return tuple(value)
+
+
+def _drivers(path: Path, value: Any) -> tuple[DriverChoice, ...]:
+    from hilbench.drivers import DriverSpecError, make_driver
+    from hilbench.drivers.base import Limits
+
+    if not isinstance(value, list) or not value:
+        raise _fail(path, "drivers", f"must be a non-empty list of driver tables or "
+                                     f"\"{SCENARIO_DRIVER}\" (got {value!r})")
+    out: list[DriverChoice] = []
+    for i, d in enumerate(value):
+        where = f"drivers[{i}]"
+        if d == SCENARIO_DRIVER:
+            out.append(DriverChoice(SCENARIO_DRIVER, None))
+            continue
+        if not isinstance(d, Mapping):
+            raise _fail(path, where, f"must be a driver table such as {{model = \"blind\"}} "
+                                     f"or \"{SCENARIO_DRIVER}\" (got {d!r})")
+        table = {k: v for k, v in d.items() if k != "name"}
+        name = d.get("name", table.get("model", "?"))
+        try:
+            make_driver(table, seed=0, limits=Limits(), where=where)
+        except DriverSpecError as exc:
+            raise _fail(path, "", str(exc)) from None
+        out.append(DriverChoice(str(name), table))
+    names = [d.name for d in out]
+    dup = next((n for n in names if names.count(n) > 1), None)
+    if dup is not None:
+        raise _fail(path, "drivers", f"two drivers are named {dup!r}; give each a distinct "
+                                     f"`name`")
+    return tuple(out)
+
+
+def _scenarios(path: Path, value: Any) -> tuple[Scenario, ...]:
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not value:
+        raise _fail(path, "scenarios", f"must be a list of scenario files or folders "
+                                       f"(got {value!r})")
+    found: list[Scenario] = []
+    for i, entry in enumerate(value):
+        if not isinstance(entry, str):
+            raise _fail(path, f"scenarios[{i}]", f"must be a path (got {entry!r})")
+        # Relative to the campaign file first, then the built-in scenarios.
+        local = path.parent / entry
+        try:
+            files = discover([local if local.exists() else entry])
+            found += [load_scenario(p) for p in files]
+        except ScenarioError as exc:
+            raise _fail(path, f"scenarios[{i}]", str(exc)) from None
+    names = [s.name for s in found]
+    dup = next((n for n in names if names.count(n) > 1), None)
+    if dup is not None:
+        raise _fail(path, "scenarios", f"two scenarios are named {dup!r}; run keys and "
+                                       f"reports need distinct names")
+    return tuple(found)
+
+
+def load_campaign(path: Path | str) -> Campaign:
+    """Read and validate a campaign file; raises CampaignError naming the field."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CampaignError(path, "", "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CampaignError(path, "", f"cannot read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CampaignError(path, "", f"not valid TOML: {exc}") from None
+    known = {"name", "description", "seed", "scenarios", "seeds", "drivers", "faults", "run",
+             "design"}
+    unknown = sorted(set(raw) - known)
+    if unknown:
+        raise _fail(path, unknown[0], f"unknown key (known: {', '.join(sorted(known))})")
+    seed = raw.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise _fail(path, "seed", f"must be an integer >= 0 (got {seed!r})")
+
+    run = raw.get("run", {})
+    if not isinstance(run, Mapping):
+        raise _fail(path, "run", f"must be a table (got {run!r})")
+    unknown = sorted(set(run) - {"duration", "controller", "timeout_s", "clock"})
+    if unknown:
+        raise _fail(path, f"run.{unknown[0]}", "unknown key (known: clock, duration, "
+                                               "controller, timeout_s)")
+    clock = run.get("clock", "realtime")
+    if clock not in ("realtime", "lockstep"):
+        raise _fail(path, "run.clock", f'must be "realtime" or "lockstep" (got {clock!r})')
+    duration = run.get("duration")
+    if duration is not None and (not _is_number(duration) or duration <= 0):
+        raise _fail(path, "run.duration", f"must be a number of seconds > 0 (got {duration!r})")
+    timeout_s = run.get("timeout_s")
+    if timeout_s is not None and (not _is_number(timeout_s) or timeout_s <= 0):
+        raise _fail(path, "run.timeout_s", f"must be a number of seconds > 0 (got {timeout_s!r})")
+    controller = run.get("controller")
+    if controller is not None and not isinstance(controller, str):
+        raise _fail(path, "run.controller", f"must be a command template string "
+                                            f"(got {controller!r})")
+    if controller is not None:
+        from hilbench.nodes.dut import DutCommandError, render_command
+
+        try:
+            render_command(controller, "vcan0", "/dev/null", 230400)
+        except DutCommandError as exc:
+            raise _fail(path, "run.controller", str(exc)) from None
+
+    design = raw.get("design", {})
+    if not isinstance(design, Mapping):
+        raise _fail(path, "design", f"must be a table (got {design!r})")
+    unknown = sorted(set(design) - {"type", "budget", "baseline"})
+    if unknown:
+        raise _fail(path, f"design.{unknown[0]}", "unknown key (known: type, budget, baseline)")
+    kind = design.get("type", "grid")
+    if kind not in DESIGNS:
+        raise _fail(path, "design.type", f"must be one of {', '.join(DESIGNS)} (got {kind!r})")
+    budget = design.get("budget")
+    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
+        raise _fail(path, "design.budget", f"is required: the most runs to plan, an integer "
+                                           f">= 1 (got {budget!r})")
+    baseline = design.get("baseline", False)
+    if not isinstance(baseline, bool):
+        raise _fail(path, "design.baseline", f"must be true or false (got {baseline!r})")
+
+    faults_raw = raw.get("faults", [])
+    if not isinstance(faults_raw, list):
+        raise _fail(path, "faults", f"must be an array of tables [[faults]] (got {faults_raw!r})")
+    faults = tuple(_fault_factor(path, i, t) for i, t in enumerate(faults_raw))
+    names = [f.name for f in faults]
+    dup = next((n for n in names if names.count(n) > 1), None)
+    if dup is not None:
+        raise _fail(path, "faults", f"two fault entries are named {dup!r}; give each a "
+                                    f"distinct `name`")
+    if not faults and not baseline:
+        raise _fail(path, "faults", "no [[faults]] entries and design.baseline is false: "
+                                    "nothing to run")
+    name = raw.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise _fail(path, "name", f"must be a non-empty string (got {name!r})")
+    return Campaign(
+        name=name, path=path, seed=seed,
+        scenarios=_scenarios(path, raw.get("scenarios")),
+        seeds=_seeds(path, raw.get("seeds", [0])),
+        drivers=_drivers(path, raw.get("drivers", [SCENARIO_DRIVER])),
+        faults=faults, design=kind, budget=budget, baseline=baseline,
+        duration=None if duration is None else float(duration), controller=controller,
+        timeout_s=None if timeout_s is None else float(timeout_s), clock=clock, raw=raw,
+    )
+
+
+def fault_fields(kind: str) -> Sequence[str]:
+    """Every field a fault of `kind` may carry (common fields, then its parameters)."""
+    return [*COMMON_FIELDS, *KINDS[kind].params]

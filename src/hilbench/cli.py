@@ -1,0 +1,63 @@
+"""`hilbench`: the command-line entry point.
+
+Each subcommand lives in the module that owns its idea; that module exposes
+`register(subparsers)` which adds its parser and sets `func`. Exit codes
+follow DESIGN 4.4: 0 all passed, 1 a verdict failed, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from hilbench.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput
+
+# Modules that contribute subcommands, in the order `--help` lists them.
+_COMMAND_MODULES: tuple[str, ...] = (
+    "hilbench.run_cli",
+    "hilbench.node_cli",
+    "hilbench.perf.cli",
+    "hilbench.vcan.cli",
+    "hilbench.report_cli",
+    "hilbench.campaign_cli",
+    "hilbench.faults.cli",
+)
+
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_OK", "BadInput", "build_parser", "main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse would exit 2 too; keep it explicit
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the full `hilbench` parser from the command modules."""
+    parser = _Parser(prog="hilbench", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name in _COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run `hilbench` with `argv` and return its exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        status = args.func(args)
+    except BadInput as exc:
+        print(f"hilbench: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return 130
+    return int(status or 0)
+
+
+if __name__ == "__main__":
+    # `python -m hilbench.cli` runs this file as __main__; the command modules import
+    # hilbench.cli, a second copy whose BadInput this copy's `except` would not catch.
+    from hilbench.cli import main as _main
+
+    sys.exit(_main())

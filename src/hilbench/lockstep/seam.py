@@ -1,0 +1,73 @@
+"""What the runner calls in lockstep mode: set up the clock and the bus, wire the nodes."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Sequence
+from typing import Any
+
+import zenoh
+
+from hilbench.errors import BadInput
+from hilbench.lockstep.bus import LockstepBus
+from hilbench.lockstep.clock import LockstepClock, library_path
+
+CLOCKS = ("realtime", "lockstep")
+#: Nodes whose step can put something on its way to the DUT (CAN frames, serial bytes):
+#: the runner settles after each of them, so the DUT always takes one sender's input at a
+#: time, in NODE_ORDER, whatever the thread timing.
+SETTLE_AFTER = frozenset({"faults", "joystick", "ultrasonic", "power_module"})
+
+
+def check_options(clock: str, remote_nodes: Sequence[str], ultrasonic: str,
+                  controller: str | None) -> None:
+    """BadInput when the run's options cannot go with `clock`."""
+    if clock not in CLOCKS:
+        raise BadInput(f"--clock {clock!r}: use realtime or lockstep")
+    if clock != "lockstep":
+        return
+    if remote_nodes:
+        raise BadInput("--clock lockstep: --remote-node is not supported (a node in another "
+                       "process steps on its own time); use --clock realtime")
+    if ultrasonic != "emulated":
+        raise BadInput(f"--clock lockstep: --ultrasonic {ultrasonic} is real hardware on real "
+                       "time; use --ultrasonic emulated or --clock realtime")
+    if controller is None:
+        raise BadInput("--clock lockstep: an external DUT runs on real time; use --clock realtime")
+    try:
+        library_path()
+    except RuntimeError as exc:
+        raise BadInput(f"--clock lockstep: {exc}") from None
+
+
+def open_lockstep(stack: contextlib.ExitStack, can_setup: Any, session: zenoh.Session,
+                  prefix: str, publish: bool) -> tuple[LockstepClock, LockstepBus]:
+    """The run's virtual clock (page in the CAN namespace dir) and its synchronous bus."""
+    namespace = getattr(can_setup, "namespace", None)
+    if namespace is None:
+        raise BadInput("--clock lockstep needs the userspace CAN (--can-backend userspace): "
+                       "kernel vcan queues cannot be checked for frames in flight")
+    clock = LockstepClock(namespace.directory / "lockstep")
+    stack.callback(clock.close)
+    clock.attach_hub(namespace.directory)
+    bus = LockstepBus(session, prefix, publish=publish)
+    return clock, bus
+
+
+def wire_serial(clock: LockstepClock, nodes: Sequence[Any], slave_fd: int) -> None:
+    """Count the emulated ultrasonic's pty bytes and the nodes' CAN sends in quiescence;
+    drain the send-only buses."""
+    from hilbench.nodes.can_nodes import drain_on_virtual_time
+    from hilbench.nodes.ultrasonic import UltrasonicNode
+
+    for node in nodes:
+        if isinstance(node, UltrasonicNode):
+            clock.attach_serial(slave_fd, lambda n=node: n.bytes_written)
+        can_bus = getattr(node, "can_bus", None)
+        if can_bus is not None:
+            clock.count_sends(can_bus)
+            if not getattr(node, "lockstep", False):
+                # A send-only bus still receives error frames (python-can asks for all of
+                # them); unread, they would fill its queue. Real time drops them too.
+                clock.add_drain(lambda b=can_bus: drain_on_virtual_time(b, clock, []),
+                                can_bus.fileno())

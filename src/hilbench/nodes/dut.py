@@ -1,0 +1,139 @@
+"""DUT launcher (DESIGN 4.3): starts the unmodified controller binary from a template.
+
+Standard input is closed; standard output and error go to the run's folder.
+A DUT that exits during the run is a verdict (DUT_EXITED), not a bench error.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import shutil
+import signal
+import subprocess
+from pathlib import Path
+from typing import Any
+
+from hilbench import bus as keys
+from hilbench.nodes.base import Node, RunContext
+from hilbench.resources import REFERENCE_CONTROLLER_PATH
+
+REFERENCE_DUT = (
+    f"{REFERENCE_CONTROLLER_PATH}"
+    " --can {can} --ultrasonic {ultrasonic} --baud {baud}"
+)
+EXTERNAL = "external"
+
+
+class DutCommandError(ValueError):
+    """The DUT command template is unusable; exits 2 from the CLI."""
+
+
+def render_command(template: str, can: str, ultrasonic: str, baud: int) -> list[str]:
+    """Fill the `{can}`, `{ultrasonic}`, `{baud}` placeholders and split into argv."""
+    try:
+        argv = [a.format(can=can, ultrasonic=ultrasonic, baud=baud)
+                for a in shlex.split(template)]
+    except (KeyError, IndexError, ValueError) as exc:
+        raise DutCommandError(
+            f"--controller {template!r}: bad placeholder {exc} "
+            "(use {can}, {ultrasonic} and {baud})"
+        ) from None
+    if not argv:
+        raise DutCommandError("--controller: empty command")
+    exe = argv[0]
+    found = shutil.which(exe) if os.sep not in exe else (exe if os.access(exe, os.X_OK) else None)
+    if found is None:
+        hint = " (build it with `make -C firmware_stub`)" if "firmware_stub" in exe else ""
+        raise DutCommandError(f"--controller: command not found or not executable: {exe}{hint}")
+    return argv
+
+
+def describe_exit(returncode: int) -> str:
+    """'exit status 3' or 'signal SIGSEGV' for a finished process."""
+    if returncode < 0:
+        try:
+            return f"signal {signal.Signals(-returncode).name}"
+        except ValueError:
+            return f"signal {-returncode}"
+    return f"exit status {returncode}"
+
+
+class DutNode(Node):
+    """Owns the DUT process: starts it before t = 0, watches it, stops it at the end."""
+
+    name = "dut"
+    period = 0.01
+
+    def __init__(self, template: str | None) -> None:
+        self.template = template  # None: external DUT, the bench starts nothing
+        self.argv: list[str] | None = None
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.exited_at: float | None = None
+        self.exit_description: str | None = None
+        self.returncode: int | None = None
+        self.cpu_s: float | None = None
+        self.pid: int | None = None
+
+    def start(self, ctx: RunContext) -> None:
+        super().start(ctx)
+        if self.template is None:
+            return
+        self.argv = render_command(self.template, ctx.can_channel, ctx.options["pty_path"],
+                                   ctx.baud)
+        self.stdout = open(ctx.run_dir / "dut.stdout", "wb")  # noqa: SIM115 (closed in stop)
+        self.stderr = open(ctx.run_dir / "dut.stderr", "wb")  # noqa: SIM115
+        (ctx.run_dir / "dut.cmd").write_text(shlex.join(self.argv) + "\n")
+        env = ctx.can.child_env(dict(os.environ)) if ctx.can is not None else dict(os.environ)
+        # Lockstep (src/hilbench/lockstep): the DUT's clocks and waits go on the run's virtual time.
+        clock = ctx.options.get("clock")
+        lockstep = getattr(clock, "mode", "realtime") == "lockstep"
+        if lockstep:
+            env = clock.child_env(env, serial_path=ctx.options["pty_path"])
+        self.proc = subprocess.Popen(
+            self.argv, stdin=subprocess.DEVNULL, stdout=self.stdout, stderr=self.stderr,
+            env=env, start_new_session=True,
+        )
+        if lockstep:
+            clock.adopt_dut(self.proc)
+
+    def step(self, t: float) -> None:
+        if self.proc is None or self.exited_at is not None:
+            return
+        rc = self.proc.poll()
+        if rc is not None:
+            self.exited_at = t
+            self.returncode = rc
+            self.exit_description = describe_exit(rc)
+            self.ctx.bus.put(keys.DUT_EVENT, {"t": round(t, 6), "event": "exited",
+                                              "returncode": rc,
+                                              "description": self.exit_description})
+
+    def _cpu_seconds(self) -> float | None:
+        # utime + stime of the DUT process, from /proc (Linux), in seconds.
+        try:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, IndexError, ValueError, AttributeError):
+            return None
+
+    def figures(self) -> dict[str, Any]:
+        return {"cpu_s": self.cpu_s, "pid": self.pid}
+
+    def stop(self) -> None:
+        proc = self.proc
+        if proc is None:
+            return
+        self.cpu_s = self._cpu_seconds()
+        self.pid = proc.pid
+        self.proc = None
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=3.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        self.stdout.close()
+        self.stderr.close()
+        Path(self.ctx.run_dir / "dut.exit").write_text(describe_exit(proc.returncode) + "\n")

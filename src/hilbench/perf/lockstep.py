@@ -1,0 +1,142 @@
+"""`hilbench perf lockstep`: how much faster than real time lockstep runs, and where the time goes.
+
+Runs the six safety scenarios and the maze's first trial (all three with
+`--seconds` >= 300) against the reference controller on virtual time, each
+`--repeat` times (the fastest run is reported, with the median), and
+prints, per scenario: simulated seconds, wall seconds of the whole run and of
+its stepping loop, the speed-up (simulated seconds per wall second), and the
+stepping wall time split into the bench nodes' steps, waits for quiescence (of
+which: hub asks, waiting for the DUT, draining the bench's CAN sockets), plus the
+DUT's and the hub's CPU time, and what the bench's own work alone costs: the
+run's wall time less its waits for the DUT and the hub, the ceiling of the
+speed-up while the bench's nodes stay as they are. Last, two maze runs side by
+side, as a campaign's two workers run them: each one's wall time and the runs
+per second against one run at a time.
+Zenoh costs nothing in lockstep with a private session: local delivery is
+synchronous (src/hilbench/lockstep/bus.py) and nothing is published.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import multiprocessing
+import resource
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from hilbench.nodes.dut import REFERENCE_DUT
+from hilbench.runner import RunOptions, run_scenario
+from hilbench.scenario import BUILTIN_DIR, load_scenario
+
+
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def measure(path: Path, out: Path) -> dict[str, float | str]:
+    """One lockstep run of `path`: the figures of one table row."""
+    scenario = load_scenario(path)
+    children0 = _children_cpu()
+    wall0 = time.perf_counter()
+    result = run_scenario(scenario, RunOptions(controller=REFERENCE_DUT, out_dir=out,
+                                               clock="lockstep"))
+    wall = time.perf_counter() - wall0
+    ls = result.timing["lockstep"]
+    dut_cpu = result.timing["nodes"].get("dut", {}).get("cpu_s") or 0.0
+    nodes_s = sum(ls["node_s"].values())
+    return {
+        "scenario": scenario.name, "passed": "pass" if result.passed else "FAIL",
+        "sim_s": result.sim_s, "wall_s": wall,
+        "stepping_s": nodes_s + ls.get("settle_s", 0.0),
+        "nodes_s": nodes_s, "settle_s": ls.get("settle_s", 0.0), "hub_s": ls.get("hub_s", 0.0),
+        "drain_s": ls.get("drain_s", 0.0),
+        # Waiting for the DUT to take its input and block again (spinning, then sleeping).
+        "dut_wait_s": ls.get("wake_wait_s", 0.0) + ls.get("dut_wait_s", 0.0),
+        "dut_cpu_s": dut_cpu,
+        # Children reaped during the run: the DUT and the hub (the DUT's share is known).
+        "hub_cpu_s": max(0.0, _children_cpu() - children0 - dut_cpu),
+        "settles": ls.get("settles", 0), "hub_asks": ls.get("hub_asks", 0),
+        "slowest": ", ".join(f"{n} {s:.2f}" for n, s in
+                             sorted(ls["node_s"].items(), key=lambda kv: -kv[1])[:3]),
+    }
+
+
+def _bench_own_s(row: dict[str, float | str]) -> float:
+    """The run's wall time less its waits for the DUT and the hub: what the bench's own work
+    (nodes, CAN drains, checks, start and end) costs, whatever the DUT and the hub did."""
+    waits = float(row["hub_s"]) + float(row["dut_wait_s"])
+    return max(float(row["wall_s"]) - waits, 1e-9)
+
+
+def _measure_in_step(path: str, out: str, barrier: Any) -> float:
+    """One run in a child process, started together with the others: its wall seconds."""
+    barrier.wait()
+    return float(measure(Path(path), Path(out))["wall_s"])
+
+
+def side_by_side(path: Path, out: Path, runs: int = 2) -> list[float]:
+    """`runs` lockstep runs of `path` at once (fresh interpreters, started together):
+    the wall seconds of each. Spinning pays only on an idle machine (src/hilbench/lockstep/spin.py);
+    this shows what a campaign's parallel workers get."""
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process with Zenoh's threads
+    with ctx.Manager() as manager:
+        barrier = manager.Barrier(runs)
+        with concurrent.futures.ProcessPoolExecutor(runs, mp_context=ctx) as pool:
+            futures = [pool.submit(_measure_in_step, str(path), str(out / f"side{k}"), barrier)
+                       for k in range(runs)]
+            return [f.result() for f in futures]
+
+
+def main(args: argparse.Namespace) -> int:
+    """Print the table; exit 1 if a run failed (its figures would not mean much)."""
+    budget = args.seconds if args.seconds is not None else 0.0
+    paths = sorted((BUILTIN_DIR / "safety").glob("*.toml"))
+    mazes = sorted((BUILTIN_DIR / "maze").glob("*.toml"))
+    paths += mazes if budget >= 300 else mazes[:1]
+    repeat = getattr(args, "repeat", 1)
+    rows = []
+    medians: dict[str, float] = {}
+    with tempfile.TemporaryDirectory(prefix="perf-lockstep-") as tmp:
+        for path in paths:
+            runs = [measure(path, Path(tmp)) for _ in range(repeat)]
+            r = min(runs, key=lambda run: float(run["wall_s"]))
+            r["passed"] = "pass" if all(run["passed"] == "pass" for run in runs) else "FAIL"
+            medians[str(r["scenario"])] = statistics.median(float(run["wall_s"]) for run in runs)
+            rows.append(r)
+            best = f" best of {repeat}, median {medians[str(r['scenario'])]:.2f} s" if (
+                repeat > 1) else ""
+            print(f"{r['scenario']:<14} {r['passed']:<4} sim {r['sim_s']:6.1f} s  wall "
+                  f"{r['wall_s']:5.2f} s (stepping {r['stepping_s']:5.2f})  "
+                  f"{r['sim_s'] / r['wall_s']:6.1f}x real time "
+                  f"({r['sim_s'] / max(r['stepping_s'], 1e-9):6.1f}x stepping only){best}",
+                  flush=True)
+            print(f"{'':<19}nodes {r['nodes_s']:5.2f} s [{r['slowest']}]  quiescence "
+                  f"{r['settle_s']:5.2f} s (hub asks {r['hub_s']:4.2f} s x{r['hub_asks']:.0f}, "
+                  f"DUT waits {r['dut_wait_s']:4.2f} s, bench CAN drains {r['drain_s']:4.2f} s)"
+                  f"  CPU: DUT {r['dut_cpu_s']:4.2f} s, hub {r['hub_cpu_s']:4.2f} s", flush=True)
+            own = _bench_own_s(r)
+            print(f"{'':<19}the bench's own work {own:5.2f} s: {r['sim_s'] / own:6.1f}x real "
+                  "time at most, were the DUT and the hub free", flush=True)
+        maze = [r for r in rows if str(r["scenario"]).startswith("maze")]
+        alone = medians[str(maze[0]["scenario"])]  # the first trial is always measured
+        walls = side_by_side(mazes[0], Path(tmp))
+        print(f"two maze runs side by side (a campaign's two workers): "
+              f"{' and '.join(f'{w:.2f}' for w in walls)} s wall, "
+              f"{len(walls) / max(walls):.2f} runs/s; one at a time {1 / alone:.2f} runs/s "
+              f"(median {alone:.2f} s)", flush=True)
+    for label, group in (("safety suite", [r for r in rows if r not in maze]), ("maze", maze)):
+        if group:
+            sim = sum(float(r["sim_s"]) for r in group)
+            wall = sum(float(r["wall_s"]) for r in group)
+            typical = sum(medians[str(r["scenario"])] for r in group)
+            median = f" (median runs: {sim / typical:.1f}x)" if repeat > 1 else ""
+            own = sum(_bench_own_s(r) for r in group)
+            print(f"{label}: {sim:.0f} simulated s in {wall:.1f} wall s = {sim / wall:.1f}x "
+                  f"real time{median}; the bench's own work alone {own:.1f} s = "
+                  f"{sim / own:.1f}x (target for the maze: >= 100x)")
+    return 0 if all(r["passed"] == "pass" for r in rows) else 1

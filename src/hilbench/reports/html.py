@@ -1,0 +1,389 @@
+"""report.html: one self-contained, offline page for an `--out` folder.
+
+Everything is inline (CSS and SVG; no script, no fonts, no CDN), so the file can be mailed,
+attached to a CI job or opened on an air-gapped bench PC. Sections:
+
+* a table of runs, failures first, each failing verdict and the command that reruns it;
+* for maze runs, our figures beside the paper's (V-B/C);
+* per run, the trajectory from above coloured by speed (the paper's Fig. 9) with walls,
+  obstacles and the chair's outline wherever it touched something, then time series of
+  v_d / v_cmd / v, w_d / w_cmd / w, the nearest distance and the assist flags.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from html import escape
+from pathlib import Path
+
+from hilbench.reports import maze
+from hilbench.reports.results import reproduce_command
+from hilbench.reports.run_data import RunView, load_results, load_run
+from hilbench.reports.svg import Series, colour, colour_bar, line_chart, star
+from hilbench.world.geometry import Circle, Polygon, Segment
+
+REPORT_NAME = "report.html"
+#: The colour scale's top, as in the paper's Fig. 9.
+V_MAX = 0.54
+#: Most chair outlines drawn per run: one per touching episode start, then thinned.
+MAX_OUTLINES = 40
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:24px;
+color:#222;max-width:1100px}
+h1{font-size:22px}h2{font-size:18px;margin-top:36px;border-bottom:1px solid #ccc}
+h3{font-size:15px}
+table{border-collapse:collapse;margin:8px 0;font-size:13px}
+th,td{border:1px solid #ccc;padding:3px 8px;text-align:left;vertical-align:top}
+th{background:#f0f0f0}td.num{text-align:right;font-variant-numeric:tabular-nums}
+.pass{color:#137333;font-weight:600}.fail{color:#b3261e;font-weight:600}
+tr.failed td{background:#fdecea}
+code{font-size:12px;background:#f5f5f5;padding:1px 3px;word-break:break-all}
+.note{color:#8a5300}
+svg .title{font-size:13px;font-weight:600}svg .plot{fill:#fff;stroke:#999}
+svg .grid{stroke:#e4e4e4}svg .ytick{font-size:10px;text-anchor:end}
+svg .xtick{font-size:10px;text-anchor:middle}svg .xlabel{font-size:11px;text-anchor:middle}
+svg .ylabel{font-size:11px;text-anchor:middle}svg .legend{font-size:11px}
+svg .wall{stroke:#2e9d3a;stroke-linecap:round}svg .obstacle{fill:#3b6fd6;opacity:.85}
+svg .outline{fill:#e53935;fill-opacity:.12;stroke:#e53935;stroke-width:1}
+svg .goal{fill:none;stroke:#2e9d3a;stroke-dasharray:4 3}
+"""
+
+
+def write_report(out_dir: Path) -> Path:
+    """Read out_dir/results.json and the run recordings; write out_dir/report.html."""
+    out_dir = Path(out_dir)
+    records = load_results(out_dir)
+    views = [load_run(r, out_dir) for r in records]
+    html = render(views, title=f"hilbench report: {out_dir.resolve().name}")
+    path = out_dir / REPORT_NAME
+    tmp = path.with_suffix(".html.tmp")
+    tmp.write_text(html, encoding="utf-8")
+    tmp.replace(path)
+    return path
+
+
+def _ordered(views: list[RunView]) -> list[RunView]:
+    # Failures first; otherwise the order they ran in.
+    return sorted(views, key=lambda v: bool(v.record.get("passed")))
+
+
+def render(views: list[RunView], title: str) -> str:
+    """The whole page for these runs."""
+    ordered = _ordered(views)
+    failed = sum(1 for v in views if not v.record.get("passed"))
+    body = [f"<h1>{escape(title)}</h1>",
+            f'<p><span class="{"fail" if failed else "pass"}">{len(views) - failed} passed, '
+            f'{failed} failed</span> of {len(views)} runs.</p>',
+            _summary_table(ordered)]
+    mazes = [v for v in views if maze.is_maze(v.record)]
+    if mazes:
+        body.append(_maze_section(mazes))
+    body.extend(_run_section(v) for v in ordered)
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>{escape(title)}</title><style>{_CSS}</style></head><body>"
+            + "\n".join(body) + "</body></html>\n")
+
+
+def _status(passed: bool) -> str:
+    return '<span class="pass">PASS</span>' if passed else '<span class="fail">FAIL</span>'
+
+
+def _summary_table(views: list[RunView]) -> str:
+    rows = ["<h2>Runs</h2><table id=\"runs\"><tr><th>result</th><th>scenario</th><th>seed</th>"
+            "<th>verdicts</th><th>reproduce</th></tr>"]
+    for v in views:
+        r = v.record
+        bad = [x for x in r["verdicts"] if not x["passed"]]
+        verdicts = ("<br>".join(f'<span class="fail">{escape(x["name"])}</span>: '
+                                f'{escape(x["detail"])}' for x in bad)
+                    if bad else f"all {len(r['verdicts'])} passed")
+        rows.append(
+            f'<tr class="{"passed" if r["passed"] else "failed"}"><td>{_status(r["passed"])}</td>'
+            f'<td><a href="#{v.anchor}">{escape(r["scenario"])}</a></td>'
+            f'<td class="num">{r["seed"]}</td><td>{verdicts}</td>'
+            f'<td><code>{escape(reproduce_command(r))}</code></td></tr>')
+    rows.append("</table>")
+    return "".join(rows)
+
+
+def _num(value: float | None, digits: int = 1, unit: str = "") -> str:
+    if value is None:
+        return "&ndash;"
+    return f"{value:.{digits}f}{unit}"
+
+
+def _maze_section(views: list[RunView]) -> str:
+    figs = [maze.figures(v.record, [t for t, _ in v.contacts] if v.run_dir else None)
+            for v in views]
+    head = ("<h2 id=\"maze\">Manoeuvrability maze (paper V-B)</h2>"
+            "<table id=\"maze-figures\"><tr><th>trial</th><th>seed</th><th>completion [s]</th>"
+            "<th>collisions</th><th>min clearance [m]</th><th>path length [m]</th>"
+            "<th>longitudinal assist [s]</th><th>lateral assist [s]</th></tr>")
+    rows = [head]
+    for f in figs:
+        rows.append(f"<tr><td>{escape(f.scenario)}</td><td class=\"num\">{f.seed}</td>"
+                    f"<td class=\"num\">{_num(f.completion_s)}"
+                    f"{'' if f.completion_s is not None else ' (not reached)'}</td>"
+                    f"<td class=\"num\">{f.collisions}</td>"
+                    f"<td class=\"num\">{_num(f.min_clearance_m, 3)}</td>"
+                    f"<td class=\"num\">{_num(f.path_length_m, 2)}</td>"
+                    f"<td class=\"num\">{_num(f.longitudinal_assist_s)}</td>"
+                    f"<td class=\"num\">{_num(f.lateral_assist_s)}</td></tr>")
+    mc = maze.mean([f.completion_s for f in figs])
+    rows.append(
+        f"<tr><th>ours: mean of {len(figs)}</th><td></td><td class=\"num\">{_num(mc)}</td>"
+        f"<td class=\"num\">{sum(f.collisions for f in figs)} in total</td>"
+        f"<td class=\"num\">{_num(min((f.min_clearance_m for f in figs if f.min_clearance_m is not None), default=None), 3)} (lowest)</td>"  # noqa: E501
+        f"<td class=\"num\">{_num(maze.mean([f.path_length_m for f in figs]), 2)}</td>"
+        f"<td class=\"num\">{_num(maze.mean([f.longitudinal_assist_s for f in figs]))}</td>"
+        f"<td class=\"num\">{_num(maze.mean([f.lateral_assist_s for f in figs]))}</td></tr>")
+    rows.append(
+        f"<tr><th>paper (3 trials, Unity3D)</th><td></td>"
+        f"<td class=\"num\">{maze.PAPER_MEAN_COMPLETION_S}</td>"
+        f"<td class=\"num\">{maze.PAPER_COLLISIONS}</td>"
+        "<td>not reported</td><td>not reported</td><td>not reported</td>"
+        "<td>not reported</td></tr></table>")
+    drawable = [v for v in views if v.pose and v.obstacles]
+    if drawable:
+        title = f"All {len(drawable)} trials (as Fig. 9)" if len(drawable) > 1 else "The trial"
+        rows.append(trajectory_svg(drawable[0], overlay=drawable, svg_id="traj-maze-trials",
+                                   title=title))
+    rows.append("<p>The paper gives only its maze's picture (Fig. 8), not its dimensions; our "
+                "maze (src/hilbench/scenarios/maze/README.md) is a reconstruction, so completion "
+                "times compare in kind, not to the second. Completion is the sim time at which "
+                "the chair's centre first reaches the goal disc.</p>")
+    return "".join(rows)
+
+
+def _run_section(v: RunView) -> str:
+    r = v.record
+    parts = [f'<h2 id="{v.anchor}">{_status(r["passed"])} {escape(r["scenario"])} '
+             f'(seed {r["seed"]})</h2>',
+             f"<p>DUT <code>{escape(str(r.get('dut', '')))}</code>; sim "
+             f"{_num(r.get('sim_s'))} s in {_num(r.get('wall_s'))} s wall; run "
+             f"<code>{escape(str(r.get('run_id', '')))}</code>.</p>"]
+    if not r["passed"]:
+        parts.append(f"<p>Reproduce: <code>{escape(reproduce_command(r))}</code></p>")
+    parts.append("<table class=\"verdicts\"><tr><th>verdict</th><th>result</th>"
+                 "<th>detail</th></tr>")
+    for x in sorted(r["verdicts"], key=lambda x: x["passed"]):
+        parts.append(f"<tr><td>{escape(x['name'])}</td><td>{_status(x['passed'])}</td>"
+                     f"<td>{escape(x['detail'])}</td></tr>")
+    parts.append("</table>")
+    metrics = r.get("metrics") or {}
+    shown = {k: val for k, val in metrics.items() if isinstance(val, int | float)}
+    if shown:
+        parts.append("<p>" + "; ".join(f"{escape(k)} = {val:g}" for k, val in shown.items())
+                     + "</p>")
+    files = _recording_links(v)
+    if files:
+        parts.append(f"<p>Recordings: {files}</p>")
+    for note in (v.scenario_note, v.recording_note):
+        if note:
+            parts.append(f'<p class="note">{escape(note)}</p>')
+    if v.pose or v.obstacles:
+        parts.append(trajectory_svg(v))
+    if v.series:
+        parts.append(_time_series(v))
+    return "<section>" + "".join(parts) + "</section>"
+
+
+#: Files of a run folder worth opening in other tools, and what opens them.
+RECORDING_FILES = (("bus.mcap", "Foxglove"), ("can.log", "candump log: canplayer, SavvyCAN"),
+                   ("ultrasonic.tlog", "MAVLink: mavlogdump.py, QGroundControl"),
+                   ("bus.jsonl", "every bus sample"), ("dut.stdout", "DUT output"),
+                   ("dut.stderr", "DUT errors"))
+
+
+def _recording_links(v: RunView) -> str:
+    # Relative links, so the folder can move; links are not fetched when the page loads.
+    if v.run_dir is None:
+        return ""
+    links = []
+    for name, what in RECORDING_FILES:
+        if (v.run_dir / name).is_file():
+            href = f"runs/{v.run_dir.name}/{name}"
+            links.append(f'<a href="{escape(href)}">{escape(name)}</a> ({escape(what)})')
+    return ", ".join(links)
+
+
+def _bounds(v: RunView, poses: list[list[tuple[float, float, float, float]]]
+            ) -> tuple[float, float, float, float]:
+    xs: list[float] = [p[1] for pose in poses for p in pose]
+    ys: list[float] = [p[2] for pose in poses for p in pose]
+    for o in v.obstacles:
+        if isinstance(o, Circle):
+            xs += [o.x - o.radius, o.x + o.radius]
+            ys += [o.y - o.radius, o.y + o.radius]
+        elif isinstance(o, Segment):
+            h = o.thickness / 2
+            xs += [o.x0 - h, o.x1 + h, o.x0 + h, o.x1 - h]
+            ys += [o.y0 - h, o.y1 + h, o.y0 + h, o.y1 - h]
+        elif isinstance(o, Polygon):
+            xs += [p[0] for p in o.points]
+            ys += [p[1] for p in o.points]
+    for x, y in ([v.start] if v.start else []) + ([v.goal[:2]] if v.goal else []):
+        xs.append(x)
+        ys.append(y)
+    if not xs:
+        return -1.0, 1.0, -1.0, 1.0
+    pad = 0.3
+    return min(xs) - pad, max(xs) + pad, min(ys) - pad, max(ys) + pad
+
+
+def trajectory_svg(v: RunView, width: int = 900, overlay: list[RunView] | None = None,
+                   svg_id: str = "", title: str = "") -> str:
+    """The run seen from above: path coloured by speed, world, contact outlines (Fig. 9).
+
+    `overlay` draws the paths and contacts of several runs of the same world in one
+    picture (the paper's Fig. 9 shows its three maze trials so); `v` supplies the world.
+    """
+    runs = overlay if overlay else [v]
+    poses = [r.pose for r in runs]
+    contacts = [c for r in runs for c in r.contacts]
+    x0, x1, y0, y1 = _bounds(v, poses)
+    left, top, right, bottom = 50, 24, 90, 36
+    plot_w = width - left - right
+    scale = plot_w / (x1 - x0)
+    plot_h = max(120.0, (y1 - y0) * scale)
+    if (y1 - y0) * scale > 700:  # a tall world: fit the height instead
+        scale = 700 / (y1 - y0)
+        plot_h = 700.0
+    height = round(top + plot_h + bottom)
+
+    def px(x: float) -> float:
+        return left + (x - x0) * scale
+
+    def py(y: float) -> float:
+        return top + (y1 - y) * scale
+
+    parts = [f'<svg class="trajectory" id="{escape(svg_id or "traj-" + v.anchor)}" '
+             f'xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
+             f'viewBox="0 0 {width} {height}" role="img" aria-label="trajectory">',
+             f'<text x="{left}" y="15" class="title">{escape(title or "Trajectory")} from '
+             f'above, coloured by v (0 to {V_MAX} m/s); red outlines: the chair touching</text>',
+             f'<rect x="{left}" y="{top}" width="{(x1 - x0) * scale:.1f}" height="{plot_h:.1f}" '
+             f'class="plot"/>']
+    for o in v.obstacles:
+        name = escape(getattr(o, "name", "") or type(o).__name__)
+        if isinstance(o, Circle):
+            parts.append(f'<circle cx="{px(o.x):.1f}" cy="{py(o.y):.1f}" '
+                         f'r="{o.radius * scale:.1f}" class="obstacle"><title>{name}</title>'
+                         f'</circle>')
+        elif isinstance(o, Segment):
+            sw = max(o.thickness * scale, 2.0)
+            parts.append(f'<line x1="{px(o.x0):.1f}" y1="{py(o.y0):.1f}" x2="{px(o.x1):.1f}" '
+                         f'y2="{py(o.y1):.1f}" stroke-width="{sw:.1f}" class="wall">'
+                         f'<title>{name}</title></line>')
+        elif isinstance(o, Polygon):
+            pts = " ".join(f"{px(a):.1f},{py(b):.1f}" for a, b in o.points)
+            parts.append(f'<polygon points="{pts}" class="obstacle"><title>{name}</title>'
+                         f'</polygon>')
+    if v.goal:
+        gx, gy, gr = v.goal
+        parts.append(f'<circle cx="{px(gx):.1f}" cy="{py(gy):.1f}" r="{gr * scale:.1f}" '
+                     f'class="goal"><title>goal</title></circle>')
+        parts.append(star(px(gx), py(gy), 9, "#2e9d3a", "goal"))
+    for _t, outline in _thin_outlines(sorted(contacts, key=lambda c: c[0])):
+        pts = " ".join(f"{px(a):.1f},{py(b):.1f}" for a, b in outline)
+        parts.append(f'<polygon points="{pts}" class="outline"><title>contact at '
+                     f't={_t:.2f} s</title></polygon>')
+    parts.extend(_speed_path(pose, px, py) for pose in poses)
+    if v.start:
+        parts.append(star(px(v.start[0]), py(v.start[1]), 9, "#f4c20d", "start"))
+    for t in _ticks_m(x0, x1):
+        parts.append(f'<text x="{px(t):.1f}" y="{top + plot_h + 14:.1f}" class="xtick">'
+                     f'{t:g}</text>')
+    for t in _ticks_m(y0, y1):
+        parts.append(f'<text x="{left - 6}" y="{py(t) + 4:.1f}" class="ytick">{t:g}</text>')
+    parts.append(f'<text x="{left + plot_w / 2}" y="{height - 4}" class="xlabel">x [m]</text>')
+    parts.append(f'<text transform="translate(14 {top + plot_h / 2}) rotate(-90)" '
+                 f'class="ylabel">y [m]</text>')
+    parts.append(colour_bar(left + (x1 - x0) * scale + 14, top, min(plot_h, 260), 0.0, V_MAX,
+                            "v [m/s]"))
+    parts.append("</svg>")
+    return "".join(parts)
+
+
+def _ticks_m(lo: float, hi: float) -> list[float]:
+    span = hi - lo
+    step = next(s for s in (0.5, 1, 2, 5, 10, 20, 50, 100) if span / s <= 14)
+    first = math.ceil(lo / step) * step
+    return [first + k * step for k in range(int((hi - first) / step) + 1)]
+
+
+def _thin_outlines(contacts: list[tuple[float, list[list[float]]]]
+                   ) -> list[tuple[float, list[list[float]]]]:
+    # Every episode's first touch, then evenly spaced others, up to MAX_OUTLINES in all.
+    if len(contacts) <= MAX_OUTLINES:
+        return contacts
+    firsts = [c for i, c in enumerate(contacts)
+              if i == 0 or c[0] - contacts[i - 1][0] > maze.EPISODE_GAP_S]
+    room = max(MAX_OUTLINES - len(firsts), 0)
+    step = max(len(contacts) // max(room, 1), 1)
+    chosen = {id(c): c for c in firsts[:MAX_OUTLINES]}
+    for c in contacts[::step][:room]:
+        chosen[id(c)] = c
+    return sorted(chosen.values(), key=lambda c: c[0])
+
+
+def _speed_path(pose: list[tuple[float, float, float, float]], px, py) -> str:
+    """The centre's path as short segments coloured by speed, merged while colour holds."""
+    if len(pose) < 2:
+        return ""
+    out = ['<g class="path" stroke-width="3" stroke-linecap="round" fill="none">']
+    run_colour = None
+    pts: list[str] = []
+    for (_, xa, ya, va), (_, xb, yb, _vb) in itertools.pairwise(pose):
+        c = colour(abs(va) / V_MAX)
+        if c != run_colour:
+            if pts:
+                out.append(f'<polyline points="{" ".join(pts)}" stroke="{run_colour}"/>')
+            run_colour = c
+            pts = [f"{px(xa):.1f},{py(ya):.1f}"]
+        pts.append(f"{px(xb):.1f},{py(yb):.1f}")
+    if pts:
+        out.append(f'<polyline points="{" ".join(pts)}" stroke="{run_colour}"/>')
+    out.append("</g>")
+    return "".join(out)
+
+
+def _time_series(v: RunView) -> str:
+    s = v.series
+    t_end = max((p[0] for p in s.get("v", []) + s.get("v_d", [])), default=1.0)
+    xr = (0.0, max(t_end, 1e-3))
+    anchor = v.anchor
+    charts = [
+        line_chart("Linear velocity", [
+            Series("v_d demand", s.get("v_d", []), "#9e9e9e", width=2.5),
+            Series("v_cmd command", s.get("v_cmd", []), "#1e88e5", step=True),
+            Series("v actual", s.get("v", []), "#d81b60")],
+            y_label="v [m/s]", x_range=xr, chart_id=f"{anchor}-v"),
+        line_chart("Angular velocity", [
+            Series("w_d demand", s.get("w_d", []), "#9e9e9e", width=2.5),
+            Series("w_cmd command", s.get("w_cmd", []), "#1e88e5", step=True),
+            Series("w actual", s.get("w", []), "#d81b60")],
+            y_label="w [rad/s]", x_range=xr, chart_id=f"{anchor}-w"),
+        line_chart("Nearest obstacle", [
+            Series("nearest_d (DUT)", s.get("nearest_d", []), "#1e88e5", step=True),
+            Series("clearance (bench)", s.get("clearance", []), "#43a047")],
+            y_label="distance [m]", x_range=xr, chart_id=f"{anchor}-d"),
+        line_chart("Assist flags (MOTOR_COMMAND)", [
+            Series("longitudinal", _offset(s.get("longitudinal_assist", []), 2.4),
+                   "#fb8c00", step=True),
+            Series("lateral", _offset(s.get("lateral_assist", []), 1.2), "#8e24aa", step=True),
+            Series("safe stop", s.get("safe_stop", []), "#e53935", step=True)],
+            y_label="high = on", x_range=xr, y_range=(-0.2, 3.6), height=170,
+            chart_id=f"{anchor}-flags",
+            y_ticks=[(0.0, "stop"), (1.2, "lat"), (2.4, "long")]),
+    ]
+    return "".join(f"<div>{c}</div>" for c in charts)
+
+
+def _offset(points: list[tuple[float, float | None]], dy: float) -> list[tuple[float,
+                                                                             float | None]]:
+    # Stacked flags: each on its own 0/1 band so they never hide each other.
+    return [(t, None if val is None else val + dy) for t, val in points]
+

@@ -1,0 +1,190 @@
+"""`hilbench run` and `hilbench list` (DESIGN 4.4)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from rich.console import Console
+
+from hilbench.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput
+from hilbench.scenario import BUILTIN_DIR, ScenarioError, builtin_scenarios, discover, load_scenario
+
+if TYPE_CHECKING:
+    from hilbench.runner import RunResult
+
+DEFAULT_OUT = Path("out")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from hilbench.nodes.dut import REFERENCE_DUT
+
+    p = sub.add_parser("run", help="run scenario files or folders against a DUT")
+    p.add_argument("paths", nargs="+", metavar="PATH", help="scenario files or folders")
+    p.add_argument("--controller", default=REFERENCE_DUT, metavar="CMD|external",
+                   help="DUT command template with {can}, {ultrasonic}, {baud}; "
+                        "'external' starts nothing (default: the reference controller)")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+                   help="where results.json, junit.xml and recordings go (default: out)")
+    p.add_argument("--junit", type=Path, default=None, metavar="FILE",
+                   help="also write the JUnit XML here")
+    p.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
+    p.add_argument("--can-backend", choices=("auto", "kernel", "userspace"), default="auto")
+    # Lockstep (hilbench.lockstep): the DUT on virtual time, deterministic, faster than real time.
+    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
+                   help="realtime (paced to the wall clock) or lockstep (virtual time)")
+    p.add_argument("--can", default=None, metavar="IFACE",
+                   help="CAN interface name (default: vcan0 in a private namespace)")
+    p.add_argument("--ultrasonic", default="emulated", metavar="emulated|serial:DEV[@BAUD]")
+    p.add_argument("--baud", type=int, default=230400)
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                   help="let other processes join this run's Zenoh bus, e.g. tcp/127.0.0.1:7447")
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument("--remote-node", action="append", default=[], metavar="NAME",
+                   help="a node that another process runs (`hilbench node NAME`)")
+    p.add_argument("--run-id", default=None, help="fix the run's Zenoh key prefix hil/<id>")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND:TARGET@START+DUR,k=v",
+                   help="add a fault to every run (see src/hilbench/faults/README.md)")
+    p.add_argument("--repeat-degraded", type=int, default=1, metavar="N",
+                   help="repeat a real-time run that fell behind the wall clock "
+                        "(TIMING_DEGRADED: not evidence either way) up to N times (default 1; "
+                        "the record lists the attempts it discarded; never with --remote-node)")
+    p.set_defaults(func=cmd_run)
+
+    lp = sub.add_parser("list", help="print the built-in scenarios")
+    lp.set_defaults(func=cmd_list)
+
+
+def _check_ultrasonic(value: str) -> None:
+    if value == "emulated":
+        return
+    from hilbench.nodes.serial_proxy import SerialSpecError, parse_serial_spec
+
+    try:
+        parse_serial_spec(value)
+    except SerialSpecError as exc:
+        raise BadInput(str(exc)) from None
+
+
+def _faults(args: argparse.Namespace, scenarios: list) -> list[dict]:
+    """Parse --fault and validate every scenario's [[faults]] now, so bad specs exit 2."""
+    if not args.fault and not any(s.faults for s in scenarios):
+        return []
+    from hilbench.faults.spec import FaultSpecError, parse_fault_arg, validate_specs
+
+    try:
+        extra = [parse_fault_arg(text) for text in args.fault]
+        validate_specs(extra, "--fault")
+    except FaultSpecError as exc:
+        raise BadInput(str(exc)) from None
+    for s in scenarios:
+        try:
+            validate_specs(list(s.faults), "faults")
+        except FaultSpecError as exc:
+            raise BadInput(f"{s.path}: {exc}") from None
+    return extra
+
+
+def _degraded_attempt(result: RunResult) -> dict[str, Any]:
+    """What results.json keeps of a run repeated for TIMING_DEGRADED."""
+    lateness = result.timing["lateness_ms"]
+    return {"run_id": result.run_id, "wall_s": result.wall_s,
+            "max_ms": max(s["max_ms"] for s in lateness.values()),
+            "verdicts": {v.name: v.passed for v in result.verdicts}}
+
+
+def _check_distinct_names(scenarios: list) -> None:
+    """Runs live in runs/<name>-seed<N>: two scenarios of one name would share a folder."""
+    first: dict[str, Path] = {}
+    for s in scenarios:
+        if s.name in first and first[s.name] != s.path:
+            raise BadInput(f"{first[s.name]} and {s.path} are both scenario {s.name!r}: their "
+                           "runs would overwrite each other in --out; give one a different "
+                           "`name` (or file name), or run them with separate --out folders")
+        first.setdefault(s.name, s.path)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from hilbench.nodes.dut import DutCommandError, render_command
+    from hilbench.reports.junit import write_junit
+    from hilbench.reports.results import reproduce_command, write_results
+    from hilbench.runner import RunOptions, run_scenario
+
+    try:
+        scenarios = [load_scenario(p) for p in discover(args.paths)]
+    except ScenarioError as exc:
+        raise BadInput(str(exc)) from None
+    if not scenarios:
+        raise BadInput(f"{' '.join(args.paths)}: no scenario files (*.toml) found")
+    _check_distinct_names(scenarios)
+    if args.repeat_degraded < 0:
+        raise BadInput(f"--repeat-degraded {args.repeat_degraded}: give 0 (never) or more")
+    _check_ultrasonic(args.ultrasonic)
+    extra_faults = _faults(args, scenarios)
+    controller = None if args.controller == "external" else args.controller
+    if controller is not None:
+        try:
+            render_command(controller, "vcan0", "/dev/null", args.baud)
+        except DutCommandError as exc:
+            raise BadInput(str(exc)) from None
+
+    console = Console(stderr=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    records = []
+    for i, scenario in enumerate(scenarios, 1):
+        opts = RunOptions(controller=controller, out_dir=args.out, seed=args.seed,
+                          can_backend=args.can_backend, can_channel=args.can,
+                          baud=args.baud, zenoh_listen=args.zenoh_listen,
+                          zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
+                          run_id=args.run_id, ultrasonic=args.ultrasonic,
+                          faults=extra_faults, fault_args=args.fault, clock=args.clock)
+        discarded: list[dict] = []
+        while True:
+            with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:
+                def progress(t: float, s=scenario, st=status, i=i) -> None:
+                    st.update(f"[{i}/{len(scenarios)}] {s.name}: t = {t:5.1f} / "
+                              f"{s.duration:.0f} s")
+                result = run_scenario(scenario, opts, progress)
+            # A split run is not repeated: its remote nodes left when their run ended.
+            repeats = 0 if args.remote_node else args.repeat_degraded
+            if not result.timing.get("degraded") or len(discarded) >= repeats:
+                break
+            discarded.append(_degraded_attempt(result))
+            console.print(f"[yellow]TIMING_DEGRADED[/] {scenario.name}: the bench fell behind "
+                          f"real time (max {discarded[-1]['max_ms']:.0f} ms late); repeating "
+                          f"({len(discarded)}/{repeats})")
+        record = result.as_record()
+        if discarded:
+            record["degraded_attempts"] = discarded
+        records.append(record)
+        write_results(args.out / "results.json", records)  # after every run: nothing lost
+        mark = "[green]PASS[/]" if result.passed else "[red]FAIL[/]"
+        console.print(f"{mark} {scenario.name} (seed {result.seed}, {result.wall_s:.1f} s)")
+        for v in result.verdicts:
+            if not v.passed:
+                console.print(f"     [red]{v.name}[/]: {v.detail}")
+        if not result.passed:
+            console.print(f"     reproduce: {reproduce_command(record)}")
+    write_junit(args.out / "junit.xml", records)
+    if args.junit is not None:
+        write_junit(args.junit, records)
+    from hilbench.report_cli import finish_out_dir  # [reports, issue 6] report.html + MCAP
+
+    finish_out_dir(args.out)
+    failed = sum(1 for r in records if not r["passed"])
+    console.print(f"{len(records) - failed} passed, {failed} failed; results in "
+                  f"{args.out / 'results.json'}")
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    for path in builtin_scenarios():
+        try:
+            s = load_scenario(path)
+            print(f"{path.relative_to(BUILTIN_DIR)}\t{s.description}")
+        except ScenarioError as exc:
+            print(f"{path.relative_to(BUILTIN_DIR)}\tINVALID: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    return EXIT_OK

@@ -1,0 +1,367 @@
+"""The runner: one run = one scenario + one DUT + one seed (DESIGN 2).
+
+It owns the clock, wires the nodes to the run's own Zenoh prefix, CAN
+interface and pty, steps the nodes on sim time, and judges the run. Nothing
+here knows what a node does; nodes know nothing of each other but the bus.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import gc
+import os
+import queue
+import resource
+import sys
+import time
+import tty
+import uuid
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from hilbench import bus as keys
+from hilbench.bus import RunBus, run_prefix, zenoh_config
+from hilbench.clock import RealTimeClock
+from hilbench.drivers.base import Limits
+from hilbench.faults.base import Channels
+from hilbench.nodes.base import Node, RunContext
+from hilbench.nodes.can_nodes import CanMonitorNode, JoystickNode, PowerModuleNode
+from hilbench.nodes.driver_node import DriverNode
+from hilbench.nodes.dut import DutNode
+from hilbench.nodes.plant import PlantNode
+from hilbench.nodes.recorder import RecorderNode
+from hilbench.nodes.ultrasonic import UltrasonicNode
+from hilbench.nodes.world_node import WorldNode
+from hilbench.oracles import Verdict, judge, metrics
+from hilbench.plant.fmu import ChairModel
+from hilbench.scenario import Scenario
+from hilbench.vcan.backend import open_can
+from hilbench.world.geometry import World
+
+TICK_S = 0.01
+#: Step lateness beyond which a real-time run's figures cannot be trusted.
+DEGRADED_P99_MS = 20.0
+# A stall this long lets a 100 ms input timeout in the DUT expire through no fault of its own.
+DEGRADED_MAX_MS = 60.0
+#: Real-time runs ask for this much more CPU priority (as a HIL rig would run its bench);
+#: the hub and the DUT inherit it. Needs root or CAP_SYS_NICE; skipped otherwise.
+PRIORITY_BOOST = 10
+#: After the DUT exits, keep recording this long so the aftermath is on record.
+AFTER_EXIT_S = 0.2
+#: A collision ends the run (the chair has crashed) after this much more recording.
+AFTER_COLLISION_S = 1.0
+
+#: Node names, in the order they are stepped within one instant.
+# What the DUT sees (CAN, serial) goes first so its timing jitters least.
+NODE_ORDER = ("dut", "faults", "driver", "joystick", "power_module", "ultrasonic", "plant",
+              "world", "can_monitor", "recorder")
+
+
+@dataclass
+class RunOptions:
+    controller: str | None  # DUT command template (DESIGN 4.3); None for an external DUT
+    out_dir: Path
+    seed: int | None = None
+    can_backend: str = "auto"
+    can_channel: str | None = None  # None: a private name per run
+    ultrasonic: str = "emulated"
+    baud: int = 230400
+    zenoh_listen: Sequence[str] = ()
+    zenoh_connect: Sequence[str] = ()
+    remote_nodes: Sequence[str] = ()  # nodes that another process runs (`hilbench node`)
+    run_id: str | None = None
+    faults: Sequence[Mapping[str, Any]] = ()  # extra faults (the CLI's --fault), as tables
+    fault_args: Sequence[str] = ()  # the same faults as typed, to reproduce the run
+    clock: str = "realtime"  # "realtime" | "lockstep" (virtual time, src/hilbench/lockstep)
+
+
+@dataclass
+class RunResult:
+    scenario: str
+    scenario_path: str
+    seed: int
+    dut: str
+    run_id: str
+    run_dir: str
+    verdicts: list[Verdict]
+    metrics: dict[str, Any]
+    timing: dict[str, Any]
+    wall_s: float
+    sim_s: float
+    faults: list[dict[str, Any]] = field(default_factory=list)
+    cli_faults: list[str] = field(default_factory=list)
+    passed: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.passed = all(v.passed for v in self.verdicts)
+
+    def as_record(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["verdicts"] = [v.as_dict() for v in self.verdicts]
+        return d
+
+
+def make_nodes(names: Sequence[str], dut_template: str | None,
+               ultrasonic: str = "emulated") -> list[Node]:
+    """The nodes this process runs, in stepping order."""
+
+    def ultrasonic_node() -> Node:
+        if ultrasonic == "emulated":
+            return UltrasonicNode()
+        from hilbench.nodes.serial_proxy import SerialProxyNode, parse_serial_spec
+
+        return SerialProxyNode(*parse_serial_spec(ultrasonic))
+
+    def fault_node() -> Node:
+        from hilbench.nodes.fault_node import FaultNode
+
+        return FaultNode()
+
+    factories: dict[str, Callable[[], Node]] = {
+        "dut": lambda: DutNode(dut_template),
+        "faults": fault_node,
+        "driver": DriverNode,
+        "joystick": JoystickNode,
+        "power_module": PowerModuleNode,
+        "plant": PlantNode,
+        "world": WorldNode,
+        "ultrasonic": ultrasonic_node,
+        "can_monitor": CanMonitorNode,
+        "recorder": RecorderNode,
+    }
+    return [factories[n]() for n in NODE_ORDER if n in names]
+
+
+def _apply_supersedes(verdicts: list[Verdict]) -> list[Verdict]:
+    """A fault oracle that finds a core failure physically unavoidable (a pop-up inside
+    the stopping distance) replaces that core verdict: it is not the controller's fault."""
+    excused = {v.data.get("supersedes"): v for v in verdicts
+               if v.passed and v.data.get("supersedes")}
+    out = []
+    for v in verdicts:
+        by = excused.get(v.name)
+        if by is not None and not v.passed:
+            v = Verdict(v.name, True, f"{v.detail} -- excused: {by.detail}",
+                        {**v.data, "excused_by": by.name})
+        out.append(v)
+    return out
+
+
+def fault_channels(specs: Sequence[Mapping[str, Any]], seed: int) -> Channels:
+    """The run's fault hooks: pass-through without faults, the injector with them."""
+    if not specs:
+        return Channels()
+    from hilbench.faults.injector import make_channels
+
+    return make_channels(specs, seed)
+
+
+def chair_limits(scenario: Scenario) -> Limits:
+    """The admissible ellipse the driver models see: the FMU's defaults plus overrides."""
+    defaults = ChairModel.default_parameters()
+    params = {**defaults, **scenario.chair.parameters}
+    return Limits(v_max=params["v_max"], w_max=params["w_max"])
+
+
+def _open_pty(baud: int) -> tuple[int, int, str]:
+    master, slave = os.openpty()
+    tty.setraw(master)
+    os.set_blocking(master, False)
+    return master, slave, os.ttyname(slave)
+
+
+def run_scenario(
+    scenario: Scenario, opts: RunOptions, progress: Callable[[float], None] | None = None
+) -> RunResult:
+    """Run one scenario against the DUT on its clock (real time or lockstep) and judge it."""
+    seed = scenario.seed if opts.seed is None else opts.seed
+    run_id = opts.run_id or f"{scenario.name}-s{seed}-{uuid.uuid4().hex[:8]}"
+    run_dir = opts.out_dir / "runs" / f"{scenario.name}-seed{seed}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    channel = opts.can_channel or "vcan0"
+    # Lockstep (src/hilbench/lockstep): the clock is made once the CAN namespace exists.
+    lockstep = opts.clock == "lockstep"
+    if opts.clock != "realtime":
+        from hilbench.lockstep.seam import check_options
+
+        check_options(opts.clock, opts.remote_nodes, opts.ultrasonic, opts.controller)
+    clock: Any = RealTimeClock()
+    fault_specs = [*scenario.faults, *opts.faults]
+    names = [n for n in NODE_ORDER if n not in opts.remote_nodes
+             and (n != "faults" or fault_specs)]
+    nodes = make_nodes(names, opts.controller, opts.ultrasonic)
+    nice = raise_priority()
+    # Python's default 5 ms GIL switch interval lets a callback thread (Zenoh, python-can)
+    # hold the stepping thread back for a whole tick's worth; 1 ms keeps the schedule.
+    sys.setswitchinterval(0.001)
+    wall0 = time.monotonic()
+    cpu0 = _cpu_now()
+    with contextlib.ExitStack() as stack:
+        # A private namespace per run (a short /tmp path: AF_UNIX paths are limited).
+        can_setup = stack.enter_context(open_can(
+            "userspace" if lockstep and opts.can_backend == "auto" else opts.can_backend,
+            [channel]))
+        can_info = {"kind": can_setup.kind, "reason": getattr(can_setup, "reason", "")}
+        master, slave, slave_path = _open_pty(opts.baud)
+        stack.callback(os.close, master)
+        stack.callback(os.close, slave)
+        session = stack.enter_context(zenoh.open(zenoh_config(opts.zenoh_listen,
+                                                              opts.zenoh_connect)))
+        if lockstep:
+            from hilbench.lockstep.seam import open_lockstep
+
+            clock, bus = open_lockstep(stack, can_setup, session, run_prefix(run_id),
+                                       publish=bool(opts.zenoh_listen or opts.zenoh_connect))
+        else:
+            bus = RunBus(session, run_prefix(run_id))
+        stack.callback(bus.close)
+        ctx = RunContext(bus=bus, run_dir=run_dir, scenario=scenario, seed=seed,
+                         faults=fault_channels(fault_specs, seed),
+                         can_channel=channel, can=can_setup, pty_master=master, baud=opts.baud,
+                         options={"clock": clock, "limits": chair_limits(scenario),
+                                  "world": World(scenario.obstacles),
+                                  "pty_path": slave_path})
+        dut = next((n for n in nodes if isinstance(n, DutNode)), None)
+        started: list[Node] = []
+        # In real time the DUT starts first: its exec and start-up overlap the bench's (the
+        # FMU's loading), so it is listening by t = 0. In lockstep it starts last, once every
+        # bench socket that hears it is bound: what it sends before its first wait (at
+        # t = 0) would otherwise be recorded or not depending on how fast it came up.
+        start_order = [n for n in nodes if n is not dut] + [dut] if lockstep and dut else nodes
+        try:
+            for node in start_order:
+                node.start(ctx)
+                started.append(node)
+            if lockstep:
+                from hilbench.lockstep.seam import wire_serial
+
+                wire_serial(clock, nodes, slave)
+            _wait_for_remote_nodes(bus, opts.remote_nodes)
+            bus.put(keys.RUN_EVENT, {"t": 0.0, "event": "start", "scenario": scenario.name,
+                                     "seed": seed})
+            # The recording grows to 10^5-10^6 objects; a full cyclic GC pass over it
+            # stalls the tick for tens of ms. Reference counting frees nearly all of it.
+            gc.disable()
+            try:
+                sim_end = _step_loop(nodes, clock, scenario.duration, dut, bus, progress)
+            finally:
+                gc.enable()
+            bus.put(keys.RUN_EVENT, {"t": round(sim_end, 6), "event": "end"})
+            # Let the last samples of remote nodes reach the recorder.
+            time.sleep(0.05 if opts.remote_nodes else 0.0)
+            for node in nodes:
+                if isinstance(node, RecorderNode):
+                    node.step(sim_end)
+        finally:
+            for node in reversed([n for n in nodes if n in started]):
+                with contextlib.suppress(Exception):
+                    node.stop()
+        recorder = next(n for n in nodes if isinstance(n, RecorderNode))
+        series = dict(recorder.series)
+        node_figures = {n.name: f for n in nodes if n in started and (f := n.figures())}
+        lockstep_figures = clock.describe() if lockstep else None
+    # Judge the run as it was: the scenario's faults and the command line's together.
+    judged = dataclasses.replace(scenario, faults=tuple(fault_specs))
+    verdicts = judge(series, judged)
+    if fault_specs:
+        from hilbench.faults.oracles import fault_verdicts
+
+        verdicts += fault_verdicts(series, judged, fault_specs)
+        verdicts = _apply_supersedes(verdicts)
+    if lockstep_figures and lockstep_figures["escapes"]:
+        verdicts.append(Verdict("lockstep", False,
+                                f"LOCKSTEP_ESCAPE: the DUT left virtual time "
+                                f"({lockstep_figures['escape_note']})", lockstep_figures))
+    timing = {node: asdict(stats) for node, stats in clock.lateness().items()}
+    degraded = [n for n, s in timing.items()
+                if s["p99_ms"] > DEGRADED_P99_MS or s["max_ms"] > DEGRADED_MAX_MS]
+    if degraded:
+        verdicts.append(Verdict("timing", False,
+                                f"TIMING_DEGRADED: the bench fell behind real time in "
+                                f"{', '.join(degraded)}", {"nodes": degraded}))
+    return RunResult(
+        scenario=scenario.name, scenario_path=str(scenario.path), seed=seed,
+        dut=opts.controller or "external",
+        run_id=run_id, run_dir=str(run_dir), verdicts=verdicts, metrics=metrics(series),
+        timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded),
+                "nodes": node_figures, "nice": nice, "can_backend": can_info,
+                "bench_cpu_s": round(_cpu_now() - cpu0, 3),
+                **({"lockstep": lockstep_figures} if lockstep else {})},
+        wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3),
+        faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
+    )
+
+
+def raise_priority() -> int:
+    """Raise this process's CPU priority once (children inherit it); return the nice value."""
+    current = os.nice(0)
+    if current > -PRIORITY_BOOST:
+        with contextlib.suppress(PermissionError, OSError):
+            current = os.nice(-PRIORITY_BOOST - current)
+    return current
+
+
+def _cpu_now() -> float:
+    """CPU seconds used by this process (all its threads), not its children."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _wait_for_remote_nodes(bus: RunBus, names: Sequence[str], timeout: float = 60.0) -> None:
+    """Hold t = 0 until every node run by another process has said it is ready."""
+    if not names:
+        return
+    ready = bus.queue("node/*/ready")
+    missing = set(names)
+    deadline = time.monotonic() + timeout
+    while missing:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise RuntimeError(f"remote nodes never joined the run: {', '.join(sorted(missing))}")
+        try:
+            _key, p = ready.get(timeout=min(remaining, 0.5))
+        except queue.Empty:
+            continue
+        missing.discard(p.get("node"))
+
+
+def _step_loop(nodes: Sequence[Node], clock: Any, duration: float,
+               dut: DutNode | None, bus: RunBus,
+               progress: Callable[[float], None] | None) -> float:
+    """Step every node on its period until `duration` (or shortly after the DUT exits)."""
+    ticks = round(duration / TICK_S)
+    world = next((n for n in nodes if isinstance(n, WorldNode)), None)
+    # Lockstep: after a node that feeds the DUT, wait until it has taken that input.
+    settle_after: frozenset[str] = frozenset()
+    if clock.mode == "lockstep":
+        from hilbench.lockstep.seam import SETTLE_AFTER as settle_after
+    # (node, its step, every how many ticks, settle after it?) in stepping order.
+    plan = [(n.name, n.step, max(1, round(n.period / TICK_S)), n.name in settle_after)
+            for n in nodes]
+    note_step, wait_until, put = clock.note_step, clock.wait_until, bus.put
+    settle = getattr(clock, "settle", None)  # lockstep only: `settles` is False otherwise
+    clock.start()
+    t = 0.0
+    for k in range(ticks + 1):
+        t = k * TICK_S
+        wait_until(t)
+        put(keys.CLOCK, {"t": round(t, 6)})
+        for name, step, every, settles in plan:
+            if k % every == 0:
+                note_step(name, t)
+                step(t)
+                if settles:
+                    settle()  # type: ignore[misc]
+        if dut is not None and dut.exited_at is not None and t >= dut.exited_at + AFTER_EXIT_S:
+            break
+        if world is not None and world.first_collision_t is not None and (
+                t >= world.first_collision_t + AFTER_COLLISION_S):
+            break
+        if progress is not None and k % 10 == 0:
+            progress(t)
+    return t

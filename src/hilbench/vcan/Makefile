@@ -1,0 +1,32 @@
+# Userspace SocketCAN: the hub and the LD_PRELOAD library, built into build/.
+# Self-contained: setup.py runs `make -C src/hilbench/vcan` when the package installs.
+
+CC ?= cc
+CFLAGS ?= -O2 -g
+WARN := -std=gnu11 -Wall -Wextra -Wpedantic -Werror
+BUILD := build
+
+HUB := $(BUILD)/hilvcan-hub
+LIB := $(BUILD)/libhilvcan.so
+PERF := $(BUILD)/hilvcan-perf
+
+.PHONY: all clean
+
+all: $(HUB) $(LIB) $(PERF)
+
+$(BUILD):
+	mkdir -p $@
+
+$(HUB): hub.c bcm.c hub.h hilvcan_proto.h | $(BUILD)
+	$(CC) $(WARN) $(CFLAGS) -o $@ hub.c bcm.c
+
+# Benchmark probe: plain SocketCAN, no hilvcan headers.
+$(PERF): perf.c | $(BUILD)
+	$(CC) $(WARN) $(CFLAGS) -o $@ perf.c
+
+# -fvisibility=hidden: only the wrapped libc symbols are exported.
+$(LIB): preload.c hilvcan_proto.h | $(BUILD)
+	$(CC) $(WARN) $(CFLAGS) -fPIC -shared -fvisibility=hidden -o $@ preload.c -ldl -lpthread
+
+clean:
+	rm -rf $(BUILD)
