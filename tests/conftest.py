@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 from support import REPO_ROOT
+
+# The checkout's own package first, for this process and every `python -m hilbench` it starts,
+# whatever else is installed (another worktree's editable install, or a wheel).
+_SRC = str(Path(__file__).resolve().parents[1] / "src")
+sys.path.insert(0, _SRC)
+os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (_SRC, os.environ.get("PYTHONPATH")) if p)
 
 
 def _make(directory: str) -> None:

@@ -1,8 +1,8 @@
 """`hilbench`: the command-line entry point.
 
-Each subcommand lives in the module that owns its idea; that module exposes
-`register(subparsers)` which adds its parser and sets `func`. Exit codes
-follow DESIGN 4.4: 0 all passed, 1 a verdict failed, 2 bad input.
+Each subcommand is one module of `hilbench.commands` with an
+`add_subparser(subparsers)` that adds its parser and sets `func`. Exit codes:
+0 all passed, 1 a verdict failed, 2 bad input (`hilbench.errors`).
 """
 
 from __future__ import annotations
@@ -14,17 +14,11 @@ import sys
 from hilbench.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput
 
 # Modules that contribute subcommands, in the order `--help` lists them.
-_COMMAND_MODULES: tuple[str, ...] = (
-    "hilbench.run_cli",
-    "hilbench.node_cli",
-    "hilbench.perf.cli",
-    "hilbench.vcan.cli",
-    "hilbench.report_cli",
-    "hilbench.campaign_cli",
-    "hilbench.faults.cli",
-)
+_COMMANDS = ("run", "list", "node", "perf", "vcan", "report", "replay", "campaign", "faults")
+COMMAND_MODULES: tuple[str, ...] = tuple(f"hilbench.commands.{name}" for name in _COMMANDS)
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_OK", "BadInput", "build_parser", "main"]
+__all__ = ["COMMAND_MODULES", "EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_OK", "BadInput",
+           "build_parser", "main"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -37,8 +31,8 @@ def build_parser() -> argparse.ArgumentParser:
     """Build the full `hilbench` parser from the command modules."""
     parser = _Parser(prog="hilbench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for name in _COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).add_subparser(sub)
     return parser
 
 
@@ -52,6 +46,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # `hilbench list | head`: the reader left; nothing to report
+        sys.stderr.close()
+        return EXIT_OK
     return int(status or 0)
 
 

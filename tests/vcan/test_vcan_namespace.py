@@ -157,17 +157,15 @@ def test_bad_names_and_bitrates_are_refused() -> None:
 
 
 def _hilbench(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    # The `vcan` command alone (its own main builds the same parser hilbench does), so
-    # these tests do not depend on every other hilbench command importing cleanly.
     assert args[0] == "vcan"
-    return subprocess.run([sys.executable, "-m", "hilbench.vcan.cli", *args[1:]], cwd=REPO, env=env,
+    return subprocess.run([sys.executable, "-m", "hilbench", *args], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=60)
 
 
 def test_hilbench_registers_vcan() -> None:
-    from hilbench.cli import _COMMAND_MODULES
+    from hilbench.cli import COMMAND_MODULES
 
-    assert "hilbench.vcan.cli" in _COMMAND_MODULES
+    assert "hilbench.commands.vcan" in COMMAND_MODULES
 
 
 def test_cli_up_status_exec_down(tmp_path: Path) -> None:

@@ -47,8 +47,9 @@ EXIT_ORPHANED = 75
 EXEC, FORK = "exec", "fork"
 LAUNCHERS = (EXEC, FORK)
 #: What the fork server imports before forking runs (the whole of `hilbench run`).
-FORK_PRELOAD = ("hilbench.cli", "hilbench.run_cli", "hilbench.runner", "hilbench.faults.injector",
-                "hilbench.faults.oracles", "hilbench.reports.junit", "hilbench.report_cli")
+FORK_PRELOAD = ("hilbench.cli", "hilbench.commands.run", "hilbench.runner",
+                "hilbench.faults.injector", "hilbench.faults.oracles", "hilbench.reports.junit",
+                "hilbench.reports.outdir")
 
 _PR_SET_PDEATHSIG = 1
 try:
@@ -150,7 +151,7 @@ def die_with_parent(campaign_pid: int) -> None:
 
 
 def _env() -> dict[str, str]:
-    # The worker may not have the package installed, only importable from its checkout.
+    # The worker may not have the package installed, only importable from where this one is.
     root = str(Path(__file__).resolve().parents[2])
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)

@@ -23,8 +23,8 @@ from hilbench.errors import EXIT_FAILED, EXIT_OK, BadInput
 SUMMARY_FILE = "summary.json"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("campaign", help="run a fault-injection campaign (resumable)")
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("campaign", help="run a fault-injection campaign (resumable)")
     p.add_argument("file", type=Path, metavar="FILE", help="campaign file (TOML)")
     p.add_argument("--workers", type=int, default=2, metavar="N",
                    help="runs side by side on this machine (default 2)")

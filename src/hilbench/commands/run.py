@@ -1,16 +1,16 @@
-"""`hilbench run` and `hilbench list` (DESIGN 4.4)."""
+"""`hilbench run PATH...`: run scenario files or folders against a controller."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
 
-from hilbench.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput
-from hilbench.scenario import BUILTIN_DIR, ScenarioError, builtin_scenarios, discover, load_scenario
+from hilbench.commands import options
+from hilbench.errors import EXIT_FAILED, EXIT_OK, BadInput
+from hilbench.scenario import ScenarioError, discover, load_scenario
 
 if TYPE_CHECKING:
     from hilbench.runner import RunResult
@@ -18,23 +18,17 @@ if TYPE_CHECKING:
 DEFAULT_OUT = Path("out")
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    from hilbench.nodes.dut import REFERENCE_DUT
-
-    p = sub.add_parser("run", help="run scenario files or folders against a DUT")
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("run", help="run scenario files or folders against a DUT")
     p.add_argument("paths", nargs="+", metavar="PATH", help="scenario files or folders")
-    p.add_argument("--controller", default=REFERENCE_DUT, metavar="CMD|external",
-                   help="DUT command template with {can}, {ultrasonic}, {baud}; "
-                        "'external' starts nothing (default: the reference controller)")
+    options.add_controller(p)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
                    help="where results.json, junit.xml and recordings go (default: out)")
     p.add_argument("--junit", type=Path, default=None, metavar="FILE",
                    help="also write the JUnit XML here")
     p.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
-    p.add_argument("--can-backend", choices=("auto", "kernel", "userspace"), default="auto")
-    # Lockstep (hilbench.lockstep): the DUT on virtual time, deterministic, faster than real time.
-    p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
-                   help="realtime (paced to the wall clock) or lockstep (virtual time)")
+    options.add_can_backend(p)
+    options.add_clock(p)
     p.add_argument("--can", default=None, metavar="IFACE",
                    help="CAN interface name (default: vcan0 in a private namespace)")
     p.add_argument("--ultrasonic", default="emulated", metavar="emulated|serial:DEV[@BAUD]")
@@ -52,9 +46,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(TIMING_DEGRADED: not evidence either way) up to N times (default 1; "
                         "the record lists the attempts it discarded; never with --remote-node)")
     p.set_defaults(func=cmd_run)
-
-    lp = sub.add_parser("list", help="print the built-in scenarios")
-    lp.set_defaults(func=cmd_list)
 
 
 def _check_ultrasonic(value: str) -> None:
@@ -170,21 +161,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     write_junit(args.out / "junit.xml", records)
     if args.junit is not None:
         write_junit(args.junit, records)
-    from hilbench.report_cli import finish_out_dir  # [reports, issue 6] report.html + MCAP
+    from hilbench.reports.outdir import finish_out_dir  # report.html + MCAP
 
     finish_out_dir(args.out)
     failed = sum(1 for r in records if not r["passed"])
     console.print(f"{len(records) - failed} passed, {failed} failed; results in "
                   f"{args.out / 'results.json'}")
     return EXIT_FAILED if failed else EXIT_OK
-
-
-def cmd_list(args: argparse.Namespace) -> int:
-    for path in builtin_scenarios():
-        try:
-            s = load_scenario(path)
-            print(f"{path.relative_to(BUILTIN_DIR)}\t{s.description}")
-        except ScenarioError as exc:
-            print(f"{path.relative_to(BUILTIN_DIR)}\tINVALID: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
-    return EXIT_OK

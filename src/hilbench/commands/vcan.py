@@ -8,11 +8,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+from hilbench.errors import BadInput
 from hilbench.vcan import hubproc, protocol
 from hilbench.vcan.namespace import VcanNamespace
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     """Add the `vcan` subcommand and its actions to the hilbench parser."""
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument(
@@ -21,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help=f"namespace directory (default ${protocol.DIR_ENV} or /tmp/hilvcan-$UID/default)",
     )
-    p = sub.add_parser("vcan", help="userspace SocketCAN interfaces (no kernel vcan needed)")
+    p = subparsers.add_parser("vcan", help="userspace SocketCAN interfaces (no kernel vcan needed)")
     actions = p.add_subparsers(dest="vcan_action", required=True)
 
     up = actions.add_parser("up", parents=[common], help="create interfaces, starting the hub")
@@ -53,8 +54,6 @@ def _directory(args: argparse.Namespace) -> Path:
 
 
 def _bad_input(message: str) -> Exception:
-    from hilbench.cli import BadInput
-
     return BadInput(message)
 
 
@@ -140,21 +139,3 @@ def _exec(args: argparse.Namespace) -> int:
         print(f"hilbench vcan exec: {command[0]} killed by signal {-status}", file=sys.stderr)
         return 128 - status
     return status
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Run `hilbench vcan ...` without the rest of hilbench (python -m hilbench.vcan.cli ...)."""
-    from hilbench.cli import EXIT_BAD_INPUT, BadInput, _Parser
-
-    parser = _Parser(prog="hilbench")
-    register(parser.add_subparsers(dest="command", required=True, parser_class=_Parser))
-    args = parser.parse_args(["vcan", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return int(args.func(args) or 0)
-    except BadInput as exc:
-        print(f"hilbench: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from hilbench.commands import options
 from hilbench.faults.spec import kinds_table
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     """Add `hilbench faults list|table`."""
-    p = sub.add_parser("faults", help="fault kinds (list) and the fault table (table)")
+    p = subparsers.add_parser("faults", help="fault kinds (list) and the fault table (table)")
     fsub = p.add_subparsers(dest="faults_command", required=True)
     lp = fsub.add_parser("list", help="every fault kind: channel, targets, PX4 type, parameters")
     lp.set_defaults(func=cmd_list)
@@ -19,10 +20,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     tp.add_argument("paths", nargs="*", metavar="PATH",
                     help="fault scenarios (default: the built-in src/hilbench/scenarios/faults)")
     tp.add_argument("--out", type=Path, default=Path("out-faults"), metavar="DIR")
-    tp.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
-                    help="lockstep: virtual time, the same verdicts, several times faster")
-    tp.add_argument("--controller", default=None, metavar="CMD",
-                    help="DUT command template (default: the reference controller)")
+    options.add_clock(tp)
+    options.add_controller(tp)
     tp.set_defaults(func=cmd_table)
 
 
@@ -40,9 +39,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 def cmd_table(args: argparse.Namespace) -> int:
     """Run the table; exit 0 (the table is a report: failures in it are findings)."""
     from hilbench.faults.table import FAULT_SCENARIOS, fault_table, markdown
-    from hilbench.nodes.dut import REFERENCE_DUT
-
     rows = fault_table(args.paths or [FAULT_SCENARIOS], args.out,
-                       args.controller or REFERENCE_DUT, clock=args.clock)
+                       args.controller, clock=args.clock)
     print(markdown(rows))
     return 0

@@ -26,8 +26,8 @@ READY_EVERY_S = 0.2
 TICK_S = 0.01
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("node", help="run one node of a run in this process")
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("node", help="run one node of a run in this process")
     p.add_argument("name", choices=REMOTE_CAPABLE)
     p.add_argument("--scenario", type=Path, required=True, help="the run's scenario file")
     p.add_argument("--run-id", required=True, help="the run's id (its key prefix hil/<id>)")

@@ -17,8 +17,8 @@ TARGETS: dict[str, str] = {
 }
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("perf", help="run a benchmark and print its figures")
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("perf", help="run a benchmark and print its figures")
     p.add_argument("target", choices=sorted(TARGETS), help="what to measure")
     p.add_argument("--seconds", type=float, default=None, help="how long to measure")
     p.add_argument("--repeat", type=_positive_int, default=1, metavar="N",
