@@ -321,8 +321,9 @@ def load_campaign(path: Path | str) -> Campaign:
         raise _fail(path, "run.controller", f"must be a command template string "
                                             f"(got {controller!r})")
     if controller is not None:
-        from hilbench.nodes.dut import DutCommandError, render_command
+        from hilbench.nodes.dut import DutCommandError, render_command, resolve_against
 
+        controller = resolve_against(controller, path.parent)  # relative to the campaign file
         try:
             render_command(controller, "vcan0", "/dev/null", 230400)
         except DutCommandError as exc:

@@ -18,6 +18,7 @@ from rich.progress import (
 )
 from rich.table import Table
 
+from hilbench.commands import options
 from hilbench.errors import EXIT_FAILED, EXIT_OK, BadInput
 
 SUMMARY_FILE = "summary.json"
@@ -34,6 +35,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                    help="how a run process starts: forked from a warm fork server (default "
                         "with --workers) or a fresh interpreter (default, and the only choice, "
                         "with --scheduler)")
+    options.add_controller(p, default="")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="campaign folder: store, run folders, campaign.html "
                         "(default: out/campaign-<name>)")
@@ -56,9 +58,20 @@ def _load(args: argparse.Namespace):
     if args.workers < 1:
         raise BadInput(f"--workers must be >= 1 (got {args.workers})")
     try:
-        return load_campaign(args.file)
+        campaign = load_campaign(args.file)
     except CampaignError as exc:
         raise BadInput(str(exc)) from None
+    if args.controller:  # the command line's build wins over the file's [run] controller
+        from dataclasses import replace
+
+        from hilbench.nodes.dut import DutCommandError, render_command
+
+        try:
+            render_command(args.controller, "vcan0", "/dev/null", 230400)
+        except DutCommandError as exc:
+            raise BadInput(str(exc)) from None
+        campaign = replace(campaign, controller=args.controller)
+    return campaign
 
 
 def _executor(address: str | None) -> Executor | None:

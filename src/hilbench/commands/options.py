@@ -15,7 +15,9 @@ def add_controller(parser: argparse.ArgumentParser, *, default: str | None = Non
     parser.add_argument("--controller", default=REFERENCE_DUT if default is None else default,
                         metavar="CMD|external",
                         help="DUT command template with {can}, {ultrasonic}, {baud}; "
-                             "'external' starts nothing (default: the reference controller)")
+                             "'external' starts nothing (default: the reference controller"
+                             + (", or the campaign file's [run] controller" if default == ""
+                                else "") + ")")
 
 
 def add_can_backend(parser: argparse.ArgumentParser) -> None:

@@ -44,9 +44,25 @@ def render_command(template: str, can: str, ultrasonic: str, baud: int) -> list[
     exe = argv[0]
     found = shutil.which(exe) if os.sep not in exe else (exe if os.access(exe, os.X_OK) else None)
     if found is None:
-        hint = " (build it with `make -C firmware_stub`)" if "firmware_stub" in exe else ""
+        hint = " (build it with `make` in the repository)" if "hilbench" in exe else ""
         raise DutCommandError(f"--controller: command not found or not executable: {exe}{hint}")
     return argv
+
+
+def resolve_against(template: str, base_dir: Path) -> str:
+    """`template` with a relative program path (`./ctl`, `build/ctl`) made absolute.
+
+    A controller named in a user's file is relative to that file, wherever the bench runs
+    from; a bare name (`my-ctl`) is still looked up on PATH, and placeholders stay as they are.
+    """
+    try:
+        words = shlex.split(template)
+    except ValueError:
+        return template  # render_command reports the quoting error with the option's name
+    if not words or os.sep not in words[0] or os.path.isabs(words[0]):
+        return template
+    words[0] = str((base_dir / words[0]).resolve())
+    return shlex.join(words)
 
 
 def describe_exit(returncode: int) -> str:

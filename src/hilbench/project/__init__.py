@@ -1,0 +1,1 @@
+"""A user's own project of scenarios and campaigns (`hilbench init`)."""
