@@ -7,12 +7,12 @@ from __future__ import annotations
 import time
 import uuid
 from pathlib import Path
-from types import SimpleNamespace
 
 import can
 import zenoh
 
 from hilbench.bus import RunBus, zenoh_config
+from hilbench.drivers import Limits
 from hilbench.faults.injector import CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, make_channels
 from hilbench.nodes.base import RunContext
 from hilbench.nodes.fault_node import FAULT_EVENT, FaultNode
@@ -47,8 +47,7 @@ def test_fault_node_sends_extra_frames_places_obstacles_and_reports(tmp_path: Pa
         events = bus.queue(FAULT_EVENT)
         ctx = RunContext(bus=bus, run_dir=tmp_path, seed=0, can=setup, faults=faults,
                          scenario=load_scenario(REPO / "src/hilbench/scenarios/safety/ahead.toml"),
-                         options={"world": world,
-                                  "limits": SimpleNamespace(v_max=0.54, w_max=1.0)})
+                         world=world, limits=Limits(v_max=0.54, w_max=1.0))
         node = FaultNode()
         node.start(ctx)
         bus.put("plant/state", {"t": 0.0, "x": 1.0, "y": 2.0, "heading": 0.0, "v": 0.4,

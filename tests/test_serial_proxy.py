@@ -110,7 +110,7 @@ def rig(tmp_path: Path):
     def start(link: Path, faults: Channels) -> SerialProxyNode:
         ctx = RunContext(bus=bus, run_dir=tmp_path, scenario=load_scenario(
             REPO / "src" / "hilbench" / "scenarios" / "safety" / "ahead.toml"), seed=0,
-            pty_master=dut_master, options={"clock": RealTimeClock()}, faults=faults)
+            pty_master=dut_master, clock=RealTimeClock(), faults=faults)
         node = SerialProxyNode(str(link), 230400)
         node.start(ctx)
         nodes.append(node)

@@ -1,19 +1,28 @@
-"""The run's clock (DESIGN 5): one per run, owned by the runner.
+"""The run's clock: one per run, owned by the runner, the same interface for every kind.
 
 Nodes never read the wall clock for simulation purposes; they get `t` from
-the runner. Real-time mode paces sim time to the wall clock and measures how
-late each node's step started. The runner only ever asks the clock to
-`wait_until(t)`, so a lockstep clock can later replace the pacing without
-touching the nodes.
+the runner and ask the clock for what else they need. Like python-can's
+`BusABC`, `Clock` is the one interface: the hooks a node calls (`listen`,
+`dut_env`, `adopt_dut`) and the runner calls (`settles_after`, `settle`,
+`describe`) have real-time defaults here, and `LockstepClock`
+(hilbench.lockstep) overrides them. No node ever asks which clock it runs on.
 """
 
 from __future__ import annotations
 
+import subprocess
 import time
+from abc import ABC, abstractmethod
 from collections import defaultdict
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
+import can
 import numpy as np
+
+#: How often a real-time listener thread wakes to see whether it was stopped (s).
+LISTENER_POLL_S = 0.05
 
 
 @dataclass
@@ -26,7 +35,90 @@ class LatenessStats:
     steps: int
 
 
-class RealTimeClock:
+class Listening:
+    """Frames of one bench CAN bus reaching their handlers until `stop()` (idempotent)."""
+
+    def __init__(self, stop: Callable[[], None]) -> None:
+        self._stop: Callable[[], None] | None = stop
+
+    def stop(self) -> None:
+        """No handler is called after this returns."""
+        stop, self._stop = self._stop, None
+        if stop is not None:
+            stop()
+
+
+class Clock(ABC):
+    """A run's time, and what nodes and the runner may ask of it."""
+
+    #: Recorded in results.json ("realtime" or "lockstep"); never a node's business.
+    mode: ClassVar[str]
+
+    @abstractmethod
+    def start(self) -> None:
+        """Set sim time 0 to now."""
+
+    @abstractmethod
+    def now(self) -> float:
+        """Sim time in seconds."""
+
+    @abstractmethod
+    def wait_until(self, t: float) -> None:
+        """Block until sim time `t` (returns at once when already past it)."""
+
+    @abstractmethod
+    def wall_to_sim(self, monotonic_s: float) -> float:
+        """Convert a `time.monotonic()` reading to sim time."""
+
+    @property
+    @abstractmethod
+    def epoch_at_zero(self) -> float:
+        """The wall-clock (epoch) time of sim t = 0, to give recordings real dates."""
+
+    @abstractmethod
+    def epoch_to_sim(self, epoch_s: float) -> float:
+        """Convert a `time.time()`-based stamp (SocketCAN's SO_TIMESTAMP) to sim time."""
+
+    @abstractmethod
+    def note_step(self, node: str, t: float) -> None:
+        """A node starts its step scheduled at sim time `t`."""
+
+    @abstractmethod
+    def lateness(self) -> dict[str, LatenessStats]:
+        """Per-node lateness figures for results.json."""
+
+    # ---- hooks for nodes ----
+
+    def listen(self, bus: can.BusABC, handlers: Sequence[Any]) -> Listening:
+        """Hand every frame `bus` receives to `handlers` (python-can listeners or callables).
+
+        Real time: a listener thread, frames stamped by the socket as they arrive.
+        """
+        notifier = can.Notifier(bus, list(handlers), timeout=LISTENER_POLL_S)
+        return Listening(notifier.stop)
+
+    def dut_env(self, env: Mapping[str, str], serial_path: str | None = None) -> dict[str, str]:
+        """The DUT's environment on this clock (real time: unchanged)."""
+        return dict(env)
+
+    def adopt_dut(self, proc: subprocess.Popen[bytes]) -> None:  # noqa: B027 (a hook)
+        """The DUT process has started (real time: nothing to do)."""
+
+    # ---- hooks for the runner ----
+
+    def settles_after(self, node: str) -> bool:
+        """Whether the runner calls `settle()` after `node`'s step (real time: never)."""
+        return False
+
+    def settle(self) -> None:  # noqa: B027 (a hook)
+        """Wait until what the last step sent has been taken (real time: nothing)."""
+
+    def describe(self) -> dict[str, Any] | None:
+        """This clock's own figures for results.json (real time: none)."""
+        return None
+
+
+class RealTimeClock(Clock):
     """Sim time paced to the wall clock."""
 
     mode = "realtime"

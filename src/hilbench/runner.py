@@ -26,7 +26,7 @@ import zenoh
 
 from hilbench import bus as keys
 from hilbench.bus import RunBus, run_prefix, zenoh_config
-from hilbench.clock import RealTimeClock
+from hilbench.clock import Clock, RealTimeClock
 from hilbench.drivers.base import Limits
 from hilbench.faults.base import Channels
 from hilbench.nodes.base import Node, RunContext
@@ -190,7 +190,7 @@ def run_scenario(
         from hilbench.lockstep.seam import check_options
 
         check_options(opts.clock, opts.remote_nodes, opts.ultrasonic, opts.controller)
-    clock: Any = RealTimeClock()
+    clock: Clock = RealTimeClock()
     fault_specs = [*scenario.faults, *opts.faults]
     names = [n for n in NODE_ORDER if n not in opts.remote_nodes
              and (n != "faults" or fault_specs)]
@@ -223,9 +223,8 @@ def run_scenario(
         ctx = RunContext(bus=bus, run_dir=run_dir, scenario=scenario, seed=seed,
                          faults=fault_channels(fault_specs, seed),
                          can_channel=channel, can=can_setup, pty_master=master, baud=opts.baud,
-                         options={"clock": clock, "limits": chair_limits(scenario),
-                                  "world": World(scenario.obstacles),
-                                  "pty_path": slave_path})
+                         pty_path=slave_path, clock=clock, limits=chair_limits(scenario),
+                         world=World(scenario.obstacles))
         dut = next((n for n in nodes if isinstance(n, DutNode)), None)
         started: list[Node] = []
         # In real time the DUT starts first: its exec and start-up overlap the bench's (the
@@ -264,7 +263,7 @@ def run_scenario(
         recorder = next(n for n in nodes if isinstance(n, RecorderNode))
         series = dict(recorder.series)
         node_figures = {n.name: f for n in nodes if n in started and (f := n.figures())}
-        lockstep_figures = clock.describe() if lockstep else None
+        lockstep_figures = clock.describe()
     # Judge the run as it was: the scenario's faults and the command line's together.
     judged = dataclasses.replace(scenario, faults=tuple(fault_specs))
     verdicts = judge(series, judged)
@@ -330,21 +329,17 @@ def _wait_for_remote_nodes(bus: RunBus, names: Sequence[str], timeout: float = 6
         missing.discard(p.get("node"))
 
 
-def _step_loop(nodes: Sequence[Node], clock: Any, duration: float,
+def _step_loop(nodes: Sequence[Node], clock: Clock, duration: float,
                dut: DutNode | None, bus: RunBus,
                progress: Callable[[float], None] | None) -> float:
     """Step every node on its period until `duration` (or shortly after the DUT exits)."""
     ticks = round(duration / TICK_S)
     world = next((n for n in nodes if isinstance(n, WorldNode)), None)
-    # Lockstep: after a node that feeds the DUT, wait until it has taken that input.
-    settle_after: frozenset[str] = frozenset()
-    if clock.mode == "lockstep":
-        from hilbench.lockstep.seam import SETTLE_AFTER as settle_after
-    # (node, its step, every how many ticks, settle after it?) in stepping order.
-    plan = [(n.name, n.step, max(1, round(n.period / TICK_S)), n.name in settle_after)
+    # (node, its step, every how many ticks, settle after it?) in stepping order. Lockstep
+    # settles after a node that feeds the DUT, until the DUT has taken that input.
+    plan = [(n.name, n.step, max(1, round(n.period / TICK_S)), clock.settles_after(n.name))
             for n in nodes]
-    note_step, wait_until, put = clock.note_step, clock.wait_until, bus.put
-    settle = getattr(clock, "settle", None)  # lockstep only: `settles` is False otherwise
+    note_step, wait_until, put, settle = clock.note_step, clock.wait_until, bus.put, clock.settle
     clock.start()
     t = 0.0
     for k in range(ticks + 1):
@@ -356,7 +351,7 @@ def _step_loop(nodes: Sequence[Node], clock: Any, duration: float,
                 note_step(name, t)
                 step(t)
                 if settles:
-                    settle()  # type: ignore[misc]
+                    settle()
         if dut is not None and dut.exited_at is not None and t >= dut.exited_at + AFTER_EXIT_S:
             break
         if world is not None and world.first_collision_t is not None and (

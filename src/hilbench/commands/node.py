@@ -58,8 +58,7 @@ def cmd_node(args: argparse.Namespace) -> int:
         ticks: queue.SimpleQueue[tuple[str, dict]] = bus.queue(keys.CLOCK)
         events = bus.queue(keys.RUN_EVENT)
         ctx = RunContext(bus=bus, run_dir=args.out, scenario=scenario, seed=seed,
-                         options={"limits": chair_limits(scenario),
-                                  "world": World(scenario.obstacles)})
+                         limits=chair_limits(scenario), world=World(scenario.obstacles))
         node.start(ctx)
         try:
             deadline = time.monotonic() + args.timeout

@@ -81,7 +81,7 @@ def proxy_latency(scans: int = 300) -> list[float]:
             bus = RunBus(session, "hil/proxy-perf")
             ctx = RunContext(bus=bus, run_dir=Path(tempfile.mkdtemp()), seed=0,
                              scenario=load_scenario(BUILTIN_DIR / "safety" / "ahead.toml"),
-                             pty_master=dut_master, options={"clock": RealTimeClock()})
+                             pty_master=dut_master, clock=RealTimeClock())
             node = SerialProxyNode(os.ttyname(board_slave))
             node.start(ctx)
             enc = UltrasonicEncoder()

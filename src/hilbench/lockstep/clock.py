@@ -18,11 +18,11 @@ import subprocess
 import termios
 import time
 from collections import defaultdict
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from hilbench.clock import LatenessStats
+from hilbench.clock import Clock, LatenessStats, Listening
 from hilbench.errors import BadInput
 from hilbench.lockstep import page as pg
 from hilbench.lockstep.hubquiet import HubQuiet
@@ -58,8 +58,14 @@ def library_path() -> Path:
     return LIBRARY
 
 
-class LockstepClock:
-    """Virtual sim time with the `RealTimeClock` interface (src/hilbench/clock.py)."""
+#: Nodes whose step can put something on its way to the DUT (CAN frames, serial bytes):
+#: the runner settles after each of them, so the DUT always takes one sender's input at a
+#: time, in the runner's node order, whatever the thread timing.
+SETTLE_AFTER = frozenset({"faults", "joystick", "ultrasonic", "power_module"})
+
+
+class LockstepClock(Clock):
+    """Virtual sim time behind the `Clock` interface (hilbench.clock)."""
 
     mode = "lockstep"
 
@@ -83,6 +89,7 @@ class LockstepClock:
         self._hub: HubQuiet | None = None
         self.spin = Spin()  # spin-waits, or sleeps while the machine is contended
         self._drains: list[tuple[Callable[[], int], int | None]] = []
+        self._listened: set[int] = set()  # ids of the buses `listen` drains
         self._drain_poll = select.poll()
         self._drain_fds = 0
         self._wake_unread = False  # a wake byte was written that the DUT may not have read
@@ -116,6 +123,26 @@ class LockstepClock:
         if serial_path is not None:
             out["HILTIME_SERIAL_RDEV"] = str(os.stat(serial_path).st_rdev)
         return out
+
+    def dut_env(self, env: Mapping[str, str], serial_path: str | None = None) -> dict[str, str]:
+        """The DUT runs with the time preload (see `child_env`)."""
+        return self.child_env(env, serial_path=serial_path)
+
+    def listen(self, bus: Any, handlers: Sequence[Any]) -> Listening:
+        """No listener thread: the bus is drained in the stepping thread at each settle, and
+        a frame's time is the virtual now (the same stamps on every run)."""
+        calls = list(handlers)
+        self.add_drain(lambda: drain_on_virtual_time(bus, self, calls), bus.fileno())
+        self._listened.add(id(bus))
+        return Listening(lambda: None)
+
+    def listens_to(self, bus: Any) -> bool:
+        """Whether `listen` already drains this bus."""
+        return id(bus) in self._listened
+
+    def settles_after(self, node: str) -> bool:
+        """After each node that feeds the DUT (SETTLE_AFTER)."""
+        return node in SETTLE_AFTER
 
     def adopt_dut(self, proc: subprocess.Popen[bytes]) -> None:
         """Watch this process: time waits for it until it blocks or exits."""
@@ -406,3 +433,17 @@ def _fifo_bytes(fd: int) -> int:
     buf = bytearray(4)
     fcntl.ioctl(fd, termios.FIONREAD, buf)
     return int.from_bytes(buf, "little")
+
+
+def drain_on_virtual_time(can_bus: Any, clock: LockstepClock, handlers: Sequence[Any]) -> int:
+    """Hand every queued frame to `handlers`, stamped with the virtual now."""
+    # The userspace CAN's bus takes a frame without BusABC.recv's timing loop.
+    recv = getattr(can_bus, "recv_nowait", None) or (lambda: can_bus.recv(timeout=0))
+    calls = [getattr(h, "on_message_received", h) for h in handlers]
+    n = 0
+    while (msg := recv()) is not None:
+        msg.timestamp = clock.stamp()
+        for call in calls:
+            call(msg)
+        n += 1
+    return n

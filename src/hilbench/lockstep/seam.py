@@ -10,13 +10,9 @@ import zenoh
 
 from hilbench.errors import BadInput
 from hilbench.lockstep.bus import LockstepBus
-from hilbench.lockstep.clock import LockstepClock, library_path
+from hilbench.lockstep.clock import LockstepClock, drain_on_virtual_time, library_path
 
 CLOCKS = ("realtime", "lockstep")
-#: Nodes whose step can put something on its way to the DUT (CAN frames, serial bytes):
-#: the runner settles after each of them, so the DUT always takes one sender's input at a
-#: time, in NODE_ORDER, whatever the thread timing.
-SETTLE_AFTER = frozenset({"faults", "joystick", "ultrasonic", "power_module"})
 
 
 def check_options(clock: str, remote_nodes: Sequence[str], ultrasonic: str,
@@ -57,7 +53,6 @@ def open_lockstep(stack: contextlib.ExitStack, can_setup: Any, session: zenoh.Se
 def wire_serial(clock: LockstepClock, nodes: Sequence[Any], slave_fd: int) -> None:
     """Count the emulated ultrasonic's pty bytes and the nodes' CAN sends in quiescence;
     drain the send-only buses."""
-    from hilbench.nodes.can_nodes import drain_on_virtual_time
     from hilbench.nodes.ultrasonic import UltrasonicNode
 
     for node in nodes:
@@ -66,7 +61,7 @@ def wire_serial(clock: LockstepClock, nodes: Sequence[Any], slave_fd: int) -> No
         can_bus = getattr(node, "can_bus", None)
         if can_bus is not None:
             clock.count_sends(can_bus)
-            if not getattr(node, "lockstep", False):
+            if not clock.listens_to(can_bus):
                 # A send-only bus still receives error frames (python-can asks for all of
                 # them); unread, they would fill its queue. Real time drops them too.
                 clock.add_drain(lambda b=can_bus: drain_on_virtual_time(b, clock, []),

@@ -6,11 +6,17 @@ import random
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from hilbench.bus import RunBus
+from hilbench.clock import Clock, RealTimeClock
 from hilbench.faults.base import Channels
 from hilbench.scenario import Scenario
+
+if TYPE_CHECKING:
+    from hilbench.drivers import Limits
+    from hilbench.vcan.backend import CanSetup
+    from hilbench.world import World
 
 
 @dataclass
@@ -22,11 +28,23 @@ class RunContext:
     scenario: Scenario
     seed: int
     can_channel: str = "vcan0"
-    can: Any = None  # hilbench.vcan.backend.CanSetup; None for nodes in a process without CAN
+    can: CanSetup | None = None  # None for nodes in a process without CAN
     pty_master: int | None = None  # the ultrasonic emulator's side of the DUT's serial port
+    pty_path: str | None = None  # the DUT's side of it (what {ultrasonic} names)
     baud: int = 230400
-    options: dict[str, Any] = field(default_factory=dict)
+    #: The run's one clock (nodes in another process step on the runner's clock samples).
+    clock: Clock = field(default_factory=RealTimeClock)
+    limits: Limits | None = None  # the admissible (v, w) the driver models see
+    world: World | None = None  # shared by this process's nodes: see shared_world()
     faults: Channels = field(default_factory=Channels)
+
+    def shared_world(self) -> World:
+        """The run's world, one object for every node of this process (made on first use)."""
+        if self.world is None:
+            from hilbench.world import World
+
+            self.world = World(self.scenario.obstacles)
+        return self.world
 
     def rng(self, node: str) -> random.Random:
         """A per-node random stream: the same seed gives the same run whatever the node order."""

@@ -10,11 +10,12 @@ from typing import Any
 import can
 
 from hilbench import bus as keys
+from hilbench.clock import Listening
 from hilbench.faults.base import CanFrameOut, Channels
 from hilbench.nodes.base import Node, RunContext
 from hilbench.protocol.can_codec import CounterCheck, CounterSender, WheelchairCan
 
-#: DESIGN 4.1: no valid MOTOR_COMMAND for this long and the power module brakes.
+#: No valid MOTOR_COMMAND for this long and the power module brakes (the CAN contract).
 LINK_LOSS_S = 0.100
 
 
@@ -53,7 +54,45 @@ class FaultableSender:
             pass
 
 
-class JoystickNode(Node):
+class CanNode(Node):
+    """A node on the run's CAN interface: opens its bus, maybe listens, closes both once.
+
+    Subclasses open the bus with `open_bus` and, if they receive, hand frames to the
+    clock with `listen`; `stop()` (idempotent) ends the listening, lets `on_close` take
+    what arrived last, and shuts the bus down.
+    """
+
+    can_bus: can.BusABC | None = None
+    listening: Listening | None = None
+
+    def open_bus(self, ctx: RunContext, can_filters: list[dict[str, Any]] | None = None,
+                 ) -> can.BusABC:
+        """This node's bus on the run's interface (`can_filters` as python-can takes them)."""
+        self.can_bus = ctx.can.bus(ctx.can_channel, can_filters=can_filters)
+        return self.can_bus
+
+    def listen(self, handlers: list[Any]) -> None:
+        """Hand every frame this node's bus receives to `handlers`, on the run's clock."""
+        self.listening = self.ctx.clock.listen(self.can_bus, handlers)
+
+    def on_close(self) -> None:
+        """Called once by `stop()` after listening ended, before the bus shuts down."""
+
+    def stop(self) -> None:
+        listening, self.listening = self.listening, None
+        if listening is not None:
+            listening.stop()
+        bus, self.can_bus = self.can_bus, None
+        if bus is not None:
+            self.on_close()
+            bus.shutdown()
+
+
+#: A filter on an ID nobody uses: a send-only bus keeps its receive queue empty.
+SEND_ONLY = [{"can_id": 0x7FF, "can_mask": 0x7FF, "extended": False}]
+
+
+class JoystickNode(CanNode):
     """Sends the driver's latest demand as JOYSTICK_DEMAND every 20 ms."""
 
     name = "joystick"
@@ -68,10 +107,7 @@ class JoystickNode(Node):
         self.pack = codec.packer("JOYSTICK_DEMAND")
         self.counter = CounterSender()
         self.demand = ctx.bus.latest(keys.DRIVER_DEMAND)
-        # Send-only: a filter on an ID nobody uses keeps the receive queue empty.
-        self.can_bus = ctx.can.bus(ctx.can_channel, can_filters=[
-            {"can_id": 0x7FF, "can_mask": 0x7FF, "extended": False}])
-        self.sender = FaultableSender(self.name, self.can_bus, ctx.faults)
+        self.sender = FaultableSender(self.name, self.open_bus(ctx, SEND_ONLY), ctx.faults)
 
     def step(self, t: float) -> None:
         self.sender.flush(t)
@@ -80,13 +116,8 @@ class JoystickNode(Node):
         self.sender.send("JOYSTICK_DEMAND", self.frame_id,
                          self.pack(values, self.counter.next()), t)
 
-    def stop(self) -> None:
-        b = getattr(self, "can_bus", None)
-        if b is not None:
-            b.shutdown()
 
-
-class PowerModuleNode(Node):
+class PowerModuleNode(CanNode):
     """Plays the chair's power module (DESIGN 4.1).
 
     Applies the last valid MOTOR_COMMAND to the plant, brakes after 100 ms
@@ -105,15 +136,15 @@ class PowerModuleNode(Node):
         self.codec = WheelchairCan()
         self.check = CounterCheck()
         self.odo_counter = CounterSender()
-        self.clock = ctx.options["clock"]
+        self.clock = ctx.clock
         self.state = ctx.bus.latest(keys.PLANT_STATE)
         self.command_id = self.codec.frame_id("MOTOR_COMMAND")
         self.odometry_id = self.codec.frame_id("ODOMETRY")
         # The plant state's keys are the DBC's signal names (v, w).
         self.odometry_signals = self.codec.payload_signals("ODOMETRY")
         self.pack_odometry = self.codec.packer("ODOMETRY")
-        self.can_bus = ctx.can.bus(ctx.can_channel, can_filters=[
-            {"can_id": self.command_id, "can_mask": 0x7FF, "extended": False}])
+        can_bus = self.open_bus(ctx, [{"can_id": self.command_id, "can_mask": 0x7FF,
+                                       "extended": False}])
         self._lock = threading.Lock()
         self.last_valid_t: float | None = None
         self.v_cmd = 0.0
@@ -123,18 +154,8 @@ class PowerModuleNode(Node):
         #: receipt latency of each accepted command: socket timestamp -> in our hands (s)
         self.receipt_latency: list[float] = []
         self._tick = 0
-        self.sender = FaultableSender(self.name, self.can_bus, ctx.faults)
-        # Lockstep (hilbench.lockstep): no listener thread; the clock drains the socket in the
-        # stepping thread at each settle, and the frame's time is the virtual now.
-        self.lockstep = getattr(self.clock, "mode", "realtime") == "lockstep"
-        if self.lockstep:
-            self.notifier = None
-            self.clock.add_drain(self._drain, self.can_bus.fileno())
-        else:
-            self.notifier = can.Notifier(self.can_bus, [self._on_frame], timeout=0.05)
-
-    def _drain(self) -> int:
-        return drain_on_virtual_time(self.can_bus, self.clock, [self._on_frame])
+        self.sender = FaultableSender(self.name, can_bus, ctx.faults)
+        self.listen([self._on_frame])
 
     def _on_frame(self, msg: can.Message) -> None:
         if msg.arbitration_id != self.command_id or msg.is_error_frame:
@@ -177,18 +198,8 @@ class PowerModuleNode(Node):
         return {"accepted": self.accepted, "rejected": self.rejected,
                 "receipt_latency_ms": percentiles_ms(lat)}
 
-    def stop(self) -> None:
-        notifier = getattr(self, "notifier", None)
-        if notifier is not None:
-            notifier.stop()
-            self.notifier = None
-            self.can_bus.shutdown()
-        elif getattr(self, "lockstep", False):
-            self.lockstep = False
-            self.can_bus.shutdown()
 
-
-class CanMonitorNode(Node):
+class CanMonitorNode(CanNode):
     """Listens to every frame on the interface, decodes it and publishes it on the bus.
 
     Frames are timestamped by the receiving socket; a listener thread only
@@ -204,21 +215,13 @@ class CanMonitorNode(Node):
         # Bus key of each (id, error frame?) seen so far.
         self._keys: dict[tuple[int, bool], str] = {}
         self.frames: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
-        self.can_bus = ctx.can.bus(ctx.can_channel)
+        self.open_bus(ctx)
         self.listeners: list[can.Listener] = [_QueueListener(self.frames)]
         log_path = ctx.run_dir / "can.log"
         self.log_writer = can.CanutilsLogWriter(str(log_path), channel=ctx.can_channel)
         self.listeners.append(self.log_writer)
-        self.clock = ctx.options["clock"]
-        # Lockstep (hilbench.lockstep): drained by the clock in the stepping thread, virtual stamps.
-        self.lockstep = getattr(self.clock, "mode", "realtime") == "lockstep"
-        if self.lockstep:
-            self.notifier = None
-            self.clock.add_drain(
-                lambda: drain_on_virtual_time(self.can_bus, self.clock, self.listeners),
-                self.can_bus.fileno())
-        else:
-            self.notifier = can.Notifier(self.can_bus, self.listeners, timeout=0.05)
+        self.clock = ctx.clock
+        self.listen(self.listeners)
 
     def step(self, t: float) -> None:
         frames, put, key_of = self.frames, self.ctx.bus.put, self._keys
@@ -248,33 +251,9 @@ class CanMonitorNode(Node):
             sample["signals"], sample["counter"], sample["crc_ok"] = fields
         return sample
 
-    def stop(self) -> None:
-        notifier = getattr(self, "notifier", None)
-        if notifier is not None:
-            notifier.stop()
-            self.step(0.0)
-            self.log_writer.stop()
-            self.can_bus.shutdown()
-            self.notifier = None
-        elif getattr(self, "lockstep", False):
-            self.lockstep = False
-            self.step(0.0)
-            self.log_writer.stop()
-            self.can_bus.shutdown()
-
-
-def drain_on_virtual_time(can_bus: can.BusABC, clock: Any, handlers: list[Any]) -> int:
-    """Lockstep: hand every queued frame to `handlers`, stamped with the virtual now."""
-    # The userspace CAN's bus takes a frame without BusABC.recv's timing loop.
-    recv = getattr(can_bus, "recv_nowait", None) or (lambda: can_bus.recv(timeout=0))
-    calls = [getattr(h, "on_message_received", h) for h in handlers]
-    n = 0
-    while (msg := recv()) is not None:
-        msg.timestamp = clock.stamp()
-        for call in calls:
-            call(msg)
-        n += 1
-    return n
+    def on_close(self) -> None:
+        self.step(0.0)  # what arrived since the last step
+        self.log_writer.stop()
 
 
 def percentiles_ms(values: list[float]) -> dict[str, float] | None:

@@ -16,10 +16,10 @@ class DriverNode(Node):
 
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
-        limits: Limits = ctx.options.get("limits") or Limits()
+        limits: Limits = ctx.limits or Limits()
         self.driver = make_driver(ctx.scenario.driver, seed=ctx.seed, limits=limits)
         self.state = ctx.bus.latest(keys.PLANT_STATE)
-        self.world = ctx.options.get("world")
+        self.world = ctx.world
 
     def step(self, t: float) -> None:
         s = self.state.get() or {"x": 0.0, "y": 0.0, "heading": 0.0, "v": 0.0, "w": 0.0}

@@ -95,23 +95,19 @@ class DutNode(Node):
         super().start(ctx)
         if self.template is None:
             return
-        self.argv = render_command(self.template, ctx.can_channel, ctx.options["pty_path"],
+        self.argv = render_command(self.template, ctx.can_channel, ctx.pty_path or "",
                                    ctx.baud)
         self.stdout = open(ctx.run_dir / "dut.stdout", "wb")  # noqa: SIM115 (closed in stop)
         self.stderr = open(ctx.run_dir / "dut.stderr", "wb")  # noqa: SIM115
         (ctx.run_dir / "dut.cmd").write_text(shlex.join(self.argv) + "\n")
         env = ctx.can.child_env(dict(os.environ)) if ctx.can is not None else dict(os.environ)
-        # Lockstep (src/hilbench/lockstep): the DUT's clocks and waits go on the run's virtual time.
-        clock = ctx.options.get("clock")
-        lockstep = getattr(clock, "mode", "realtime") == "lockstep"
-        if lockstep:
-            env = clock.child_env(env, serial_path=ctx.options["pty_path"])
+        # On lockstep the DUT's clocks and waits go on the run's virtual time.
+        env = ctx.clock.dut_env(env, serial_path=ctx.pty_path)
         self.proc = subprocess.Popen(
             self.argv, stdin=subprocess.DEVNULL, stdout=self.stdout, stderr=self.stderr,
             env=env, start_new_session=True,
         )
-        if lockstep:
-            clock.adopt_dut(self.proc)
+        ctx.clock.adopt_dut(self.proc)
 
     def step(self, t: float) -> None:
         if self.proc is None or self.exited_at is not None:

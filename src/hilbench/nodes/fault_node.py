@@ -1,15 +1,15 @@
 """Fault node: what no other node sends (error frames, a babbling node), the world's
-pop-ups and walkers, and the fault timeline's on/off events (issue 7)."""
+pop-ups and walkers, and the fault timeline's on/off events."""
 
 from __future__ import annotations
 
-import contextlib
 from typing import Any
 
 import can
 
 from hilbench import bus as keys
-from hilbench.nodes.base import Node, RunContext
+from hilbench.nodes.base import RunContext
+from hilbench.nodes.can_nodes import SEND_ONLY, CanNode
 
 #: Zenoh key of fault events: on/off transitions, placed obstacles, effect counts.
 FAULT_EVENT = "faults/event"
@@ -17,7 +17,7 @@ FAULT_EVENT = "faults/event"
 EFFECTS_PERIOD_S = 0.5
 
 
-class FaultNode(Node):
+class FaultNode(CanNode):
     """Steps the fault timeline every 10 ms: extra CAN frames, world changes, events."""
 
     name = "faults"
@@ -26,16 +26,13 @@ class FaultNode(Node):
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
         chair = ctx.scenario.chair
-        limits = ctx.options.get("limits")
+        limits = ctx.limits
         ctx.faults.configure(chair_length=chair.length, chair_width=chair.width,
                              v_max=getattr(limits, "v_max", 0.54),
                              w_max=getattr(limits, "w_max", 1.0), baud=ctx.baud)
         self.state = ctx.bus.latest(keys.PLANT_STATE)
-        self.can_bus: can.BusABC | None = None
         if ctx.can is not None:
-            # Send-only: a filter on an ID nobody uses keeps the receive queue empty.
-            self.can_bus = ctx.can.bus(ctx.can_channel, can_filters=[
-                {"can_id": 0x7FF, "can_mask": 0x7FF, "extended": False}])
+            self.open_bus(ctx, SEND_ONLY)
         self.sent = 0
         self.send_failures = 0
         self.events = 0
@@ -51,7 +48,7 @@ class FaultNode(Node):
         s = self.state.get()
         if s is not None:
             self.ctx.faults.observe_state(t, s)
-        world = self.ctx.options.get("world")
+        world = self.ctx.world
         if world is not None:
             self.ctx.faults.world_step(t, world)
         for out in self.ctx.faults.can_extra(t):
@@ -82,9 +79,3 @@ class FaultNode(Node):
     def figures(self) -> dict[str, Any]:
         return {"extra_frames_sent": self.sent, "extra_frames_failed": self.send_failures,
                 "events": self.events, "faults": self.ctx.faults.describe()}
-
-    def stop(self) -> None:
-        b, self.can_bus = getattr(self, "can_bus", None), None
-        if b is not None:
-            with contextlib.suppress(Exception):
-                b.shutdown()

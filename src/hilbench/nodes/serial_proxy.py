@@ -82,7 +82,7 @@ class SerialProxyNode(Node):
 
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
-        self.clock = ctx.options.get("clock")
+        self.clock = ctx.clock
         self.fd = ctx.pty_master
         if not self._open(report=True):
             raise SerialDeviceError(f"--ultrasonic serial:{self.device}: cannot open the "
@@ -91,7 +91,7 @@ class SerialProxyNode(Node):
         self._thread.start()
 
     def _now(self) -> float:
-        return self.clock.now() if self.clock is not None else 0.0
+        return self.clock.now()
 
     def _open(self, report: bool = False) -> bool:
         try:

@@ -32,14 +32,14 @@ class UltrasonicNode(Node):
         chair = ctx.scenario.chair
         self.ring = default_ring(length=chair.length, width=chair.width)
         self.sonar = SonarRing(self.ring)
-        self.world: World = ctx.options.setdefault("world", World(ctx.scenario.obstacles))
+        self.world: World = ctx.shared_world()
         self.encoder = UltrasonicEncoder(self.ring)
         self.state = ctx.bus.latest(keys.PLANT_STATE)
         self.fd = ctx.pty_master
         self.next_heartbeat = 0.0
         self.bytes_written = 0
         self.dropped_bytes = 0
-        self.clock = ctx.options.get("clock")
+        self.clock = ctx.clock
         self.scan_sent_at: list[float] = []  # when each scan's bytes left for the pty
         # (time, bytes on the line, the encoder's frames if the bytes are exactly those).
         self._tlog_pending: list[tuple[float, bytes, list[bytes] | None]] = []
@@ -49,8 +49,7 @@ class UltrasonicNode(Node):
         # The bytes as they went down the line, for pymavlink's tools (MAVLink .tlog).
         # The epoch is read at first write: the clock starts after the nodes do.
         clock = self.clock
-        self.tlog = TlogWriter(ctx.run_dir / TLOG_NAME,
-                               epoch_s=(lambda: clock.epoch_at_zero) if clock else 0.0)
+        self.tlog = TlogWriter(ctx.run_dir / TLOG_NAME, epoch_s=lambda: clock.epoch_at_zero)
 
     def _write(self, frames: list[bytes], t: float) -> None:
         if self.fd is None:

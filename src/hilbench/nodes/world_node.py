@@ -18,7 +18,7 @@ class WorldNode(Node):
 
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
-        self.world: World = ctx.options.setdefault("world", World(ctx.scenario.obstacles))
+        self.world: World = ctx.shared_world()
         self.state = ctx.bus.latest(keys.PLANT_STATE)
         self.first_collision_t: float | None = None
         self.length = ctx.scenario.chair.length
