@@ -13,7 +13,8 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 HILBENCH = [sys.executable, "-m", "hilbench"]
 
 
-def hilbench(*args: str, timeout: float = 600, **kwargs) -> subprocess.CompletedProcess[str]:
+def hilbench(*args: str, timeout: float = 600, cwd: Path = REPO_ROOT,
+             **kwargs) -> subprocess.CompletedProcess[str]:
     """Run `hilbench ARGS...` to completion and return it (output captured as text)."""
     return subprocess.run([*HILBENCH, *args], capture_output=True, text=True, timeout=timeout,
-                          **kwargs)
+                          cwd=cwd, **kwargs)

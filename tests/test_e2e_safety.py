@@ -18,18 +18,13 @@ import time
 from pathlib import Path
 
 import pytest
-from support import REPO_ROOT
+from support import HILBENCH, REPO_ROOT, hilbench
 
 from hilbench.scenario import BUILTIN_DIR
 
 SAFETY = BUILTIN_DIR / "safety"
-HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 pytestmark = pytest.mark.slow
 
-
-def hilbench(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*HILBENCH, *args], capture_output=True, text=True, timeout=timeout,
-                          cwd=REPO_ROOT)
 
 
 def results(out: Path) -> list[dict]:

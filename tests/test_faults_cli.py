@@ -2,19 +2,13 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from support import REPO_ROOT
+from support import REPO_ROOT, hilbench
 
 AHEAD = REPO_ROOT / "src" / "hilbench" / "scenarios" / "safety" / "ahead.toml"
 
-
-def hilbench(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "hilbench.cli", *args], capture_output=True,
-                          text=True, timeout=120, cwd=REPO_ROOT)
 
 
 @pytest.mark.parametrize("fault, named", [

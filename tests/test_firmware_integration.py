@@ -27,6 +27,7 @@ import cantools
 import pytest
 
 from hilbench.resources import DBC_PATH
+from hilbench.world.ring import SENSOR_COUNT
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware_stub"
@@ -34,7 +35,6 @@ ASSIST = FIRMWARE / "build" / "wheelchair-assist"
 PASSTHROUGH = FIRMWARE / "build" / "passthrough-dut"
 DBC = cantools.database.load_file(str(DBC_PATH))
 IFACE = "vcan0"
-RING_SIZE = 12
 
 vcan_namespace = pytest.importorskip(
     "hilbench.vcan.namespace", reason="hilbench.vcan (userspace SocketCAN) is not importable yet"
@@ -95,7 +95,7 @@ class World:
     odometry_on: bool = True
     sensors_on: bool = True
     heartbeat_on: bool = True
-    distances_m: list[float | None] = field(default_factory=lambda: [None] * RING_SIZE)
+    distances_m: list[float | None] = field(default_factory=lambda: [None] * SENSOR_COUNT)
     corrupt_next: int = 0
     repeat_next: int = 0
 
@@ -293,7 +293,7 @@ def rig(ns: object) -> Iterator[Rig]:
 
 
 def obstacle(sensor: int, distance_m: float) -> list[float | None]:
-    distances: list[float | None] = [None] * RING_SIZE
+    distances: list[float | None] = [None] * SENSOR_COUNT
     distances[sensor] = distance_m
     return distances
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import can
 import pytest
-from support import REPO_ROOT
+from support import REPO_ROOT, hilbench
 
 from hilbench.faults.table import FAULT_SCENARIOS
 from hilbench.lockstep.clock import VIRTUAL_EPOCH_S
@@ -24,7 +24,6 @@ from hilbench.protocol.can_codec import WheelchairCan
 from hilbench.scenario import BUILTIN_DIR, load_scenario
 
 SAFETY = BUILTIN_DIR / "safety"
-HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 pytestmark = pytest.mark.slow
 
 
@@ -34,10 +33,6 @@ def lockstep_built(bench_built: Path) -> Path:
     subprocess.run(["make", "-s", "-C", str(REPO_ROOT / "src/hilbench/lockstep")], check=True)
     return bench_built
 
-
-def hilbench(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*HILBENCH, *args], capture_output=True, text=True, timeout=timeout,
-                          cwd=REPO_ROOT)
 
 
 def results(out: Path) -> list[dict]:

@@ -6,18 +6,16 @@ import itertools
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from support import REPO_ROOT
+from support import HILBENCH, REPO_ROOT
 
 from hilbench.scenario import BUILTIN_DIR, load_scenario
 from hilbench.world.geometry import Circle, Segment, World, chair_outline
 
 MAZE = BUILTIN_DIR / "maze"
 TRIALS = [MAZE / f"trial{i}.toml" for i in (1, 2, 3)]
-HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 
 
 def _route(path: Path) -> list[tuple[float, float]]:

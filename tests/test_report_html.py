@@ -7,11 +7,10 @@ import json
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from support import REPO_ROOT
+from support import HILBENCH, REPO_ROOT
 from test_report_runs import records, runs_out  # noqa: F401 - the session fixture
 
 from hilbench.reports import maze, svg
@@ -19,8 +18,6 @@ from hilbench.reports.headless import check_page, find_chromium
 from hilbench.reports.html import render, write_report
 from hilbench.reports.results import reproduce_command
 from hilbench.reports.run_data import RunView
-
-HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 
 
 @pytest.fixture(scope="module")

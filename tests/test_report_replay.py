@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
 import pytest
-from support import REPO_ROOT
+from support import HILBENCH, REPO_ROOT
 from test_report_runs import records, runs_out  # noqa: F401 - the session fixture
 
 from hilbench.drivers import DriverSpecError, DriverView, Limits, make_driver
@@ -21,8 +20,6 @@ from hilbench.recording.replay import (
     write_replay_scenario,
 )
 from hilbench.scenario import load_scenario
-
-HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 
 
 def _view(t: float) -> DriverView:

@@ -11,13 +11,10 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from support import REPO_ROOT
-
-HILBENCH = [sys.executable, "-m", "hilbench.cli"]
+from support import HILBENCH, REPO_ROOT
 
 SLALOM = """
 name = "slalom"

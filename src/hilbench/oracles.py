@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from hilbench import bus as keys
+from hilbench.protocol.timing import LINK_LOSS_S, STATUS_SILENCE_S
 from hilbench.scenario import Scenario
 
 Series = Mapping[str, Sequence[Mapping[str, Any]]]
@@ -199,7 +200,7 @@ def dut_alive(series: Series, scenario: Scenario) -> Verdict:
                        f"DUT_EXITED at t={e['t']:.2f} s with {e['description']}",
                        {"t": e["t"], "returncode": e["returncode"]})
     problems = []
-    for name, max_gap in (("MOTOR_COMMAND", 0.1), ("CONTROLLER_STATUS", 0.3)):
+    for name, max_gap in (("MOTOR_COMMAND", LINK_LOSS_S), ("CONTROLLER_STATUS", STATUS_SILENCE_S)):
         ts = [f["t"] for f in _frames(series, name) if f["t"] >= STARTUP_GRACE_S]
         if not ts:
             problems.append(f"no {name} after t={STARTUP_GRACE_S} s")

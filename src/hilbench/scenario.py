@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -201,17 +201,23 @@ def _check_driver(path: Path, spec: Mapping[str, Any], chair: Mapping[str, float
         raise ScenarioError(path, "", str(exc)) from None
 
 
+def read_toml(path: Path, error: Callable[[Path, str, str], Exception]) -> dict[str, Any]:
+    """The TOML file's table; a missing, unreadable or invalid file raises `error(path, "", why)`.
+    """
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(path, "", "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(path, "", f"cannot read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(path, "", f"not valid TOML: {exc}") from None
+
+
 def load_scenario(path: Path | str) -> Scenario:
     """Read and validate one scenario file; raises ScenarioError naming the field."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ScenarioError(path, "", "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(path, "", f"cannot read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(path, "", f"not valid TOML: {exc}") from None
+    raw = read_toml(path, ScenarioError)
 
     top = _Reader(path, raw)
     name = top.string("name", path.stem)

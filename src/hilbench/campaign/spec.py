@@ -31,14 +31,13 @@ Errors raise CampaignError naming the file and the dotted field.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from hilbench.faults.spec import COMMON_FIELDS, KINDS, FaultSpecError, validate_spec
-from hilbench.scenario import Scenario, ScenarioError, discover, load_scenario
+from hilbench.scenario import Scenario, ScenarioError, discover, load_scenario, read_toml
 
 DESIGNS = ("grid", "random", "lhs")
 #: Fields of a [[faults]] entry that are not fault parameters.
@@ -283,14 +282,7 @@ def _scenarios(path: Path, value: Any) -> tuple[Scenario, ...]:
 def load_campaign(path: Path | str) -> Campaign:
     """Read and validate a campaign file; raises CampaignError naming the field."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CampaignError(path, "", "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CampaignError(path, "", f"cannot read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CampaignError(path, "", f"not valid TOML: {exc}") from None
+    raw = read_toml(path, CampaignError)
     known = {"name", "description", "seed", "scenarios", "seeds", "drivers", "faults", "run",
              "design"}
     unknown = sorted(set(raw) - known)

@@ -36,14 +36,12 @@ from typing import Any
 from hilbench import bus as keys
 from hilbench.faults.injector import BUS_FULL_FPS, BUS_STARVED_SHARE
 from hilbench.faults.spec import FaultSpec, validate_specs
-from hilbench.oracles import STOPPED_V, VELOCITY_TOL, Verdict
+from hilbench.oracles import STOPPED_V, VELOCITY_TOL, Series, Verdict
+from hilbench.protocol.timing import INPUT_TIMEOUT_S, SENSOR_TIMEOUT_S
 
-Series = Mapping[str, Sequence[Mapping[str, Any]]]
 FAULT_EVENT = "faults/event"
-#: The DUT's input timeout (DESIGN 7, the reference's supervisor) plus bus/step slack.
-INPUT_TIMEOUT_S = 0.100
+#: Bus and step slack on top of the DUT's input timeouts (hilbench.protocol.timing).
 TIMEOUT_SLACK_S = 0.040
-SENSOR_TIMEOUT_S = 0.200
 #: How far back a stall of the bench's own inputs still explains a DUT's safe stop.
 STALL_LOOKBACK_S = 0.5
 #: CONTROLLER_STATUS goes every 100 ms and holds bit4 for 1 s after a reject.

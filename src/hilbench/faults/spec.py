@@ -21,9 +21,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hilbench.errors import BadInput
+from hilbench.world.ring import SENSOR_COUNT
 
 #: Sensors of the default ring (DESIGN 4.2); `sensorN` targets must name one of them.
-RING_SIZE = 12
 #: Fields every fault table may carry besides its kind's parameters.
 COMMON_FIELDS = ("kind", "target", "start", "duration")
 #: Fields that tune the oracle of a fault (the expectation), valid on every kind.
@@ -92,11 +92,11 @@ class Kind:
             return True
         if "sensorN" in self.targets:
             m = re.fullmatch(r"sensor(\d+)", target)
-            return m is not None and int(m.group(1)) < RING_SIZE
+            return m is not None and int(m.group(1)) < SENSOR_COUNT
         return False
 
     def target_text(self) -> str:
-        return ", ".join(f"sensor0..sensor{RING_SIZE - 1}" if t == "sensorN" else t
+        return ", ".join(f"sensor0..sensor{SENSOR_COUNT - 1}" if t == "sensorN" else t
                          for t in self.targets)
 
 

@@ -14,9 +14,7 @@ from hilbench.clock import Listening
 from hilbench.faults.base import CanFrameOut, Channels
 from hilbench.nodes.base import Node, RunContext
 from hilbench.protocol.can_codec import CounterCheck, CounterSender, WheelchairCan
-
-#: No valid MOTOR_COMMAND for this long and the power module brakes (the CAN contract).
-LINK_LOSS_S = 0.100
+from hilbench.protocol.timing import LINK_LOSS_S
 
 
 class FaultableSender:
