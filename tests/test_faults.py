@@ -1,4 +1,4 @@
-"""Fault specs and the injector, channel by channel, without a run (issue 7)."""
+"""Fault specs and the injector, channel by channel, without a run."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""A fault spec with a bad kind, target or parameter exits 2 and names it (issue 7)."""
+"""A fault spec with a bad kind, target or parameter exits 2 and names it."""
 
 from __future__ import annotations
 

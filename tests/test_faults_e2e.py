@@ -1,4 +1,4 @@
-"""End to end: every fault kind against the reference controller (issue 7).
+"""End to end: every fault kind against the reference controller.
 
 Each built-in fault scenario runs with the real DUT, FMU, userspace CAN and pty
 (in lockstep: virtual time, deterministic; tests/test_lockstep_e2e.py checks that

@@ -1,4 +1,4 @@
-"""The fault node on its own: extra CAN frames, world changes and events (issue 7).
+"""The fault node on its own: extra CAN frames, world changes and events.
 
 Uses python-can's in-process 'virtual' bus, so it needs no SocketCAN at all."""
 

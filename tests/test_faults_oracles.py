@@ -1,5 +1,5 @@
 """Fault oracles on synthetic recordings: each expectation passes a good DUT and fails a bad
-one (issue 7)."""
+one."""
 
 from __future__ import annotations
 

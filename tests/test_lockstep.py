@@ -1,4 +1,4 @@
-"""Lockstep (issue 9): the timer test DUT on virtual time, refusals, determinism of runs.
+"""Lockstep: the timer test DUT on virtual time, refusals, determinism of runs.
 
 The timer DUT (tests/lockstep/timer_dut.c) is driven only by its own timerfd
 and wait timeouts, so on virtual time its output must be its schedule to the

@@ -1,4 +1,4 @@
-"""End to end in lockstep (issue 9): the same verdicts as real time, on virtual time.
+"""End to end in lockstep: the same verdicts as real time, on virtual time.
 
 The real controller binary, FMU, userspace CAN and pty, as in test_e2e_safety.py,
 but `--clock lockstep`. Verdicts are compared with the real-time expectations

@@ -1,4 +1,4 @@
-"""The CAN contract (DESIGN 4.1) through hilbench.protocol.can_codec."""
+"""The CAN contract (docs/contracts/can.md) through hilbench.protocol.can_codec."""
 
 from __future__ import annotations
 
@@ -124,7 +124,8 @@ def test_round_trip_over_full_ranges(can: WheelchairCan, name: str) -> None:
 
 
 def test_joystick_layout_matches_design_bytes(can: WheelchairCan) -> None:
-    # Hand-computed from DESIGN 4.1, independent of the DBC: int16 LE x0.001, reserved 0.
+    # Hand-computed from the contract (docs/contracts/can.md), independent of the DBC:
+    # int16 LE x0.001, reserved 0.
     _, data = can.encode("JOYSTICK_DEMAND", {"v_d": 1.0, "w_d": -0.001}, 0x2A)
     body = bytes([0xE8, 0x03, 0xFF, 0xFF, 0x00, 0x00, 0x2A])
     assert data == body + bytes([crc8_sae_j1850(body)])

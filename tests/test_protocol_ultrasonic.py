@@ -1,4 +1,5 @@
-"""The ultrasonic MAVLink profile (DESIGN 4.2) through hilbench.protocol.ultrasonic."""
+"""The ultrasonic MAVLink profile (docs/contracts/ultrasonic-mavlink.md) through
+hilbench.protocol.ultrasonic."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The serial proxy against a pty pair standing in for the Arduino's USB device, with a
-separate process writing a real MAVLink stream into it (issue 7)."""
+separate process writing a real MAVLink stream into it."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-# Ultrasonic ring board (DESIGN 4.2, docs/contracts/ultrasonic-mavlink.md).
+# Ultrasonic ring board (docs/contracts/ultrasonic-mavlink.md).
 #   make          host simulator + host tests, and the ATmega2560 image if avr-gcc exists
 #   make test     build and run the host C tests
 #   make avr      ATmega2560 image (build/avr/ultrasonic_ring.{elf,hex}) and its flash/RAM use

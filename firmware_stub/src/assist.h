@@ -4,7 +4,7 @@
  * same file builds for the Linux DUT, the C tests, the fuzzers and an
  * ATmega2560.
  *
- * Conventions (DESIGN 7): v > 0 forward, w > 0 counter-clockwise seen from
+ * Conventions (docs/design.md#reference-controller): v > 0 forward, w > 0 counter-clockwise seen from
  * above, theta counter-clockwise from forward in (-180, 180] degrees,
  * quadrants Q1 [0, 90), Q2 [90, 180], Q3 (-180, -90], Q4 (-90, 0). */
 #ifndef WHEELCHAIR_ASSIST_H
@@ -18,7 +18,7 @@
  * chair at 0.54 m/s with a ~0.5 s velocity lag (v0 * tau ~ 0.27 m) plus one
  * 50 ms sensor scan and one 20 ms command period, with margin left. */
 #define ASSIST_DEFAULT_D_STOP_M 0.5f
-/* Default d_max: the ultrasonic ring's visibility limit (DESIGN 4.2). */
+/* Default d_max: the ultrasonic ring's visibility limit (docs/contracts/ultrasonic-mavlink.md). */
 #define ASSIST_DEFAULT_D_MAX_M 2.8f
 
 /* Half-width of the "ahead" and "rear" cones of Algorithm 1, degrees. */
@@ -48,7 +48,7 @@ typedef struct {
     bool lateral_active;      /* Algorithm 2's condition holds and f < 0 */
 } assist_output_t;
 
-/* Quadrant of a bearing per DESIGN 7: 1..4. */
+/* Quadrant of a bearing (docs/design.md#reference-controller): 1..4. */
 typedef enum { ASSIST_Q1 = 1, ASSIST_Q2 = 2, ASSIST_Q3 = 3, ASSIST_Q4 = 4 } assist_quadrant_t;
 
 /* True when d_stop >= 0, d_max > d_stop and both are finite. */

@@ -1,4 +1,4 @@
-/* Command line of the Linux DUT binaries (DESIGN 4.3). */
+/* Command line of the Linux DUT binaries (docs/contracts/dut-launch.md). */
 #ifndef WHEELCHAIR_CLI_H
 #define WHEELCHAIR_CLI_H
 

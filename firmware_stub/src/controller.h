@@ -14,9 +14,9 @@
 #include "sensor_table.h"
 #include "supervisor.h"
 
-/* MOTOR_COMMAND goes out at least this often (DESIGN 4.1). */
+/* MOTOR_COMMAND goes out at least this often (docs/contracts/can.md). */
 #define CONTROLLER_COMMAND_PERIOD_MS 20u
-/* CONTROLLER_STATUS period (DESIGN 4.1). */
+/* CONTROLLER_STATUS period (docs/contracts/can.md). */
 #define CONTROLLER_STATUS_PERIOD_MS 100u
 /* Most frames one call can emit. */
 #define CONTROLLER_MAX_TX 2u
@@ -81,7 +81,7 @@ typedef struct {
     controller_stats_t stats;
 } controller_t;
 
-/* Default configuration: assist mode, DESIGN defaults. */
+/* Default configuration: assist mode, the documented defaults (docs/design.md#reference-controller). */
 controller_config_t controller_default_config(void);
 
 void controller_init(controller_t *ctl, const controller_config_t *config, uint32_t now_ms);

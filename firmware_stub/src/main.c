@@ -1,4 +1,4 @@
-/* wheelchair-assist: the reference DUT (DESIGN 4.3, 7). */
+/* wheelchair-assist: the reference DUT (docs/contracts/dut-launch.md, docs/design.md#reference-controller). */
 #include "runtime.h"
 
 int main(int argc, char **argv)

@@ -1,4 +1,4 @@
-/* The ultrasonic ring's MAVLink v2 stream (DESIGN 4.2), parsed byte by
+/* The ultrasonic ring's MAVLink v2 stream (docs/contracts/ultrasonic-mavlink.md), parsed byte by
  * byte with the C headers pymavlink's mavgen writes at build time. Caller
  * supplied parser buffers, no globals, no heap. */
 #ifndef WHEELCHAIR_SENSOR_RX_H

@@ -1,6 +1,6 @@
 /* Input freshness, fault bits and the controller state of CONTROLLER_STATUS.
  * Pure functions over timestamps; the paper does not cover lost inputs, a
- * deployable controller must (DESIGN 7). */
+ * deployable controller must (docs/design.md#reference-controller). */
 #ifndef WHEELCHAIR_SUPERVISOR_H
 #define WHEELCHAIR_SUPERVISOR_H
 

@@ -1,4 +1,4 @@
-"""The run's clock (DESIGN 5): one per run, owned by the runner.
+"""The run's clock (docs/design.md#time): one per run, owned by the runner.
 
 Nodes never read the wall clock for simulation purposes; they get `t` from
 the runner. Real-time mode paces sim time to the wall clock and measures how

@@ -1,4 +1,7 @@
-"""Exit codes and the bad-input error shared by every `hilbench` command (DESIGN 4.4)."""
+"""Exit codes and the bad-input error shared by every `hilbench` command.
+
+See docs/design.md#exit-codes.
+"""
 
 EXIT_OK = 0
 EXIT_FAILED = 1

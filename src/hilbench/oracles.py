@@ -1,4 +1,4 @@
-"""Oracles: the verdicts of one run (DESIGN 8), judged from what the recorder saw.
+"""Oracles: the verdicts of one run (docs/design.md#verdicts), judged from what the recorder saw.
 
 Each oracle reads the recorded series (key suffix -> samples in arrival
 order) and returns a `Verdict`. They never look at the DUT's internals: only

@@ -1,4 +1,4 @@
-"""The runner: one run = one scenario + one DUT + one seed (DESIGN 2).
+"""The runner: one run = one scenario + one DUT + one seed (docs/design.md#data-flow).
 
 It owns the clock, wires the nodes to the run's own Zenoh prefix, CAN
 interface and pty, steps the nodes on sim time, and judges the run. Nothing
@@ -64,7 +64,8 @@ NODE_ORDER = ("dut", "faults", "driver", "joystick", "power_module", "ultrasonic
 
 @dataclass
 class RunOptions:
-    controller: str | None  # DUT command template (DESIGN 4.3); None for an external DUT
+    # DUT command template (docs/contracts/dut-launch.md); None for an external DUT
+    controller: str | None
     out_dir: Path
     seed: int | None = None
     can_backend: str = "auto"

@@ -2,7 +2,7 @@
 
 A scenario is a story: the chair starts somewhere, the world holds
 obstacles, a driver does something over time, and the expectations say what
-a good controller must achieve. See src/hilbench/scenarios/README.md for the schema.
+a good controller must achieve. docs/reference/scenarios.md gives every field.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Fault-injection campaigns (issue 8): many isolated runs, durable, resumable, summarised.
+"""Fault-injection campaigns: many isolated runs, durable, resumable, summarised.
 
 Public API::
 

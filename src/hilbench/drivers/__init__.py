@@ -1,4 +1,4 @@
-"""Driver models: who holds the joystick in a run (issue 6).
+"""Driver models: who holds the joystick in a run.
 
 Build one from a scenario's ``[driver]`` table with `make_driver`; see README.md for
 each model's parameters.

@@ -1,1 +1,1 @@
-"""Fault injection on every channel the DUT sees (issue 7)."""
+"""Fault injection on every channel the DUT sees."""

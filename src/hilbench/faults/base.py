@@ -1,4 +1,4 @@
-"""The hooks through which faults reach the bench's channels (issue 7).
+"""The hooks through which faults reach the bench's channels.
 
 Every node calls its hook on every step; `Channels` passes everything
 through unchanged, so a run without faults is the plain run. The fault

@@ -1,4 +1,4 @@
-"""The fault injector: one seeded timeline of faults over every channel (issue 7).
+"""The fault injector: one seeded timeline of faults over every channel.
 
 `make_channels` validates the fault tables and returns a `FaultChannels`, a
 `Channels` whose hooks apply each fault while it is active at sim time t.

@@ -1,4 +1,4 @@
-"""Fault oracles: what the DUT should have done under each fault (issue 7).
+"""Fault oracles: what the DUT should have done under each fault.
 
 Each fault gets one verdict named `fault<i>:<kind>:<target>`, judged from the
 recorded bus like hilbench.oracles (never from the DUT's internals). Every
@@ -40,7 +40,8 @@ from hilbench.oracles import STOPPED_V, VELOCITY_TOL, Verdict
 
 Series = Mapping[str, Sequence[Mapping[str, Any]]]
 FAULT_EVENT = "faults/event"
-#: The DUT's input timeout (DESIGN 7, the reference's supervisor) plus bus/step slack.
+#: The DUT's input timeout (the reference's supervisor, docs/design.md#reference-controller)
+#: plus bus/step slack.
 INPUT_TIMEOUT_S = 0.100
 TIMEOUT_SLACK_S = 0.040
 SENSOR_TIMEOUT_S = 0.200

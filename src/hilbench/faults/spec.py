@@ -1,4 +1,4 @@
-"""Fault specs: the registry of fault kinds, the CLI form, and validation (issue 7).
+"""Fault specs: the registry of fault kinds, the CLI form, and validation.
 
 A fault is a TOML table (a `[[faults]]` entry in a scenario)::
 
@@ -22,7 +22,8 @@ from typing import Any
 
 from hilbench.errors import BadInput
 
-#: Sensors of the default ring (DESIGN 4.2); `sensorN` targets must name one of them.
+#: Sensors of the default ring (docs/contracts/ultrasonic-mavlink.md); `sensorN` targets must
+#: name one of them.
 RING_SIZE = 12
 #: Fields every fault table may carry besides its kind's parameters.
 COMMON_FIELDS = ("kind", "target", "start", "duration")

@@ -1,5 +1,5 @@
 """The fault table: every fault scenario against a controller, next to the same run without
-the fault (issue 7's closing note).
+the fault.
 
 Each fault scenario is run as is, and once more per distinct world without
 its faults (the baseline); the fault's oracle judges both recordings, so the

@@ -1,4 +1,4 @@
-"""Lockstep: the unmodified DUT on the bench's virtual time (issue 9).
+"""Lockstep: the unmodified DUT on the bench's virtual time.
 
 `libhiltime.so` (hiltime.c) puts the DUT's clocks and waits on a shared time
 page; `LockstepClock` owns that page, advances virtual time only when every

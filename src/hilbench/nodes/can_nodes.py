@@ -14,7 +14,8 @@ from hilbench.faults.base import CanFrameOut, Channels
 from hilbench.nodes.base import Node, RunContext
 from hilbench.protocol.can_codec import CounterCheck, CounterSender, WheelchairCan
 
-#: DESIGN 4.1: no valid MOTOR_COMMAND for this long and the power module brakes.
+#: No valid MOTOR_COMMAND for this long and the power module brakes
+#: (docs/contracts/can.md#power-module).
 LINK_LOSS_S = 0.100
 
 
@@ -87,7 +88,7 @@ class JoystickNode(Node):
 
 
 class PowerModuleNode(Node):
-    """Plays the chair's power module (DESIGN 4.1).
+    """Plays the chair's power module (docs/contracts/can.md#power-module).
 
     Applies the last valid MOTOR_COMMAND to the plant, brakes after 100 ms
     without one, and sends ODOMETRY every 20 ms. A frame with a bad CRC or a

@@ -1,4 +1,6 @@
-"""DUT launcher (DESIGN 4.3): starts the unmodified controller binary from a template.
+"""DUT launcher: starts the unmodified controller binary from a template.
+
+The launch contract is docs/contracts/dut-launch.md.
 
 Standard input is closed; standard output and error go to the run's folder.
 A DUT that exits during the run is a verdict (DUT_EXITED), not a bench error.

@@ -1,5 +1,5 @@
 """Fault node: what no other node sends (error frames, a babbling node), the world's
-pop-ups and walkers, and the fault timeline's on/off events (issue 7)."""
+pop-ups and walkers, and the fault timeline's on/off events."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Serial proxy: the real ultrasonic Arduino over USB in place of the emulator (issue 7).
+"""Serial proxy: the real ultrasonic Arduino over USB in place of the emulator.
 
 `--ultrasonic serial:/dev/ttyACM0@230400`: a reader thread takes the board's
 stream with pyserial, cuts it into whole MAVLink frames, applies the run's

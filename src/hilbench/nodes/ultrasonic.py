@@ -1,5 +1,5 @@
 """Ultrasonic emulator: the sensor ring ray-cast against the world, written as the
-Arduino's MAVLink stream (DESIGN 4.2) to the DUT's serial port (a pty)."""
+Arduino's MAVLink stream (docs/contracts/ultrasonic-mavlink.md) to the DUT's serial port (a pty)."""
 
 from __future__ import annotations
 

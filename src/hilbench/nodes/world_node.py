@@ -1,4 +1,7 @@
-"""World node: obstacles, the chair's outline, and contact with them (DESIGN 6, 8)."""
+"""World node: obstacles, the chair's outline, and contact with them.
+
+See docs/design.md#physics-and-geometry and docs/design.md#verdicts.
+"""
 
 from __future__ import annotations
 

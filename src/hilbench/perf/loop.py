@@ -1,4 +1,4 @@
-"""`hilbench perf loop`: the closed loop's figures on a real-time run (issue 5).
+"""`hilbench perf loop`: the closed loop's figures on a real-time run.
 
 Runs one scenario against the reference controller and prints:
 * loop latency, JOYSTICK_DEMAND on the bus -> the next MOTOR_COMMAND on the bus

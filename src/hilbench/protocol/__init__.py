@@ -1,5 +1,6 @@
-"""The bench's wire protocols: the CAN contract (DESIGN 4.1) and the ultrasonic MAVLink profile
-(DESIGN 4.2), both encoded and decoded through their libraries (cantools, pymavlink)."""
+"""The bench's wire protocols: the CAN contract (docs/contracts/can.md) and the ultrasonic
+MAVLink profile (docs/contracts/ultrasonic-mavlink.md), both encoded and decoded through
+their libraries (cantools, pymavlink)."""
 
 from hilbench.protocol.can_codec import (
     CounterCheck,

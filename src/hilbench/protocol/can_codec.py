@@ -1,4 +1,6 @@
-"""The CAN wire contract (DESIGN 4.1): encode and decode through `hilbench/protocol/wheelchair.dbc`.
+"""The CAN wire contract: encode and decode through `hilbench/protocol/wheelchair.dbc`.
+
+The contract in words is docs/contracts/can.md.
 
 Every frame is 8 bytes and ends with an alive counter (byte 6) and a CRC-8/SAE-J1850 over
 bytes 0..6 (byte 7). The packing is cantools', from the DBC; this module only adds the
@@ -135,14 +137,14 @@ def _load(path: str, mtime_ns: int) -> tuple[Database, dict[str, Message], dict[
         if message.length != FRAME_LENGTH or not {COUNTER_SIGNAL, CRC_SIGNAL} <= names:
             raise ValueError(
                 f"{path}: message {message.name} must be {FRAME_LENGTH} bytes with "
-                f"'{COUNTER_SIGNAL}' and '{CRC_SIGNAL}' signals (DESIGN 4.1)"
+                f"'{COUNTER_SIGNAL}' and '{CRC_SIGNAL}' signals (docs/contracts/can.md)"
             )
         trailer = [message.get_signal_by_name(n) for n in (COUNTER_SIGNAL, CRC_SIGNAL)]
         if [(s.start, s.length, s.byte_order, s.is_signed) for s in trailer] != [
                 (48, 8, "little_endian", False), (56, 8, "little_endian", False)]:
             raise ValueError(
                 f"{path}: message {message.name}: '{COUNTER_SIGNAL}' must be byte 6 and "
-                f"'{CRC_SIGNAL}' byte 7, unsigned 8-bit Intel (DESIGN 4.1)"
+                f"'{CRC_SIGNAL}' byte 7, unsigned 8-bit Intel (docs/contracts/can.md)"
             )
     layouts: dict[str, _Layout] = {m.name: _layout(m) for m in db.messages}
     layout_by_id = {lay.message.frame_id: lay for lay in layouts.values()}
@@ -378,7 +380,9 @@ class CounterCheck:
 
 
 class FrameValidator:
-    """DESIGN 4.1 validity of received frames: good CRC and a counter that is not a repeat.
+    """Validity of received frames: good CRC and a counter that is not a repeat.
+
+    The rules are docs/contracts/can.md#validity.
 
     Keeps one CounterCheck per frame id; frames with a bad CRC do not advance the counter.
     """

@@ -1,4 +1,4 @@
-"""The ultrasonic ring's MAVLink v2 profile (DESIGN 4.2, docs/contracts/ultrasonic-mavlink.md).
+"""The ultrasonic ring's MAVLink v2 profile (docs/contracts/ultrasonic-mavlink.md).
 
 The encoder plays the Arduino: a HEARTBEAT a second and, every 50 ms, one DISTANCE_SENSOR per
 sensor. The decoder reads such a stream (from the emulator or a real board) back into
@@ -18,7 +18,7 @@ from pymavlink.generator.mavcrc import x25crc
 from hilbench.protocol.mavlink_framing import MavlinkFramer
 from hilbench.world.ring import MAX_RANGE_M, MIN_RANGE_M, SensorSpec, default_ring
 
-#: Profile constants (DESIGN 4.2).
+#: Profile constants (docs/contracts/ultrasonic-mavlink.md).
 DEFAULT_BAUD = 230400
 DEFAULT_COMPONENT_ID = mavlink.MAV_COMP_ID_PERIPHERAL
 SCAN_PERIOD_S = 0.050

@@ -10,7 +10,7 @@ from typing import Any
 from hilbench.recording.bus_log import load_series
 from hilbench.world.geometry import Obstacle
 
-#: CONTROLLER_STATUS nearest_d when the controller sees nothing (DESIGN 4.1), in metres.
+#: CONTROLLER_STATUS nearest_d when the controller sees nothing (docs/contracts/can.md), in metres.
 NEAREST_NONE_M = 0xFFFF / 1000.0
 
 Points = list[tuple[float, float | None]]

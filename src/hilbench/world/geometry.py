@@ -1,4 +1,6 @@
-"""The world: obstacles, the chair's outline, clearance and collisions (DESIGN 6).
+"""The world: obstacles, the chair's outline, clearance and collisions.
+
+See docs/design.md#physics-and-geometry.
 
 World frame: metres, x and y in the floor plane, headings counter-clockwise
 from +x, radians. The shapes live in ``shapes`` (a ``Segment``'s thickness

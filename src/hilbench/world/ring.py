@@ -1,4 +1,6 @@
-"""The ultrasonic sensor ring's geometry (DESIGN 4.2, 6).
+"""The ultrasonic sensor ring's geometry.
+
+See docs/contracts/ultrasonic-mavlink.md#default-ring and docs/design.md#physics-and-geometry.
 
 Body frame: x forward, y left, origin at the chair's centre (a mid-wheel-drive
 chair turns about it). Bearings are counter-clockwise from forward, radians.
@@ -9,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-#: Chair outline defaults (DESIGN 6): a 1.10 m x 0.66 m rectangle.
+#: Chair outline defaults (docs/design.md#physics-and-geometry): a 1.10 m x 0.66 m rectangle.
 CHAIR_LENGTH_M = 1.10
 CHAIR_WIDTH_M = 0.66
 #: The paper's sensors: 45 deg beams, 12 of them, 30 deg apart.
@@ -51,7 +53,9 @@ def default_ring(
     ring = []
     for i in range(count):
         bearing = math.radians(i * 360.0 / count)
-        if bearing > math.pi:  # keep bearings in (-pi, pi] as DESIGN 7 measures theta
+        # Keep bearings in (-pi, pi], as the reference controller measures theta
+        # (docs/design.md#reference-controller).
+        if bearing > math.pi:
             bearing -= 2.0 * math.pi
         x, y = outline_point_at_bearing(bearing, length, width)
         ring.append(SensorSpec(index=i, bearing=bearing, x=x, y=y, fov=fov))

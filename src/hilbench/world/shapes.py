@@ -1,4 +1,4 @@
-"""Obstacle shapes and small polygon helpers (DESIGN 6).
+"""Obstacle shapes and small polygon helpers (docs/design.md#physics-and-geometry).
 
 World frame: metres, x and y in the floor plane.
 

@@ -1,4 +1,6 @@
-"""The ultrasonic ring's readings against the world (DESIGN 4.2, 6).
+"""The ultrasonic ring's readings against the world.
+
+See docs/contracts/ultrasonic-mavlink.md and docs/design.md#physics-and-geometry.
 
 A reading is the distance from the sensor's mounting point to the nearest
 obstacle surface inside its beam cone (a planar sector of the sensor's
