@@ -14,9 +14,105 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hilbench.schema import REQUIRED, Derived, Field, by_key, keys
 from hilbench.world.geometry import Circle, Obstacle, Polygon, Segment
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "scenarios"
+
+
+# The schema of a scenario file, table by table. The loader reads every field through these
+# rows (type, default, unknown keys) and docs/reference/scenarios.md is generated from them.
+TOP_FIELDS = (
+    Field("name", "string", Derived("the file name without `.toml`"),
+          "the scenario's name: results, reports and the run folder `runs/<name>-seed<N>`"),
+    Field("description", "string", "", "one line on what the scenario checks "
+          "(`hilbench list` prints it)"),
+    Field("duration", "number > 0", REQUIRED, "length of the run in sim seconds"),
+    Field("seed", "integer >= 0", 0, "seeds the driver model and the faults; "
+          "`hilbench run --seed N` overrides it"),
+    Field("chair", "table", {}, "where the chair starts, its outline and its FMU parameters "
+          "([chair])"),
+    Field("world", "table", {}, "the obstacles ([world])"),
+    Field("driver", "table", REQUIRED, "who holds the joystick: `model` and that model's "
+          "parameters ([driver])"),
+    Field("expect", "table", {}, "what a good controller must achieve ([expect])"),
+    Field("faults", "array of tables", [], "faults injected during the run, one table each "
+          "(docs/reference/faults.md)"),
+)
+CHAIR_FIELDS = (
+    Field("x", "number", 0.0, "start position, metres (world frame)"),
+    Field("y", "number", 0.0, "start position, metres (world frame)"),
+    Field("heading_deg", "number", 0.0, "start heading, degrees counter-clockwise from +x"),
+    Field("length", "number > 0", 1.10, "the chair's outline front to back, metres "
+          "(collisions and clearance are measured on it)"),
+    Field("width", "number > 0", 0.66, "the chair's outline side to side, metres"),
+    Field("parameters", "table", {}, "FMU parameters to override, `name = number` "
+          "(the names and defaults are in fmu/README.md)"),
+)
+WORLD_FIELDS = (
+    Field("obstacles", "array of tables", [], "the obstacles, one table each "
+          "([[world.obstacles]])"),
+)
+OBSTACLE_TYPES = ("circle", "wall", "polygon")
+OBSTACLE_FIELDS = (
+    Field("type", "string", REQUIRED, "`\"circle\"`, `\"wall\"` or `\"polygon\"`"),
+    Field("name", "string", "", "a label for verdicts and reports"),
+)
+#: The fields of each obstacle type, besides `type` and `name`.
+OBSTACLE_SHAPE_FIELDS = {
+    "circle": (
+        Field("x", "number", REQUIRED, "centre, metres"),
+        Field("y", "number", REQUIRED, "centre, metres"),
+        Field("radius", "number > 0", REQUIRED, "metres (the paper's cylinders)"),
+    ),
+    "wall": (
+        Field("from", "[x, y]", REQUIRED, "one end, metres"),
+        Field("to", "[x, y]", REQUIRED, "the other end, metres"),
+        Field("thickness", "number >= 0", 0.0, "metres; the wall is the segment widened by "
+              "half of it on each side, with round ends"),
+    ),
+    "polygon": (
+        Field("points", "array of [x, y]", REQUIRED, "the corners in order, at least 3, "
+              "metres; the polygon is solid"),
+    ),
+}
+EXPECTATION_FIELDS = (
+    Field("collision", "boolean", False, "true: the run must end in a collision (the "
+          "collision verdict fails without one)"),
+    Field("min_clearance", "number", None, "the least clearance allowed between the outline "
+          "and any obstacle over the whole run, metres"),
+    Field("stop_clearance", "table", {}, "the band of clearance the chair must come to rest "
+          "in at the end of the run ([expect.stop_clearance])"),
+    Field("intention_preserved", "boolean", True, "read but not yet used: the "
+          "intention_preserved verdict is always judged"),
+    Field("transparency", "boolean", True, "false: no transparency verdict (commands may "
+          "differ from the demand with nothing in range)"),
+    Field("dut_alive", "boolean", True, "read but not yet used: the dut_alive verdict is "
+          "always judged"),
+    Field("goal", "table", None, "a disc the chair must reach in time ([expect.goal])"),
+)
+STOP_CLEARANCE_FIELDS = (
+    Field("min", "number", None, "least clearance at rest, metres"),
+    Field("max", "number", None, "greatest clearance at rest, metres"),
+)
+GOAL_FIELDS = (
+    Field("x", "number", REQUIRED, "centre of the goal disc, metres"),
+    Field("y", "number", REQUIRED, "centre of the goal disc, metres"),
+    Field("radius", "number > 0", 0.5, "radius of the goal disc, metres"),
+    Field("within", "number > 0", Derived("the scenario's `duration`"),
+          "sim seconds by which the chair's centre must be inside the disc"),
+)
+#: Every table of a scenario file and its fields, in file order (the reference's sections).
+SCHEMA: dict[str, tuple[Field, ...]] = {
+    "": TOP_FIELDS,
+    "chair": CHAIR_FIELDS,
+    "world": WORLD_FIELDS,
+    "world.obstacles[]": OBSTACLE_FIELDS,
+    **{f"world.obstacles[] ({kind})": fields for kind, fields in OBSTACLE_SHAPE_FIELDS.items()},
+    "expect": EXPECTATION_FIELDS,
+    "expect.stop_clearance": STOP_CLEARANCE_FIELDS,
+    "expect.goal": GOAL_FIELDS,
+}
 
 
 class ScenarioError(ValueError):
@@ -80,11 +176,15 @@ class Scenario:
 
 
 class _Reader:
-    """Typed access to a TOML table that reports the dotted path of a bad field."""
+    """Typed access to one TOML table through its schema rows; errors name the dotted path.
 
-    def __init__(self, path: Path, table: Mapping[str, Any], where: str = "") -> None:
-        self.path, self.table, self.where = path, table, where
-        self.seen: set[str] = set()
+    Every key is read with `get`, which takes the type and the default from the table's
+    `Field`; `reject_unknown` refuses any key the schema does not list.
+    """
+
+    def __init__(self, path: Path, table: Mapping[str, Any], where: str,
+                 fields: tuple[Field, ...]) -> None:
+        self.path, self.table, self.where, self.fields = path, table, where, fields
 
     def _name(self, key: str) -> str:
         return f"{self.where}.{key}" if self.where else key
@@ -92,94 +192,130 @@ class _Reader:
     def fail(self, key: str, message: str) -> ScenarioError:
         return ScenarioError(self.path, self._name(key), message)
 
-    def number(
-        self, key: str, default: float | None = None, *, positive: bool = False, required=False
-    ) -> float | None:
-        self.seen.add(key)
+    def get(self, key: str, default: Any = None) -> Any:
+        """The value of `key`, checked against its type; `default` stands in for a
+        `Derived` default (the caller computes it)."""
+        f = by_key(self.fields, key)
         if key not in self.table:
-            if required:
-                raise self.fail(key, "is required (a number)")
-            return default
-        value = self.table[key]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(key, f"must be a number (got {value!r})")
-        if not math.isfinite(value):
-            raise self.fail(key, f"must be finite (got {value!r})")
-        if positive and value <= 0:
-            raise self.fail(key, f"must be > 0 (got {value!r})")
-        return float(value)
+            if f.required:
+                raise self.fail(key, f"is required ({_TYPE_WORDS.get(f.type, f.type)})")
+            if isinstance(f.default, Derived):
+                return default
+            # A fresh list or table each time: the schema's own default is shared.
+            return type(f.default)(f.default) if isinstance(f.default, list | dict) else f.default
+        return _CHECKS[f.type](self, key, self.table[key])
 
-    def boolean(self, key: str, default: bool) -> bool:
-        self.seen.add(key)
-        value = self.table.get(key, default)
-        if not isinstance(value, bool):
-            raise self.fail(key, f"must be true or false (got {value!r})")
-        return value
+    def sub(self, key: str, fields: tuple[Field, ...]) -> _Reader:
+        """A reader of the sub-table `key` (empty when left out)."""
+        value = self.get(key)
+        return _Reader(self.path, value if value is not None else {}, self._name(key), fields)
 
-    def string(self, key: str, default: str) -> str:
-        self.seen.add(key)
-        value = self.table.get(key, default)
-        if not isinstance(value, str):
-            raise self.fail(key, f"must be a string (got {value!r})")
-        return value
-
-    def sub(self, key: str) -> _Reader:
-        self.seen.add(key)
-        value = self.table.get(key, {})
-        if not isinstance(value, Mapping):
-            raise self.fail(key, f"must be a table (got {value!r})")
-        return _Reader(self.path, value, self._name(key))
-
-    def array(self, key: str) -> list[Any]:
-        self.seen.add(key)
-        value = self.table.get(key, [])
-        if not isinstance(value, list):
-            raise self.fail(key, f"must be an array (got {value!r})")
-        return value
-
-    def point(self, key: str) -> tuple[float, float]:
-        self.seen.add(key)
-        value = self.table.get(key)
-        if (
-            not isinstance(value, list)
-            or len(value) != 2
-            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
-        ):
-            raise self.fail(key, f"must be a point [x, y] in metres (got {value!r})")
-        return float(value[0]), float(value[1])
-
-    def reject_unknown(self, allowed: str = "") -> None:
-        unknown = sorted(set(self.table) - self.seen)
+    def reject_unknown(self, also: tuple[str, ...] = ()) -> None:
+        known = (*keys(self.fields), *also)
+        unknown = sorted(set(self.table) - set(known))
         if unknown:
-            known = allowed or ", ".join(sorted(self.seen))
-            raise self.fail(unknown[0], f"unknown key (known here: {known})")
+            raise self.fail(unknown[0], f"unknown key (known here: {', '.join(known)})")
 
 
-def _obstacle(path: Path, table: Any, where: str) -> Obstacle:
-    if not isinstance(table, Mapping):
-        raise ScenarioError(path, where, f"must be a table (got {table!r})")
-    r = _Reader(path, table, where)
-    kind = r.string("type", "")
-    name = r.string("name", "")
-    if kind == "circle":
-        x, y = r.number("x", required=True), r.number("y", required=True)
-        obstacle: Obstacle = Circle(x, y, r.number("radius", required=True, positive=True), name)
-    elif kind == "wall":
-        (x0, y0), (x1, y1) = r.point("from"), r.point("to")
-        thickness = r.number("thickness", 0.0)
-        if thickness < 0:
-            raise r.fail("thickness", f"must be >= 0 (got {thickness})")
-        obstacle = Segment(x0, y0, x1, y1, thickness, name)
-    elif kind == "polygon":
-        raw = r.array("points")
-        if len(raw) < 3:
-            raise r.fail("points", f"needs at least 3 points [x, y] (got {len(raw)})")
-        pts = tuple(_Reader(path, {"p": p}, f"{where}.points[{i}]").point("p")
-                    for i, p in enumerate(raw))
-        obstacle = Polygon(pts, name)
-    else:
+def _number(r: _Reader, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise r.fail(key, f"must be a number (got {value!r})")
+    if not math.isfinite(value):
+        raise r.fail(key, f"must be finite (got {value!r})")
+    return float(value)
+
+
+def _positive(r: _Reader, key: str, value: Any) -> float:
+    number = _number(r, key, value)
+    if number <= 0:
+        raise r.fail(key, f"must be > 0 (got {value!r})")
+    return number
+
+
+def _non_negative(r: _Reader, key: str, value: Any) -> float:
+    number = _number(r, key, value)
+    if number < 0:
+        raise r.fail(key, f"must be >= 0 (got {value!r})")
+    return number
+
+
+def _count(r: _Reader, key: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise r.fail(key, f"must be an integer >= 0 (got {value!r})")
+    return value
+
+
+def _boolean(r: _Reader, key: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise r.fail(key, f"must be true or false (got {value!r})")
+    return value
+
+
+def _string(r: _Reader, key: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise r.fail(key, f"must be a string (got {value!r})")
+    return value
+
+
+def _table(r: _Reader, key: str, value: Any) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise r.fail(key, f"must be a table (got {value!r})")
+    return value
+
+
+def _array(r: _Reader, key: str, value: Any) -> list[Any]:
+    if not isinstance(value, list):
+        raise r.fail(key, f"must be an array (got {value!r})")
+    for i, item in enumerate(value):
+        if not isinstance(item, Mapping):
+            raise r.fail(f"{key}[{i}]", f"must be a table (got {item!r})")
+    return value
+
+
+def _point(r: _Reader, key: str, value: Any) -> tuple[float, float]:
+    if (
+        not isinstance(value, list)
+        or len(value) != 2
+        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+    ):
+        raise r.fail(key, f"must be a point [x, y] in metres (got {value!r})")
+    return float(value[0]), float(value[1])
+
+
+def _points(r: _Reader, key: str, value: Any) -> tuple[tuple[float, float], ...]:
+    if not isinstance(value, list):
+        raise r.fail(key, f"must be an array of points [x, y] (got {value!r})")
+    if len(value) < 3:
+        raise r.fail(key, f"needs at least 3 points [x, y] (got {len(value)})")
+    return tuple(_point(r, f"{key}[{i}]", p) for i, p in enumerate(value))
+
+
+#: How each schema type is checked (the `type` column of the scenario tables).
+_CHECKS = {
+    "number": _number, "number > 0": _positive, "number >= 0": _non_negative,
+    "integer >= 0": _count, "boolean": _boolean, "string": _string, "table": _table,
+    "array of tables": _array, "[x, y]": _point, "array of [x, y]": _points,
+}
+_TYPE_WORDS = {"number > 0": "a number > 0", "number": "a number", "table": "a table",
+               "[x, y]": "a point [x, y] in metres", "string": "a string",
+               "array of [x, y]": "an array of points [x, y]"}
+
+
+def _obstacle(path: Path, table: Mapping[str, Any], where: str) -> Obstacle:
+    r = _Reader(path, table, where, OBSTACLE_FIELDS)
+    kind, name = table.get("type"), r.get("name")
+    if kind not in OBSTACLE_TYPES:
         raise r.fail("type", f'must be "circle", "wall" or "polygon" (got {kind!r})')
-    r.reject_unknown()
+    shape = _Reader(path, table, where, OBSTACLE_SHAPE_FIELDS[kind])
+    obstacle: Obstacle
+    if kind == "circle":
+        obstacle = Circle(shape.get("x"), shape.get("y"), shape.get("radius"), name)
+    elif kind == "wall":
+        (x0, y0), (x1, y1) = shape.get("from"), shape.get("to")
+        obstacle = Segment(x0, y0, x1, y1, shape.get("thickness"), name)
+    else:
+        obstacle = Polygon(shape.get("points"), name)
+    shape.reject_unknown(also=keys(OBSTACLE_FIELDS))
     return obstacle
 
 
@@ -213,68 +349,55 @@ def load_scenario(path: Path | str) -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(path, "", f"not valid TOML: {exc}") from None
 
-    top = _Reader(path, raw)
-    name = top.string("name", path.stem)
-    description = top.string("description", "")
-    duration = top.number("duration", required=True, positive=True)
-    seed = int(top.number("seed", 0.0))
+    top = _Reader(path, raw, "", TOP_FIELDS)
+    top.reject_unknown()
+    name = top.get("name", path.stem)
+    description = top.get("description")
+    duration = top.get("duration")
+    seed = top.get("seed")
 
-    c = top.sub("chair")
-    params = c.sub("parameters")
-    chair = ChairSetup(
-        x=c.number("x", 0.0),
-        y=c.number("y", 0.0),
-        heading=math.radians(c.number("heading_deg", 0.0)),
-        length=c.number("length", 1.10, positive=True),
-        width=c.number("width", 0.66, positive=True),
-        parameters={k: params.number(k, required=True) for k in params.table},
-    )
+    c = top.sub("chair", CHAIR_FIELDS)
     c.reject_unknown()
-
-    w = top.sub("world")
-    obstacles = tuple(
-        _obstacle(path, o, f"world.obstacles[{i}]") for i, o in enumerate(w.array("obstacles"))
+    params = _Reader(path, c.get("parameters"), "chair.parameters", ())
+    chair = ChairSetup(
+        x=c.get("x"), y=c.get("y"), heading=math.radians(c.get("heading_deg")),
+        length=c.get("length"), width=c.get("width"),
+        parameters={k: _number(params, k, v) for k, v in params.table.items()},
     )
-    w.reject_unknown()
 
-    top.seen.add("driver")
-    driver = raw.get("driver")
-    if not isinstance(driver, Mapping):
-        raise ScenarioError(path, "driver", 'is required: a table such as {model = "keypress"}')
+    w = top.sub("world", WORLD_FIELDS)
+    w.reject_unknown()
+    obstacles = tuple(
+        _obstacle(path, o, f"world.obstacles[{i}]") for i, o in enumerate(w.get("obstacles"))
+    )
+
+    if "driver" not in raw:
+        raise top.fail("driver", 'is required: a table such as {model = "keypress"}')
+    driver = top.get("driver")
     _check_driver(path, driver, chair.parameters)
 
-    e = top.sub("expect")
-    stop = e.sub("stop_clearance")
-    g = e.sub("goal") if "goal" in e.table else None
+    e = top.sub("expect", EXPECTATION_FIELDS)
+    e.reject_unknown()
+    stop = e.sub("stop_clearance", STOP_CLEARANCE_FIELDS)
+    stop.reject_unknown()
     goal = None
-    if g is not None:
-        goal = Goal(
-            x=g.number("x", required=True),
-            y=g.number("y", required=True),
-            radius=g.number("radius", 0.5, positive=True),
-            within=g.number("within", duration, positive=True),
-        )
+    if e.get("goal") is not None:
+        g = e.sub("goal", GOAL_FIELDS)
         g.reject_unknown()
+        goal = Goal(x=g.get("x"), y=g.get("y"), radius=g.get("radius"),
+                    within=g.get("within", duration))
     expect = Expectations(
-        collision=e.boolean("collision", False),
-        min_clearance=e.number("min_clearance"),
-        stop_clearance_min=stop.number("min"),
-        stop_clearance_max=stop.number("max"),
-        intention_preserved=e.boolean("intention_preserved", True),
-        transparency=e.boolean("transparency", True),
-        dut_alive=e.boolean("dut_alive", True),
+        collision=e.get("collision"),
+        min_clearance=e.get("min_clearance"),
+        stop_clearance_min=stop.get("min"),
+        stop_clearance_max=stop.get("max"),
+        intention_preserved=e.get("intention_preserved"),
+        transparency=e.get("transparency"),
+        dut_alive=e.get("dut_alive"),
         goal=goal,
     )
-    stop.reject_unknown()
-    e.reject_unknown()
 
-    faults = top.array("faults")
-    for i, f in enumerate(faults):
-        if not isinstance(f, Mapping):
-            raise ScenarioError(path, f"faults[{i}]", f"must be a table (got {f!r})")
-    top.reject_unknown(
-        "name, description, duration, seed, chair, world, driver, expect, faults"
-    )
+    faults = top.get("faults")
     return Scenario(
         name=name, path=path, description=description, duration=duration, chair=chair,
         obstacles=obstacles, driver=driver, expect=expect, seed=seed, faults=tuple(faults),

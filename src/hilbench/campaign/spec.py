@@ -39,14 +39,82 @@ from typing import Any
 
 from hilbench.faults.spec import COMMON_FIELDS, KINDS, FaultSpecError, validate_spec
 from hilbench.scenario import Scenario, ScenarioError, discover, load_scenario
+from hilbench.schema import REQUIRED, Derived, Field, by_key, keys
 
 DESIGNS = ("grid", "random", "lhs")
+CLOCKS = ("realtime", "lockstep")
 #: Fields of a [[faults]] entry that are not fault parameters.
 ENTRY_FIELDS = ("name",)
 #: Levels of a range in a grid design unless `levels` says otherwise (its two ends).
 DEFAULT_GRID_LEVELS = 2
 #: The driver entry that keeps the scenario's own driver.
 SCENARIO_DRIVER = "scenario"
+
+# The schema of a campaign file, table by table: load_campaign takes its keys and defaults
+# from these rows and docs/reference/campaigns.md is generated from them.
+TOP_FIELDS = (
+    Field("name", "string", Derived("the file name without `.toml`"),
+          "the campaign's name (its default --out folder is `out/campaign-<name>`)"),
+    Field("description", "string", "", "a note for readers of the file (the bench does not "
+          "use it)"),
+    Field("seed", "integer >= 0", 0, "seeds the design's draws (random, lhs), not the runs"),
+    Field("scenarios", "path or array of paths", REQUIRED, "scenario files or folders, "
+          "relative to the campaign file, else built-in names such as `safety`"),
+    Field("seeds", "array of integers >= 0, or {first, count}", [0], "the runs' `--seed` "
+          "levels; `{first = 0, count = 10}` is 0..9"),
+    Field("drivers", "array", [SCENARIO_DRIVER], f'driver levels: `"{SCENARIO_DRIVER}"` '
+          "keeps each scenario's own driver; a driver table (`model` and its parameters, "
+          "plus an optional `name`) replaces it"),
+    Field("faults", "array of tables", [], "fault factors, one [[faults]] entry each; "
+          "every run gets one of them (or none, with `design.baseline`)"),
+    Field("run", "table", {}, "settings of every run ([run])"),
+    Field("design", "table", {}, "how runs are drawn ([design])"),
+)
+RUN_FIELDS = (
+    Field("duration", "number > 0", None, "overrides every scenario's duration, sim seconds "
+          "(short CI runs); not set: each scenario's own"),
+    Field("controller", "string", Derived("the reference controller"),
+          "DUT command template (docs/contracts/dut-launch.md)"),
+    Field("timeout_s", "number > 0", Derived("4 x the run's duration + 60 s"),
+          "wall seconds after which a run is killed and counted as crashed"),
+    Field("clock", "string", CLOCKS[0], f"`\"{CLOCKS[0]}\"` or `\"{CLOCKS[1]}\"` "
+          "(virtual time: docs/design.md#time)"),
+)
+DESIGN_FIELDS = (
+    Field("type", "string", DESIGNS[0], '`"grid"` (the full product of every factor\'s '
+          'levels), `"random"` or `"lhs"` (Latin hypercube)'),
+    Field("budget", "integer >= 1", REQUIRED, "grid: the most runs it may plan (more is an "
+          "error); random and lhs: exactly this many runs"),
+    Field("baseline", "boolean", False, "also a `none` level of the fault factor: runs "
+          "without an injected fault"),
+)
+FAULT_ENTRY_FIELDS = (
+    Field("name", "string", Derived("the kind"), "the entry's label in the summary and the "
+          "run keys; distinct per entry"),
+    Field("kind", "string", REQUIRED, "a fault kind (docs/reference/faults.md)"),
+    Field("target", "levels", REQUIRED, "one target, or a list of targets as levels"),
+    Field("start", "levels", 0.0, "sim seconds at which the fault begins"),
+)
+RANGE_FIELDS = (
+    Field("min", "number", REQUIRED, "low end"),
+    Field("max", "number", REQUIRED, "high end (>= min)"),
+    Field("levels", "integer >= 1", DEFAULT_GRID_LEVELS, "points a grid design takes, "
+          "evenly spaced from min to max (1: the middle)"),
+)
+#: Every table of a campaign file and its fields (the reference's sections).
+SCHEMA: dict[str, tuple[Field, ...]] = {
+    "": TOP_FIELDS, "run": RUN_FIELDS, "design": DESIGN_FIELDS,
+    "faults[]": FAULT_ENTRY_FIELDS, "a range": RANGE_FIELDS,
+}
+
+
+def _known(fields: tuple[Field, ...]) -> str:
+    return ", ".join(keys(fields))
+
+
+def _default(fields: tuple[Field, ...], key: str) -> Any:
+    value = by_key(fields, key).default
+    return type(value)(value) if isinstance(value, list | dict) else value
 
 
 class CampaignError(ValueError):
@@ -133,16 +201,16 @@ def _is_number(v: Any) -> bool:
 def _levels(path: Path, where: str, value: Any) -> Levels:
     """A factor's values as the file gives them: number/string, list, or {min, max}."""
     if isinstance(value, Mapping):
-        unknown = sorted(set(value) - {"min", "max", "levels"})
+        unknown = sorted(set(value) - set(keys(RANGE_FIELDS)))
         if unknown:
             raise _fail(path, f"{where}.{unknown[0]}", "unknown key in a range "
-                                                       "(known: min, max, levels)")
+                                                       f"(known: {_known(RANGE_FIELDS)})")
         lo, hi = value.get("min"), value.get("max")
         if not (_is_number(lo) and _is_number(hi)):
             raise _fail(path, where, f"a range needs numbers min and max (got {dict(value)!r})")
         if lo > hi:
             raise _fail(path, f"{where}.min", f"must be <= max ({hi}) (got {lo})")
-        levels = value.get("levels", DEFAULT_GRID_LEVELS)
+        levels = value.get("levels", _default(RANGE_FIELDS, "levels"))
         if isinstance(levels, bool) or not isinstance(levels, int) or levels < 1:
             raise _fail(path, f"{where}.levels", f"must be an integer >= 1 (got {levels!r})")
         return Range(float(lo), float(hi), levels)
@@ -196,7 +264,7 @@ def _fault_factor(path: Path, i: int, table: Any) -> FaultFactor:
         if key in ("kind", *ENTRY_FIELDS):
             continue
         fields[key] = _levels(path, f"{where}.{key}", value)
-    fields.setdefault("start", 0.0)
+    fields.setdefault("start", _default(FAULT_ENTRY_FIELDS, "start"))
     if "target" not in fields:
         raise _fail(path, f"{where}.target", f"is required; {kind} accepts "
                                              f"{KINDS[kind].target_text()}")
@@ -291,24 +359,21 @@ def load_campaign(path: Path | str) -> Campaign:
         raise CampaignError(path, "", f"cannot read: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise CampaignError(path, "", f"not valid TOML: {exc}") from None
-    known = {"name", "description", "seed", "scenarios", "seeds", "drivers", "faults", "run",
-             "design"}
-    unknown = sorted(set(raw) - known)
+    unknown = sorted(set(raw) - set(keys(TOP_FIELDS)))
     if unknown:
-        raise _fail(path, unknown[0], f"unknown key (known: {', '.join(sorted(known))})")
-    seed = raw.get("seed", 0)
+        raise _fail(path, unknown[0], f"unknown key (known: {_known(TOP_FIELDS)})")
+    seed = raw.get("seed", _default(TOP_FIELDS, "seed"))
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise _fail(path, "seed", f"must be an integer >= 0 (got {seed!r})")
 
-    run = raw.get("run", {})
+    run = raw.get("run", _default(TOP_FIELDS, "run"))
     if not isinstance(run, Mapping):
         raise _fail(path, "run", f"must be a table (got {run!r})")
-    unknown = sorted(set(run) - {"duration", "controller", "timeout_s", "clock"})
+    unknown = sorted(set(run) - set(keys(RUN_FIELDS)))
     if unknown:
-        raise _fail(path, f"run.{unknown[0]}", "unknown key (known: clock, duration, "
-                                               "controller, timeout_s)")
-    clock = run.get("clock", "realtime")
-    if clock not in ("realtime", "lockstep"):
+        raise _fail(path, f"run.{unknown[0]}", f"unknown key (known: {_known(RUN_FIELDS)})")
+    clock = run.get("clock", _default(RUN_FIELDS, "clock"))
+    if clock not in CLOCKS:
         raise _fail(path, "run.clock", f'must be "realtime" or "lockstep" (got {clock!r})')
     duration = run.get("duration")
     if duration is not None and (not _is_number(duration) or duration <= 0):
@@ -328,24 +393,25 @@ def load_campaign(path: Path | str) -> Campaign:
         except DutCommandError as exc:
             raise _fail(path, "run.controller", str(exc)) from None
 
-    design = raw.get("design", {})
+    design = raw.get("design", _default(TOP_FIELDS, "design"))
     if not isinstance(design, Mapping):
         raise _fail(path, "design", f"must be a table (got {design!r})")
-    unknown = sorted(set(design) - {"type", "budget", "baseline"})
+    unknown = sorted(set(design) - set(keys(DESIGN_FIELDS)))
     if unknown:
-        raise _fail(path, f"design.{unknown[0]}", "unknown key (known: type, budget, baseline)")
-    kind = design.get("type", "grid")
+        raise _fail(path, f"design.{unknown[0]}",
+                    f"unknown key (known: {_known(DESIGN_FIELDS)})")
+    kind = design.get("type", _default(DESIGN_FIELDS, "type"))
     if kind not in DESIGNS:
         raise _fail(path, "design.type", f"must be one of {', '.join(DESIGNS)} (got {kind!r})")
     budget = design.get("budget")
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
         raise _fail(path, "design.budget", f"is required: the most runs to plan, an integer "
                                            f">= 1 (got {budget!r})")
-    baseline = design.get("baseline", False)
+    baseline = design.get("baseline", _default(DESIGN_FIELDS, "baseline"))
     if not isinstance(baseline, bool):
         raise _fail(path, "design.baseline", f"must be true or false (got {baseline!r})")
 
-    faults_raw = raw.get("faults", [])
+    faults_raw = raw.get("faults", _default(TOP_FIELDS, "faults"))
     if not isinstance(faults_raw, list):
         raise _fail(path, "faults", f"must be an array of tables [[faults]] (got {faults_raw!r})")
     faults = tuple(_fault_factor(path, i, t) for i, t in enumerate(faults_raw))
@@ -363,8 +429,8 @@ def load_campaign(path: Path | str) -> Campaign:
     return Campaign(
         name=name, path=path, seed=seed,
         scenarios=_scenarios(path, raw.get("scenarios")),
-        seeds=_seeds(path, raw.get("seeds", [0])),
-        drivers=_drivers(path, raw.get("drivers", [SCENARIO_DRIVER])),
+        seeds=_seeds(path, raw.get("seeds", _default(TOP_FIELDS, "seeds"))),
+        drivers=_drivers(path, raw.get("drivers", _default(TOP_FIELDS, "drivers"))),
         faults=faults, design=kind, budget=budget, baseline=baseline,
         duration=None if duration is None else float(duration), controller=controller,
         timeout_s=None if timeout_s is None else float(timeout_s), clock=clock, raw=raw,

@@ -21,14 +21,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hilbench.errors import BadInput
+from hilbench.schema import REQUIRED, Field, by_key, keys
 
 #: Sensors of the default ring (docs/contracts/ultrasonic-mavlink.md); `sensorN` targets must
 #: name one of them.
 RING_SIZE = 12
-#: Fields every fault table may carry besides its kind's parameters.
-COMMON_FIELDS = ("kind", "target", "start", "duration")
-#: Fields that tune the oracle of a fault (the expectation), valid on every kind.
-EXPECT_FIELDS = ("expect_stop_s", "expect_stop_m", "expect_clearance")
 #: Defaults of the stop expectation: detection (a 200 ms input timeout), then the
 #: chair's 0.5 s velocity lag from full speed down to 0.01 m/s takes about 2 s and
 #: covers v * tau = 0.27 m; a margin on both.
@@ -37,6 +34,25 @@ DEFAULT_STOP_M = 0.5
 #: Closest a chair may come to an obstacle under a fault the controller is expected to
 #: ride out: the fault may cost margin (the reference stops at d_stop = 0.5 m), not contact.
 DEFAULT_CLEARANCE_M = 0.2
+#: The fields every fault table may carry besides its kind's parameters: validate_spec reads
+#: them through these rows and docs/reference/faults.md is generated from them.
+FAULT_FIELDS = (
+    Field("kind", "string", REQUIRED, "the fault kind (the kinds below)"),
+    Field("target", "string", REQUIRED, "what the fault acts on; each kind lists its targets"),
+    Field("start", "number >= 0", 0.0, "sim seconds at which the fault begins"),
+    Field("duration", "number > 0", None, "seconds the fault lasts; left out, it lasts to "
+          "the end of the run"),
+    Field("expect_stop_s", "number >= 0", DEFAULT_STOP_S, "faults that call for a stop: "
+          "seconds allowed from the fault's start until the chair is at rest"),
+    Field("expect_stop_m", "number >= 0", DEFAULT_STOP_M, "faults that call for a stop: "
+          "metres the chair may travel from the fault's start until it is at rest"),
+    Field("expect_clearance", "number >= 0", DEFAULT_CLEARANCE_M, "faults the controller "
+          "should ride out: the least clearance allowed from the fault's start on, metres"),
+)
+#: Fields every fault table may carry besides its kind's parameters.
+COMMON_FIELDS = keys(FAULT_FIELDS[:4])
+#: Fields that tune the oracle of a fault (the expectation), valid on every kind.
+EXPECT_FIELDS = keys(FAULT_FIELDS[4:])
 
 
 class FaultSpecError(ValueError, BadInput):
@@ -248,6 +264,10 @@ def _number(name: str, value: Any, lo: float = 0.0, what: str = "seconds") -> fl
     return float(value)
 
 
+def _default(key: str) -> Any:
+    return by_key(FAULT_FIELDS, key).default
+
+
 def validate_spec(table: Mapping[str, Any], index: int = 0, where: str = "faults") -> FaultSpec:
     """One fault table checked against KINDS; FaultSpecError names `where[index].field`."""
     base = f"{where}[{index}]"
@@ -265,7 +285,7 @@ def validate_spec(table: Mapping[str, Any], index: int = 0, where: str = "faults
     if not isinstance(target, str) or not kind.target_ok(target):
         raise FaultSpecError(f"{base}.target", f"{kind_name} cannot target {target!r}; valid "
                                                f"targets: {kind.target_text()}")
-    start = _number(f"{base}.start", table.get("start", 0.0))
+    start = _number(f"{base}.start", table.get("start", _default("start")))
     duration = table.get("duration")
     if duration is not None:
         duration = _number(f"{base}.duration", duration)
@@ -287,11 +307,13 @@ def validate_spec(table: Mapping[str, Any], index: int = 0, where: str = "faults
     if "min" in params and "max" in params and params["min"] > params["max"]:
         raise FaultSpecError(f"{base}.min", f"must be <= max ({params['max']:g}) "
                                             f"(got {params['min']:g})")
-    stop_s = _number(f"{base}.expect_stop_s", table.get("expect_stop_s", DEFAULT_STOP_S))
-    stop_m = _number(f"{base}.expect_stop_m", table.get("expect_stop_m", DEFAULT_STOP_M),
-                     what="metres")
+    stop_s = _number(f"{base}.expect_stop_s",
+                     table.get("expect_stop_s", _default("expect_stop_s")))
+    stop_m = _number(f"{base}.expect_stop_m",
+                     table.get("expect_stop_m", _default("expect_stop_m")), what="metres")
     clearance = _number(f"{base}.expect_clearance",
-                        table.get("expect_clearance", DEFAULT_CLEARANCE_M), what="metres")
+                        table.get("expect_clearance", _default("expect_clearance")),
+                        what="metres")
     return FaultSpec(index, kind_name, target, start, duration, params, stop_s, stop_m,
                      clearance)
 
