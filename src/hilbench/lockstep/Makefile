@@ -5,7 +5,7 @@ CC ?= cc
 CFLAGS ?= -O2 -g
 WARN := -std=gnu11 -Wall -Wextra -Wpedantic -Werror
 BUILD := build
-TESTDIR := ../../tests/lockstep
+TESTDIR := ../../../tests/lockstep
 
 LIB := $(BUILD)/libhiltime.so
 TIMER_DUT := $(BUILD)/timer-dut
