@@ -6,7 +6,7 @@ PACKAGE := src/hilbench
 DATA := $(PACKAGE)/data
 SUBDIRS := fmu $(PACKAGE)/vcan $(PACKAGE)/lockstep $(PACKAGE)/world firmware_stub
 
-.PHONY: all setup run test lint clean package-native $(SUBDIRS)
+.PHONY: all setup run test lint docs clean package-native $(SUBDIRS)
 
 all: $(SUBDIRS) package-native
 
@@ -38,6 +38,11 @@ test: setup
 
 lint:
 	$(PYTHON) -m ruff check .
+
+# The generated sections of docs/ (CAN matrix, scenario, fault and campaign references),
+# from the DBC and the loaders' schema tables; tests/test_docs.py fails while they are stale.
+docs:
+	$(PYTHON) scripts/gen_reference_docs.py
 
 clean:
 	for d in $(SUBDIRS); do $(MAKE) -C $$d clean; done

@@ -31,11 +31,11 @@ TOP_FIELDS = (
     Field("seed", "integer >= 0", 0, "seeds the driver model and the faults; "
           "`hilbench run --seed N` overrides it"),
     Field("chair", "table", {}, "where the chair starts, its outline and its FMU parameters "
-          "([chair])"),
-    Field("world", "table", {}, "the obstacles ([world])"),
+          "(`[chair]`)"),
+    Field("world", "table", {}, "the obstacles (`[world]`)"),
     Field("driver", "table", REQUIRED, "who holds the joystick: `model` and that model's "
-          "parameters ([driver])"),
-    Field("expect", "table", {}, "what a good controller must achieve ([expect])"),
+          "parameters (`[driver]`)"),
+    Field("expect", "table", {}, "what a good controller must achieve (`[expect]`)"),
     Field("faults", "array of tables", [], "faults injected during the run, one table each "
           "(docs/reference/faults.md)"),
 )
@@ -51,7 +51,7 @@ CHAIR_FIELDS = (
 )
 WORLD_FIELDS = (
     Field("obstacles", "array of tables", [], "the obstacles, one table each "
-          "([[world.obstacles]])"),
+          "(`[[world.obstacles]]`)"),
 )
 OBSTACLE_TYPES = ("circle", "wall", "polygon")
 OBSTACLE_FIELDS = (
@@ -77,19 +77,19 @@ OBSTACLE_SHAPE_FIELDS = {
     ),
 }
 EXPECTATION_FIELDS = (
-    Field("collision", "boolean", False, "true: the run must end in a collision (the "
-          "collision verdict fails without one)"),
+    Field("collision", "boolean", False, "true: a collision is expected (the collision "
+          "verdict then fails without one)"),
     Field("min_clearance", "number", None, "the least clearance allowed between the outline "
           "and any obstacle over the whole run, metres"),
     Field("stop_clearance", "table", {}, "the band of clearance the chair must come to rest "
-          "in at the end of the run ([expect.stop_clearance])"),
+          "in at the end of the run (`[expect.stop_clearance]`)"),
     Field("intention_preserved", "boolean", True, "read but not yet used: the "
           "intention_preserved verdict is always judged"),
     Field("transparency", "boolean", True, "false: no transparency verdict (commands may "
           "differ from the demand with nothing in range)"),
     Field("dut_alive", "boolean", True, "read but not yet used: the dut_alive verdict is "
           "always judged"),
-    Field("goal", "table", None, "a disc the chair must reach in time ([expect.goal])"),
+    Field("goal", "table", None, "a disc the chair must reach in time (`[expect.goal]`)"),
 )
 STOP_CLEARANCE_FIELDS = (
     Field("min", "number", None, "least clearance at rest, metres"),

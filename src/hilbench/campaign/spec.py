@@ -65,16 +65,17 @@ TOP_FIELDS = (
     Field("drivers", "array", [SCENARIO_DRIVER], f'driver levels: `"{SCENARIO_DRIVER}"` '
           "keeps each scenario's own driver; a driver table (`model` and its parameters, "
           "plus an optional `name`) replaces it"),
-    Field("faults", "array of tables", [], "fault factors, one [[faults]] entry each; "
+    Field("faults", "array of tables", [], "fault factors, one `[[faults]]` entry each; "
           "every run gets one of them (or none, with `design.baseline`)"),
-    Field("run", "table", {}, "settings of every run ([run])"),
-    Field("design", "table", {}, "how runs are drawn ([design])"),
+    Field("run", "table", {}, "settings of every run (`[run]`)"),
+    Field("design", "table", {}, "how runs are drawn (`[design]`)"),
 )
 RUN_FIELDS = (
     Field("duration", "number > 0", None, "overrides every scenario's duration, sim seconds "
           "(short CI runs); not set: each scenario's own"),
     Field("controller", "string", Derived("the reference controller"),
-          "DUT command template (docs/contracts/dut-launch.md)"),
+          "DUT command template (docs/contracts/dut-launch.md); a relative program path is "
+          "relative to the campaign file; `hilbench campaign --controller` overrides it"),
     Field("timeout_s", "number > 0", Derived("4 x the run's duration + 60 s"),
           "wall seconds after which a run is killed and counted as crashed"),
     Field("clock", "string", CLOCKS[0], f"`\"{CLOCKS[0]}\"` or `\"{CLOCKS[1]}\"` "

@@ -468,3 +468,10 @@ _JUDGES: dict[str, Callable[[_View, FaultSpec], Verdict]] = {
     "stop": _stop, "stop_rejected": _stop_rejected, "rejected": _rejected, "fresh": _fresh,
     "tolerated": _tolerated, "safe": _safe, "ghost": _ghost,
 }
+
+
+def expected_behaviour(spec: FaultSpec) -> str:
+    """What a good DUT does under `spec`, in a sentence: the first paragraph of the
+    docstring of the judge that `spec`'s verdict comes from (docs/reference/faults.md)."""
+    doc = _JUDGES[_expectation(spec)].__doc__ or ""
+    return " ".join(doc.strip().split("\n\n")[0].split())
