@@ -4,9 +4,10 @@
  * same file builds for the Linux DUT, the C tests, the fuzzers and an
  * ATmega2560.
  *
- * Conventions (docs/design.md#reference-controller): v > 0 forward, w > 0 counter-clockwise seen from
- * above, theta counter-clockwise from forward in (-180, 180] degrees,
- * quadrants Q1 [0, 90), Q2 [90, 180], Q3 (-180, -90], Q4 (-90, 0). */
+ * Conventions (docs/design.md#reference-controller): v > 0 forward, w > 0
+ * counter-clockwise seen from above, theta counter-clockwise from forward in
+ * (-180, 180] degrees, quadrants Q1 [0, 90), Q2 [90, 180], Q3 (-180, -90],
+ * Q4 (-90, 0). */
 #ifndef WHEELCHAIR_ASSIST_H
 #define WHEELCHAIR_ASSIST_H
 

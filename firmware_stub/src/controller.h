@@ -81,7 +81,8 @@ typedef struct {
     controller_stats_t stats;
 } controller_t;
 
-/* Default configuration: assist mode, the documented defaults (docs/design.md#reference-controller). */
+/* Default configuration: assist mode, the documented defaults
+ * (docs/design.md#reference-controller). */
 controller_config_t controller_default_config(void);
 
 void controller_init(controller_t *ctl, const controller_config_t *config, uint32_t now_ms);

@@ -1,4 +1,5 @@
-/* wheelchair-assist: the reference DUT (docs/contracts/dut-launch.md, docs/design.md#reference-controller). */
+/* wheelchair-assist: the reference DUT (docs/contracts/dut-launch.md,
+ * docs/design.md#reference-controller). */
 #include "runtime.h"
 
 int main(int argc, char **argv)

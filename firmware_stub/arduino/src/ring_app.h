@@ -45,7 +45,8 @@ typedef struct {
     uint32_t frames_sent;
 } ring_app;
 
-/* The defaults of ring_config.h and docs/contracts/ultrasonic-mavlink.md: 12 sensors at i x 30 deg, 3 groups. */
+/* The defaults of ring_config.h and docs/contracts/ultrasonic-mavlink.md: 12 sensors at
+ * i x 30 deg, 3 groups. */
 void ring_app_default_config(ring_app_config *cfg);
 
 /* Sets up `app` from `cfg` with the clock at `now_us`; returns RING_SCHED_OK or the
