@@ -66,6 +66,8 @@ def test_good_file_parses_every_section(tmp_path: Path) -> None:
     [
         (("duration = 12.5", "duration = -1"), "duration", "> 0"),
         (("duration = 12.5", ""), "duration", "required"),
+        (("seed = 3", "seed = -1"), "seed", "integer >= 0"),
+        (("seed = 3", "seed = 1.5"), "seed", "integer >= 0"),
         (('radius = 0.5, name = "c"', 'radius = "big"'), "world.obstacles[0].radius", "number"),
         (('type = "circle"', 'type = "blob"'), "world.obstacles[0].type", "circle"),
         (("from = [0, 2]", "from = [0]"), "world.obstacles[1].from", "[x, y]"),
