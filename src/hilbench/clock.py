@@ -1,4 +1,4 @@
-"""The run's clock: one per run, owned by the runner, the same interface for every kind.
+"""The run's clock (docs/design.md#time): one per run, owned by the runner, one interface.
 
 Nodes never read the wall clock for simulation purposes; they get `t` from
 the runner and ask the clock for what else they need. Like python-can's

@@ -1,4 +1,4 @@
-"""Fault oracles: what the DUT should have done under each fault (issue 7).
+"""Fault oracles: what the DUT should have done under each fault.
 
 Each fault gets one verdict named `fault<i>:<kind>:<target>`, judged from the
 recorded bus like hilbench.oracles (never from the DUT's internals). Every
@@ -465,3 +465,10 @@ _JUDGES: dict[str, Callable[[_View, FaultSpec], Verdict]] = {
     "stop": _stop, "stop_rejected": _stop_rejected, "rejected": _rejected, "fresh": _fresh,
     "tolerated": _tolerated, "safe": _safe, "ghost": _ghost,
 }
+
+
+def expected_behaviour(spec: FaultSpec) -> str:
+    """What a good DUT does under `spec`, in a sentence: the first paragraph of the
+    docstring of the judge that `spec`'s verdict comes from (docs/reference/faults.md)."""
+    doc = _JUDGES[_expectation(spec)].__doc__ or ""
+    return " ".join(doc.strip().split("\n\n")[0].split())

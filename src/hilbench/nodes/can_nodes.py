@@ -116,7 +116,7 @@ class JoystickNode(CanNode):
 
 
 class PowerModuleNode(CanNode):
-    """Plays the chair's power module (DESIGN 4.1).
+    """Plays the chair's power module (docs/contracts/can.md#power-module).
 
     Applies the last valid MOTOR_COMMAND to the plant, brakes after 100 ms
     without one, and sends ODOMETRY every 20 ms. A frame with a bad CRC or a
