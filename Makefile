@@ -6,9 +6,18 @@ PACKAGE := src/hilbench
 DATA := $(PACKAGE)/data
 SUBDIRS := fmu $(PACKAGE)/vcan $(PACKAGE)/lockstep $(PACKAGE)/world firmware_stub
 
-.PHONY: all setup run test lint docs clean package-native $(SUBDIRS)
+.PHONY: all setup run test lint docs clean package-native simavr-data $(SUBDIRS)
 
-all: $(SUBDIRS) package-native
+all: $(SUBDIRS) package-native simavr-data
+
+# The ring board's AVR image and its simavr runner (`--ultrasonic simavr`), when the AVR
+# toolchain and libsimavr-dev were there to build them (not in the wheel).
+RING_BUILD := firmware_stub/arduino/build
+simavr-data: firmware_stub
+	@if [ -x $(RING_BUILD)/simavr/ring_simavr ] && [ -f $(RING_BUILD)/avr/ultrasonic_ring.elf ]; then \
+		install -D -m 0755 $(RING_BUILD)/simavr/ring_simavr $(DATA)/bin/ring_simavr; \
+		install -D -m 0644 $(RING_BUILD)/avr/ultrasonic_ring.elf $(DATA)/avr/ultrasonic_ring.elf; \
+	fi
 
 $(SUBDIRS):
 	$(MAKE) -C $@ PYTHON=$(PYTHON)

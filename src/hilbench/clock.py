@@ -104,6 +104,12 @@ class Clock(ABC):
     def adopt_dut(self, proc: subprocess.Popen[bytes]) -> None:  # noqa: B027 (a hook)
         """The DUT process has started (real time: nothing to do)."""
 
+    def steps_devices(self) -> bool:
+        """Whether a simulated device (the AVR of `--ultrasonic simavr`) is stepped by its
+        node on sim time (lockstep) rather than keeping pace with the wall clock on its own
+        (real time: False)."""
+        return False
+
     # ---- hooks for the runner ----
 
     def settles_after(self, node: str) -> bool:

@@ -114,6 +114,10 @@ def make_nodes(names: Sequence[str], dut_template: str | None,
     def ultrasonic_node() -> Node:
         if ultrasonic == "emulated":
             return UltrasonicNode()
+        from hilbench.nodes.simavr_ring import SimavrRingNode, is_simavr_spec, parse_simavr_spec
+
+        if is_simavr_spec(ultrasonic):
+            return SimavrRingNode(parse_simavr_spec(ultrasonic))
         from hilbench.nodes.serial_proxy import SerialProxyNode, parse_serial_spec
 
         return SerialProxyNode(*parse_serial_spec(ultrasonic))

@@ -31,7 +31,10 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     options.add_clock(p)
     p.add_argument("--can", default=None, metavar="IFACE",
                    help="CAN interface name (default: vcan0 in a private namespace)")
-    p.add_argument("--ultrasonic", default="emulated", metavar="emulated|serial:DEV[@BAUD]")
+    p.add_argument("--ultrasonic", default="emulated",
+                   metavar="emulated|simavr[:IMAGE]|serial:DEV[@BAUD]",
+                   help="the ring board: the Python emulator (default), the board's own "
+                        "ATmega2560 firmware on simavr, or a real board on a serial port")
     p.add_argument("--baud", type=int, default=230400)
     p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
                    help="let other processes join this run's Zenoh bus, e.g. tcp/127.0.0.1:7447")
@@ -50,6 +53,14 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 def _check_ultrasonic(value: str) -> None:
     if value == "emulated":
+        return
+    from hilbench.nodes.simavr_ring import SimavrSpecError, is_simavr_spec, parse_simavr_spec
+
+    if is_simavr_spec(value):
+        try:
+            parse_simavr_spec(value)
+        except SimavrSpecError as exc:
+            raise BadInput(str(exc)) from None
         return
     from hilbench.nodes.serial_proxy import SerialSpecError, parse_serial_spec
 

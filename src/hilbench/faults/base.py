@@ -55,9 +55,20 @@ class Channels:
         """One sensor's reading from a real board after reading faults (serial proxy)."""
         return distance, quality
 
-    def ultrasonic_bytes(self, t: float, data: bytes) -> bytes:
-        """The bytes on the serial line after byte-level faults (flips, truncation, ...)."""
+    def sensor_silent(self, t: float, sensor: int) -> bool:
+        """True while `sensor` gives no echo at all (a simulated board's echo pin)."""
+        return False
+
+    def ultrasonic_bytes(self, t: float, data: bytes, silence_sensors: bool = True) -> bytes:
+        """The bytes on the serial line after byte-level faults (flips, truncation, ...).
+        `silence_sensors`: a silent sensor's frames are taken out of the stream (off for a
+        simulated board, whose silent sensors get no echo instead: `sensor_silent`)."""
         return data
+
+    def stream_faults(self, t: float) -> bool:
+        """True while a fault acts on the stream's bytes (flips, truncation, junk, baud):
+        a node passing bytes on as they come must then pass whole frames."""
+        return False
 
     def ultrasonic_plugged(self, t: float) -> bool:
         """False while the board is unplugged (stream stops, the port hangs up)."""

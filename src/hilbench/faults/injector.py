@@ -37,6 +37,8 @@ PARKED = 1.0e6
 SENDERS = ("joystick", "power_module")
 #: Faults on what a sensor reports (as opposed to the bytes carrying it).
 READING_KINDS = ("sonar_stuck", "sonar_noise", "sonar_ghost", "sonar_miss", "sonar_delay")
+#: Faults on the bytes of the stream, whatever the readings in it.
+STREAM_KINDS = ("sonar_bitflip", "sonar_truncate", "sonar_garbage", "sonar_baud")
 
 
 def make_channels(specs: Sequence[Mapping[str, Any]], seed: int,
@@ -278,7 +280,17 @@ class FaultChannels(Channels):
                 d = self._reading_fault(s, rng, sensor, d)
         return d, q
 
-    def ultrasonic_bytes(self, t: float, data: bytes) -> bytes:
+    def sensor_silent(self, t: float, sensor: int) -> bool:
+        for s, _ in self._active(t, "ultrasonic"):
+            if s.kind == "sonar_off" and sensor in self._sensors(s, sensor + 1):
+                self._hit(s)
+                return True
+        return False
+
+    def stream_faults(self, t: float) -> bool:
+        return any(s.kind in STREAM_KINDS for s, _ in self._active(t, "ultrasonic"))
+
+    def ultrasonic_bytes(self, t: float, data: bytes, silence_sensors: bool = True) -> bytes:
         active = self._active(t, "ultrasonic")
         if not active or not data:
             return data
@@ -287,7 +299,7 @@ class FaultChannels(Channels):
             pieces.append(rest)
         for s, rng in active:
             kind = s.kind
-            if kind == "sonar_off":
+            if kind == "sonar_off" and silence_sensors:
                 silent = set(self._sensors(s, 256))
                 before = len(pieces)
                 pieces = [p for p in pieces if frame_sensor_id(p) not in silent]

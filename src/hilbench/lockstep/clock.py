@@ -128,6 +128,10 @@ class LockstepClock(Clock):
         """The DUT runs with the time preload (see `child_env`)."""
         return self.child_env(env, serial_path=serial_path)
 
+    def steps_devices(self) -> bool:
+        """A simulated device runs only when its node steps it: on virtual time."""
+        return True
+
     def listen(self, bus: Any, handlers: Sequence[Any]) -> Listening:
         """No listener thread: the bus is drained in the stepping thread at each settle, and
         a frame's time is the virtual now (the same stamps on every run)."""

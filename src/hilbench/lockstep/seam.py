@@ -11,6 +11,7 @@ import zenoh
 from hilbench.errors import BadInput
 from hilbench.lockstep.bus import LockstepBus
 from hilbench.lockstep.clock import LockstepClock, drain_on_virtual_time, library_path
+from hilbench.nodes.simavr_ring import is_simavr_spec
 
 CLOCKS = ("realtime", "lockstep")
 
@@ -25,9 +26,9 @@ def check_options(clock: str, remote_nodes: Sequence[str], ultrasonic: str,
     if remote_nodes:
         raise BadInput("--clock lockstep: --remote-node is not supported (a node in another "
                        "process steps on its own time); use --clock realtime")
-    if ultrasonic != "emulated":
+    if ultrasonic != "emulated" and not is_simavr_spec(ultrasonic):
         raise BadInput(f"--clock lockstep: --ultrasonic {ultrasonic} is real hardware on real "
-                       "time; use --ultrasonic emulated or --clock realtime")
+                       "time; use --ultrasonic emulated or simavr, or --clock realtime")
     if controller is None:
         raise BadInput("--clock lockstep: an external DUT runs on real time; use --clock realtime")
     try:
@@ -53,10 +54,8 @@ def open_lockstep(stack: contextlib.ExitStack, can_setup: Any, session: zenoh.Se
 def wire_serial(clock: LockstepClock, nodes: Sequence[Any], slave_fd: int) -> None:
     """Count the emulated ultrasonic's pty bytes and the nodes' CAN sends in quiescence;
     drain the send-only buses."""
-    from hilbench.nodes.ultrasonic import UltrasonicNode
-
     for node in nodes:
-        if isinstance(node, UltrasonicNode):
+        if getattr(node, "writes_pty", False):
             clock.attach_serial(slave_fd, lambda n=node: n.bytes_written)
         can_bus = getattr(node, "can_bus", None)
         if can_bus is not None:

@@ -26,6 +26,8 @@ class UltrasonicNode(Node):
 
     name = "ultrasonic"
     period = SCAN_PERIOD_S
+    #: The lockstep clock counts what this node writes to the pty (hilbench.lockstep.seam).
+    writes_pty = True
 
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
