@@ -15,7 +15,6 @@ import queue
 import resource
 import sys
 import time
-import tty
 import uuid
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -34,6 +33,7 @@ from hilbench.nodes.can_nodes import CanMonitorNode, JoystickNode, PowerModuleNo
 from hilbench.nodes.driver_node import DriverNode
 from hilbench.nodes.dut import DutNode
 from hilbench.nodes.plant import PlantNode
+from hilbench.nodes.pty_port import PtyPort
 from hilbench.nodes.recorder import RecorderNode
 from hilbench.nodes.ultrasonic import UltrasonicNode
 from hilbench.nodes.world_node import WorldNode
@@ -55,6 +55,9 @@ PRIORITY_BOOST = 10
 AFTER_EXIT_S = 0.2
 #: A collision ends the run (the chair has crashed) after this much more recording.
 AFTER_COLLISION_S = 1.0
+#: In a run that unplugs the ring board, the DUT's serial port is this link in the run's
+#: folder (it goes away while the board is out, as /dev/ttyACM0 does).
+HOTPLUG_LINK = "ultrasonic.tty"
 
 #: Node names, in the order they are stepped within one instant.
 # What the DUT sees (CAN, serial) goes first so its timing jitters least.
@@ -173,13 +176,6 @@ def chair_limits(scenario: Scenario) -> Limits:
     return Limits(v_max=params["v_max"], w_max=params["w_max"])
 
 
-def _open_pty(baud: int) -> tuple[int, int, str]:
-    master, slave = os.openpty()
-    tty.setraw(master)
-    os.set_blocking(master, False)
-    return master, slave, os.ttyname(slave)
-
-
 def run_scenario(
     scenario: Scenario, opts: RunOptions, progress: Callable[[float], None] | None = None
 ) -> RunResult:
@@ -212,9 +208,12 @@ def run_scenario(
             "userspace" if lockstep and opts.can_backend == "auto" else opts.can_backend,
             [channel]))
         can_info = {"kind": can_setup.kind, "reason": getattr(can_setup, "reason", "")}
-        master, slave, slave_path = _open_pty(opts.baud)
-        stack.callback(os.close, master)
-        stack.callback(os.close, slave)
+        # A run that unplugs the board gets a port that hangs up like a pulled USB board,
+        # its path a link that goes and comes back. Lockstep counts the bytes of one pty.
+        hotplug = not lockstep and any(f.get("kind") == "sonar_unplug" for f in fault_specs)
+        port = PtyPort(run_dir / HOTPLUG_LINK if hotplug else None)
+        stack.callback(port.close)
+        master, slave, slave_path = port.master, port.slave, port.path
         session = stack.enter_context(zenoh.open(zenoh_config(opts.zenoh_listen,
                                                               opts.zenoh_connect)))
         if lockstep:
@@ -228,7 +227,7 @@ def run_scenario(
         ctx = RunContext(bus=bus, run_dir=run_dir, scenario=scenario, seed=seed,
                          faults=fault_channels(fault_specs, seed),
                          can_channel=channel, can=can_setup, pty_master=master, baud=opts.baud,
-                         pty_path=slave_path, clock=clock, limits=chair_limits(scenario),
+                         pty_path=slave_path, port=port, clock=clock, limits=chair_limits(scenario),
                          world=World(scenario.obstacles))
         dut = next((n for n in nodes if isinstance(n, DutNode)), None)
         started: list[Node] = []

@@ -79,6 +79,7 @@ typedef struct {
 
 /* Serve mode. */
 static int serving;
+static int paced_mode;
 static FILE *proto;
 static char line_buf[4096];
 static size_t line_len;
@@ -87,6 +88,8 @@ static uint8_t pending_bytes[8192];
 static avr_cycle_count_t pending_done[8192];
 static size_t pending_n;
 static unsigned long long bytes_sent, answers_waited, lines_in;
+static int64_t answer_wait_ns; /* wall time the AVR stood still for the bench's answers */
+static int64_t monotonic_ns(void);
 
 static avr_t *avr;
 static sensor_model sensors[SENSORS];
@@ -227,11 +230,13 @@ static avr_cycle_count_t echo_rise(avr_t *a, avr_cycle_count_t when, void *param
         if (s->range_um == UM_PENDING) {
             fflush(proto);
             answers_waited++;
-        }
-        while (s->range_um == UM_PENDING) {
-            if (!read_commands(1, &serve_target, &serve_zero_ns)) {
-                exit(0); /* the bench has gone */
+            int64_t t0 = monotonic_ns();
+            while (s->range_um == UM_PENDING) {
+                if (!read_commands(1, &serve_target, &serve_zero_ns)) {
+                    exit(0); /* the bench has gone */
+                }
             }
+            answer_wait_ns += monotonic_ns() - t0;
         }
         if (s->range_um == UM_NO_PULSE) {
             s->echo_busy = 0;
@@ -265,6 +270,9 @@ static void on_trigger(avr_irq_t *irq, uint32_t value, void *param)
         if (serving && !s->echo_busy) {
             s->range_um = UM_PENDING;
             fprintf(proto, "T %d %" PRIu64 "\n", s->index, (uint64_t)avr->cycle);
+            if (paced_mode) {
+                fflush(proto); /* the bench works on it while the AVR goes on */
+            }
         }
         return;
     }
@@ -370,6 +378,7 @@ static double cpu_seconds(void)
 /* The board as a node of a bench run (see the top of the file). */
 static int serve(int paced)
 {
+    paced_mode = paced;
     int state = cpu_Running;
     int64_t wall0 = monotonic_ns();
     int64_t max_lag_ns = 0, lag_sum_ns = 0;
@@ -432,9 +441,10 @@ done:
         double wall_s = (double)(monotonic_ns() - wall0) / 1e9;
         fprintf(proto,
                 "S cycles=%" PRIu64 " wall_s=%.6f cpu_s=%.6f bytes=%llu answers_waited=%llu "
-                "slices=%llu late_slices=%llu max_lag_us=%.1f mean_lag_us=%.1f "
+                "answer_wait_s=%.6f slices=%llu late_slices=%llu max_lag_us=%.1f mean_lag_us=%.1f "
                 "cycles_per_byte=%" PRIu64 "\n",
-                (uint64_t)avr->cycle, wall_s, cpu_seconds(), bytes_sent, answers_waited, slices,
+                (uint64_t)avr->cycle, wall_s, cpu_seconds(), bytes_sent, answers_waited,
+                answer_wait_ns / 1e9, slices,
                 late_slices, max_lag_ns / 1e3, late_slices ? lag_sum_ns / 1e3 / late_slices : 0.0,
                 (uint64_t)uart_cycles_per_byte());
     }

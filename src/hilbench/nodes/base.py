@@ -15,6 +15,7 @@ from hilbench.scenario import Scenario
 
 if TYPE_CHECKING:
     from hilbench.drivers import Limits
+    from hilbench.nodes.pty_port import PtyPort
     from hilbench.vcan.backend import CanSetup
     from hilbench.world import World
 
@@ -31,6 +32,9 @@ class RunContext:
     can: CanSetup | None = None  # None for nodes in a process without CAN
     pty_master: int | None = None  # the ultrasonic emulator's side of the DUT's serial port
     pty_path: str | None = None  # the DUT's side of it (what {ultrasonic} names)
+    #: The port itself: `port.master` is the current pty_master; `port.set_plugged` pulls
+    #: the board out (a hot-pluggable port hangs the DUT's side up). None: pty_master only.
+    port: PtyPort | None = None
     baud: int = 230400
     #: The run's one clock (nodes in another process step on the runner's clock samples).
     clock: Clock = field(default_factory=RealTimeClock)

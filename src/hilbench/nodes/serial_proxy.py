@@ -49,8 +49,8 @@ def parse_serial_spec(text: str) -> tuple[str, int]:
     """`serial:DEV[@BAUD]` -> (device path, baud); SerialSpecError names the problem."""
     m = re.fullmatch(r"serial:(?P<dev>[^@]+)(?:@(?P<baud>\d+))?", text.strip())
     if m is None:
-        raise SerialSpecError(f"--ultrasonic {text!r}: use emulated, simavr[:IMAGE] or serial:DEV[@BAUD], "
-                              "e.g. serial:/dev/ttyACM0@230400")
+        raise SerialSpecError(f"--ultrasonic {text!r}: use emulated, simavr[:IMAGE] or "
+                              "serial:DEV[@BAUD], e.g. serial:/dev/ttyACM0@230400")
     baud = int(m["baud"]) if m["baud"] else DEFAULT_BAUD
     if not 50 <= baud <= 4_000_000:
         raise SerialSpecError(f"--ultrasonic {text!r}: baud must be 50..4000000 (got {baud})")

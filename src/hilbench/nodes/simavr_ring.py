@@ -209,7 +209,11 @@ class SimavrRingNode(Node):
         """Bytes the firmware sent, their last stop bit ending at sim time `t`."""
         self._record(data, t)
         faults = self.ctx.faults
-        if not faults.ultrasonic_plugged(t):
+        plugged = faults.ultrasonic_plugged(t)
+        port = self.ctx.port
+        if port is not None:
+            port.set_plugged(plugged)  # a hot-pluggable port hangs up
+        if not plugged:
             self._pending = b""
             self.dropped_bytes += len(data)
             return
@@ -219,11 +223,12 @@ class SimavrRingNode(Node):
             data = b"".join(pieces)
         if data:
             data = faults.ultrasonic_bytes(t, data, silence_sensors=False)
-        if not data or self.fd is None:
+        fd = port.master if port is not None else self.fd
+        if not data or fd is None:
             return
         self.tlog.write(t, data)
         try:
-            self.bytes_written += os.write(self.fd, data)
+            self.bytes_written += os.write(fd, data)
         except OSError:
             # The DUT is not reading: a real UART drops bytes rather than waiting.
             self.dropped_bytes += len(data)
@@ -303,6 +308,8 @@ class SimavrRingNode(Node):
             "bytes_written": self.bytes_written, "dropped_bytes": self.dropped_bytes,
             "triggers": self.triggers, "avr_cycles": int(f.get("cycles", 0)),
             "helper_cpu_s": f.get("cpu_s"), "helper_wall_s": wall,
+            "answers_waited": int(f.get("answers_waited", 0)),
+            "answer_wait_s": f.get("answer_wait_s"),
             "avr_baud": round(F_CPU_HZ / f["cycles_per_byte"] * 10) if f.get(
                 "cycles_per_byte") else None,
         }

@@ -54,7 +54,9 @@ class UltrasonicNode(Node):
         self.tlog = TlogWriter(ctx.run_dir / TLOG_NAME, epoch_s=lambda: clock.epoch_at_zero)
 
     def _write(self, frames: list[bytes], t: float) -> None:
-        if self.fd is None:
+        port = self.ctx.port
+        fd = port.master if port is not None else self.fd
+        if fd is None:
             return
         packed = b"".join(frames)
         data = self.ctx.faults.ultrasonic_bytes(t, packed)
@@ -63,7 +65,7 @@ class UltrasonicNode(Node):
         # Untouched by faults: the .tlog can take the frames without parsing them again.
         self._tlog_pending.append((t, data, frames if data is packed else None))
         try:
-            self.bytes_written += os.write(self.fd, data)
+            self.bytes_written += os.write(fd, data)
         except BlockingIOError:
             # The DUT is not reading: a real UART drops bytes rather than waiting.
             self.dropped_bytes += len(data)
@@ -92,7 +94,10 @@ class UltrasonicNode(Node):
                 "scan_jitter_ms": percentiles_ms(gaps)}
 
     def step(self, t: float) -> None:
-        if not self.ctx.faults.ultrasonic_plugged(t):
+        plugged = self.ctx.faults.ultrasonic_plugged(t)
+        if self.ctx.port is not None:
+            self.ctx.port.set_plugged(plugged)  # a hot-pluggable port hangs up
+        if not plugged:
             return
         if t >= self.next_heartbeat:
             self._write([self.encoder.heartbeat()], t)
