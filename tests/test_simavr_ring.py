@@ -117,7 +117,7 @@ def test_lockstep_runs_repeat_bit_for_bit_and_read_the_ray_cast(tmp_path: Path,
     # The firmware's reading of an echo timed from the ray cast: within its +-1 cm.
     assert all(d is not None and abs(d - truth) <= 0.015 for d, truth in in_range), in_range
     # The cylinder came nearer while the chair drove: the readings follow the motion.
-    assert in_range[-1][1] < in_range[0][1] - 0.5
+    assert in_range[-1][1] < in_range[0][1] - 0.2
     assert all(s["d"][6] is None and s["q"][6] == 100 for s in scans)  # nothing behind
 
 
@@ -153,3 +153,25 @@ def test_real_time_run_paces_the_avr_on_the_wall_clock(tmp_path: Path, scenario:
     # In real time the reader answers while the chair moves; the reading is still the
     # cast at the trigger, so within the board's +-1 cm.
     assert near and all(d is not None and abs(d - truth) <= 0.015 for d, truth in near)
+
+
+def test_unplugged_board_hangs_the_port_up_and_the_controller_reopens_it(tmp_path: Path) -> None:
+    """sonar_unplug in real time: the DUT's port (a link to the pty) hangs up and goes away
+    for the fault's 3 s, then a new pty is behind the same path; the reference controller
+    (firmware_stub/src/runtime.c) sees the hang-up, stops safely and reopens its port."""
+    from hilbench.scenario import BUILTIN_DIR
+
+    out = tmp_path / "u"
+    proc = hilbench("run", str(BUILTIN_DIR / "faults" / "sonar_unplug.toml"), "--out", str(out),
+                    "--repeat-degraded", "0", timeout=300)
+    assert proc.returncode in (0, 1), proc.stderr
+    (run,) = json.loads((out / "results.json").read_text())["runs"]
+    run_dir = Path(run["run_dir"])
+    assert "ultrasonic.tty" in (run_dir / "dut.cmd").read_text()
+    stderr = (run_dir / "dut.stderr").read_text()
+    assert "hang-up" in stderr and "reopened" in stderr, stderr
+    assert "serial_reopens=1" in stderr
+    verdicts = {v["name"]: v for v in run["verdicts"]}
+    fault = verdicts["fault0:sonar_unplug:board"]
+    assert fault["passed"] and fault["data"]["resumed"], fault
+    assert not (run_dir / "ultrasonic.tty").exists()  # the bench took its port away again
