@@ -46,3 +46,11 @@ def vcan_built() -> Path:
 def bench_built(fmu_built: Path, firmware_built: Path, vcan_built: Path) -> Path:
     """Everything an end-to-end run needs."""
     return firmware_built
+
+
+@pytest.fixture(scope="session")
+def runs_out(tmp_path_factory: pytest.TempPathFactory, bench_built: Path) -> Path:
+    """The merged --out folder of the two recorded runs."""
+    from recorded_runs import recorded_out
+
+    return recorded_out(tmp_path_factory.getbasetemp() / "report-runs", bench_built)

@@ -79,7 +79,7 @@ def test_reference_controller_passes_all_six_safety_scenarios(bench_built, tmp_p
         assert (Path(r["run_dir"]) / "can.log").stat().st_size > 0
 
 
-# The passthrough DUT's collisions: tests/test_lockstep_e2e.py (in lockstep; a 16 s
+# The passthrough DUT's collisions: tests/lockstep/test_lockstep_e2e.py (in lockstep; a 16 s
 # real-time twin here showed nothing more).
 
 

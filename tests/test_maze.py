@@ -84,7 +84,7 @@ def test_a_chair_on_the_route_clears_everything_with_room_to_spare(path: Path) -
 def test_reference_controller_completes_trial1_without_collision(bench_built: Path,
                                                                  tmp_path: Path) -> None:
     out = tmp_path / "maze"
-    # Lockstep: the same verdicts as real time (tests/test_lockstep_e2e.py), ~40x faster
+    # Lockstep: the same verdicts as real time (tests/lockstep/test_lockstep_e2e.py), ~40x faster
     # and free of load noise, so every verdict must pass.
     done = subprocess.run([*HILBENCH, "run", str(TRIALS[0]), "--out", str(out),
                            "--clock", "lockstep"],

@@ -1,5 +1,5 @@
 /* Runs the ring application on the simulated HAL and writes the serial stream it produces,
- * so the board's output can be checked by other parsers (tests/test_arduino_ring.py). */
+ * so the board's output can be checked by other parsers (tests/firmware/test_arduino_ring.py). */
 #include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>

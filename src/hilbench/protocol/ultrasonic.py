@@ -177,8 +177,9 @@ class UltrasonicEncoder:
         if mav.signing.sign_outgoing:
             return self._scan_frames_pymavlink(int(time_boot_ms), cms, qualities)
         # Packed here rather than by pymavlink (an object, a header and a CRC object per
-        # message: ~20 us each): the same bytes, as tests/test_protocol_ultrasonic_fastpath.py
-        # checks against _scan_frames_pymavlink.
+        # message: ~20 us each): the same bytes, as
+        # tests/protocol/test_protocol_ultrasonic_fastpath.py checks against
+        # _scan_frames_pymavlink.
         frames: list[bytes] = []
         seq, system, component = mav.seq, mav.srcSystem, mav.srcComponent
         boot = int(time_boot_ms)

@@ -3,7 +3,7 @@
 The per-tick calls (``World.clearance``, ``SonarRing.scan``) on small numpy
 arrays cost mostly numpy's per-call overhead; the C kernels do the same
 arithmetic in the same order (equal to the numpy reference to the last bit,
-``tests/test_world_kernel.py``) in a few microseconds. The numpy code stays
+``tests/world/test_world_kernel.py``) in a few microseconds. The numpy code stays
 as the reference (``World.reference_*``, ``SonarRing.reference_scan_with_sources``).
 """
 

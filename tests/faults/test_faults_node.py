@@ -10,6 +10,7 @@ from pathlib import Path
 
 import can
 import zenoh
+from support import REPO_ROOT
 
 from hilbench.bus import RunBus, zenoh_config
 from hilbench.drivers import Limits
@@ -19,7 +20,7 @@ from hilbench.nodes.fault_node import FAULT_EVENT, FaultNode
 from hilbench.scenario import load_scenario
 from hilbench.world.geometry import World
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = REPO_ROOT
 
 
 class VirtualCan:

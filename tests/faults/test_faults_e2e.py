@@ -1,7 +1,7 @@
 """End to end: every fault kind against the reference controller.
 
 Each built-in fault scenario runs with the real DUT, FMU, userspace CAN and pty
-(in lockstep: virtual time, deterministic; tests/test_lockstep_e2e.py checks that
+(in lockstep: virtual time, deterministic; tests/lockstep/test_lockstep_e2e.py checks that
 lockstep and real time give the same verdicts), and once per world without its
 faults. For every
 fault the test checks that the fault really happened (the injector changed

@@ -8,8 +8,8 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from recorded_runs import records
 from support import HILBENCH, REPO_ROOT
-from test_report_runs import records, runs_out  # noqa: F401 - the session fixture
 
 from hilbench.drivers import DriverSpecError, DriverView, Limits, make_driver
 from hilbench.recording.bus_log import load_series
@@ -78,7 +78,7 @@ def _run(out: Path, name: str) -> Path:
 
 @pytest.mark.slow
 def test_replay_scenario_keeps_the_world_and_carries_the_recorded_demands(
-        runs_out: Path, tmp_path: Path) -> None:  # noqa: F811
+        runs_out: Path, tmp_path: Path) -> None:
     run = _run(runs_out, "slalom")
     path = write_replay_scenario(run, tmp_path)
     replay = load_scenario(path)
@@ -91,7 +91,7 @@ def test_replay_scenario_keeps_the_world_and_carries_the_recorded_demands(
 
 @pytest.mark.slow
 def test_replay_against_another_build_reproduces_the_same_demands(
-        runs_out: Path, tmp_path: Path, bench_built: Path) -> None:  # noqa: F811
+        runs_out: Path, tmp_path: Path, bench_built: Path) -> None:
     # The recording was made with the reference controller; replay it on the passthrough.
     run = _run(runs_out, "slalom")
     controller = (f"{bench_built / 'passthrough-dut'} --can {{can}} --ultrasonic "

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import re
 import subprocess
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from support import REPO_ROOT
+
+ROOT = REPO_ROOT
 FIRMWARE = ROOT / "firmware_stub"
 EXPECTED_TESTS = {
     "transition_shape",

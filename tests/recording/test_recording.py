@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from pymavlink import mavutil
-from test_report_runs import runs_out  # noqa: F401 - the session fixture
 
 from hilbench.protocol.ultrasonic import NOTHING_IN_RANGE_CM, UltrasonicEncoder, distance_to_cm
 from hilbench.recording import TlogWriter, export_mcap, export_tlog
@@ -100,7 +99,7 @@ def _a_run(out: Path, name: str) -> Path:
 
 
 @pytest.mark.slow
-def test_exported_tlog_carries_every_recorded_scan(runs_out: Path,  # noqa: F811
+def test_exported_tlog_carries_every_recorded_scan(runs_out: Path,
                                                    tmp_path: Path) -> None:
     run = _a_run(runs_out, "slalom")
     scans = load_series(run)["sonar/scan"]
@@ -118,7 +117,7 @@ def test_exported_tlog_carries_every_recorded_scan(runs_out: Path,  # noqa: F811
 
 
 @pytest.mark.slow
-def test_mcap_has_a_channel_per_key_and_every_sample(runs_out: Path,  # noqa: F811
+def test_mcap_has_a_channel_per_key_and_every_sample(runs_out: Path,
                                                      tmp_path: Path) -> None:
     run = _a_run(runs_out, "crash")
     samples = list(iter_samples(run))
@@ -160,7 +159,7 @@ def test_bus_log_skips_only_a_torn_last_line(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_the_runs_own_tlog_holds_what_went_down_the_line(runs_out: Path) -> None:  # noqa: F811
+def test_the_runs_own_tlog_holds_what_went_down_the_line(runs_out: Path) -> None:
     # The emulator tees its bytes into runs/<run>/ultrasonic.tlog during the run.
     run = _a_run(runs_out, "slalom")
     scans = load_series(run)["sonar/scan"]
@@ -181,7 +180,7 @@ def test_the_runs_own_tlog_holds_what_went_down_the_line(runs_out: Path) -> None
 
 
 @pytest.mark.slow
-def test_mavlogdump_reads_the_tlog(runs_out: Path) -> None:  # noqa: F811
+def test_mavlogdump_reads_the_tlog(runs_out: Path) -> None:
     import shutil
     import subprocess
 

@@ -11,11 +11,11 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
-from pathlib import Path
 
 import pytest
+from support import REPO_ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = REPO_ROOT
 FIRMWARE = ROOT / "firmware_stub"
 CORPUS = ROOT / "tests" / "firmware" / "corpus"
 SECONDS_PER_TARGET = 10

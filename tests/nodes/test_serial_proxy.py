@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from support import REPO_ROOT
 
 from hilbench.bus import RunBus, zenoh_config
 from hilbench.clock import RealTimeClock
@@ -28,7 +29,7 @@ from hilbench.nodes.serial_proxy import (
 from hilbench.protocol.ultrasonic import Reading, UltrasonicDecoder
 from hilbench.scenario import load_scenario
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = REPO_ROOT
 
 # The "Arduino": a heartbeat a second and a 12-sensor scan every 50 ms, sensor k at
 # 0.5 + 0.1 k metres, written into the pty master it was given, for argv[2] seconds.
@@ -61,9 +62,8 @@ class Board:
         tmp.unlink(missing_ok=True)
         tmp.symlink_to(path)
         tmp.replace(link)
-        env = {**os.environ, "PYTHONPATH": str(REPO)}
         self.proc = subprocess.Popen([sys.executable, "-c", WRITER, str(self.master),
-                                      str(seconds)], pass_fds=(self.master,), env=env)
+                                      str(seconds)], pass_fds=(self.master,))
 
     def finish(self) -> None:
         self.proc.wait(timeout=30)

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import pytest
+from support import REPO_ROOT
 
 from hilbench.campaign.design import plan
 from hilbench.campaign.execute import make_task
@@ -31,7 +32,7 @@ from hilbench.campaign.spec import load_campaign
 from hilbench.campaign.store import CampaignStore
 from hilbench.scenario import load_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = REPO_ROOT
 pytestmark = pytest.mark.slow
 
 FORWARD = ('{name = "fwd", model = "keypress", '

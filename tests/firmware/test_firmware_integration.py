@@ -25,11 +25,12 @@ from pathlib import Path
 import can
 import cantools
 import pytest
+from support import REPO_ROOT
 
 from hilbench.resources import DBC_PATH
 from hilbench.world.ring import SENSOR_COUNT
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = REPO_ROOT
 FIRMWARE = ROOT / "firmware_stub"
 ASSIST = FIRMWARE / "build" / "wheelchair-assist"
 PASSTHROUGH = FIRMWARE / "build" / "passthrough-dut"

@@ -7,8 +7,9 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from support import REPO_ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = REPO_ROOT
 FIRMWARE = ROOT / "firmware_stub"
 ASSIST = FIRMWARE / "build" / "wheelchair-assist"
 PASSTHROUGH = FIRMWARE / "build" / "passthrough-dut"

@@ -10,9 +10,10 @@ import json
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from support import REPO_ROOT
+
+ROOT = REPO_ROOT
 
 PROBE = textwrap.dedent("""
     import json, os, subprocess, sys, time

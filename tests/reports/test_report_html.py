@@ -10,8 +10,8 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from recorded_runs import records
 from support import HILBENCH, REPO_ROOT
-from test_report_runs import records, runs_out  # noqa: F401 - the session fixture
 
 from hilbench.reports import maze, svg
 from hilbench.reports.headless import check_page, find_chromium
@@ -21,7 +21,7 @@ from hilbench.reports.run_data import RunView
 
 
 @pytest.fixture(scope="module")
-def report(runs_out: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:  # noqa: F811
+def report(runs_out: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("report") / "out"
     shutil.copytree(runs_out, out)
     return write_report(out)
@@ -128,7 +128,7 @@ def test_chromium_reports_errors_it_sees(tmp_path: Path) -> None:
 # --- CLI ----------------------------------------------------------------------------------
 
 @pytest.mark.slow
-def test_hilbench_report_rebuilds_report_and_recordings(runs_out: Path,  # noqa: F811
+def test_hilbench_report_rebuilds_report_and_recordings(runs_out: Path,
                                                         tmp_path: Path) -> None:
     out = tmp_path / "out"
     shutil.copytree(runs_out, out)

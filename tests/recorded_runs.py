@@ -1,4 +1,4 @@
-"""Real recorded runs for the report, recording and replay tests (and checks of them).
+"""Real recorded runs for the report, recording and replay tests (`runs_out` in conftest.py).
 
 Two short runs through `hilbench run` on the userspace CAN: the reference controller
 slaloming past a cylinder (assist flags move), and the passthrough DUT driving into a
@@ -13,7 +13,6 @@ import shutil
 import subprocess
 from pathlib import Path
 
-import pytest
 from support import HILBENCH, REPO_ROOT
 
 SLALOM = """
@@ -89,24 +88,6 @@ def recorded_out(root: Path, build: Path) -> Path:
     return out
 
 
-@pytest.fixture(scope="session")
-def runs_out(tmp_path_factory: pytest.TempPathFactory, bench_built: Path) -> Path:
-    """The merged --out folder of the two recorded runs."""
-    return recorded_out(tmp_path_factory.getbasetemp() / "report-runs", bench_built)
-
-
 def records(out: Path) -> dict[str, dict]:
     """results.json records by scenario name."""
     return {r["scenario"]: r for r in json.loads((out / "results.json").read_text())["runs"]}
-
-
-@pytest.mark.slow
-def test_the_recorded_runs_are_what_the_other_tests_assume(runs_out: Path) -> None:
-    runs = records(runs_out)
-    crash = {v["name"]: v for v in runs["crash"]["verdicts"]}
-    assert not crash["collision"]["passed"]
-    assert crash["collision"]["data"]["outline"] is not None
-    slalom = runs["slalom"]
-    assert {v["name"]: v["passed"] for v in slalom["verdicts"]}["collision"]
-    assert slalom["metrics"]["path_length_m"] > 3.0
-    assert slalom["metrics"]["lateral_assist_s"] + slalom["metrics"]["longitudinal_assist_s"] > 0

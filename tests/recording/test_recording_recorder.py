@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from support import REPO_ROOT
 
 from hilbench.nodes.base import RunContext
 from hilbench.nodes.recorder import BATCH_STEPS, RecorderNode
@@ -162,14 +163,17 @@ def test_a_killed_bench_loses_at_most_the_unwritten_steps(tmp_path: Path) -> Non
     script = textwrap.dedent(f"""
         import os, signal
         from pathlib import Path
-        from tests.test_recording_recorder import _recorder
+        from test_recording_recorder import _recorder
         node, bus = _recorder(Path({str(tmp_path)!r}))
         for k in range(103):
             bus.put(("clock", {{"t": k / 100}}))
             node.step(k / 100)
         os.kill(os.getpid(), signal.SIGKILL)
     """)
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
+    # This module imports the tests' support module, which lives one folder up.
+    here = Path(__file__).resolve().parent
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        str(p) for p in (REPO_ROOT / "src", here, here.parent))}
     proc = subprocess.run([sys.executable, "-c", script], env=env, timeout=60)
     assert proc.returncode == -signal.SIGKILL
     _assert_recorded(tmp_path / "bus.jsonl",

@@ -80,7 +80,7 @@ def test_lockstep_gives_the_verdicts_of_a_real_time_run(lockstep_built, tmp_path
     assert virtual["wall_s"] < real["wall_s"]
 
 
-# Every fault scenario's reference verdict in lockstep: tests/test_faults_e2e.py (which
+# Every fault scenario's reference verdict in lockstep: tests/faults/test_faults_e2e.py (which
 # runs the fault table in lockstep, with the baselines).
 
 

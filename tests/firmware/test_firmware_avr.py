@@ -5,11 +5,11 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
-from pathlib import Path
 
 import pytest
+from support import REPO_ROOT
 
-FIRMWARE = Path(__file__).resolve().parents[1] / "firmware_stub"
+FIRMWARE = REPO_ROOT / "firmware_stub"
 ATMEGA2560_FLASH = 256 * 1024
 ATMEGA2560_SRAM = 8 * 1024
 
