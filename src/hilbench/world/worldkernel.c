@@ -33,66 +33,70 @@ static double max0(double x)
     return (x > 0.0 || isnan(x)) ? x : 0.0;
 }
 
-int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corners,
-                 double *rows, int8_t *overlap, int64_t *best, double *contact)
-{
-    const int64_t n = n_corners, count = w->n_obst;
+/* The chair's outline as the clearance loops use it: corners, edges, 1/|edge|^2. */
+struct outline {
+    int64_t n;
     double ox[HW_MAX_CORNERS], oy[HW_MAX_CORNERS], adx[HW_MAX_CORNERS], ady[HW_MAX_CORNERS];
     double a_inv[HW_MAX_CORNERS];
+    double area2; /* twice the signed area: > 0 when the corners run counter-clockwise */
+};
+
+/* Read and check the outline (at least 3 finite corners, convex); 0 or an HW_ERR_ code. */
+static int outline_load(struct outline *o, const double *outline, int64_t n)
+{
     if (n < 3 || n > HW_MAX_CORNERS)
         return HW_ERR_CORNERS;
+    o->n = n;
     for (int64_t i = 0; i < n; i++) {
-        ox[i] = outline[2 * i];
-        oy[i] = outline[2 * i + 1];
-        if (!isfinite(ox[i]) || !isfinite(oy[i]))
+        o->ox[i] = outline[2 * i];
+        o->oy[i] = outline[2 * i + 1];
+        if (!isfinite(o->ox[i]) || !isfinite(o->oy[i]))
             return HW_ERR_FINITE;
     }
     double dot_a = 0.0, dot_b = 0.0;
     for (int64_t i = 0; i < n; i++) {
         const int64_t j = (i + 1) % n;
-        adx[i] = ox[j] - ox[i];
-        ady[i] = oy[j] - oy[i];
-        dot_a += ox[i] * oy[j];
-        dot_b += ox[j] * oy[i];
+        o->adx[i] = o->ox[j] - o->ox[i];
+        o->ady[i] = o->oy[j] - o->oy[i];
+        dot_a += o->ox[i] * o->oy[j];
+        dot_b += o->ox[j] * o->oy[i];
     }
-    const double area2 = dot_a - dot_b;
+    o->area2 = dot_a - dot_b;
     int all_left = 1, all_right = 1;
     for (int64_t i = 0; i < n; i++) {
         const int64_t j = (i + 1) % n;
-        const double turn = adx[i] * ady[j] - ady[i] * adx[j];
+        const double turn = o->adx[i] * o->ady[j] - o->ady[i] * o->adx[j];
         all_left &= turn >= -1e-12;
         all_right &= turn <= 1e-12;
-        a_inv[i] = 1.0 / (adx[i] * adx[i] + ady[i] * ady[i]);
+        o->a_inv[i] = 1.0 / (o->adx[i] * o->adx[i] + o->ady[i] * o->ady[i]);
     }
-    if (!(all_left || all_right))
-        return HW_ERR_CONVEX;
+    return all_left || all_right ? 0 : HW_ERR_CONVEX;
+}
 
-    /* Per obstacle: the least candidate and where it came from (rows: see worldkernel.h). */
-    for (int64_t k = 0; k < count; k++) {
-        rows[HW_ROW * k + HW_SIGNED] = INFINITY;
-        rows[HW_ROW * k + HW_KIND] = -1.0;
-        overlap[k] = 0;
-    }
-    /* Obstacle vertices against the outline's edges. */
+/* Obstacle vertices against the outline's edges (a vertex inside the outline: -1). */
+static void vertices_against_outline(const struct hw_world *w, const struct outline *o,
+                                     double *rows)
+{
+    const int64_t n = o->n;
     for (int64_t v = 0; v < w->nv; v++) {
         double best_d2 = INFINITY, best_t = 0.0;
         int64_t best_j = 0;
         int inside_left = 1, inside_right = 1;
         for (int64_t j = 0; j < n; j++) {
-            const double rx = w->vx[v] - ox[j], ry = w->vy[v] - oy[j];
-            const double t = clip((rx * adx[j] + ry * ady[j]) * a_inv[j], 0.0, 1.0);
-            const double ex = rx - t * adx[j], ey = ry - t * ady[j];
+            const double rx = w->vx[v] - o->ox[j], ry = w->vy[v] - o->oy[j];
+            const double t = clip((rx * o->adx[j] + ry * o->ady[j]) * o->a_inv[j], 0.0, 1.0);
+            const double ex = rx - t * o->adx[j], ey = ry - t * o->ady[j];
             const double d2 = ex * ex + ey * ey;
             if (d2 < best_d2 || j == 0) {
                 best_d2 = d2;
                 best_t = t;
                 best_j = j;
             }
-            const double turn = adx[j] * ry - ady[j] * rx;
+            const double turn = o->adx[j] * ry - o->ady[j] * rx;
             inside_left &= turn >= 0;
             inside_right &= turn <= 0;
         }
-        const int inside = area2 > 0 ? inside_left : inside_right;
+        const int inside = o->area2 > 0 ? inside_left : inside_right;
         const double d = inside ? -1.0 : sqrt(best_d2);
         double *row = rows + HW_ROW * w->v_owner[v];
         if (d < row[HW_SIGNED] || row[HW_KIND] < 0) {
@@ -103,13 +107,19 @@ int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corn
             row[HW_T] = best_t;
         }
     }
-    /* Outline corners against the obstacles' edges, and proper crossings. */
+}
+
+/* Outline corners against the obstacles' edges, and proper crossings (-1). */
+static void corners_against_edges(const struct hw_world *w, const struct outline *o,
+                                  double *rows)
+{
+    const int64_t n = o->n;
     for (int64_t e = 0; e < w->ne; e++) {
         const double e0x = w->e0x[e], e0y = w->e0y[e], edx = w->edx[e], edy = w->edy[e];
         double best_d2 = INFINITY, best_t = 0.0, side[HW_MAX_CORNERS];
         int64_t best_i = 0;
         for (int64_t i = 0; i < n; i++) {
-            const double qx = ox[i] - e0x, qy = oy[i] - e0y;
+            const double qx = o->ox[i] - e0x, qy = o->oy[i] - e0y;
             const double t = clip((qx * edx + qy * edy) * w->e_inv[e], 0.0, 1.0);
             const double fx = qx - t * edx, fy = qy - t * edy;
             const double d2 = fx * fx + fy * fy;
@@ -123,8 +133,9 @@ int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corn
         int crossed = 0;
         for (int64_t i = 0; i < n && !crossed; i++) {
             const int64_t j = (i + 1) % n;
-            const double s_start = adx[i] * (e0y - oy[i]) - ady[i] * (e0x - ox[i]);
-            const double s_end = adx[i] * (w->e_endy[e] - oy[i]) - ady[i] * (w->e_endx[e] - ox[i]);
+            const double s_start = o->adx[i] * (e0y - o->oy[i]) - o->ady[i] * (e0x - o->ox[i]);
+            const double s_end = o->adx[i] * (w->e_endy[e] - o->oy[i]) -
+                                 o->ady[i] * (w->e_endx[e] - o->ox[i]);
             crossed = (side[i] * side[j]) < 0 && (s_start * s_end) < 0;
         }
         const double d = crossed ? -1.0 : sqrt(best_d2);
@@ -137,16 +148,19 @@ int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corn
             row[HW_T] = best_t;
         }
     }
-    for (int64_t k = 0; k < count; k++)
-        overlap[k] = rows[HW_ROW * k + HW_SIGNED] < 0.0;
-    /* The chair wholly inside a solid polygon crosses nothing: even-odd test of corner 0. */
+}
+
+/* The chair wholly inside a solid polygon crosses nothing: even-odd test of corner 0. */
+static void mark_enclosing_polygons(const struct hw_world *w, const struct outline *o,
+                                    int8_t *overlap)
+{
     int parity = 0;
     for (int64_t p = 0; p < w->npe; p++) {
         const int64_t e = w->poly_edges[p];
-        const double py = oy[0], y0 = w->e0y[e], y1 = y0 + w->edy[e];
+        const double py = o->oy[0], y0 = w->e0y[e], y1 = y0 + w->edy[e];
         if ((y0 > py) != (y1 > py)) { /* straddles: only then can the ray cross it */
             const double x_at = w->e0x[e] + (py - y0) * w->edx[e] / w->edy[e];
-            parity ^= ox[0] < x_at;
+            parity ^= o->ox[0] < x_at;
         }
         if (p + 1 == w->npe || w->e_owner[w->poly_edges[p + 1]] != w->e_owner[e]) {
             if (parity)
@@ -154,6 +168,28 @@ int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corn
             parity = 0;
         }
     }
+}
+
+int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corners,
+                 double *rows, int8_t *overlap, int64_t *best, double *contact)
+{
+    const int64_t count = w->n_obst;
+    struct outline o;
+    const int err = outline_load(&o, outline, n_corners);
+    if (err)
+        return err;
+
+    /* Per obstacle: the least candidate and where it came from (rows: see worldkernel.h). */
+    for (int64_t k = 0; k < count; k++) {
+        rows[HW_ROW * k + HW_SIGNED] = INFINITY;
+        rows[HW_ROW * k + HW_KIND] = -1.0;
+        overlap[k] = 0;
+    }
+    vertices_against_outline(w, &o, rows);
+    corners_against_edges(w, &o, rows);
+    for (int64_t k = 0; k < count; k++)
+        overlap[k] = rows[HW_ROW * k + HW_SIGNED] < 0.0;
+    mark_enclosing_polygons(w, &o, overlap);
     int overlaps = 0;
     int64_t arg = 0;
     for (int64_t k = 0; k < count; k++) {
