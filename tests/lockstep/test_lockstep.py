@@ -396,4 +396,21 @@ def test_hub_stays_hot_only_while_a_lockstep_runner_is_attached() -> None:
         time.sleep(0.5)
         after = _cpu_s(pid) - after0
     assert cold < 0.05 and after < 0.05, (cold, after)
-    assert hot > 0.1, f"the hub slept between asks ({hot:.3f} s of CPU): hot mode is off"
+    # On a contended machine the hub gives way by design (hilbench.lockstep.spin): then it
+    # must still spin more than when cold, not a tenth of a core.
+    if _contended():
+        assert hot > cold, (hot, cold)
+    else:
+        assert hot > 0.1, f"the hub slept between asks ({hot:.3f} s of CPU): hot mode is off"
+
+
+def _contended(probes: int = 200) -> bool:
+    """Whether a yield came back late: the sign the hub's spin policy acts on."""
+    from hilbench.lockstep.spin import CONTENDED_YIELD_S
+
+    late = 0
+    for _ in range(probes):
+        t0 = time.perf_counter()
+        os.sched_yield()
+        late += time.perf_counter() - t0 >= CONTENDED_YIELD_S
+    return late > 0
