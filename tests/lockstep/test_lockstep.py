@@ -386,9 +386,11 @@ def test_hub_stays_hot_only_while_a_lockstep_runner_is_attached() -> None:
         quiet = HubQuiet(ns.directory)
         assert quiet.busy() == 0
         hot0 = _cpu_s(pid)
+        contended = False
         for _ in range(100):  # asks 3 ms apart: within the hub's 5 ms spin window
             time.sleep(0.003)
             quiet.busy()
+            contended |= _contended(probes=5)
         hot = _cpu_s(pid) - hot0
         quiet.close()
         time.sleep(0.05)
@@ -398,7 +400,7 @@ def test_hub_stays_hot_only_while_a_lockstep_runner_is_attached() -> None:
     assert cold < 0.05 and after < 0.05, (cold, after)
     # On a contended machine the hub gives way by design (hilbench.lockstep.spin): then it
     # must still spin more than when cold, not a tenth of a core.
-    if _contended():
+    if contended:
         assert hot > cold, (hot, cold)
     else:
         assert hot > 0.1, f"the hub slept between asks ({hot:.3f} s of CPU): hot mode is off"
