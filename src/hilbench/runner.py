@@ -39,6 +39,7 @@ from hilbench.nodes.ultrasonic import UltrasonicNode
 from hilbench.nodes.world_node import WorldNode
 from hilbench.oracles import Verdict, judge, metrics
 from hilbench.plant.fmu import ChairModel
+from hilbench.run_end import DecidedEnd
 from hilbench.scenario import Scenario
 from hilbench.vcan.backend import open_can
 from hilbench.world.geometry import World
@@ -96,6 +97,8 @@ class RunResult:
     sim_s: float
     faults: list[dict[str, Any]] = field(default_factory=list)
     cli_faults: list[str] = field(default_factory=list)
+    #: Why the run ended when it did (its duration, a collision, the DUT's exit, decided).
+    ended: str = "duration reached"
     passed: bool = field(init=False)
 
     def __post_init__(self) -> None:
@@ -248,7 +251,8 @@ def run_scenario(
             # stalls the tick for tens of ms. Reference counting frees nearly all of it.
             gc.disable()
             try:
-                sim_end = _step_loop(nodes, clock, scenario.duration, dut, bus, progress)
+                sim_end, ended = _step_loop(nodes, clock, scenario, fault_specs, dut, bus,
+                                            progress)
             finally:
                 gc.enable()
             bus.put(keys.RUN_EVENT, {"t": round(sim_end, 6), "event": "end"})
@@ -292,7 +296,7 @@ def run_scenario(
                 "nodes": node_figures, "nice": nice, "can_backend": can_info,
                 "bench_cpu_s": round(_cpu_now() - cpu0, 3),
                 **({"lockstep": lockstep_figures} if lockstep else {})},
-        wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3),
+        wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3), ended=ended,
         faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
     )
 
@@ -330,12 +334,16 @@ def _wait_for_remote_nodes(bus: RunBus, names: Sequence[str], timeout: float = 6
         missing.discard(p.get("node"))
 
 
-def _step_loop(nodes: Sequence[Node], clock: Clock, duration: float,
-               dut: DutNode | None, bus: RunBus,
-               progress: Callable[[float], None] | None) -> float:
-    """Step every node on its period until `duration` (or shortly after the DUT exits)."""
-    ticks = round(duration / TICK_S)
+def _step_loop(nodes: Sequence[Node], clock: Clock, scenario: Scenario,
+               fault_specs: Sequence[Mapping[str, Any]], dut: DutNode | None, bus: RunBus,
+               progress: Callable[[float], None] | None) -> tuple[float, str]:
+    """Step every node on its period until the scenario's duration, or until the run ends
+    sooner (the DUT exited, a collision, the outcome decided); returns (end time, why)."""
+    ticks = round(scenario.duration / TICK_S)
     world = next((n for n in nodes if isinstance(n, WorldNode)), None)
+    driver = next((n for n in nodes if isinstance(n, DriverNode)), None)
+    decided = DecidedEnd(scenario, fault_specs)
+    decides = decided.enabled and world is not None and driver is not None
     # (node, its step, every how many ticks, settle after it?) in stepping order. Lockstep
     # settles after a node that feeds the DUT, until the DUT has taken that input.
     plan = [(n.name, n.step, max(1, round(n.period / TICK_S)), clock.settles_after(n.name))
@@ -354,10 +362,14 @@ def _step_loop(nodes: Sequence[Node], clock: Clock, duration: float,
                 if settles:
                     settle()
         if dut is not None and dut.exited_at is not None and t >= dut.exited_at + AFTER_EXIT_S:
-            break
+            return t, f"the DUT exited at t={dut.exited_at:.2f} s"
         if world is not None and world.first_collision_t is not None and (
                 t >= world.first_collision_t + AFTER_COLLISION_S):
-            break
-        if progress is not None and k % 10 == 0:
-            progress(t)
-    return t
+            return t, f"a collision at t={world.first_collision_t:.2f} s"
+        if k % 10 == 0:
+            if decides and (why := decided.check(t, driver.settled(t), world.last_state,
+                                                 world.last_clearance)):
+                return t, why
+            if progress is not None:
+                progress(t)
+    return t, "duration reached"

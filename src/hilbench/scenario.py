@@ -38,6 +38,14 @@ TOP_FIELDS = (
     Field("expect", "table", {}, "what a good controller must achieve (`[expect]`)"),
     Field("faults", "array of tables", [], "faults injected during the run, one table each "
           "(docs/reference/faults.md)"),
+    Field("end", "table", {}, "when the run may end before `duration` (`[end]`)"),
+)
+END_FIELDS = (
+    Field("when_decided", "boolean", True, "end the run once its outcome is decided: the "
+          "goal of `[expect.goal]` reached with the chair at rest, or the chair at rest "
+          "inside the `[expect.stop_clearance]` band, held for `hold` seconds and after "
+          "every fault has ended (a collision always ends the run shortly after)"),
+    Field("hold", "number > 0", 2.0, "how long the decided state must hold, sim seconds"),
 )
 CHAIR_FIELDS = (
     Field("x", "number", 0.0, "start position, metres (world frame)"),
@@ -112,6 +120,7 @@ SCHEMA: dict[str, tuple[Field, ...]] = {
     "expect": EXPECTATION_FIELDS,
     "expect.stop_clearance": STOP_CLEARANCE_FIELDS,
     "expect.goal": GOAL_FIELDS,
+    "end": END_FIELDS,
 }
 
 
@@ -149,6 +158,14 @@ class Expectations:
 
 
 @dataclass(frozen=True)
+class EndRule:
+    """When a run may end before its duration (hilbench.run_end)."""
+
+    when_decided: bool = True
+    hold: float = 2.0
+
+
+@dataclass(frozen=True)
 class ChairSetup:
     x: float = 0.0
     y: float = 0.0
@@ -172,6 +189,7 @@ class Scenario:
     expect: Expectations
     seed: int = 0
     faults: tuple[Mapping[str, Any], ...] = ()
+    end: EndRule = EndRule()
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
 
 
@@ -404,10 +422,12 @@ def load_scenario(path: Path | str) -> Scenario:
     )
 
     faults = top.get("faults")
+    end = top.sub("end", END_FIELDS)
+    end.reject_unknown()
     return Scenario(
         name=name, path=path, description=description, duration=duration, chair=chair,
         obstacles=obstacles, driver=driver, expect=expect, seed=seed, faults=tuple(faults),
-        raw=raw,
+        end=EndRule(when_decided=end.get("when_decided"), hold=end.get("hold")), raw=raw,
     )
 
 

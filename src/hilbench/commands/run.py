@@ -152,7 +152,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         records.append(record)
         write_results(args.out / "results.json", records)  # after every run: nothing lost
         mark = "[green]PASS[/]" if result.passed else "[red]FAIL[/]"
-        console.print(f"{mark} {scenario.name} (seed {result.seed}, {result.wall_s:.1f} s)")
+        early = "" if result.ended == "duration reached" else f"; {result.ended}"
+        console.print(f"{mark} {scenario.name} (seed {result.seed}, {result.wall_s:.1f} s; "
+                      f"{result.sim_s:g} of {scenario.duration:g} s simulated{early})")
         for v in result.verdicts:
             if not v.passed:
                 console.print(f"     [red]{v.name}[/]: {v.detail}")

@@ -78,6 +78,11 @@ class Driver(ABC):
     def demand(self, view: DriverView) -> tuple[float, float]:
         """The demand (v_d m/s, w_d rad/s) at `view.t`; always inside the admissible ellipse."""
 
+    def settled(self, t: float) -> bool:
+        """Whether the demand stays what it is now for the rest of the run, whatever the
+        chair does (a run may then end once its outcome is decided). Most models: never."""
+        return False
+
 
 class SimTime:
     """Tracks a driver's last query time so models integrate over sim time, not calls."""

@@ -71,6 +71,10 @@ class KeypressDriver(Driver):
         scale = 1.0 / r if r > 1.0 else 1.0
         return np.array([a_v * scale, a_w * scale])
 
+    def settled(self, t: float) -> bool:
+        """Past the last key change, once the stick has travelled to it."""
+        return t >= self.times[-1] + self.ramp
+
     def target_at(self, t: float) -> np.ndarray:
         """The deflection the held keys ask for at time `t` (released before the first entry)."""
         i = bisect.bisect_right(self.times, t) - 1

@@ -26,6 +26,10 @@ class OperatorDriver(Driver):
         """Whether it has reached the last waypoint (it then holds the stick released)."""
         return self.follower.arrived
 
+    def settled(self, t: float) -> bool:
+        """Once arrived it holds the stick released for good."""
+        return self.arrived
+
     def demand(self, view: DriverView) -> tuple[float, float]:
         """The pure-pursuit demand from the chair's current pose."""
         return self.follower.command(view)

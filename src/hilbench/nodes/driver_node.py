@@ -21,6 +21,10 @@ class DriverNode(Node):
         self.state = ctx.bus.latest(keys.PLANT_STATE)
         self.world = ctx.world
 
+    def settled(self, t: float) -> bool:
+        """Whether the driver's demand stays as it is for the rest of the run."""
+        return self.driver.settled(t)
+
     def step(self, t: float) -> None:
         s = self.state.get() or {"x": 0.0, "y": 0.0, "heading": 0.0, "v": 0.0, "w": 0.0}
         obstacles = self.world.obstacles if self.world is not None else ()

@@ -24,6 +24,9 @@ class WorldNode(Node):
         self.world: World = ctx.shared_world()
         self.state = ctx.bus.latest(keys.PLANT_STATE)
         self.first_collision_t: float | None = None
+        #: The chair's last state and clearance this node saw (for deciding a run early).
+        self.last_state: dict[str, Any] | None = None
+        self.last_clearance: float | None = None
         self.length = ctx.scenario.chair.length
         self.width = ctx.scenario.chair.width
         # (pose, packed world, outline, contact) of the last check: a stopped chair in an
@@ -45,8 +48,10 @@ class WorldNode(Node):
             outline = chair_outline(pose[0], pose[1], pose[2], self.length, self.width)
             contact = self.world.clearance(outline)
             self._last = (key, pack, outline, contact)
+        self.last_state = s
         if contact is None:
             return
+        self.last_clearance = float(contact.distance)
         if contact.distance <= 0.0 and self.first_collision_t is None:
             self.first_collision_t = t
         self.ctx.bus.put(

@@ -162,7 +162,8 @@ def _run_section(v: RunView) -> str:
     parts = [f'<h2 id="{v.anchor}">{_status(r["passed"])} {escape(r["scenario"])} '
              f'(seed {r["seed"]})</h2>',
              f"<p>DUT <code>{escape(str(r.get('dut', '')))}</code>; sim "
-             f"{_num(r.get('sim_s'))} s in {_num(r.get('wall_s'))} s wall; run "
+             f"{_num(r.get('sim_s'))} s in {_num(r.get('wall_s'))} s wall "
+             f"(ended: {escape(str(r.get('ended', 'duration reached')))}); run "
              f"<code>{escape(str(r.get('run_id', '')))}</code>.</p>"]
     if not r["passed"]:
         parts.append(f"<p>Reproduce: <code>{escape(reproduce_command(r))}</code></p>")
