@@ -11,7 +11,9 @@ DUT's and the hub's CPU time, and what the bench's own work alone costs: the
 run's wall time less its waits for the DUT and the hub, the ceiling of the
 speed-up while the bench's nodes stay as they are. Last, two maze runs side by
 side, as a campaign's two workers run them: each one's wall time and the runs
-per second against one run at a time.
+per second against one run at a time; the whole `hilbench run maze --clock lockstep`
+command as a user types it (start-up, three trials, report and recordings) against the
+270 s its trials last at most; and a lockstep campaign on one worker and on two.
 Zenoh costs nothing in lockstep with a private session: local delivery is
 synchronous (src/hilbench/lockstep/bus.py) and nothing is published.
 """
@@ -20,9 +22,13 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import json
 import multiprocessing
+import os
 import resource
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -92,6 +98,59 @@ def side_by_side(path: Path, out: Path, runs: int = 2) -> list[float]:
             return [f.result() for f in futures]
 
 
+#: A lockstep campaign of 12 short runs: what the worker-scaling figure runs.
+SCALING_CAMPAIGN = """
+name = "perf-scaling"
+seed = 3
+scenarios = ["{scenario}"]
+seeds = [1, 2, 3, 4, 5, 6]
+drivers = ["scenario"]
+[run]
+clock = "lockstep"
+duration = 4
+[design]
+type = "grid"
+budget = 12
+baseline = true
+[[faults]]
+name = "sonar_off"
+kind = "sonar_off"
+target = "all"
+start = 1.0
+duration = 1.0
+"""
+
+
+def _hilbench(*args: str) -> float:
+    """Wall seconds of one `hilbench ...` command, as a user would start it."""
+    t0 = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "hilbench", *args], capture_output=True,
+                          text=True, env=dict(os.environ))
+    wall = time.perf_counter() - t0
+    if done.returncode not in (0, 1):
+        raise RuntimeError(f"hilbench {' '.join(args)}: exit {done.returncode}: "
+                           f"{done.stderr[-500:]}")
+    return wall
+
+
+def whole_maze_command(out: Path) -> tuple[float, float]:
+    """`hilbench run maze --clock lockstep` end to end: (wall s, simulated s)."""
+    wall = _hilbench("run", "maze", "--clock", "lockstep", "--out", str(out))
+    runs = json.loads((out / "results.json").read_text())["runs"]
+    return wall, sum(float(r["sim_s"]) for r in runs)
+
+
+def campaign_scaling(tmp: Path) -> dict[int, float]:
+    """Wall seconds of one lockstep campaign on 1 and on 2 workers."""
+    scenario = BUILTIN_DIR.parent / "campaigns" / "scenarios" / "cylinder_near.toml"
+    spec = tmp / "scaling.toml"
+    spec.write_text(SCALING_CAMPAIGN.format(scenario=scenario))
+    return {workers: _hilbench("campaign", str(spec), "--workers", str(workers),
+                               "--minimise", "0", "--no-progress",
+                               "--out", str(tmp / f"scaling-{workers}"))
+            for workers in (1, 2)}
+
+
 def main(args: argparse.Namespace) -> int:
     """Print the table; exit 1 if a run failed (its figures would not mean much)."""
     budget = args.seconds if args.seconds is not None else 0.0
@@ -129,6 +188,14 @@ def main(args: argparse.Namespace) -> int:
               f"{' and '.join(f'{w:.2f}' for w in walls)} s wall, "
               f"{len(walls) / max(walls):.2f} runs/s; one at a time {1 / alone:.2f} runs/s "
               f"(median {alone:.2f} s)", flush=True)
+        wall, sim = whole_maze_command(Path(tmp) / "maze-command")
+        print(f"hilbench run maze --clock lockstep, end to end: {wall:.2f} s wall for 270 s "
+              f"of trials = {270 / wall:.1f}x real time (target >= 100x); {sim:.0f} s "
+              f"simulated (runs end when decided) = {sim / wall:.1f}x", flush=True)
+        scaling = campaign_scaling(Path(tmp))
+        print(f"lockstep campaign of 12 runs: 1 worker {scaling[1]:.2f} s, 2 workers "
+              f"{scaling[2]:.2f} s = {scaling[1] / scaling[2]:.2f}x (target >= 1.8x on 2 cores)",
+              flush=True)
     for label, group in (("safety suite", [r for r in rows if r not in maze]), ("maze", maze)):
         if group:
             sim = sum(float(r["sim_s"]) for r in group)
