@@ -124,7 +124,8 @@ def test_lockstep_runs_repeat_bit_for_bit_and_read_the_ray_cast(tmp_path: Path,
 def test_echo_pin_faults_show_in_what_the_firmware_reports(tmp_path: Path,
                                                            scenario: Path) -> None:
     run = _run(scenario, tmp_path / "f", "--clock", "lockstep",
-               "--fault", "sonar_off:sensor0@1.5+1", "--fault", "sonar_stuck:sensor6@1+2,value=1.0")
+               "--fault", "sonar_off:sensor0@1.5+1", "--fault", "sonar_stuck:sensor6@1+2,value=1.0",
+               "--fault", "sonar_garbage:stream@3+0.8,rate=0.5")
     scans = _scans(run)
     # Which trigger a scan's readings came from: the scan starts at time_boot_ms.
     during_off = [s for s in scans if 1.55 <= s["time_boot_ms"] / 1000 <= 2.4]
@@ -136,6 +137,14 @@ def test_echo_pin_faults_show_in_what_the_firmware_reports(tmp_path: Path,
     assert all(s["truth"][6] is None for s in stuck)
     verdicts = {v["name"]: v for v in run["verdicts"]}
     assert verdicts["fault0:sonar_off:sensor0"]["data"]["exercised"] is not False
+    # Junk between the firmware's frames on the line: the controller rides it out.
+    garbage = verdicts["fault2:sonar_garbage:stream"]
+    assert garbage["passed"], garbage
+    assert verdicts["dut_alive"]["passed"], verdicts["dut_alive"]
+    lines = (Path(run["run_dir"]) / "bus.jsonl").read_text().splitlines()
+    off = [s["p"] for s in map(json.loads, lines) if s.get("key") == "faults/event"
+           and s["p"].get("event") == "off" and s["p"].get("index") == 2]
+    assert off and off[0]["effects"] > 0  # junk bursts really went onto the line
 
 
 @pytest.mark.skipif(shutil.which("avr-gcc") is None, reason="avr-gcc not installed")

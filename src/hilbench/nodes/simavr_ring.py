@@ -126,7 +126,6 @@ class SimavrRingNode(Node):
         #: per sensor: (trigger time, true range or None) of its recent triggers
         self._truth: dict[int, collections.deque[tuple[float, float | None]]] = {}
         self._last_cast: tuple[bytes, object, list[float]] | None = None
-        self._lock = threading.Lock()  # the reader thread and stop() share the helper
         self._reader: threading.Thread | None = None
 
     # ------------------------------------------------------------------ set-up
