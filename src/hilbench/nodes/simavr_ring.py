@@ -53,6 +53,8 @@ STEP_S = 0.01
 #: ELF files start so.
 ELF_MAGIC = b"\x7fELF"
 HELPER_STDERR = "ring_simavr.stderr"
+#: The AVR's lag behind the wall clock goes into the run's lateness figures under this name.
+LAG_NAME = "ultrasonic.avr"
 
 
 class SimavrSpecError(ValueError, BadInput):
@@ -162,7 +164,13 @@ class SimavrRingNode(Node):
             self._send(f"R {int(sensor)} {self._range_um(int(sensor), int(cycle))}\n")
         elif kind == "U":
             _, cycle, data = line.split()
-            self._bytes(bytes.fromhex(data.decode()), int(cycle) / F_CPU_HZ)
+            t = int(cycle) / F_CPU_HZ
+            if not self.stepped:
+                # How late the AVR's bytes come against the wall clock: an AVR that fell
+                # behind makes a slow board, so its lag counts like a late step
+                # (TIMING_DEGRADED names it).
+                self.clock.note_step(LAG_NAME, t)
+            self._bytes(bytes.fromhex(data.decode()), t)
         elif kind == "S":
             for pair in line.decode().split()[1:]:
                 key, _, value = pair.partition("=")
