@@ -122,7 +122,8 @@ _RATE = Param(1.0, 0.0, 1.0, "share of readings/frames affected (0..1)")
 KINDS: dict[str, Kind] = {
     # --- ultrasonic readings (the emulated board; bytes for the real one) -------------
     "sonar_off": Kind("ultrasonic", _SENSORS, {}, "off",
-                      "the sensor sends no DISTANCE_SENSOR at all (silent)"),
+                      "the sensor sends no DISTANCE_SENSOR at all (silent; on the simavr "
+                      "board: no echo pulse, so the firmware reports it invalid)"),
     "sonar_stuck": Kind("ultrasonic", _SENSORS, {
         "value": Param(-1.0, -1.0, 2.8, "metres; -1 freezes the reading at the fault's start")},
         "stuck", "the reading stays at one value"),
@@ -141,7 +142,8 @@ KINDS: dict[str, Kind] = {
         "delay": Param(0.5, 0.0, 5.0, "extra latency of every reading, s")},
         "delayed", "every reading arrives late (the board reports what it saw `delay` ago)"),
     "sonar_unplug": Kind("ultrasonic", ("board",), {}, "off",
-                         "the whole board unplugged: the stream stops; plugged back at the end"),
+                         "the whole board unplugged: the stream stops and (real time) the "
+                         "DUT's port hangs up and its path goes; plugged back at the end"),
     "sonar_bitflip": Kind("ultrasonic", ("stream",), {
         "rate": Param(0.002, 0.0, 0.1, "chance per byte that one bit flips")},
         "garbage", "bit errors on the serial line"),
