@@ -233,7 +233,8 @@ static avr_cycle_count_t echo_rise(avr_t *a, avr_cycle_count_t when, void *param
             int64_t t0 = monotonic_ns();
             while (s->range_um == UM_PENDING) {
                 if (!read_commands(1, &serve_target, &serve_zero_ns)) {
-                    exit(0); /* the bench has gone */
+                    /* The bench has gone: no echo; the run loop ends on stdin's end. */
+                    s->range_um = UM_NO_PULSE;
                 }
             }
             answer_wait_ns += monotonic_ns() - t0;
