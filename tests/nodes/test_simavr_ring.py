@@ -164,7 +164,9 @@ def test_real_time_run_paces_the_avr_on_the_wall_clock(tmp_path: Path, scenario:
     assert near and all(d is not None and abs(d - truth) <= 0.015 for d, truth in near)
 
 
-def test_unplugged_board_hangs_the_port_up_and_the_controller_reopens_it(tmp_path: Path) -> None:
+@pytest.mark.parametrize("ultrasonic", ["emulated", "simavr"])
+def test_unplugged_board_hangs_the_port_up_and_the_controller_reopens_it(
+        tmp_path: Path, ultrasonic: str) -> None:
     """sonar_unplug in real time: the DUT's port (a link to the pty) hangs up and goes away
     for the fault's 3 s, then a new pty is behind the same path; the reference controller
     (firmware_stub/src/runtime.c) sees the hang-up, stops safely and reopens its port."""
@@ -172,7 +174,7 @@ def test_unplugged_board_hangs_the_port_up_and_the_controller_reopens_it(tmp_pat
 
     out = tmp_path / "u"
     proc = hilbench("run", str(BUILTIN_DIR / "faults" / "sonar_unplug.toml"), "--out", str(out),
-                    "--repeat-degraded", "0", timeout=300)
+                    "--ultrasonic", ultrasonic, "--repeat-degraded", "0", timeout=300)
     assert proc.returncode in (0, 1), proc.stderr
     (run,) = json.loads((out / "results.json").read_text())["runs"]
     run_dir = Path(run["run_dir"])
