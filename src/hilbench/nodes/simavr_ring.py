@@ -125,6 +125,8 @@ class SimavrRingNode(Node):
         self._decoder = UltrasonicDecoder()
         self._scan: dict[int, Reading] = {}
         self._scan_time_ms: int | None = None
+        self._scan_first_t = 0.0  # when the scan's first frame reached the DUT
+        self._step_t: float | None = None  # lockstep: bytes reach the pty at this step
         #: per sensor: (trigger time, true range or None) of its recent triggers
         self._truth: dict[int, collections.deque[tuple[float, float | None]]] = {}
         self._last_cast: tuple[bytes, object, list[float]] | None = None
@@ -247,13 +249,18 @@ class SimavrRingNode(Node):
                 continue
             if item.sensor_id in self._scan or (
                     self._scan_time_ms is not None and item.time_boot_ms != self._scan_time_ms):
-                self._flush_scan(t)
+                self._flush_scan()
+            if not self._scan:
+                # The DUT may act on a scan's first reading at once: the scan is dated
+                # from then (its 12 frames take ~28 ms on the line), so oracles that ask
+                # what the DUT held at a moment count it from its first frame.
+                self._scan_first_t = t if self._step_t is None else self._step_t
             self._scan_time_ms = item.time_boot_ms
             self._scan[item.sensor_id] = item
             if len(self._scan) == len(self.sonar.ring):
-                self._flush_scan(t)
+                self._flush_scan()
 
-    def _flush_scan(self, t: float) -> None:
+    def _flush_scan(self) -> None:
         if not self._scan:
             return
         n = len(self.sonar.ring)
@@ -269,7 +276,7 @@ class SimavrRingNode(Node):
             # The trigger of this scan: the first at or after the scan's start.
             fired = next((v for tt, v in self._truth.get(k, ()) if tt >= start - 0.002), None)
             truth[k] = None if fired is None else round(fired, 4)
-        self._scans.put({"t": round(t, 6), "d": d, "q": q, "truth": truth,
+        self._scans.put({"t": round(self._scan_first_t, 6), "d": d, "q": q, "truth": truth,
                          "time_boot_ms": self._scan_time_ms})
         self._scan = {}
         self._scan_time_ms = None
@@ -302,6 +309,7 @@ class SimavrRingNode(Node):
                 self._reader.start()
                 self._send(f"G {zero_ns}\n")
         if self.stepped and self.crashed is None:
+            self._step_t = t
             self._send(f"A {round(t * F_CPU_HZ)}\n")
             self._read_until_done()
         while not self._scans.empty():
@@ -348,7 +356,7 @@ class SimavrRingNode(Node):
             proc.kill()
             proc.wait()
         self._stderr.close()
-        self._flush_scan(self.clock.now())
+        self._flush_scan()
         while not self._scans.empty():
             self.ctx.bus.put(keys.SONAR_SCAN, self._scans.get())
         self.tlog.close()
