@@ -251,6 +251,22 @@ def judge(series: Series, scenario: Scenario) -> list[Verdict]:
     return out
 
 
+def commands_altered(series: Series) -> int:
+    """MOTOR_COMMAND frames that differ from every demand they may answer: the assistance
+    (and safe stops) the driver felt, counted the way the transparency oracle compares."""
+    demands = valid_demands(series)
+    times = [f["t"] for f in demands]
+    altered = 0
+    for cmd in _frames(series, "MOTOR_COMMAND"):
+        s = cmd["signals"]
+        cands = _demand_before(demands, times, cmd["t"])
+        if cands and not any(abs(d["signals"]["v_d"] - s["v_cmd"]) <= VELOCITY_TOL
+                             and abs(d["signals"]["w_d"] - s["w_cmd"]) <= VELOCITY_TOL
+                             for d in cands):
+            altered += 1
+    return altered
+
+
 def metrics(series: Series) -> dict[str, Any]:
     """Figures of a run that are not pass/fail: path length, assist time, etc."""
     states = series.get(keys.PLANT_STATE, ())
@@ -269,4 +285,5 @@ def metrics(series: Series) -> dict[str, Any]:
         "longitudinal_assist_s": round(long_t, 3),
         "lateral_assist_s": round(lat_t, 3),
         "motor_commands": len(cmds),
+        "commands_altered": commands_altered(series),
     }

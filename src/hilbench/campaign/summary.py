@@ -44,9 +44,14 @@ def wilson(failures: int, n: int, z: float = Z95) -> tuple[float, float]:
 
 def classify(run: FinalRun) -> str:
     """The class of a finished run (module docstring)."""
-    if run.record is None:
+    return record_class(run.record)
+
+
+def record_class(record: Mapping[str, Any] | None) -> str:
+    """The class of one results.json record (None: the bench crashed, no record)."""
+    if record is None:
         return CRASHED
-    failed = [v["name"] for v in run.record["verdicts"] if not v["passed"]]
+    failed = [v["name"] for v in record["verdicts"] if not v["passed"]]
     if not failed:
         return PASS
     return TIMING if all(n == TIMING_VERDICT for n in failed) else FAIL

@@ -123,6 +123,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     console = Console(stderr=True)
     args.out.mkdir(parents=True, exist_ok=True)
+    from hilbench.history.build import DUT_SHA256_FIELD, binary_sha256
+
+    # The build's identity as it was when the runs started (`hilbench compare`, `history`).
+    dut_digest = binary_sha256(controller)
     records = []
     for i, scenario in enumerate(scenarios, 1):
         opts = RunOptions(controller=controller, out_dir=args.out, seed=args.seed,
@@ -147,6 +151,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                           f"real time (max {discarded[-1]['max_ms']:.0f} ms late); repeating "
                           f"({len(discarded)}/{repeats})")
         record = result.as_record()
+        record[DUT_SHA256_FIELD] = dut_digest
         if discarded:
             record["degraded_attempts"] = discarded
         records.append(record)
