@@ -14,8 +14,7 @@ DEFAULT_PAGE_DIR = Path("out") / "history"
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
-    from hilbench.history.page import DEFAULT_MAX_CASES
-    from hilbench.history.store import DEFAULT_DB
+    from hilbench.history import DEFAULT_DB, DEFAULT_MAX_CASES
 
     p = subparsers.add_parser("history", help="keep every night's results; draw them over time")
     verbs = p.add_subparsers(dest="verb", required=True, metavar="add|show|last-good")

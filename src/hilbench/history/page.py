@@ -10,6 +10,7 @@ from pathlib import Path
 
 from hilbench.campaign.summary import CRASHED, FAIL, PASS, TIMING
 from hilbench.compare.metrics import DEFAULT_METRICS
+from hilbench.history import DEFAULT_MAX_CASES
 from hilbench.history.view import CaseHistory, HistoryView
 from hilbench.reports.html import _CSS as REPORT_CSS
 from hilbench.reports.svg import Series, line_chart
@@ -17,8 +18,6 @@ from hilbench.reports.svg import Series, line_chart
 PAGE_FILE = "history.html"
 #: Most recent entries listed in the nights table (all are in the charts).
 TABLE_ENTRIES = 30
-#: Cases drawn one by one at most (changed and flaky ones first).
-DEFAULT_MAX_CASES = 40
 _COLOURS = {PASS: "#43a047", FAIL: "#e53935", TIMING: "#fb8c00", CRASHED: "#616161"}
 _CSS = REPORT_CSS + """
 .flaky{color:#8a5300;font-weight:600}.muted{color:#777}

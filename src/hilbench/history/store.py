@@ -24,7 +24,6 @@ from hilbench.compare.metrics import METRIC_NAMES, metric_values
 from hilbench.compare.sides import CAMPAIGN_FOLDER, CaseKey, Side
 from hilbench.history.build import BuildIdentity
 
-DEFAULT_DB = Path("out") / "history.sqlite"
 SCHEMA_VERSION = "1"
 CLASSES = (PASS, FAIL, TIMING, CRASHED)
 CLOCKS = ("realtime", "lockstep")
