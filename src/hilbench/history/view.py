@@ -110,7 +110,8 @@ def load_view(db: HistoryDB, suite: str | None = None, last: int | None = None,
                 b1 = builds.get(row.build_id, ("none", "", None))[0]
                 same_realtime = (prev[2].build_id == row.build_id and row.clock == REALTIME
                                  and prev[2].clock == REALTIME)
-                if not (same_realtime or b1 in flaky_builds):
+                # A flaky build's verdict is no evidence of a change, either side of it.
+                if not (same_realtime or b0 in flaky_builds or b1 in flaky_builds):
                     ch.changes.append(Change(prev[0], by_id[eid], prev[1], cls, b0, b1,
                                              row.failed, row.reproduce))
             prev = (by_id[eid], cls, row)
