@@ -174,6 +174,7 @@ def bench_compare(base: Path, cand: Path, out: Path, repeat: int) -> dict[str, f
                 "regressed": sum(r.status == "regressed" for r in result.cases),
                 "significant": sum(f.significant for f in result.factors)}
 
+    load_side(base)  # imports and the file cache warm: the figures are compare's own
     best = min((once() for _ in range(repeat)), key=lambda f: f["total_s"])
     tracemalloc.start()
     once()
