@@ -6,18 +6,16 @@ import itertools
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from support import REPO_ROOT
+from support import HILBENCH, REPO_ROOT
 
 from hilbench.scenario import BUILTIN_DIR, load_scenario
 from hilbench.world.geometry import Circle, Segment, World, chair_outline
 
 MAZE = BUILTIN_DIR / "maze"
 TRIALS = [MAZE / f"trial{i}.toml" for i in (1, 2, 3)]
-HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 
 
 def _route(path: Path) -> list[tuple[float, float]]:
@@ -86,7 +84,7 @@ def test_a_chair_on_the_route_clears_everything_with_room_to_spare(path: Path) -
 def test_reference_controller_completes_trial1_without_collision(bench_built: Path,
                                                                  tmp_path: Path) -> None:
     out = tmp_path / "maze"
-    # Lockstep: the same verdicts as real time (tests/test_lockstep_e2e.py), ~40x faster
+    # Lockstep: the same verdicts as real time (tests/lockstep/test_lockstep_e2e.py), ~40x faster
     # and free of load noise, so every verdict must pass.
     done = subprocess.run([*HILBENCH, "run", str(TRIALS[0]), "--out", str(out),
                            "--clock", "lockstep"],

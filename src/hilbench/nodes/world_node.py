@@ -1,4 +1,7 @@
-"""World node: obstacles, the chair's outline, and contact with them (DESIGN 6, 8)."""
+"""World node: obstacles, the chair's outline, and contact with them.
+
+See docs/design.md#physics-and-geometry and docs/design.md#verdicts.
+"""
 
 from __future__ import annotations
 
@@ -18,7 +21,7 @@ class WorldNode(Node):
 
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
-        self.world: World = ctx.options.setdefault("world", World(ctx.scenario.obstacles))
+        self.world: World = ctx.shared_world()
         self.state = ctx.bus.latest(keys.PLANT_STATE)
         self.first_collision_t: float | None = None
         self.length = ctx.scenario.chair.length
