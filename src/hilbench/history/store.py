@@ -18,6 +18,7 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from hilbench.campaign.summary import CRASHED, FAIL, PASS, TIMING
 from hilbench.compare.metrics import METRIC_NAMES, metric_values
@@ -71,9 +72,8 @@ class Entry:
     failed: int
 
 
-@dataclass(frozen=True)
-class RunRow:
-    """What the history keeps of one run."""
+class RunRow(NamedTuple):
+    """What the history keeps of one run (a tuple: a year of nights is ~10^5 of them)."""
 
     entry_id: int
     case: CaseKey
@@ -243,16 +243,13 @@ class HistoryDB:
         self.db.execute("DELETE FROM wanted")
         self.db.executemany("INSERT INTO wanted VALUES (?)", [(i,) for i in entry_ids])
         cols = ", ".join(METRIC_NAMES)
-        out = []
-        for row in self.db.execute(
-                f"SELECT entry_id, case_id, build_id, clock, cls, {cols}, failed, reproduce "
-                f"FROM runs WHERE entry_id IN (SELECT id FROM wanted)"):
-            e, c, b, clock, cls = row[:5]
-            values = dict(zip(METRIC_NAMES, row[5:5 + len(METRIC_NAMES)], strict=True))
-            failed, reproduce = row[5 + len(METRIC_NAMES):]
-            out.append(RunRow(e, cases[c], b, CLOCKS[clock], CLASSES[cls], values,
-                              tuple(failed.split(",")) if failed else (), reproduce))
-        return out
+        n = len(METRIC_NAMES)
+        return [RunRow(row[0], cases[row[1]], row[2], CLOCKS[row[3]], CLASSES[row[4]],
+                       dict(zip(METRIC_NAMES, row[5:5 + n], strict=True)),
+                       tuple(row[5 + n].split(",")) if row[5 + n] else (), row[6 + n])
+                for row in self.db.execute(
+                    f"SELECT entry_id, case_id, build_id, clock, cls, {cols}, failed, "
+                    f"reproduce FROM runs WHERE entry_id IN (SELECT id FROM wanted)")]
 
     def observations(self, fingerprints: Iterable[str], exclude_sources: Iterable[Path] = ()
                      ) -> dict[tuple[str, CaseKey], list[tuple[str, str]]]:
