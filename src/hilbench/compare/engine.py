@@ -3,8 +3,8 @@
 Per case, in this order of precedence:
 
 * ``only in BASE`` / ``only in CAND``: listed, never guessed;
-* ``inconclusive``: a side has no judged run (the bench crashed, or every run fell
-  behind real time: TIMING_DEGRADED is evidence neither way);
+* ``inconclusive``: a side has no judged run (the bench crashed, or its clock failed
+  in every run: TIMING_DEGRADED and LOCKSTEP_ESCAPE are evidence neither way);
 * ``flaky``: real-time runs of one build disagree on the case (`hilbench.compare.flaky`);
   never a regression or a fix;
 * ``regressed``: a verdict that passed on BASE fails on CAND (pass to fail first, then
@@ -162,7 +162,7 @@ class Comparison:
 
 
 def _first_record(runs: Sequence[CaseRun]) -> CaseRun | None:
-    return next((r for r in runs if r.record is not None and r.judged), None) or next(
+    return next((r for r in runs if r.record is not None and r.decisive), None) or next(
         (r for r in runs if r.record is not None), None)
 
 
@@ -211,8 +211,8 @@ def _median(values: Iterable[float | None]) -> float | None:
 
 def _metric_changes(settings: Settings, base: list[CaseRun], cand: list[CaseRun]
                     ) -> list[MetricChange]:
-    bv = [metric_values(r.record) for r in base if r.record is not None and r.judged]
-    cv = [metric_values(r.record) for r in cand if r.record is not None and r.judged]
+    bv = [metric_values(r.record) for r in base if r.record is not None and r.decisive]
+    cv = [metric_values(r.record) for r in cand if r.record is not None and r.decisive]
     return [judge_change(m, _median(v[m.name] for v in bv), _median(v[m.name] for v in cv))
             for m in settings.metrics]
 
@@ -220,7 +220,7 @@ def _metric_changes(settings: Settings, base: list[CaseRun], cand: list[CaseRun]
 def _failed_union(runs: list[CaseRun]) -> dict[str, str]:
     out: dict[str, str] = {}
     for r in runs:
-        if r.judged:
+        if r.decisive:
             for name, detail in r.failed_verdicts.items():
                 out.setdefault(name, detail)
     return out
@@ -228,8 +228,8 @@ def _failed_union(runs: list[CaseRun]) -> dict[str, str]:
 
 def _unjudged_why(label: str, runs: list[CaseRun]) -> str:
     kinds = Counter(r.cls for r in runs)
-    parts = [f"{n} {'timing degraded (the bench fell behind real time)' if c == TIMING else c}"
-             for c, n in sorted(kinds.items())]
+    clock_failed = "bench clock failed (TIMING_DEGRADED or LOCKSTEP_ESCAPE)"
+    parts = [f"{n} {clock_failed if c == TIMING else c}" for c, n in sorted(kinds.items())]
     return f"{label}: no judged run ({', '.join(parts)})"
 
 
@@ -241,8 +241,8 @@ def _case(key: CaseKey, base: list[CaseRun], cand: list[CaseRun], settings: Sett
           history: HistoryLookup | None) -> CaseResult:
     changes = _metric_changes(settings, base, cand)
     res = CaseResult(key, UNCHANGED, "", base, cand, metrics=changes)
-    b_judged = [r for r in base if r.judged]
-    c_judged = [r for r in cand if r.judged]
+    b_judged = [r for r in base if r.decisive]
+    c_judged = [r for r in cand if r.decisive]
     res.base_passed = bool(b_judged) and all(r.cls != FAIL for r in b_judged)
     lockstep = all(r.clock != REALTIME for r in base + cand if r.record is not None)
 
@@ -318,7 +318,7 @@ def _factor_rows(base: Side, cand: Side, alpha: float) -> list[FactorRow]:
 
     def add(runs: list[CaseRun], offset: int) -> None:
         for r in runs:
-            if not r.judged:
+            if not r.judged:  # the campaign summary's rule, so the rates match its page
                 continue
             for factor, level in (("all", "all"), *r.factors.items()):
                 c = counts.setdefault((factor, level), [0, 0, 0, 0])

@@ -49,6 +49,21 @@ class CaseKey(NamedTuple):
         return self._asdict()
 
 
+#: Verdicts that judge the bench, not the build: TIMING_DEGRADED (real time fell behind)
+#: and LOCKSTEP_ESCAPE (the DUT left virtual time). A run failing one is evidence neither way.
+BENCH_VERDICTS = (TIMING_VERDICT, "lockstep")
+
+
+def run_class(record: dict[str, Any] | None) -> str:
+    """The campaign summary's class of a record, with a lockstep escape counted like a
+    timing-degraded run: the bench's clock failed, so the verdicts are not the build's."""
+    cls = record_class(record)
+    if cls == FAIL and record is not None and any(
+            not v["passed"] and v["name"] == "lockstep" for v in record["verdicts"]):
+        return TIMING
+    return cls
+
+
 def fault_text(faults: list[dict[str, Any]] | None) -> str:
     """A run's faults as one string (`--fault` form, in order), "none" without any."""
     return " + ".join(fault_arg(f) for f in faults) if faults else NO_FAULT
@@ -68,15 +83,21 @@ class CaseRun:
 
     @property
     def judged(self) -> bool:
+        """Counted in a failure rate (pass, fail, timing: the campaign summary's rule)."""
         return self.cls in JUDGED
 
     @property
+    def decisive(self) -> bool:
+        """Evidence about the build: passed or failed on a clock that held."""
+        return self.cls in (PASS, FAIL)
+
+    @property
     def failed_verdicts(self) -> dict[str, str]:
-        """Failed verdicts other than `timing`, name -> detail."""
+        """Failed verdicts of the build (not the bench's own), name -> detail."""
         if self.record is None:
             return {}
         return {v["name"]: v.get("detail", "") for v in self.record["verdicts"]
-                if not v["passed"] and v["name"] != TIMING_VERDICT}
+                if not v["passed"] and v["name"] not in BENCH_VERDICTS}
 
     @property
     def reproduce(self) -> str:
@@ -143,7 +164,7 @@ def load_run_folder(path: Path) -> Side:
         key = CaseKey(str(r["scenario"]), int(r["seed"]), SCENARIO_DRIVER,
                       fault_text(r.get("faults")))
         kinds = "+".join(f.get("kind", "?") for f in r.get("faults") or ()) or NO_FAULT
-        runs.append(CaseRun(key, r, record_class(r),
+        runs.append(CaseRun(key, r, run_class(r),
                             {"scenario": key.scenario, "fault": kinds, "seed": str(key.seed)},
                             _clock(r), Path(str(r.get("run_dir", ""))).name,
                             _add_build(builds, r, cache)))
@@ -179,7 +200,7 @@ def load_campaign_folder(path: Path) -> Side:
     for run_key, record_json in finished:
         record = json.loads(record_json) if record_json else None
         key, factors = planned[run_key]
-        runs.append(CaseRun(key, record, record_class(record) if record else CRASHED, factors,
+        runs.append(CaseRun(key, record, run_class(record) if record else CRASHED, factors,
                             _clock(record), run_key, _add_build(builds, record, cache)))
     return Side(Path(path), CAMPAIGN_FOLDER, meta.get("name", Path(path).name), runs,
                 [k for k, _ in planned.values()], builds,

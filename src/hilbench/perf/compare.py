@@ -28,8 +28,8 @@ from pathlib import Path
 from typing import Any
 
 from hilbench.campaign.design import NO_FAULT, fault_arg
-from hilbench.campaign.summary import FAIL, PASS, record_class
-from hilbench.compare.sides import CAMPAIGN_FOLDER, RUN_FOLDER, CaseKey, CaseRun, Side
+from hilbench.campaign.summary import FAIL, PASS
+from hilbench.compare.sides import CAMPAIGN_FOLDER, RUN_FOLDER, CaseKey, CaseRun, Side, run_class
 from hilbench.history.build import BuildIdentity
 
 SCENARIOS = ("ahead", "behind", "front_left", "front_right", "cylinder_near")
@@ -195,7 +195,7 @@ def _night_sides(night: int, template: str, rng: random.Random, flaky: set[CaseK
         key = CaseKey(s, 0, "scenario", NO_FAULT)
         failed = bad and s in ("ahead", "behind")
         rec = make_record(template, build, key, None, failed, rng, "lockstep")
-        safety.append(CaseRun(key, rec, record_class(rec), {"scenario": s}, "lockstep", s, fp))
+        safety.append(CaseRun(key, rec, run_class(rec), {"scenario": s}, "lockstep", s, fp))
     runs = []
     for key, factors, fault in _plan():
         if key in flaky:
