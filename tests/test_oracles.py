@@ -106,3 +106,15 @@ def test_dut_alive_catches_silence_and_exit() -> None:
                                          "description": "signal SIGSEGV"}]})
     v = oracles.dut_alive(died, SCENARIO)
     assert v.name == "DUT_EXITED" and not v.passed and "SIGSEGV" in v.detail
+
+
+def test_commands_altered_counts_commands_that_differ_from_every_demand() -> None:
+    demands = [(0.0, 0.5, 0.0), (0.2, 0.5, 0.1)]
+    commands = [command(0.01, 0.5), command(0.05, 0.25), command(0.21, 0.5, 0.1),
+                command(0.25, 0.0, 0.0, safe_stop=1), command(0.30, 0.5, 0.1)]
+    s = series(demands, commands)
+    # Halved speed and the safe stop differ from every demand they may answer.
+    assert oracles.commands_altered(s) == 2
+    assert oracles.metrics(s)["commands_altered"] == 2
+    # A command before any demand has nothing to be compared with: not counted.
+    assert oracles.commands_altered(series(demands, [command(-0.1, 0.3)])) == 0
