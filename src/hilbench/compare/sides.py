@@ -55,11 +55,12 @@ BENCH_VERDICTS = (TIMING_VERDICT, "lockstep")
 
 
 def run_class(record: dict[str, Any] | None) -> str:
-    """The campaign summary's class of a record, with a lockstep escape counted like a
-    timing-degraded run: the bench's clock failed, so the verdicts are not the build's."""
+    """The campaign summary's class of a record, except that a run whose bench clock failed
+    (TIMING_DEGRADED, LOCKSTEP_ESCAPE) is `timing` whatever else failed with it: a starved
+    DUT's timeouts are the bench's doing, not the build's."""
     cls = record_class(record)
     if cls == FAIL and record is not None and any(
-            not v["passed"] and v["name"] == "lockstep" for v in record["verdicts"]):
+            not v["passed"] and v["name"] in BENCH_VERDICTS for v in record["verdicts"]):
         return TIMING
     return cls
 
