@@ -57,7 +57,10 @@ def test_six_safety_scenarios_pass_in_lockstep(lockstep_built, tmp_path) -> None
         assert r["timing"]["lockstep"]["escapes"] == 0
         assert r["metrics"]["path_length_m"] > 0.5, r["scenario"]
         assert r["metrics"]["longitudinal_assist_s"] + r["metrics"]["lateral_assist_s"] > 0
-        assert r["sim_s"] == pytest.approx(load_scenario(r["scenario_path"]).duration)
+        # A run lasts its duration, or ends once its outcome is decided ([end] rule).
+        duration = load_scenario(r["scenario_path"]).duration
+        assert r["sim_s"] == pytest.approx(duration) or (
+            r["sim_s"] < duration and "[end] rule" in r["ended"]), (r["sim_s"], r["ended"])
 
 
 @pytest.mark.parametrize("path", [SAFETY / "front_left.toml",
