@@ -15,6 +15,7 @@ TARGETS: dict[str, str] = {
     "campaign": "hilbench.perf.campaign:main",
     "lockstep": "hilbench.perf.lockstep:main",
     "simavr": "hilbench.perf.simavr:main",
+    "compare": "hilbench.perf.compare:main",
 }
 
 
