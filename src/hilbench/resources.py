@@ -20,6 +20,8 @@ SCENARIOS_DIR = PACKAGE_DIR / "scenarios"
 CAMPAIGNS_DIR = PACKAGE_DIR / "campaigns"
 FMU_PATH = DATA_DIR / "wheelchair.fmu"
 REFERENCE_CONTROLLER_PATH = DATA_DIR / "bin" / "wheelchair-assist"
+#: The Foxglove layout for `hilbench run --live` (Foxglove: Layouts -> Import from file).
+LIVE_LAYOUT_PATH = PACKAGE_DIR / "live" / "layout.json"
 
 BUILD_HINT = "run `make` in the repository (or reinstall the wheel) to build it"
 

@@ -29,6 +29,7 @@ from hilbench.bus import RunBus, run_prefix, zenoh_config
 from hilbench.clock import RealTimeClock
 from hilbench.drivers.base import Limits
 from hilbench.faults.base import Channels
+from hilbench.live.pace import Pace, paced
 from hilbench.nodes.base import Node, RunContext
 from hilbench.nodes.can_nodes import CanMonitorNode, JoystickNode, PowerModuleNode
 from hilbench.nodes.driver_node import DriverNode
@@ -58,8 +59,9 @@ AFTER_COLLISION_S = 1.0
 
 #: Node names, in the order they are stepped within one instant.
 # What the DUT sees (CAN, serial) goes first so its timing jitters least.
+# The live view (only with --live) follows the recorder, whose samples it shows.
 NODE_ORDER = ("dut", "faults", "driver", "joystick", "power_module", "ultrasonic", "plant",
-              "world", "can_monitor", "recorder")
+              "world", "can_monitor", "recorder", "live")
 
 
 @dataclass
@@ -78,6 +80,8 @@ class RunOptions:
     faults: Sequence[Mapping[str, Any]] = ()  # extra faults (the CLI's --fault), as tables
     fault_args: Sequence[str] = ()  # the same faults as typed, to reproduce the run
     clock: str = "realtime"  # "realtime" | "lockstep" (virtual time, src/hilbench/lockstep)
+    live: Any = None  # a hilbench.live.server.LiveServer to show the run on (--live)
+    pace: float | None = None  # lockstep: sim time at most this many times the wall clock
 
 
 @dataclass
@@ -122,6 +126,11 @@ def make_nodes(names: Sequence[str], dut_template: str | None,
 
         return FaultNode()
 
+    def live_node() -> Node:
+        from hilbench.live.node import LiveNode
+
+        return LiveNode()
+
     factories: dict[str, Callable[[], Node]] = {
         "dut": lambda: DutNode(dut_template),
         "faults": fault_node,
@@ -133,6 +142,7 @@ def make_nodes(names: Sequence[str], dut_template: str | None,
         "ultrasonic": ultrasonic_node,
         "can_monitor": CanMonitorNode,
         "recorder": RecorderNode,
+        "live": live_node,
     }
     return [factories[n]() for n in NODE_ORDER if n in names]
 
@@ -193,7 +203,7 @@ def run_scenario(
     clock: Any = RealTimeClock()
     fault_specs = [*scenario.faults, *opts.faults]
     names = [n for n in NODE_ORDER if n not in opts.remote_nodes
-             and (n != "faults" or fault_specs)]
+             and (n != "faults" or fault_specs) and (n != "live" or opts.live is not None)]
     nodes = make_nodes(names, opts.controller, opts.ultrasonic)
     nice = raise_priority()
     # Python's default 5 ms GIL switch interval lets a callback thread (Zenoh, python-can)
@@ -225,7 +235,7 @@ def run_scenario(
                          can_channel=channel, can=can_setup, pty_master=master, baud=opts.baud,
                          options={"clock": clock, "limits": chair_limits(scenario),
                                   "world": World(scenario.obstacles),
-                                  "pty_path": slave_path})
+                                  "pty_path": slave_path, "live": opts.live})
         dut = next((n for n in nodes if isinstance(n, DutNode)), None)
         started: list[Node] = []
         # In real time the DUT starts first: its exec and start-up overlap the bench's (the
@@ -248,7 +258,8 @@ def run_scenario(
             # stalls the tick for tens of ms. Reference counting frees nearly all of it.
             gc.disable()
             try:
-                sim_end = _step_loop(nodes, clock, scenario.duration, dut, bus, progress)
+                sim_end = _step_loop(nodes, clock, scenario.duration, dut, bus, progress,
+                                     opts.pace)
             finally:
                 gc.enable()
             bus.put(keys.RUN_EVENT, {"t": round(sim_end, 6), "event": "end"})
@@ -265,6 +276,7 @@ def run_scenario(
         series = dict(recorder.series)
         node_figures = {n.name: f for n in nodes if n in started and (f := n.figures())}
         lockstep_figures = clock.describe() if lockstep else None
+        live_feed = next((n.feed for n in nodes if n.name == "live" and n in started), None)
     # Judge the run as it was: the scenario's faults and the command line's together.
     judged = dataclasses.replace(scenario, faults=tuple(fault_specs))
     verdicts = judge(series, judged)
@@ -284,6 +296,10 @@ def run_scenario(
         verdicts.append(Verdict("timing", False,
                                 f"TIMING_DEGRADED: the bench fell behind real time in "
                                 f"{', '.join(degraded)}", {"nodes": degraded}))
+    if live_feed is not None:
+        opts.live.end_run(live_feed, [{"name": v.name, "passed": v.passed, "detail": v.detail}
+                                      for v in verdicts],
+                          all(v.passed for v in verdicts), sim_end)
     return RunResult(
         scenario=scenario.name, scenario_path=str(scenario.path), seed=seed,
         dut=opts.controller or "external",
@@ -332,8 +348,9 @@ def _wait_for_remote_nodes(bus: RunBus, names: Sequence[str], timeout: float = 6
 
 def _step_loop(nodes: Sequence[Node], clock: Any, duration: float,
                dut: DutNode | None, bus: RunBus,
-               progress: Callable[[float], None] | None) -> float:
-    """Step every node on its period until `duration` (or shortly after the DUT exits)."""
+               progress: Callable[[float], None] | None, pace: float | None = None) -> float:
+    """Step every node on its period until `duration` (or shortly after the DUT exits);
+    with `pace`, sim time runs at most that many times as fast as the wall clock."""
     ticks = round(duration / TICK_S)
     world = next((n for n in nodes if isinstance(n, WorldNode)), None)
     # Lockstep: after a node that feeds the DUT, wait until it has taken that input.
@@ -343,7 +360,8 @@ def _step_loop(nodes: Sequence[Node], clock: Any, duration: float,
     # (node, its step, every how many ticks, settle after it?) in stepping order.
     plan = [(n.name, n.step, max(1, round(n.period / TICK_S)), n.name in settle_after)
             for n in nodes]
-    note_step, wait_until, put = clock.note_step, clock.wait_until, bus.put
+    note_step, put = clock.note_step, bus.put
+    wait_until = paced(clock.wait_until, Pace(pace) if pace is not None else None)
     settle = getattr(clock, "settle", None)  # lockstep only: `settles` is False otherwise
     clock.start()
     t = 0.0

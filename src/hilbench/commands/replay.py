@@ -19,6 +19,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="where the replay's results go (default: <DIR>-replay)")
     options.add_can_backend(r)
+    options.add_clock(r)
+    options.add_live(r)
     r.set_defaults(func=cmd_replay)
 
 
@@ -43,6 +45,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from hilbench.scenario import ScenarioError, load_scenario
 
     runs = _runs_to_replay(args.dir)
+    options.check_pace(args.pace, args.clock)
     controller = None if args.controller == "external" else args.controller
     if controller is not None:
         try:
@@ -56,16 +59,22 @@ def cmd_replay(args: argparse.Namespace) -> int:
     except (ReplayError, ScenarioError, OSError) as exc:
         raise BadInput(str(exc)) from None
     records = []
-    for scenario in scenarios:
-        print(f"replaying {scenario.name} ({scenario.duration:g} s) ...", flush=True)
-        result = run_scenario(scenario, RunOptions(controller=controller, out_dir=out,
-                                                   can_backend=args.can_backend))
-        records.append(result.as_record())
-        write_results(out / "results.json", records)
-        print(f"{'PASS' if result.passed else 'FAIL'} {scenario.name}")
-        for v in result.verdicts:
-            if not v.passed:
-                print(f"     {v.name}: {v.detail}")
+    live = options.open_live(args.live)
+    try:
+        for scenario in scenarios:
+            print(f"replaying {scenario.name} ({scenario.duration:g} s) ...", flush=True)
+            result = run_scenario(scenario, RunOptions(
+                controller=controller, out_dir=out, can_backend=args.can_backend,
+                clock=args.clock, live=live, pace=args.pace))
+            records.append(result.as_record())
+            write_results(out / "results.json", records)
+            print(f"{'PASS' if result.passed else 'FAIL'} {scenario.name}")
+            for v in result.verdicts:
+                if not v.passed:
+                    print(f"     {v.name}: {v.detail}")
+    finally:
+        if live is not None:
+            live.close()
     write_junit(out / "junit.xml", records)
     print(f"wrote {write_report(out)}")
     return EXIT_OK if all(r["passed"] for r in records) else EXIT_FAILED

@@ -29,6 +29,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
     options.add_can_backend(p)
     options.add_clock(p)
+    options.add_live(p)
     p.add_argument("--can", default=None, metavar="IFACE",
                    help="CAN interface name (default: vcan0 in a private namespace)")
     p.add_argument("--ultrasonic", default="emulated", metavar="emulated|serial:DEV[@BAUD]")
@@ -100,8 +101,6 @@ def _check_distinct_names(scenarios: list) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from hilbench.nodes.dut import DutCommandError, render_command
     from hilbench.reports.junit import write_junit
-    from hilbench.reports.results import reproduce_command, write_results
-    from hilbench.runner import RunOptions, run_scenario
 
     try:
         scenarios = [load_scenario(p) for p in discover(args.paths)]
@@ -113,6 +112,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.repeat_degraded < 0:
         raise BadInput(f"--repeat-degraded {args.repeat_degraded}: give 0 (never) or more")
     _check_ultrasonic(args.ultrasonic)
+    options.check_pace(args.pace, args.clock)
     extra_faults = _faults(args, scenarios)
     controller = None if args.controller == "external" else args.controller
     if controller is not None:
@@ -123,14 +123,39 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     console = Console(stderr=True)
     args.out.mkdir(parents=True, exist_ok=True)
-    records = []
+    live = options.open_live(args.live, args.zenoh_listen)
+    try:
+        records = _run_all(args, scenarios, controller, extra_faults, console, live)
+    finally:
+        if live is not None:
+            live.close()
+    write_junit(args.out / "junit.xml", records)
+    if args.junit is not None:
+        write_junit(args.junit, records)
+    from hilbench.reports.outdir import finish_out_dir  # report.html + MCAP
+
+    finish_out_dir(args.out)
+    failed = sum(1 for r in records if not r["passed"])
+    console.print(f"{len(records) - failed} passed, {failed} failed; results in "
+                  f"{args.out / 'results.json'}")
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
+             extra_faults: list[dict], console: Console, live: Any) -> list[dict]:
+    """Run every scenario (repeating degraded real-time runs); results.json after each."""
+    from hilbench.reports.results import reproduce_command, write_results
+    from hilbench.runner import RunOptions, run_scenario
+
+    records: list[dict] = []
     for i, scenario in enumerate(scenarios, 1):
         opts = RunOptions(controller=controller, out_dir=args.out, seed=args.seed,
                           can_backend=args.can_backend, can_channel=args.can,
                           baud=args.baud, zenoh_listen=args.zenoh_listen,
                           zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
                           run_id=args.run_id, ultrasonic=args.ultrasonic,
-                          faults=extra_faults, fault_args=args.fault, clock=args.clock)
+                          faults=extra_faults, fault_args=args.fault, clock=args.clock,
+                          live=live, pace=args.pace)
         discarded: list[dict] = []
         while True:
             with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:
@@ -158,13 +183,4 @@ def cmd_run(args: argparse.Namespace) -> int:
                 console.print(f"     [red]{v.name}[/]: {v.detail}")
         if not result.passed:
             console.print(f"     reproduce: {reproduce_command(record)}")
-    write_junit(args.out / "junit.xml", records)
-    if args.junit is not None:
-        write_junit(args.junit, records)
-    from hilbench.reports.outdir import finish_out_dir  # report.html + MCAP
-
-    finish_out_dir(args.out)
-    failed = sum(1 for r in records if not r["passed"])
-    console.print(f"{len(records) - failed} passed, {failed} failed; results in "
-                  f"{args.out / 'results.json'}")
-    return EXIT_FAILED if failed else EXIT_OK
+    return records

@@ -44,6 +44,7 @@ class RecorderNode(Node):
             samples.append(payload)
 
         ctx.bus.subscribe("**", on_sample)
+        ctx.options["recorded_rows"] = rows  # the live view (hilbench.live) reads them too
         self._written = 0  # rows in the file so far
         self._steps = 0
         self._log: BusLogWriter | None = BusLogWriter(self.path)
