@@ -307,7 +307,8 @@ def run_scenario(
         timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded),
                 "nodes": node_figures, "nice": nice, "can_backend": can_info,
                 "bench_cpu_s": round(_cpu_now() - cpu0, 3),
-                **({"lockstep": lockstep_figures} if lockstep else {})},
+                **({"lockstep": lockstep_figures} if lockstep else {}),
+                **({"pace": opts.pace} if opts.pace is not None else {})},
         wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3),
         faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
     )

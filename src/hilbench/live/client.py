@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import base64
+import contextlib
 import json
 import struct
 import sys
@@ -113,8 +114,9 @@ class LiveClient:
         while True:
             try:
                 return await websockets.connect(self.url, subprotocols=[SUBPROTOCOL],
-                                                max_size=None, open_timeout=5)
-            except (OSError, websockets.InvalidHandshake, asyncio.TimeoutError):
+                                                max_size=None, max_queue=None, open_timeout=5,
+                                                close_timeout=1)
+            except (TimeoutError, OSError, websockets.InvalidHandshake):
                 if time.monotonic() > deadline or self.stop.is_set():
                     raise
                 await asyncio.sleep(0.05)
@@ -134,7 +136,7 @@ class LiveClient:
             while not self.stop.is_set() and (end is None or time.monotonic() < end):
                 try:
                     frame = await asyncio.wait_for(ws.recv(), timeout=0.1)
-                except asyncio.TimeoutError:
+                except TimeoutError:
                     continue
                 if isinstance(frame, str):
                     msg = json.loads(frame)
@@ -203,10 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     client = LiveClient(args.url, topics=set(args.topic) if args.topic else None, keep=False,
                         seconds=args.seconds)
-    try:
+    with contextlib.suppress(KeyboardInterrupt):
         client.run()
-    except KeyboardInterrupt:
-        pass
     print(json.dumps(client.summary()), flush=True)
     return 1 if client.error else 0
 
