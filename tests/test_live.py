@@ -280,8 +280,7 @@ def test_replay_live_plays_the_recorded_run_through_the_server(watched, tmp_path
     client = LiveClient(run.url)
     thread = client.start()
     rc = run.wait()
-    client.stop.set()
-    thread.join(10)
+    thread.join(30)  # it ends when the server closes, once it has read what was sent
     assert rc in (0, 1), "".join(run.stderr)
     states = {round(p["t"] * 1e9): (p["x"], p["y"]) for k, p in iter_samples(_run_dir(out))
               if k == "plant/state"}
@@ -293,9 +292,9 @@ def test_replay_live_plays_the_recorded_run_through_the_server(watched, tmp_path
 
 
 def test_real_time_verdicts_are_unchanged_by_live_clients(bench_built, tmp_path) -> None:
-    plain = _run("run", str(CROSSING), "--out", str(tmp_path / "plain"))
+    plain = _run("run", str(CROSSING), "--out", str(tmp_path / "plain"), "--repeat-degraded", "2")
     assert plain.returncode in (0, 1), plain.stderr
-    run = LiveRun("run", str(CROSSING), "--out", str(tmp_path / "live"))
+    run = LiveRun("run", str(CROSSING), "--out", str(tmp_path / "live"), "--repeat-degraded", "2")
     leaver, late = LiveClient(run.url, keep=False), LiveClient(run.url, keep=False)
     leaving = leaver.start()
     _wait_for(lambda: any(t > 1.0e9 for t in list(leaver.times_ns)))

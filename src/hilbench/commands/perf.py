@@ -14,6 +14,7 @@ TARGETS: dict[str, str] = {
     "vcan": "hilbench.perf.vcan:main",
     "campaign": "hilbench.perf.campaign:main",
     "lockstep": "hilbench.perf.lockstep:main",
+    "live": "hilbench.perf.live:main",
 }
 
 
@@ -22,8 +23,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("target", choices=sorted(TARGETS), help="what to measure")
     p.add_argument("--seconds", type=float, default=None, help="how long to measure")
     p.add_argument("--repeat", type=_positive_int, default=1, metavar="N",
-                   help="lockstep: run each scenario N times and report the fastest run and "
-                        "the median (this VM's speed varies by a third between runs)")
+                   help="lockstep, live: run each scenario N times and report the fastest run "
+                        "and the median (this VM's speed varies by a third between runs)")
     p.set_defaults(func=_run)
 
 

@@ -149,6 +149,14 @@ class LiveServer:
         self._thread = threading.Thread(target=self._run, name="hilbench-live", daemon=True)
         self._thread.start()
 
+    def channel_count(self) -> int:
+        """How many channels the server advertises now."""
+        return 6 + len(self._raw)  # scene, transforms, trail, sonar, events, verdicts + raw
+
+    def subscribed_topics(self) -> set[str]:
+        """The topics some client is subscribed to, as the converter thread has heard."""
+        return {topic for topic, n in list(self._view.subscriptions.items()) if n}
+
     @property
     def url(self) -> str:
         """Where Foxglove connects (Open connection -> Foxglove WebSocket)."""

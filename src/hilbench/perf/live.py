@@ -1,0 +1,114 @@
+"""`hilbench perf live`: what the live view costs a lockstep run, and what it delivers.
+
+The maze's first trial on virtual time against the reference controller, `--repeat`
+times in each of three set-ups, interleaved (this VM's speed drifts, so each round runs
+all three back to back): without `--live`; with the live server and no client; with one
+client subscribed to every channel (hilbench.live.client in a process of its own, as
+Foxglove would be). Prints the wall time and speed-up of each (fastest and median), the
+ratios to the run without `--live`, the bench process's CPU seconds (all its threads: the
+stepping thread, the converter, the SDK's server; medians), which a loaded machine blurs
+less than wall time, and how many messages a second reached the client.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from hilbench.live.server import LiveServer
+from hilbench.nodes.dut import REFERENCE_DUT
+from hilbench.runner import RunOptions, run_scenario
+from hilbench.scenario import BUILTIN_DIR, load_scenario
+
+SETUPS = ("without --live", "--live, no client", "--live, one client (all channels)")
+#: How long the client may take to connect and subscribe before the run starts.
+SUBSCRIBE_TIMEOUT_S = 30.0
+
+
+def _run(path: Path, out: Path, live: LiveServer | None) -> tuple[float, float, float, bool]:
+    """(wall seconds of the run, the bench process's CPU seconds, sim seconds, passed)."""
+    scenario = load_scenario(path)
+    t0 = time.perf_counter()
+    result = run_scenario(scenario, RunOptions(controller=REFERENCE_DUT, out_dir=out,
+                                               clock="lockstep", live=live))
+    return (time.perf_counter() - t0, result.timing["bench_cpu_s"], result.sim_s,
+            result.passed)
+
+
+def _watched_run(path: Path, out: Path) -> dict[str, Any]:
+    """One run with a client process subscribed to everything: wall, sim, what it got."""
+    server = LiveServer(port=0)
+    client = subprocess.Popen([sys.executable, "-m", "hilbench.live.client", server.url],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + SUBSCRIBE_TIMEOUT_S
+        # Every channel subscribed (the client asks for all in one message per
+        # advertisement); a moment more for the last subscriptions to register.
+        while len(server.subscribed_topics()) < server.channel_count():
+            if time.monotonic() > deadline or client.poll() is not None:
+                raise RuntimeError("the live client did not subscribe; see its output")
+            time.sleep(0.02)
+        wall, cpu, sim, passed = _run(path, out, server)
+        delivered = server.delivered
+    finally:
+        server.close()
+        stdout, _ = client.communicate(timeout=60)
+    summary = json.loads(stdout.strip().splitlines()[-1])
+    return {"wall": wall, "cpu": cpu, "sim": sim, "passed": passed, "client": summary,
+            "logged": delivered}
+
+
+def main(args: argparse.Namespace) -> int:
+    """Print the three set-ups' figures; exit 1 if a run failed (its figures mean little)."""
+    path = sorted((BUILTIN_DIR / "maze").glob("*.toml"))[0]
+    repeat = getattr(args, "repeat", 1)
+    walls: dict[str, list[float]] = {s: [] for s in SETUPS}
+    cpus: dict[str, list[float]] = {s: [] for s in SETUPS}
+    sim = 0.0
+    ok = True
+    watched: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="perf-live-") as tmp:
+        out = Path(tmp)
+        for k in range(repeat):
+            wall, cpu, sim, passed = _run(path, out, None)
+            walls[SETUPS[0]].append(wall)
+            cpus[SETUPS[0]].append(cpu)
+            ok &= passed
+            with LiveServer(port=0) as server:
+                wall, cpu, sim, passed = _run(path, out, server)
+            walls[SETUPS[1]].append(wall)
+            cpus[SETUPS[1]].append(cpu)
+            ok &= passed
+            w = _watched_run(path, out)
+            walls[SETUPS[2]].append(w["wall"])
+            cpus[SETUPS[2]].append(w["cpu"])
+            watched.append(w)
+            ok &= w["passed"]
+            print(f"round {k + 1}/{repeat}: " + ", ".join(
+                f"{s} {walls[s][-1]:.2f} s" for s in SETUPS), flush=True)
+    base = min(walls[SETUPS[0]])
+    base_median = statistics.median(walls[SETUPS[0]])
+    print(f"{path.parent.name}/{path.name} in lockstep, {sim:.1f} simulated s, best of "
+          f"{repeat} (median):")
+    base_cpu = statistics.median(cpus[SETUPS[0]])
+    for s in SETUPS:
+        best, median = min(walls[s]), statistics.median(walls[s])
+        cpu = statistics.median(cpus[s])
+        print(f"  {s:<34} wall {best:5.2f} s ({median:5.2f})  {sim / best:5.1f}x real time "
+              f"({sim / median:5.1f}x)  x{best / base:5.3f} the wall time without --live "
+              f"(x{median / base_median:5.3f}); bench CPU {cpu:5.2f} s "
+              f"(x{cpu / base_cpu:5.3f})", flush=True)
+    best_watch = min(watched, key=lambda w: w["wall"])
+    c = best_watch["client"]
+    print(f"  delivered to the client: {c['messages']} messages ({c['bytes'] / 1e6:.1f} MB) "
+          f"in {best_watch['wall']:.2f} s of run = {c['messages'] / best_watch['wall']:.0f} "
+          f"messages/s ({c['messages_per_s']:.0f}/s while they came; the server logged "
+          f"{best_watch['logged']}; {c['channels']} channels, subprotocol {c['subprotocol']})")
+    return 0 if ok else 1
