@@ -349,21 +349,24 @@ class _View:
             note(key, p, False)
 
     def _stream(self, rows: list[tuple[str, Any]], start: int, end: int) -> None:
-        server, note, dumps = self.server, self._note, orjson.dumps
+        server, note = self.server, self._note
+        dumps, option = orjson.dumps, orjson.OPT_SERIALIZE_NUMPY
         raw = server._raw
-        sinks: dict[str, bool] = {}
+        # key -> the channel's log (its Rust side: the Python wrapper's checks cost as much
+        # again), or None when nobody is subscribed to it; asked once a frame.
+        logs: dict[str, Any] = {}
         sent = 0
         for i in range(start, end):
             key, p = rows[i]
             note(key, p, True)
-            live = sinks.get(key)
-            if live is None:
+            log_raw = logs.get(key, False)
+            if log_raw is False:
                 ch = raw.get(key) or server.raw_channel(key, p)
-                live = sinks[key] = ch.has_sinks()
-            if live:
+                log_raw = logs[key] = ch.base.log if ch.has_sinks() else None
+            if log_raw is not None:
                 t = p.get("t") if isinstance(p, dict) else None
-                ns = scene.sim_ns(t) if isinstance(t, int | float) else scene.sim_ns(self.t)
-                raw[key].log(dumps(p, option=orjson.OPT_SERIALIZE_NUMPY), log_time=ns)
+                ns = round(t * 1e9) if isinstance(t, int | float) else round(self.t * 1e9)
+                log_raw(dumps(p, option=option), ns if ns > 0 else 0, None)
                 sent += 1
         server.delivered += sent
 
