@@ -432,9 +432,11 @@ class _View:
         server, feed = self.server, self.feed
         assert feed is not None
         now = time.monotonic()
-        if feed.obstacles:
-            _t, snapshot = feed.obstacles[-1]
-            feed.obstacles.clear()
+        snapshots = feed.obstacles
+        taken = len(snapshots)
+        if taken:
+            _t, snapshot = snapshots[taken - 1]
+            del snapshots[:taken]  # not clear(): one the node appended meanwhile stays
             if snapshot != self.obstacles:
                 self.obstacles = snapshot
                 self.dirty.add("obstacles")

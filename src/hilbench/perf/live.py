@@ -2,12 +2,13 @@
 
 The maze's first trial on virtual time against the reference controller, `--repeat`
 times in each of three set-ups, interleaved (this VM's speed drifts, so each round runs
-all three back to back): without `--live`; with the live server and no client; with one
-client subscribed to every channel (hilbench.live.client in a process of its own, as
-Foxglove would be). Prints the wall time and speed-up of each (fastest and median), the
-ratios to the run without `--live`, the bench process's CPU seconds (all its threads: the
-stepping thread, the converter, the SDK's server; medians), which a loaded machine blurs
-less than wall time, and how many messages a second reached the client.
+all three back to back, each round starting with the next one): without `--live`; with
+the live server and no client; with one client subscribed to every channel
+(hilbench.live.client in a process of its own, as Foxglove would be). Prints the wall
+time and speed-up of each (fastest and median), the ratios to the run without `--live`,
+the bench process's CPU seconds (all its threads: the stepping thread, the converter, the
+SDK's server; medians), which a loaded machine blurs less than wall time, and how many
+messages a second reached the client.
 """
 
 from __future__ import annotations
@@ -77,20 +78,21 @@ def main(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="perf-live-") as tmp:
         out = Path(tmp)
         for k in range(repeat):
-            wall, cpu, sim, passed = _run(path, out, None)
-            walls[SETUPS[0]].append(wall)
-            cpus[SETUPS[0]].append(cpu)
-            ok &= passed
-            with LiveServer(port=0) as server:
-                wall, cpu, sim, passed = _run(path, out, server)
-            walls[SETUPS[1]].append(wall)
-            cpus[SETUPS[1]].append(cpu)
-            ok &= passed
-            w = _watched_run(path, out)
-            walls[SETUPS[2]].append(w["wall"])
-            cpus[SETUPS[2]].append(w["cpu"])
-            watched.append(w)
-            ok &= w["passed"]
+            # Each round starts with another set-up: a run right after another one pays
+            # for its predecessor's leftovers (exiting processes, the page cache).
+            for setup in SETUPS[k % 3:] + SETUPS[:k % 3]:
+                if setup == SETUPS[0]:
+                    wall, cpu, sim, passed = _run(path, out, None)
+                elif setup == SETUPS[1]:
+                    with LiveServer(port=0) as server:
+                        wall, cpu, sim, passed = _run(path, out, server)
+                else:
+                    w = _watched_run(path, out)
+                    wall, cpu, sim, passed = w["wall"], w["cpu"], w["sim"], w["passed"]
+                    watched.append(w)
+                walls[setup].append(wall)
+                cpus[setup].append(cpu)
+                ok &= passed
             print(f"round {k + 1}/{repeat}: " + ", ".join(
                 f"{s} {walls[s][-1]:.2f} s" for s in SETUPS), flush=True)
     base = min(walls[SETUPS[0]])
