@@ -26,14 +26,14 @@ class LiveNode(Node):
 
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
-        server: LiveServer = ctx.options["live"]
-        rows: list[tuple[str, Any]] | None = ctx.options.get("recorded_rows")
+        server: LiveServer = ctx.live
+        rows = ctx.samples
         if rows is None:  # the recorder runs elsewhere: the same list, filled here
             own: list[tuple[str, Any]] = []
             ctx.bus.subscribe("**", lambda key, payload: own.append((key, payload)))
             rows = own
         chair = ctx.scenario.chair
-        self.world = ctx.options.get("world")
+        self.world = ctx.shared_world()
         self.feed = RunFeed(
             run_id=ctx.bus.prefix.split("/", 1)[-1], scenario=ctx.scenario.name,
             seed=ctx.seed, chair_length=chair.length, chair_width=chair.width,

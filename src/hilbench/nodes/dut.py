@@ -1,4 +1,6 @@
-"""DUT launcher (DESIGN 4.3): starts the unmodified controller binary from a template.
+"""DUT launcher: starts the unmodified controller binary from a template.
+
+The launch contract is docs/contracts/dut-launch.md.
 
 Standard input is closed; standard output and error go to the run's folder.
 A DUT that exits during the run is a verdict (DUT_EXITED), not a bench error.
@@ -44,9 +46,25 @@ def render_command(template: str, can: str, ultrasonic: str, baud: int) -> list[
     exe = argv[0]
     found = shutil.which(exe) if os.sep not in exe else (exe if os.access(exe, os.X_OK) else None)
     if found is None:
-        hint = " (build it with `make -C firmware_stub`)" if "firmware_stub" in exe else ""
+        hint = " (build it with `make` in the repository)" if "hilbench" in exe else ""
         raise DutCommandError(f"--controller: command not found or not executable: {exe}{hint}")
     return argv
+
+
+def resolve_against(template: str, base_dir: Path) -> str:
+    """`template` with a relative program path (`./ctl`, `build/ctl`) made absolute.
+
+    A controller named in a user's file is relative to that file, wherever the bench runs
+    from; a bare name (`my-ctl`) is still looked up on PATH, and placeholders stay as they are.
+    """
+    try:
+        words = shlex.split(template)
+    except ValueError:
+        return template  # render_command reports the quoting error with the option's name
+    if not words or os.sep not in words[0] or os.path.isabs(words[0]):
+        return template
+    words[0] = str((base_dir / words[0]).resolve())
+    return shlex.join(words)
 
 
 def describe_exit(returncode: int) -> str:
@@ -79,23 +97,19 @@ class DutNode(Node):
         super().start(ctx)
         if self.template is None:
             return
-        self.argv = render_command(self.template, ctx.can_channel, ctx.options["pty_path"],
+        self.argv = render_command(self.template, ctx.can_channel, ctx.pty_path or "",
                                    ctx.baud)
         self.stdout = open(ctx.run_dir / "dut.stdout", "wb")  # noqa: SIM115 (closed in stop)
         self.stderr = open(ctx.run_dir / "dut.stderr", "wb")  # noqa: SIM115
         (ctx.run_dir / "dut.cmd").write_text(shlex.join(self.argv) + "\n")
         env = ctx.can.child_env(dict(os.environ)) if ctx.can is not None else dict(os.environ)
-        # Lockstep (src/hilbench/lockstep): the DUT's clocks and waits go on the run's virtual time.
-        clock = ctx.options.get("clock")
-        lockstep = getattr(clock, "mode", "realtime") == "lockstep"
-        if lockstep:
-            env = clock.child_env(env, serial_path=ctx.options["pty_path"])
+        # On lockstep the DUT's clocks and waits go on the run's virtual time.
+        env = ctx.clock.dut_env(env, serial_path=ctx.pty_path)
         self.proc = subprocess.Popen(
             self.argv, stdin=subprocess.DEVNULL, stdout=self.stdout, stderr=self.stderr,
             env=env, start_new_session=True,
         )
-        if lockstep:
-            clock.adopt_dut(self.proc)
+        ctx.clock.adopt_dut(self.proc)
 
     def step(self, t: float) -> None:
         if self.proc is None or self.exited_at is not None:
