@@ -376,3 +376,12 @@ def test_laser_scan_decodes_with_foxglove_schema() -> None:
     assert math.isinf(decoded.ranges[1])
     assert decoded.end_angle - decoded.start_angle == pytest.approx(math.radians(330))
 
+
+
+def test_live_binds_to_loopback_unless_zenoh_listens_beyond_it() -> None:
+    from hilbench.live.server import LOOPBACK, live_host
+
+    assert live_host([]) == LOOPBACK
+    assert live_host(["tcp/127.0.0.1:7447", "tcp/localhost:7448"]) == LOOPBACK
+    assert live_host(["tcp/0.0.0.0:7447"]) == "0.0.0.0"
+    assert live_host(["tcp/[::]:7447"]) == "::"

@@ -146,6 +146,7 @@ class LiveServer:
         self.port = self.server.port
         self._view = _View(self)
         self.delivered = 0  # messages logged while someone was subscribed
+        self.converter_cpu_s = 0.0  # CPU seconds the converter thread has used so far
         self._thread = threading.Thread(target=self._run, name="hilbench-live", daemon=True)
         self._thread.start()
 
@@ -220,6 +221,7 @@ class LiveServer:
                 view.frame()
             except Exception:  # the view must never take the run down with it
                 log.exception("live view: a frame failed; carrying on")
+            self.converter_cpu_s = time.thread_time()
 
     def _handle(self, note: tuple[Any, ...]) -> bool:
         view = self._view
@@ -299,16 +301,15 @@ class _View:
             self.drain(time.monotonic() + END_FLUSH_S)
         payload = {"t": t_end, "run_id": feed.run_id, "scenario": feed.scenario,
                    "seed": feed.seed, "passed": passed, "verdicts": verdicts}
-        ns = scene.sim_ns(t_end)
-        self.server.verdicts.log(orjson.dumps(payload), log_time=ns)
+        if self.server.verdicts.has_sinks():
+            self.server.verdicts.log(orjson.dumps(payload), log_time=scene.sim_ns(t_end))
+            self.server.delivered += 1
         for v in verdicts:
             self._log(t_end, f"verdict {v['name']}: {'PASS' if v['passed'] else 'FAIL'} "
                              f"{v.get('detail', '')}",
                       LogLevel.Info if v["passed"] else LogLevel.Error)
         self._log(t_end, f"run {feed.run_id}: {'PASSED' if passed else 'FAILED'}",
                   LogLevel.Info if passed else LogLevel.Error)
-        if self.watching:
-            self.server.delivered += len(verdicts) + 2
 
     # ---- frames ----
 

@@ -33,14 +33,24 @@ SETUPS = ("without --live", "--live, no client", "--live, one client (all channe
 SUBSCRIBE_TIMEOUT_S = 30.0
 
 
+#: What the live view itself spent in runs without a client: its node's steps (wall, in
+#: the stepping thread) and its converter thread's CPU.
+_idle_costs: list[tuple[float, float]] = []
+
+
 def _run(path: Path, out: Path, live: LiveServer | None) -> tuple[float, float, float, bool]:
     """(wall seconds of the run, the bench process's CPU seconds, sim seconds, passed)."""
     scenario = load_scenario(path)
+    converter0 = live.converter_cpu_s if live is not None else 0.0
     t0 = time.perf_counter()
     result = run_scenario(scenario, RunOptions(controller=REFERENCE_DUT, out_dir=out,
                                                clock="lockstep", live=live))
-    return (time.perf_counter() - t0, result.timing["bench_cpu_s"], result.sim_s,
-            result.passed)
+    wall = time.perf_counter() - t0
+    if live is not None and not live.subscribed_topics():
+        time.sleep(0.6)  # the converter's CPU clock is read each time it wakes (<= 0.5 s)
+        node_s = result.timing["lockstep"]["node_s"].get("live", 0.0)
+        _idle_costs.append((node_s, live.converter_cpu_s - converter0))
+    return wall, result.timing["bench_cpu_s"], result.sim_s, result.passed
 
 
 def _watched_run(path: Path, out: Path) -> dict[str, Any]:
@@ -107,10 +117,22 @@ def main(args: argparse.Namespace) -> int:
               f"({sim / median:5.1f}x)  x{best / base:5.3f} the wall time without --live "
               f"(x{median / base_median:5.3f}); bench CPU {cpu:5.2f} s "
               f"(x{cpu / base_cpu:5.3f})", flush=True)
+    node_s, converter_s = (statistics.median(x) for x in zip(*_idle_costs, strict=True))
+    print(f"  --live without a client spent {node_s * 1e3:.1f} ms in its node's steps and "
+          f"{converter_s * 1e3:.1f} ms of converter CPU in the run (medians): "
+          f"{(node_s + converter_s) / base * 100:.2f}% of the run's best wall time")
     best_watch = min(watched, key=lambda w: w["wall"])
     c = best_watch["client"]
     print(f"  delivered to the client: {c['messages']} messages ({c['bytes'] / 1e6:.1f} MB) "
           f"in {best_watch['wall']:.2f} s of run = {c['messages'] / best_watch['wall']:.0f} "
           f"messages/s ({c['messages_per_s']:.0f}/s while they came; the server logged "
           f"{best_watch['logged']}; {c['channels']} channels, subprotocol {c['subprotocol']})")
+    # What watching costs the bench process per message, and so at --pace 1 (a person
+    # watching in real time), where every sample goes out.
+    extra_cpu = statistics.median(cpus[SETUPS[2]]) - base_cpu
+    per_message = extra_cpu / max(c["messages"], 1)
+    per_sim_s = c["messages"] / max(sim, 1e-9)
+    print(f"  the bench's extra CPU with the client: {extra_cpu:.2f} s = "
+          f"{per_message * 1e6:.0f} us a message; at --pace 1 ({per_sim_s:.0f} messages a "
+          f"sim second) that is {per_message * per_sim_s * 100:.1f}% of one core")
     return 0 if ok else 1
