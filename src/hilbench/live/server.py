@@ -62,6 +62,8 @@ TRAIL_MAX_POINTS = 4000
 MAX_LAG_ROWS = 4000
 #: At a run's end the converter gets this long (wall seconds) to publish what is left.
 END_FLUSH_S = 2.0
+#: How long a server with subscribers stays up after its last message (wall seconds).
+STOP_GRACE_S = 0.5
 #: The drawn state is re-sent this often (wall seconds) for panels that came in late.
 RESEND_S = 2.0
 LOG_NAME = "hilbench"
@@ -180,6 +182,10 @@ class LiveServer:
         """Publish what is queued (up to END_FLUSH_S), then stop the thread and the server."""
         self._notes.put(("stop",))
         self._thread.join(timeout=END_FLUSH_S + 5.0)
+        if self._view.watching:
+            # The SDK's server drops what its clients' queues still hold when it stops (the
+            # last run's verdicts, logged a moment ago): give them time to go out.
+            time.sleep(STOP_GRACE_S)
         with contextlib.suppress(Exception):
             self.server.stop()
 
@@ -292,8 +298,9 @@ class _View:
         self._reset_state()
         feed.watching = self.watching
         self._log(0.0, f"run {feed.run_id}: {feed.scenario} (seed {feed.seed}) started")
-        if self.watching:
+        if self.watching and self.server.scene.has_sinks():
             self.server.scene.log(scene.clear_scene(0.0), log_time=0)
+            self.server.delivered += 1
 
     def finish(self, feed: RunFeed, verdicts: list[dict[str, Any]], passed: bool,
                t_end: float) -> None:
