@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -23,6 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import hilbench
 from hilbench.live.server import LiveServer
 from hilbench.nodes.dut import REFERENCE_DUT
 from hilbench.runner import RunOptions, run_scenario
@@ -56,8 +58,12 @@ def _run(path: Path, out: Path, live: LiveServer | None) -> tuple[float, float, 
 def _watched_run(path: Path, out: Path) -> dict[str, Any]:
     """One run with a client process subscribed to everything: wall, sim, what it got."""
     server = LiveServer(port=0)
+    # This very package in the client's interpreter, wherever it was imported from.
+    here = str(Path(hilbench.__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        p for p in (here, os.environ.get("PYTHONPATH")) if p)}
     client = subprocess.Popen([sys.executable, "-m", "hilbench.live.client", server.url],
-                              stdout=subprocess.PIPE, text=True)
+                              stdout=subprocess.PIPE, text=True, env=env)
     try:
         deadline = time.monotonic() + SUBSCRIBE_TIMEOUT_S
         # Every channel subscribed (the client asks for all in one message per
