@@ -37,6 +37,10 @@ class RunContext:
     limits: Limits | None = None  # the admissible (v, w) the driver models see
     world: World | None = None  # shared by this process's nodes: see shared_world()
     faults: Channels = field(default_factory=Channels)
+    #: The recorder's list of every (key, payload) it took, in bus order, once it has started:
+    #: the live view reads it rather than subscribing again.
+    samples: list[tuple[str, Any]] | None = None
+    live: Any = None  # the hilbench.live.server.LiveServer to show the run on (--live)
 
     def shared_world(self) -> World:
         """The run's world, one object for every node of this process (made on first use)."""
