@@ -28,6 +28,7 @@ from hilbench.bus import RunBus, run_prefix, zenoh_config
 from hilbench.clock import Clock, RealTimeClock
 from hilbench.drivers.base import Limits
 from hilbench.faults.base import Channels
+from hilbench.live.pace import Pace, paced
 from hilbench.nodes.base import Node, RunContext
 from hilbench.nodes.can_nodes import CanMonitorNode, JoystickNode, PowerModuleNode
 from hilbench.nodes.driver_node import DriverNode
@@ -62,8 +63,9 @@ HOTPLUG_LINK = "ultrasonic.tty"
 
 #: Node names, in the order they are stepped within one instant.
 # What the DUT sees (CAN, serial) goes first so its timing jitters least.
+# The live view (only with --live) follows the recorder, whose samples it shows.
 NODE_ORDER = ("dut", "faults", "driver", "joystick", "power_module", "ultrasonic", "plant",
-              "world", "can_monitor", "recorder")
+              "world", "can_monitor", "recorder", "live")
 
 
 @dataclass
@@ -83,6 +85,8 @@ class RunOptions:
     faults: Sequence[Mapping[str, Any]] = ()  # extra faults (the CLI's --fault), as tables
     fault_args: Sequence[str] = ()  # the same faults as typed, to reproduce the run
     clock: str = "realtime"  # "realtime" | "lockstep" (virtual time, src/hilbench/lockstep)
+    live: Any = None  # a hilbench.live.server.LiveServer to show the run on (--live)
+    pace: float | None = None  # lockstep: sim time at most this many times the wall clock
 
 
 @dataclass
@@ -133,6 +137,11 @@ def make_nodes(names: Sequence[str], dut_template: str | None,
 
         return FaultNode()
 
+    def live_node() -> Node:
+        from hilbench.live.node import LiveNode
+
+        return LiveNode()
+
     factories: dict[str, Callable[[], Node]] = {
         "dut": lambda: DutNode(dut_template),
         "faults": fault_node,
@@ -144,6 +153,7 @@ def make_nodes(names: Sequence[str], dut_template: str | None,
         "ultrasonic": ultrasonic_node,
         "can_monitor": CanMonitorNode,
         "recorder": RecorderNode,
+        "live": live_node,
     }
     return [factories[n]() for n in NODE_ORDER if n in names]
 
@@ -197,7 +207,7 @@ def run_scenario(
     clock: Clock = RealTimeClock()
     fault_specs = [*scenario.faults, *opts.faults]
     names = [n for n in NODE_ORDER if n not in opts.remote_nodes
-             and (n != "faults" or fault_specs)]
+             and (n != "faults" or fault_specs) and (n != "live" or opts.live is not None)]
     nodes = make_nodes(names, opts.controller, opts.ultrasonic)
     nice = raise_priority()
     # Python's default 5 ms GIL switch interval lets a callback thread (Zenoh, python-can)
@@ -230,8 +240,9 @@ def run_scenario(
         ctx = RunContext(bus=bus, run_dir=run_dir, scenario=scenario, seed=seed,
                          faults=fault_channels(fault_specs, seed),
                          can_channel=channel, can=can_setup, pty_master=master, baud=opts.baud,
-                         pty_path=slave_path, port=port, clock=clock, limits=chair_limits(scenario),
-                         world=World(scenario.obstacles))
+                         pty_path=slave_path, port=port, clock=clock,
+                         limits=chair_limits(scenario), world=World(scenario.obstacles),
+                         live=opts.live)
         dut = next((n for n in nodes if isinstance(n, DutNode)), None)
         started: list[Node] = []
         # In real time the DUT starts first: its exec and start-up overlap the bench's (the
@@ -255,7 +266,7 @@ def run_scenario(
             gc.disable()
             try:
                 sim_end, ended = _step_loop(nodes, clock, scenario, fault_specs, dut, bus,
-                                            progress)
+                                            progress, opts.pace)
             finally:
                 gc.enable()
             bus.put(keys.RUN_EVENT, {"t": round(sim_end, 6), "event": "end"})
@@ -272,6 +283,7 @@ def run_scenario(
         series = dict(recorder.series)
         node_figures = {n.name: f for n in nodes if n in started and (f := n.figures())}
         lockstep_figures = clock.describe()
+        live_feed = next((n.feed for n in nodes if n.name == "live" and n in started), None)
     # Judge the run as it was: the scenario's faults and the command line's together.
     judged = dataclasses.replace(scenario, faults=tuple(fault_specs))
     verdicts = judge(series, judged)
@@ -291,6 +303,10 @@ def run_scenario(
         verdicts.append(Verdict("timing", False,
                                 f"TIMING_DEGRADED: the bench fell behind real time in "
                                 f"{', '.join(degraded)}", {"nodes": degraded}))
+    if live_feed is not None:
+        opts.live.end_run(live_feed, [{"name": v.name, "passed": v.passed, "detail": v.detail}
+                                      for v in verdicts],
+                          all(v.passed for v in verdicts), sim_end)
     return RunResult(
         scenario=scenario.name, scenario_path=str(scenario.path), seed=seed,
         dut=opts.controller or "external",
@@ -298,7 +314,8 @@ def run_scenario(
         timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded),
                 "nodes": node_figures, "nice": nice, "can_backend": can_info,
                 "bench_cpu_s": round(_cpu_now() - cpu0, 3),
-                **({"lockstep": lockstep_figures} if lockstep else {})},
+                **({"lockstep": lockstep_figures} if lockstep else {}),
+                **({"pace": opts.pace} if opts.pace is not None else {})},
         wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3), ended=ended,
         faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
     )
@@ -339,9 +356,11 @@ def _wait_for_remote_nodes(bus: RunBus, names: Sequence[str], timeout: float = 6
 
 def _step_loop(nodes: Sequence[Node], clock: Clock, scenario: Scenario,
                fault_specs: Sequence[Mapping[str, Any]], dut: DutNode | None, bus: RunBus,
-               progress: Callable[[float], None] | None) -> tuple[float, str]:
+               progress: Callable[[float], None] | None,
+               pace: float | None = None) -> tuple[float, str]:
     """Step every node on its period until the scenario's duration, or until the run ends
-    sooner (the DUT exited, a collision, the outcome decided); returns (end time, why)."""
+    sooner (the DUT exited, a collision, the outcome decided); returns (end time, why).
+    With `pace`, sim time runs at most that many times as fast as the wall clock."""
     ticks = round(scenario.duration / TICK_S)
     world = next((n for n in nodes if isinstance(n, WorldNode)), None)
     driver = next((n for n in nodes if isinstance(n, DriverNode)), None)
@@ -351,7 +370,8 @@ def _step_loop(nodes: Sequence[Node], clock: Clock, scenario: Scenario,
     # settles after a node that feeds the DUT, until the DUT has taken that input.
     plan = [(n.name, n.step, max(1, round(n.period / TICK_S)), clock.settles_after(n.name))
             for n in nodes]
-    note_step, wait_until, put, settle = clock.note_step, clock.wait_until, bus.put, clock.settle
+    note_step, put, settle = clock.note_step, bus.put, clock.settle
+    wait_until = paced(clock.wait_until, Pace(pace) if pace is not None else None)
     clock.start()
     t = 0.0
     for k in range(ticks + 1):
