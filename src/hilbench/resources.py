@@ -20,15 +20,12 @@ SCENARIOS_DIR = PACKAGE_DIR / "scenarios"
 CAMPAIGNS_DIR = PACKAGE_DIR / "campaigns"
 FMU_PATH = DATA_DIR / "wheelchair.fmu"
 REFERENCE_CONTROLLER_PATH = DATA_DIR / "bin" / "wheelchair-assist"
-<<<<<<< HEAD
 #: The ultrasonic ring board's ATmega2560 image and the simavr program that runs it as a
 #: node (`--ultrasonic simavr`); `make` copies them in when avr-gcc and libsimavr-dev exist.
 RING_IMAGE_PATH = DATA_DIR / "avr" / "ultrasonic_ring.elf"
 RING_SIMAVR_PATH = DATA_DIR / "bin" / "ring_simavr"
-=======
 #: The Foxglove layout for `hilbench run --live` (Foxglove: Layouts -> Import from file).
 LIVE_LAYOUT_PATH = PACKAGE_DIR / "live" / "layout.json"
->>>>>>> main
 
 BUILD_HINT = "run `make` in the repository (or reinstall the wheel) to build it"
 
