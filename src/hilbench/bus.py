@@ -47,7 +47,7 @@ def zenoh_config(
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/gossip/enabled", "false" if not connect else "true")
+    conf.insert_json5("scouting/gossip/enabled", "true" if connect and mode == "peer" else "false")
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     return conf

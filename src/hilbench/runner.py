@@ -25,7 +25,7 @@ from typing import Any
 import zenoh
 
 from hilbench import bus as keys
-from hilbench.bus import RunBus, run_prefix, zenoh_config
+from hilbench.bus import RunBus, run_prefix
 from hilbench.clock import Clock, RealTimeClock
 from hilbench.drivers.base import Limits
 from hilbench.faults.base import Channels
@@ -40,6 +40,7 @@ from hilbench.nodes.world_node import WorldNode
 from hilbench.oracles import Verdict, judge, metrics
 from hilbench.plant.fmu import ChairModel
 from hilbench.scenario import Scenario
+from hilbench.security.zenoh_tls import runner_session_config
 from hilbench.vcan.backend import open_can
 from hilbench.world.geometry import World
 
@@ -79,6 +80,7 @@ class RunOptions:
     faults: Sequence[Mapping[str, Any]] = ()  # extra faults (the CLI's --fault), as tables
     fault_args: Sequence[str] = ()  # the same faults as typed, to reproduce the run
     clock: str = "realtime"  # "realtime" | "lockstep" (virtual time, src/hilbench/lockstep)
+    tls_dir: Path | None = None  # mTLS + access control (src/hilbench/security)
 
 
 @dataclass
@@ -211,8 +213,8 @@ def run_scenario(
         master, slave, slave_path = _open_pty(opts.baud)
         stack.callback(os.close, master)
         stack.callback(os.close, slave)
-        session = stack.enter_context(zenoh.open(zenoh_config(opts.zenoh_listen,
-                                                              opts.zenoh_connect)))
+        session = stack.enter_context(zenoh.open(runner_session_config(
+            opts.zenoh_listen, opts.zenoh_connect, opts.tls_dir, run_id, opts.remote_nodes)))
         if lockstep:
             from hilbench.lockstep.seam import open_lockstep
 

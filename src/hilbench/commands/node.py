@@ -15,10 +15,13 @@ from pathlib import Path
 import zenoh
 
 from hilbench import bus as keys
-from hilbench.bus import RunBus, run_prefix, zenoh_config
+from hilbench.bus import RunBus, run_prefix
 from hilbench.errors import BadInput
 from hilbench.nodes.base import RunContext
 from hilbench.scenario import ScenarioError, load_scenario
+from hilbench.security.certs import node_role
+from hilbench.security.options import add_network_security, check_network
+from hilbench.security.zenoh_tls import node_session_config
 
 #: Nodes that need neither the run's CAN interface nor its pty, so they can live anywhere.
 REMOTE_CAPABLE = ("driver", "plant", "world")
@@ -32,8 +35,10 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", type=Path, required=True, help="the run's scenario file")
     p.add_argument("--run-id", required=True, help="the run's id (its key prefix hil/<id>)")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="Zenoh endpoint of the runner, e.g. tcp/127.0.0.1:7447")
+                   help="Zenoh endpoint of the runner, e.g. tcp/127.0.0.1:7447 (or "
+                        "tls/HOST:PORT with --tls)")
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    add_network_security(p)
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--out", type=Path, default=Path("out/node"), help="scratch folder")
     p.add_argument("--timeout", type=float, default=60.0,
@@ -49,11 +54,14 @@ def cmd_node(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
     except ScenarioError as exc:
         raise BadInput(str(exc)) from None
+    check_network(args, args.listen, args.connect, node_role(args.name), "--listen",
+                  "--connect")
     seed = scenario.seed if args.seed is None else args.seed
     args.out.mkdir(parents=True, exist_ok=True)
     (node,) = make_nodes([args.name], None)
     every = max(1, round(node.period / TICK_S))
-    with zenoh.open(zenoh_config(args.listen, args.connect)) as session:
+    conf = node_session_config(args.listen, args.connect, args.tls, args.run_id, args.name)
+    with zenoh.open(conf) as session:
         bus = RunBus(session, run_prefix(args.run_id))
         ticks: queue.SimpleQueue[tuple[str, dict]] = bus.queue(keys.CLOCK)
         events = bus.queue(keys.RUN_EVENT)

@@ -11,6 +11,8 @@ from rich.console import Console
 from hilbench.commands import options
 from hilbench.errors import EXIT_FAILED, EXIT_OK, BadInput
 from hilbench.scenario import ScenarioError, discover, load_scenario
+from hilbench.security.certs import RUNNER_ROLE
+from hilbench.security.options import add_network_security, check_network, network_record
 
 if TYPE_CHECKING:
     from hilbench.runner import RunResult
@@ -38,6 +40,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
     p.add_argument("--remote-node", action="append", default=[], metavar="NAME",
                    help="a node that another process runs (`hilbench node NAME`)")
+    add_network_security(p)
     p.add_argument("--run-id", default=None, help="fix the run's Zenoh key prefix hil/<id>")
     p.add_argument("--fault", action="append", default=[], metavar="KIND:TARGET@START+DUR,k=v",
                    help="add a fault to every run (see src/hilbench/faults/README.md)")
@@ -113,6 +116,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.repeat_degraded < 0:
         raise BadInput(f"--repeat-degraded {args.repeat_degraded}: give 0 (never) or more")
     _check_ultrasonic(args.ultrasonic)
+    check_network(args, args.zenoh_listen, args.zenoh_connect, RUNNER_ROLE,
+                  "--zenoh-listen", "--zenoh-connect")
     extra_faults = _faults(args, scenarios)
     controller = None if args.controller == "external" else args.controller
     if controller is not None:
@@ -130,7 +135,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                           baud=args.baud, zenoh_listen=args.zenoh_listen,
                           zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
                           run_id=args.run_id, ultrasonic=args.ultrasonic,
-                          faults=extra_faults, fault_args=args.fault, clock=args.clock)
+                          faults=extra_faults, fault_args=args.fault, clock=args.clock,
+                          tls_dir=args.tls)
         discarded: list[dict] = []
         while True:
             with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:
@@ -147,6 +153,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                           f"real time (max {discarded[-1]['max_ms']:.0f} ms late); repeating "
                           f"({len(discarded)}/{repeats})")
         record = result.as_record()
+        record["network"] = network_record(args, args.zenoh_listen, args.zenoh_connect)
         if discarded:
             record["degraded_attempts"] = discarded
         records.append(record)

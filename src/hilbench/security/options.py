@@ -1,0 +1,44 @@
+"""`--tls DIR` and `--insecure-network`, shared by `run`, `node` and `campaign`."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from hilbench.errors import BadInput
+from hilbench.security.endpoints import check_endpoints
+from hilbench.security.zenoh_tls import TlsIdentity
+
+
+def add_network_security(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--tls", type=Path, default=None, metavar="DIR",
+                        help="mutual TLS with the lab's certificates in DIR (`hilbench certs "
+                             "DIR`); endpoints are then tls/HOST:PORT")
+    parser.add_argument("--insecure-network", action="store_true",
+                        help="allow plaintext endpoints on non-loopback addresses (anyone on "
+                             "that network can read and inject samples); recorded in results")
+
+
+def check_network(args: argparse.Namespace, listen: Iterable[str], connect: Iterable[str],
+                  role: str, listen_flag: str, connect_flag: str) -> None:
+    """Exit 2 (BadInput) on endpoints that would open the run to the network unprotected."""
+    problems = check_endpoints(list(listen), list(connect), tls=args.tls is not None,
+                               insecure_network=args.insecure_network,
+                               listen_flag=listen_flag, connect_flag=connect_flag)
+    if args.tls is not None:
+        missing = TlsIdentity(args.tls, role).missing()
+        if missing:
+            problems.append(f"--tls {args.tls}: {', '.join(p.name for p in missing)} missing "
+                            f"(make them with `hilbench certs {args.tls}`; this process "
+                            f"presents the {role} certificate)")
+    if problems:
+        raise BadInput("; ".join(problems))
+
+
+def network_record(args: argparse.Namespace, listen: Iterable[str],
+                   connect: Iterable[str]) -> dict[str, Any]:
+    """What results.json keeps of how the run's bus was exposed."""
+    return {"tls": args.tls is not None, "insecure_network": bool(args.insecure_network),
+            "listen": list(listen), "connect": list(connect)}
