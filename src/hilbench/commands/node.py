@@ -18,7 +18,7 @@ from hilbench import bus as keys
 from hilbench.bus import RunBus, run_prefix
 from hilbench.errors import BadInput
 from hilbench.nodes.base import RunContext
-from hilbench.scenario import ScenarioError, load_scenario
+from hilbench.scenario import Scenario, ScenarioError, load_scenario
 from hilbench.security.certs import node_role
 from hilbench.security.options import add_network_security, check_network
 from hilbench.security.zenoh_tls import node_session_config
@@ -46,9 +46,17 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_node)
 
 
-def cmd_node(args: argparse.Namespace) -> int:
-    from hilbench.runner import chair_limits, make_nodes
+def node_context(bus: RunBus, out: Path, scenario: Scenario, seed: int) -> RunContext:
+    """What a node away from the runner gets: the bus and the scenario, no CAN, no pty."""
+    from hilbench.runner import chair_limits
     from hilbench.world.geometry import World
+
+    return RunContext(bus=bus, run_dir=out, scenario=scenario, seed=seed,
+                      limits=chair_limits(scenario), world=World(scenario.obstacles))
+
+
+def cmd_node(args: argparse.Namespace) -> int:
+    from hilbench.runner import make_nodes
 
     try:
         scenario = load_scenario(args.scenario)
@@ -65,8 +73,7 @@ def cmd_node(args: argparse.Namespace) -> int:
         bus = RunBus(session, run_prefix(args.run_id))
         ticks: queue.SimpleQueue[tuple[str, dict]] = bus.queue(keys.CLOCK)
         events = bus.queue(keys.RUN_EVENT)
-        ctx = RunContext(bus=bus, run_dir=args.out, scenario=scenario, seed=seed,
-                         limits=chair_limits(scenario), world=World(scenario.obstacles))
+        ctx = node_context(bus, args.out, scenario, seed)
         node.start(ctx)
         try:
             deadline = time.monotonic() + args.timeout

@@ -14,6 +14,7 @@ TARGETS: dict[str, str] = {
     "vcan": "hilbench.perf.vcan:main",
     "campaign": "hilbench.perf.campaign:main",
     "lockstep": "hilbench.perf.lockstep:main",
+    "remote": "hilbench.perf.remote:main",
 }
 
 
