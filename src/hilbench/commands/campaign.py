@@ -20,6 +20,7 @@ from rich.table import Table
 
 from hilbench.commands import options
 from hilbench.errors import EXIT_FAILED, EXIT_OK, BadInput
+from hilbench.security.options import add_network_security, check_scheduler, dask_security
 
 SUMMARY_FILE = "summary.json"
 
@@ -31,6 +32,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                    help="runs side by side on this machine (default 2)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
                    help="run on an existing Dask distributed cluster instead")
+    add_network_security(p)
     p.add_argument("--launcher", choices=("fork", "exec"), default=None,
                    help="how a run process starts: forked from a warm fork server (default "
                         "with --workers) or a fresh interpreter (default, and the only choice, "
@@ -74,16 +76,17 @@ def _load(args: argparse.Namespace):
     return campaign
 
 
-def _executor(address: str | None) -> Executor | None:
+def _executor(address: str | None, args: argparse.Namespace) -> Executor | None:
     if address is None:
         return None
+    check_scheduler(args, address)
     try:
         from distributed import Client
     except ImportError:
         raise BadInput("--scheduler needs dask.distributed: pip install 'dask[distributed]'"
                        ) from None
     try:
-        client = Client(address, timeout="10s")
+        client = Client(address, timeout="10s", security=dask_security(args.tls))
     except (OSError, TimeoutError) as exc:
         raise BadInput(f"--scheduler {address}: cannot reach the Dask scheduler ({exc}); "
                        f"start one with `dask scheduler` and workers with `dask worker "
@@ -131,7 +134,7 @@ def _run(campaign, args: argparse.Namespace, out: Path, console: Console) -> Non
     from hilbench.campaign.store import StoreMismatch
 
     _launcher(args)  # a bad combination exits 2 before anything starts
-    executor = _executor(args.scheduler)
+    executor = _executor(args.scheduler, args)
     tally = {"fail": 0, "crashed": 0}
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("[red]{task.fields[fail]} failing[/] {task.fields[crashed]} crashed"),

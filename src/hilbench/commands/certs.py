@@ -19,6 +19,9 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                    help="issue hilbench-node-NAME (default: plant, driver, world)")
     p.add_argument("--observer", action="store_true",
                    help="also issue hilbench-observer (may watch a run, publishes nothing)")
+    p.add_argument("--dask", action="store_true",
+                   help="also issue hilbench-campaign and hilbench-dask (campaign --tls with a "
+                        "Dask scheduler and workers)")
     p.add_argument("--host", action="append", default=[], metavar="NAME|IP",
                    help="subject alternative names for every certificate (optional: peers "
                         "check the role, not the host name)")
@@ -49,6 +52,10 @@ def cmd_certs(args: argparse.Namespace) -> int:
     roles = [certs.RUNNER_ROLE, *(certs.node_role(n) for n in nodes)]
     if args.observer:
         roles.append(certs.OBSERVER_ROLE)
+    if args.dask:
+        from hilbench.security.options import CAMPAIGN_ROLE, DASK_ROLE
+
+        roles += [CAMPAIGN_ROLE, DASK_ROLE]
     for role in roles:
         path = certs.issue(authority, args.dir, role, hosts=args.host, days=args.days)
         print(f"{role}: {path} + {certs.key_file(args.dir, role).name} (mode 0600)")
