@@ -75,15 +75,18 @@ class _Intruders:
             "observer": _session(endpoint, lab, certs.OBSERVER_ROLE),
         }
         self.heard = {name: 0 for name in self.sessions}
-        self.subs = [s.declare_subscriber(f"hil/{run_id}/**", lambda _s, n=name: self._hear(n))
+        self.subs = [s.declare_subscriber(f"hil/{run_id}/**",
+                                          lambda smp, n=name: self._hear(n, smp))
                      for name, s in self.sessions.items()]
         self.prefix = f"hil/{run_id}"
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._forge, daemon=True)
         self._thread.start()
 
-    def _hear(self, name: str) -> None:
-        self.heard[name] += 1
+    def _hear(self, name: str, sample: zenoh.Sample) -> None:
+        # A session hears its own forgeries locally: only the run's samples count.
+        if FORGED.encode() not in sample.payload.to_bytes():
+            self.heard[name] += 1
 
     def _forge(self) -> None:
         # Far away, crashed, full speed: any of these reaching the run would change it.
@@ -105,7 +108,14 @@ class _Intruders:
             k += 1
 
     def peers(self) -> dict[str, int]:
-        return {name: len(list(s.info.peers_zid())) for name, s in self.sessions.items()}
+        """Links each session has, once the valid certificates have theirs (or 20 s)."""
+        deadline = time.monotonic() + 20.0
+        while True:
+            links = {name: len(list(s.info.peers_zid())) for name, s in self.sessions.items()}
+            if (links["observer"] and links["wrong role (driver)"]) or (
+                    time.monotonic() > deadline):
+                return links
+            time.sleep(0.2)
 
     def close(self) -> None:
         self._stop.set()
@@ -121,8 +131,8 @@ def _split_with_intruders(lab: Path, out: Path) -> tuple[dict, str, dict, dict]:
     time.sleep(4.0)  # the runner listens and the nodes have joined
     intruders = _Intruders(lab, f"tls/127.0.0.1:{port}", run_id)
     try:
-        time.sleep(3.0)
         peers = intruders.peers()
+        time.sleep(2.0)
         run, err = split.finish()
     finally:
         intruders.close()
