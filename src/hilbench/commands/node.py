@@ -68,8 +68,16 @@ def cmd_node(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     (node,) = make_nodes([args.name], None)
     every = max(1, round(node.period / TICK_S))
-    conf = node_session_config(args.listen, args.connect, args.tls, args.run_id, args.name)
-    with zenoh.open(conf) as session:
+    conf = node_session_config(args.listen, args.connect, args.tls, args.run_id, args.name,
+                               wait_s=args.timeout)
+    try:
+        session = zenoh.open(conf)
+    except zenoh.ZError as exc:
+        raise BadInput(f"--connect {' '.join(args.connect)}: no runner reached within "
+                       f"{args.timeout:.0f} s ({str(exc).split(' at ')[0]}); is `hilbench run "
+                       f"--zenoh-listen` up, and with --tls are both certificates of the same "
+                       f"lab and in date?") from None
+    with session:
         bus = RunBus(session, run_prefix(args.run_id))
         ticks: queue.SimpleQueue[tuple[str, dict]] = bus.queue(keys.CLOCK)
         events = bus.queue(keys.RUN_EVENT)

@@ -147,7 +147,8 @@ def runner_session_config(listen: Iterable[str], connect: Iterable[str],
 
 
 def node_session_config(listen: Iterable[str], connect: Iterable[str],
-                        tls_dir: Path | None, run_id: str, node: str) -> zenoh.Config:
+                        tls_dir: Path | None, run_id: str, node: str,
+                        wait_s: float = 60.0) -> zenoh.Config:
     """A `hilbench node NAME` session: hears only its run's runner under `--tls`.
 
     A node that only connects is a Zenoh client of the runner's peer, which then routes
@@ -155,5 +156,12 @@ def node_session_config(listen: Iterable[str], connect: Iterable[str],
     the plant's state); peers would not forward for each other.
     """
     mode = "client" if connect and not listen else "peer"
-    return session_config(listen, connect, tls_dir, node_role(node), node_acl(run_id, node),
+    conf = session_config(listen, connect, tls_dir, node_role(node), node_acl(run_id, node),
                           mode=mode)
+    if mode == "client":
+        # A client gives up at once if the runner is not listening yet; a node may well be
+        # started first, so it keeps trying for as long as it waits for the run.
+        conf.insert_json5("connect/timeout_ms", json.dumps({"client": int(wait_s * 1000)}))
+        conf.insert_json5("connect/retry", json.dumps(
+            {"period_init_ms": 200, "period_max_ms": 1000, "period_increase_factor": 2}))
+    return conf
