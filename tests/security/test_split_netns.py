@@ -43,9 +43,9 @@ def test_perf_remote_prints_both_figures(bench_built) -> None:
     proc = hilbench("perf", "remote", "--seconds", "2")
     assert proc.returncode == 0, proc.stderr
     lines = {k: re.search(r"median +([\d.]+) ms +p99 +([\d.]+) ms", line)
-             for line in proc.stdout.splitlines() for k in ("one process", "remote")
+             for line in proc.stdout.splitlines() for k in ("one process (", "remote, ")
              if line.startswith(k)}
-    assert lines.get("one process") and lines.get("remote"), proc.stdout
+    assert lines.get("one process (") and lines.get("remote, "), proc.stdout
     if "namespaces unavailable" in proc.stdout:
         pytest.skip(proc.stdout.splitlines()[0])
     assert "namespace hb-" in proc.stdout, proc.stdout  # it crossed namespaces

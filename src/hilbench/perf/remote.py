@@ -131,7 +131,7 @@ def _remote(ticks: int, out: Path, tls: Path, runner: Host, node: Host) -> list[
 
 def _fmt(label: str, delays: list[float], ticks: int) -> str:
     a = np.asarray(delays) * 1e3
-    return (f"{label:<44} median {np.median(a):7.3f} ms   p99 {np.percentile(a, 99):7.3f} ms"
+    return (f"{label:<48} median {np.median(a):7.3f} ms   p99 {np.percentile(a, 99):7.3f} ms"
             f"   ({len(a)}/{ticks} ticks answered)")
 
 
