@@ -42,13 +42,17 @@ def make_certs(directory: Path) -> Path:
 
 
 def one_process_run(scenario: Path, out: Path) -> dict:
-    """The scenario in one process, repeated once if it fell behind real time."""
+    """The scenario in one process in real time, repeated once if it fell behind the wall
+    clock; on a machine too loaded for that, its lockstep run (the same verdicts by design,
+    tests/lockstep), so that the split run is held against evidence, not against load."""
     for attempt in range(2):
         o = out / f"attempt{attempt}"
         hilbench("run", str(scenario), "--out", str(o), "--repeat-degraded", "0")
         (run,) = results(o)
         if not degraded(run):
-            break
+            return run
+    hilbench("run", str(scenario), "--out", str(out / "lockstep"), "--clock", "lockstep")
+    (run,) = results(out / "lockstep")
     return run
 
 
