@@ -128,6 +128,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     console = Console(stderr=True)
     args.out.mkdir(parents=True, exist_ok=True)
+    from hilbench.history.build import DUT_SHA256_FIELD, binary_sha256
+
+    # The build's identity as it was when the runs started (`hilbench compare`, `history`).
+    dut_digest = binary_sha256(controller)
     records = []
     for i, scenario in enumerate(scenarios, 1):
         opts = RunOptions(controller=controller, out_dir=args.out, seed=args.seed,
@@ -154,6 +158,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                           f"({len(discarded)}/{repeats})")
         record = result.as_record()
         record["network"] = network_record(args, args.zenoh_listen, args.zenoh_connect)
+        record[DUT_SHA256_FIELD] = dut_digest
         if discarded:
             record["degraded_attempts"] = discarded
         records.append(record)
