@@ -24,7 +24,7 @@ from typing import Any
 import zenoh
 
 from hilbench import bus as keys
-from hilbench.bus import RunBus, run_prefix, zenoh_config
+from hilbench.bus import RunBus, run_prefix
 from hilbench.clock import Clock, RealTimeClock
 from hilbench.drivers.base import Limits
 from hilbench.faults.base import Channels
@@ -42,6 +42,7 @@ from hilbench.oracles import Verdict, judge, metrics
 from hilbench.plant.fmu import ChairModel
 from hilbench.run_end import DecidedEnd
 from hilbench.scenario import Scenario
+from hilbench.security.zenoh_tls import runner_session_config
 from hilbench.vcan.backend import open_can
 from hilbench.world.geometry import World
 
@@ -87,6 +88,7 @@ class RunOptions:
     clock: str = "realtime"  # "realtime" | "lockstep" (virtual time, src/hilbench/lockstep)
     live: Any = None  # a hilbench.live.server.LiveServer to show the run on (--live)
     pace: float | None = None  # lockstep: sim time at most this many times the wall clock
+    tls_dir: Path | None = None  # mTLS + access control (src/hilbench/security)
 
 
 @dataclass
@@ -227,8 +229,8 @@ def run_scenario(
         port = PtyPort(run_dir / HOTPLUG_LINK if hotplug else None)
         stack.callback(port.close)
         master, slave, slave_path = port.master, port.slave, port.path
-        session = stack.enter_context(zenoh.open(zenoh_config(opts.zenoh_listen,
-                                                              opts.zenoh_connect)))
+        session = stack.enter_context(zenoh.open(runner_session_config(
+            opts.zenoh_listen, opts.zenoh_connect, opts.tls_dir, run_id, opts.remote_nodes)))
         if lockstep:
             from hilbench.lockstep.seam import open_lockstep
 

@@ -11,6 +11,8 @@ from rich.console import Console
 from hilbench.commands import options
 from hilbench.errors import EXIT_FAILED, EXIT_OK, BadInput
 from hilbench.scenario import ScenarioError, discover, load_scenario
+from hilbench.security.certs import RUNNER_ROLE
+from hilbench.security.options import add_network_security, check_network, network_record
 
 if TYPE_CHECKING:
     from hilbench.runner import RunResult
@@ -42,6 +44,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
     p.add_argument("--remote-node", action="append", default=[], metavar="NAME",
                    help="a node that another process runs (`hilbench node NAME`)")
+    add_network_security(p)
     p.add_argument("--run-id", default=None, help="fix the run's Zenoh key prefix hil/<id>")
     p.add_argument("--fault", action="append", default=[], metavar="KIND:TARGET@START+DUR,k=v",
                    help="add a fault to every run (see src/hilbench/faults/README.md)")
@@ -124,6 +127,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise BadInput(f"--repeat-degraded {args.repeat_degraded}: give 0 (never) or more")
     _check_ultrasonic(args.ultrasonic)
     options.check_pace(args.pace, args.clock)
+    check_network(args, args.zenoh_listen, args.zenoh_connect, RUNNER_ROLE,
+                  "--zenoh-listen", "--zenoh-connect")
     extra_faults = _faults(args, scenarios)
     controller = None if args.controller == "external" else args.controller
     if controller is not None:
@@ -169,7 +174,7 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
                           zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
                           run_id=args.run_id, ultrasonic=args.ultrasonic,
                           faults=extra_faults, fault_args=args.fault, clock=args.clock,
-                          live=live, pace=args.pace)
+                          live=live, pace=args.pace, tls_dir=args.tls)
         discarded: list[dict] = []
         while True:
             with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:
@@ -186,6 +191,7 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
                           f"real time (max {discarded[-1]['max_ms']:.0f} ms late); repeating "
                           f"({len(discarded)}/{repeats})")
         record = result.as_record()
+        record["network"] = network_record(args, args.zenoh_listen, args.zenoh_connect)
         record[DUT_SHA256_FIELD] = dut_digest
         if discarded:
             record["degraded_attempts"] = discarded
