@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
+from rich.markup import escape
 
 from hilbench.commands import options
 from hilbench.errors import EXIT_FAILED, EXIT_OK, BadInput
@@ -198,7 +199,7 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
         records.append(record)
         write_results(args.out / "results.json", records)  # after every run: nothing lost
         mark = "[green]PASS[/]" if result.passed else "[red]FAIL[/]"
-        early = "" if result.ended == "duration reached" else f"; {result.ended}"
+        early = "" if result.ended == "duration reached" else f"; {escape(result.ended)}"
         console.print(f"{mark} {scenario.name} (seed {result.seed}, {result.wall_s:.1f} s; "
                       f"{result.sim_s:g} of {scenario.duration:g} s simulated{early})")
         for v in result.verdicts:
