@@ -499,6 +499,27 @@ static int case_unbound_and_rebind(void)
 	return 0;
 }
 
+static int recv_batch(int rx, struct can_frame *in, unsigned int vlen, int flags, int *got)
+{
+	struct mmsghdr mi[8];
+	struct iovec ii[8];
+	memset(mi, 0, sizeof(mi));
+	for (unsigned int i = 0; i < vlen; i++) {
+		ii[i] = (struct iovec){ &in[i], sizeof(in[i]) };
+		mi[i].msg_hdr.msg_iov = &ii[i];
+		mi[i].msg_hdr.msg_iovlen = 1;
+	}
+	int n = recvmmsg(rx, mi, vlen, flags, NULL);
+	for (int i = 0; i < n; i++)
+		if (mi[i].msg_len != CAN_MTU || in[i].can_id != 0x400u + (canid_t)(*got + i))
+			return -1;
+	if (n > 0)
+		*got += n;
+	return n;
+}
+
+/* sendmmsg/recvmmsg. A blocking recvmmsg() waits for all vlen messages (the
+ * kernel's do_recvmmsg); MSG_WAITFORONE returns what is there after the first. */
 static int case_batch_calls(void)
 {
 	int tx = open_raw(if0, 0), rx = open_raw(if0, 0);
@@ -514,24 +535,19 @@ static int case_batch_calls(void)
 		mo[i].msg_hdr.msg_iov = &io[i];
 		mo[i].msg_hdr.msg_iovlen = 1;
 	}
-	CHECK(sendmmsg(tx, mo, 4, 0) == 4, "sendmmsg");
 	struct can_frame in[8];
-	struct mmsghdr mi[8];
-	struct iovec ii[8];
 	int got = 0;
-	while (got < 4) {
-		memset(mi, 0, sizeof(mi));
-		for (int i = 0; i < 8; i++) {
-			ii[i] = (struct iovec){ &in[i], sizeof(in[i]) };
-			mi[i].msg_hdr.msg_iov = &ii[i];
-			mi[i].msg_hdr.msg_iovlen = 1;
-		}
+	CHECK(sendmmsg(tx, mo, 4, 0) == 4, "sendmmsg");
+	CHECK(readable(rx, 1000) == 1, "frames after the first sendmmsg");
+	int n = recv_batch(rx, in, 4, 0, &got);
+	CHECK(n == 4, "a blocking recvmmsg of 4 returned %d, not all 4", n);
+	for (int i = 0; i < 4; i++)
+		out[i].can_id = 0x404u + (canid_t)i;
+	CHECK(sendmmsg(tx, mo, 4, 0) == 4, "sendmmsg again");
+	while (got < 8) {
 		CHECK(readable(rx, 1000) == 1, "frames after %d", got);
-		int n = recvmmsg(rx, mi, 8, 0, NULL);
-		CHECK(n > 0 && got + n <= 4, "recvmmsg returned %d after %d", n, got);
-		for (int i = 0; i < n; i++)
-			CHECK(mi[i].msg_len == CAN_MTU && in[i].can_id == 0x400u + (canid_t)(got + i), "frame %d", got + i);
-		got += n;
+		n = recv_batch(rx, in, 8, MSG_WAITFORONE, &got);
+		CHECK(n > 0 && got <= 8, "recvmmsg(MSG_WAITFORONE) returned %d at %d", n, got);
 	}
 	close(tx);
 	close(rx);

@@ -1434,22 +1434,51 @@ EXPORT ssize_t sendmsg(int fd, const struct msghdr *msg, int flags)
 		       msg->msg_namelen);
 }
 
-/* The batch calls loop over the single-frame paths: later frames of a batch
- * never block, as with the kernel once one message has arrived. */
+/* The batch calls loop over the single-frame paths. As in the kernel's
+ * do_recvmmsg(), a blocking recvmmsg() waits for every one of the vlen
+ * messages unless MSG_WAITFORONE makes the later ones non-blocking, and the
+ * timeout is checked only after each message has arrived. */
+static int64_t ts_ns(const struct timespec *t)
+{
+	return (int64_t)t->tv_sec * 1000000000 + t->tv_nsec;
+}
+
 EXPORT int recvmmsg(int fd, struct mmsghdr *vec, unsigned int vlen, int flags,
 		    struct timespec *timeout)
 {
 	struct vsock *vs = lookup(fd);
 	if (!vs)
 		return get_recvmmsg()(fd, vec, vlen, flags, timeout);
+	struct timespec now;
+	int64_t end = 0;
+	if (timeout) {
+		if (timeout->tv_sec < 0 || timeout->tv_nsec < 0 || timeout->tv_nsec >= 1000000000) {
+			errno = EINVAL;
+			return -1;
+		}
+		clock_gettime(CLOCK_MONOTONIC, &now);
+		end = ts_ns(&now) + ts_ns(timeout);
+	}
+	int f = flags & ~MSG_WAITFORONE;
 	unsigned int i = 0;
-	for (; i < vlen; i++) {
-		int f = i == 0 ? flags & ~MSG_WAITFORONE : flags | MSG_DONTWAIT;
+	while (i < vlen) {
 		struct msghdr *m = &vec[i].msg_hdr;
 		ssize_t n = vs_recv(vs, fd, m->msg_iov, (int)m->msg_iovlen, f, NULL, NULL, m);
 		if (n < 0)
 			return i ? (int)i : -1;
-		vec[i].msg_len = (unsigned int)n;
+		vec[i++].msg_len = (unsigned int)n;
+		if (flags & MSG_WAITFORONE)
+			f |= MSG_DONTWAIT;
+		if (timeout) {
+			clock_gettime(CLOCK_MONOTONIC, &now);
+			int64_t left = end - ts_ns(&now);
+			if (left < 0)
+				left = 0;
+			timeout->tv_sec = (time_t)(left / 1000000000);
+			timeout->tv_nsec = (long)(left % 1000000000);
+			if (left == 0)
+				break;
+		}
 	}
 	return (int)i;
 }
