@@ -189,7 +189,8 @@ def run_scenario(
     if opts.clock != "realtime":
         from hilbench.lockstep.seam import check_options
 
-        check_options(opts.clock, opts.remote_nodes, opts.ultrasonic, opts.controller)
+        check_options(opts.clock, opts.remote_nodes, opts.ultrasonic, opts.controller,
+                      opts.can_backend)
     clock: Clock = RealTimeClock()
     fault_specs = [*scenario.faults, *opts.faults]
     names = [n for n in NODE_ORDER if n not in opts.remote_nodes
@@ -202,11 +203,13 @@ def run_scenario(
     wall0 = time.monotonic()
     cpu0 = _cpu_now()
     with contextlib.ExitStack() as stack:
-        # A private namespace per run (a short /tmp path: AF_UNIX paths are limited).
+        # The run's own CAN world: a hub, or a network namespace on the kernel. Only
+        # interfaces named with --can that already exist are shared with the machine.
         can_setup = stack.enter_context(open_can(
             "userspace" if lockstep and opts.can_backend == "auto" else opts.can_backend,
-            [channel]))
-        can_info = {"kind": can_setup.kind, "reason": getattr(can_setup, "reason", "")}
+            [channel], existing=opts.can_channel is not None))
+        can_info = {"kind": can_setup.kind, "reason": can_setup.reason,
+                    "isolated": can_setup.isolated}
         master, slave, slave_path = _open_pty(opts.baud)
         stack.callback(os.close, master)
         stack.callback(os.close, slave)

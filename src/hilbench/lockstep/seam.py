@@ -16,12 +16,21 @@ CLOCKS = ("realtime", "lockstep")
 
 
 def check_options(clock: str, remote_nodes: Sequence[str], ultrasonic: str,
-                  controller: str | None) -> None:
+                  controller: str | None, can_backend: str = "userspace") -> None:
     """BadInput when the run's options cannot go with `clock`."""
     if clock not in CLOCKS:
         raise BadInput(f"--clock {clock!r}: use realtime or lockstep")
     if clock != "lockstep":
         return
+    if can_backend == "kernel":
+        # Quiescence means every frame sent has been taken by its readers. The hub can
+        # answer that; the kernel cannot: the DUT's frames sit in socket queues of its
+        # own that no other process can inspect, so no wait would be provably long
+        # enough, and a guessed one gives recordings that differ run to run.
+        raise BadInput("--clock lockstep runs on the userspace CAN only: the kernel cannot "
+                       "say when the DUT's frames have all been taken, so virtual time could "
+                       "not be exact; use --can-backend userspace (or auto) with lockstep, or "
+                       "--clock realtime on the kernel")
     if remote_nodes:
         raise BadInput("--clock lockstep: --remote-node is not supported (a node in another "
                        "process steps on its own time); use --clock realtime")
@@ -39,10 +48,10 @@ def check_options(clock: str, remote_nodes: Sequence[str], ultrasonic: str,
 def open_lockstep(stack: contextlib.ExitStack, can_setup: Any, session: zenoh.Session,
                   prefix: str, publish: bool) -> tuple[LockstepClock, LockstepBus]:
     """The run's virtual clock (page in the CAN namespace dir) and its synchronous bus."""
-    namespace = getattr(can_setup, "namespace", None)
-    if namespace is None:
-        raise BadInput("--clock lockstep needs the userspace CAN (--can-backend userspace): "
-                       "kernel vcan queues cannot be checked for frames in flight")
+    namespace = can_setup.namespace
+    if namespace is None:  # check_options refused the kernel already
+        raise BadInput("--clock lockstep runs on the userspace CAN only (--can-backend "
+                       "userspace)")
     clock = LockstepClock(namespace.directory / "lockstep")
     stack.callback(clock.close)
     clock.attach_hub(namespace.directory)

@@ -103,7 +103,9 @@ class DutNode(Node):
         env = ctx.can.child_env(dict(os.environ)) if ctx.can is not None else dict(os.environ)
         # On lockstep the DUT's clocks and waits go on the run's virtual time.
         env = ctx.clock.dut_env(env, serial_path=ctx.pty_path)
-        self.proc = subprocess.Popen(
+        # Started in the run's CAN world (on the kernel: the run's network namespace).
+        start = ctx.can.popen if ctx.can is not None else subprocess.Popen
+        self.proc = start(
             self.argv, stdin=subprocess.DEVNULL, stdout=self.stdout, stderr=self.stderr,
             env=env, start_new_session=True,
         )

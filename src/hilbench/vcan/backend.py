@@ -1,24 +1,29 @@
 """Choosing the CAN backend: kernel vcan where the kernel has it, the userspace hub otherwise.
 
 Both give the same things to the code above: python-can buses for the bench
-and an environment for launching the unmodified DUT on the interfaces.
+and a way to start the unmodified DUT on the interfaces. Either way a run's
+interfaces are its own: a hub per run, or on the kernel a network namespace
+per run (`netns`). Only interfaces the user names and that already exist are
+shared with the machine.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import shutil
 import socket
 import subprocess
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
 import can
 
-from hilbench.vcan import hubproc, protocol
+from hilbench.errors import BadInput
+from hilbench.vcan import netns, protocol
 from hilbench.vcan.namespace import VcanNamespace
 
 BACKENDS = ("auto", "kernel", "userspace")
@@ -43,28 +48,32 @@ def kernel_vcan_available() -> bool:
 
 
 def _kernel_iface_exists(name: str) -> bool:
+    """True when `name` exists in this process's network namespace (the machine's)."""
     return Path("/sys/class/net", name).exists()
 
 
-def _create_kernel_vcan(name: str) -> str | None:
-    """Create and raise kernel vcan `name`; returns None on success, else why not."""
+def _ip(*commands: str) -> str | None:
+    """Run `ip` commands in one `ip -batch` (in the calling thread's network namespace);
+    None, or why they failed."""
     ip = shutil.which("ip")
     if ip is None:
         return "the `ip` command (iproute2) is not installed"
-    # MTU 72 so CAN FD works, as on the userspace interfaces.
-    for cmd in (
-        [ip, "link", "add", name, "type", "vcan"],
-        [ip, "link", "set", name, "mtu", "72"],
-        [ip, "link", "set", name, "up"],
-    ):
-        result = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if result.returncode != 0:
-            return f"`{' '.join(cmd[1:])}` failed: {result.stderr.strip() or result.returncode}"
+    result = subprocess.run([ip, "-batch", "-"], input="\n".join(commands) + "\n",
+                            capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        return f"`ip {'; '.join(commands)}` failed: {result.stderr.strip() or result.returncode}"
     return None
 
 
+def _vcan_commands(name: str) -> list[str]:
+    """`ip` commands that create and raise kernel vcan `name`."""
+    # MTU 72 so CAN FD works, as on the userspace interfaces.
+    return [f"link add {name} type vcan", f"link set {name} mtu 72", f"link set {name} up"]
+
+
 class CanSetup:
-    """CAN interfaces ready for a run, on the kernel or on the userspace hub."""
+    """CAN interfaces ready for a run: kernel vcans in a private network namespace,
+    existing kernel interfaces, or the userspace hub."""
 
     def __init__(
         self,
@@ -72,13 +81,13 @@ class CanSetup:
         names: Sequence[str],
         reason: str,
         namespace: VcanNamespace | None = None,
-        created: Sequence[str] = (),
+        netns_fd: int | None = None,
     ) -> None:
         self.kind = kind
         self.names = tuple(names)
         self.reason = reason
         self.namespace = namespace
-        self._created = list(created)
+        self.netns_fd = netns_fd  # the run's own network namespace (kernel), if it has one
         self._closed = False
 
     def __enter__(self) -> CanSetup:
@@ -95,17 +104,47 @@ class CanSetup:
     def __repr__(self) -> str:
         return f"CanSetup(kind={self.kind!r}, names={self.names!r}, reason={self.reason!r})"
 
+    @property
+    def isolated(self) -> bool:
+        """True when no other run can hear these interfaces (a hub or network namespace of
+        the run's own); False for existing kernel interfaces shared with the machine."""
+        return self.namespace is not None or self.netns_fd is not None
+
+    @contextlib.contextmanager
+    def inside(self) -> Iterator[None]:
+        """The calling thread in the run's CAN world for the block: sockets it opens and
+        processes it starts there see the run's interfaces (and only those)."""
+        if self.netns_fd is None:
+            yield
+            return
+        with netns.inside(self.netns_fd):
+            yield
+
     def bus(self, channel: str, **kwargs: Any) -> can.BusABC:
         """A python-can bus on `channel`; receive_own_messages, fd, can_filters pass through."""
         if self.namespace is not None:
             return self.namespace.bus(channel, **kwargs)
-        return can.Bus(interface="socketcan", channel=channel, **kwargs)
+        with self.inside():
+            return can.Bus(interface="socketcan", channel=channel, **kwargs)
 
     def child_env(self, base: dict[str, str] | None = None) -> dict[str, str]:
         """Environment for the DUT: the preload for userspace, unchanged for the kernel."""
         if self.namespace is not None:
             return self.namespace.child_env(base)
         return dict(os.environ if base is None else base)
+
+    def popen(self, argv: Sequence[str], **kwargs: Any) -> subprocess.Popen[bytes]:
+        """subprocess.Popen with the run's interfaces: in its network namespace, if it has
+        one, and with `child_env()` unless env= is given (then it should come from it)."""
+        kwargs.setdefault("env", self.child_env())
+        with self.inside():
+            return subprocess.Popen(list(argv), **kwargs)
+
+    def run(self, argv: Sequence[str], **kwargs: Any) -> subprocess.CompletedProcess[Any]:
+        """subprocess.run with the run's interfaces (environment and namespace)."""
+        kwargs.setdefault("env", self.child_env())
+        with self.inside():
+            return subprocess.run(list(argv), **kwargs)
 
     def bus_load(self, name: str) -> float:
         """Recent bus load of `name`, 0..1 (userspace only: the kernel does not measure it)."""
@@ -114,42 +153,57 @@ class CanSetup:
         return self.namespace.bus_load(name)
 
     def shutdown(self) -> None:
-        """Release the interfaces: stop a hub we started, delete kernel vcans we created."""
+        """Release the interfaces: stop a hub we started; close the run's network namespace,
+        which removes the vcans in it. Existing interfaces are left as they were."""
         if self._closed:
             return
         self._closed = True
         if self.namespace is not None:
             self.namespace.shutdown()
-        ip = shutil.which("ip")
-        for name in self._created:
-            if ip:
-                subprocess.run([ip, "link", "del", name], capture_output=True, check=False)
+        if self.netns_fd is not None:
+            os.close(self.netns_fd)
 
 
-def _open_kernel(names: Sequence[str]) -> tuple[CanSetup | None, str]:
-    if not kernel_vcan_available():
-        return None, "the kernel has no CAN support (socket(AF_CAN) fails)"
-    created: list[str] = []
-    for name in names:
-        if _kernel_iface_exists(name):
-            continue
-        why = _create_kernel_vcan(name)
-        if why is not None:
-            CanSetup("kernel", names, "", created=created).shutdown()
-            return None, f"kernel vcan {name} does not exist and cannot be created: {why}"
-        created.append(name)
-    return CanSetup("kernel", names, "kernel vcan interfaces", created=created), ""
+def _open_private_kernel(names: Sequence[str]) -> tuple[CanSetup | None, str]:
+    """Kernel vcans `names` in a new network namespace of the run's own."""
+    try:
+        fd = netns.create()
+    except OSError as exc:
+        return None, (f"no private network namespace for the run ({exc.strerror}: needs "
+                      "CAP_SYS_ADMIN and CAP_NET_ADMIN, e.g. root)")
+    with netns.inside(fd):
+        # Loopback too, for a DUT that talks to itself over it.
+        why = _ip("link set lo up", *(c for name in names for c in _vcan_commands(name)))
+    if why is not None:
+        os.close(fd)
+        return None, f"kernel vcan cannot be created in the run's network namespace: {why}"
+    return CanSetup("kernel", names, "kernel vcan in a private network namespace",
+                    netns_fd=fd), ""
+
+
+def _open_existing_kernel(names: Sequence[str]) -> CanSetup:
+    """Interfaces the user named and that exist on the machine: used as they are."""
+    log.warning("CAN backend: kernel interfaces %s as they are, in the machine's network "
+                "namespace: any other program or run on them hears this run's frames (and "
+                "this run theirs); keeping runs apart is then up to you", ", ".join(names))
+    return CanSetup("kernel", names, "existing kernel interfaces named with --can, shared "
+                    "with the machine: not isolated from other runs")
 
 
 def open_can(
     backend: str = "auto",
     names: Sequence[str] = ("vcan0",),
     directory: Path | None = None,
+    *,
+    existing: bool = False,
 ) -> CanSetup:
     """Bring up CAN interfaces `names` on `backend` ("auto" | "kernel" | "userspace").
 
-    "auto" takes the kernel where the interfaces exist or can be created and
-    the userspace hub otherwise; `.kind` and `.reason` say which and why.
+    On the kernel each run gets a network namespace of its own with vcans
+    `names` in it. `existing=True` (the user named the interfaces) uses
+    interfaces that already exist on the machine as they are, unisolated.
+    "auto" takes the kernel where it can be used so and the userspace hub
+    otherwise; `.kind` and `.reason` say which and why.
     """
     if backend not in BACKENDS:
         raise ValueError(f"--can-backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
@@ -158,15 +212,20 @@ def open_can(
         protocol.check_ifname(name)
     why_not_kernel = ""
     if backend in ("auto", "kernel"):
-        setup, why_not_kernel = _open_kernel(names)
-        if setup is not None:
-            log.info("CAN backend: kernel (%s)", ", ".join(names))
-            return setup
+        if not kernel_vcan_available():
+            why_not_kernel = "the kernel has no CAN support (socket(AF_CAN) fails)"
+        elif existing and all(_kernel_iface_exists(n) for n in names):
+            return _open_existing_kernel(names)
+        else:
+            setup, why_not_kernel = _open_private_kernel(names)
+            if setup is not None:
+                log.info("CAN backend: kernel (%s) in a private network namespace",
+                         ", ".join(names))
+                return setup
         if backend == "kernel":
-            raise hubproc.VcanError(
-                f"--can-backend kernel: {why_not_kernel}; use --can-backend userspace "
-                "or `modprobe vcan` on a kernel with CAN"
-            )
+            raise BadInput(
+                f"--can-backend kernel: {why_not_kernel}; use --can-backend userspace, "
+                "run as root, or name interfaces that exist with --can")
     namespace = VcanNamespace(directory)
     try:
         namespace.up(*names)
