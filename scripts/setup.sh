@@ -23,5 +23,38 @@ if [ ${#missing[@]} -gt 0 ]; then
   fi
 fi
 
+# The guest kernel for the tests that need kernel CAN where this kernel has none
+# (tests/guestvm.py): QEMU, a static busybox for its initramfs, depmod, and
+# Debian's own kernel -- unpacked into build/guest-kernel, not installed, so
+# nothing in /boot or /lib/modules changes and no initramfs hook runs.
+GUEST_PACKAGES=(qemu-system-x86 busybox-static kmod)
+if [ ! -d /proc/sys/net/can ] && ! grep -qw can /proc/modules 2>/dev/null; then
+  missing=()
+  for p in "${GUEST_PACKAGES[@]}"; do
+    dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
+  done
+  kernel_root=build/guest-kernel
+  if [ "$(id -u)" = 0 ]; then
+    if [ ${#missing[@]} -gt 0 ]; then
+      echo "setup: installing ${missing[*]} (the guest kernel for the kernel-CAN tests)"
+      apt-get -o DPkg::Lock::Timeout=600 update -qq
+      DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=600 install -y -qq \
+        --no-install-recommends "${missing[@]}"
+    fi
+    if ! ls "$kernel_root"/boot/vmlinuz-* >/dev/null 2>&1; then
+      image=$(apt-cache depends linux-image-amd64 | awk '/Depends: linux-image-/ {print $2; exit}')
+      echo "setup: unpacking $image into $kernel_root"
+      tmp=$(mktemp -d) && chmod 755 "$tmp"  # apt downloads as its own user
+      (cd "$tmp" && apt-get download -qq "$image")
+      mkdir -p "$kernel_root"
+      dpkg-deb -x "$tmp"/*.deb "$kernel_root"
+      rm -rf "$tmp"
+      depmod -b "$kernel_root" "${image#linux-image-}"
+    fi
+  elif [ ${#missing[@]} -gt 0 ] || ! ls "$kernel_root"/boot/vmlinuz-* >/dev/null 2>&1; then
+    echo "setup: no guest kernel (run as root to get one); the kernel-CAN tests will skip" >&2
+  fi
+fi
+
 python3 -m pip install -q -e '.[test]'
 make all

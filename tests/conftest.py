@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import guest_plugin
 import pytest
 from support import REPO_ROOT
 
@@ -15,6 +16,10 @@ from support import REPO_ROOT
 _SRC = str(Path(__file__).resolve().parents[1] / "src")
 sys.path.insert(0, _SRC)
 os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (_SRC, os.environ.get("PYTHONPATH")) if p)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    guest_plugin.register(config)
 
 
 def _make(directory: str) -> None:

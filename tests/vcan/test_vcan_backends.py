@@ -1,12 +1,13 @@
 """One back-to-back suite over both CAN backends (kernel vcan and the userspace hub).
 
-Kernel cases skip, saying why, where the kernel has no CAN or vcan cannot be created.
+The kernel cases are `kernel_can`: where this kernel has no CAN they run in
+the guest kernel (tests/guest_plugin.py). Each setup is a world of its own --
+a hub, or a network namespace on the kernel -- so the plain names vcan0 and
+vcan1 clash with nothing, not even a vcan0 of the machine's.
 """
 
 from __future__ import annotations
 
-import os
-import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -15,22 +16,11 @@ import pytest
 from vcan_helpers import require_tool
 
 from hilbench.vcan.backend import CanSetup, kernel_vcan_available, open_can
-from hilbench.vcan.hubproc import VcanError
-
-# Kernel interface names are global to the machine: make them unique per run.
-_TAG = f"{os.getpid() % 100000}"
 
 
-@pytest.fixture(params=["kernel", "userspace"])
+@pytest.fixture(params=[pytest.param("kernel", marks=pytest.mark.kernel_can), "userspace"])
 def setup(request: pytest.FixtureRequest) -> Iterator[CanSetup]:
-    names = (f"hva{_TAG}", f"hvb{_TAG}")
-    if request.param == "kernel" and not kernel_vcan_available():
-        pytest.skip("kernel vcan: this kernel has no CAN support (socket(AF_CAN, SOCK_RAW) fails)")
-    try:
-        opened = open_can(request.param, names)
-    except VcanError as exc:
-        pytest.skip(f"kernel vcan unavailable here: {exc}")
-    with opened:
+    with open_can(request.param, ("vcan0", "vcan1")) as opened:
         assert opened.kind == request.param
         yield opened
 
@@ -91,8 +81,7 @@ def test_interfaces_are_separate(setup: CanSetup) -> None:
 def test_unmodified_binary_via_child_env(setup: CanSetup) -> None:
     a_name, _ = _names(setup)
     with setup.bus(a_name) as rx:
-        subprocess.run([require_tool("cansend"), a_name, "5A5#C0FFEE"], env=setup.child_env(),
-                       check=True, timeout=10)
+        setup.run([require_tool("cansend"), a_name, "5A5#C0FFEE"], check=True, timeout=10)
         got = rx.recv(2.0)
         assert got is not None and got.arbitration_id == 0x5A5
         assert bytes(got.data) == b"\xc0\xff\xee"
@@ -104,13 +93,13 @@ def test_unmodified_binary_via_child_env(setup: CanSetup) -> None:
                                   "before_bind", "bcm_tx"])
 def test_c_semantics(setup: CanSetup, semantics_binary: Path, case: str) -> None:
     a_name, b_name = _names(setup)
-    result = subprocess.run([str(semantics_binary), case, a_name, b_name], env=setup.child_env(),
-                            capture_output=True, text=True, timeout=30)
+    result = setup.run([str(semantics_binary), case, a_name, b_name], capture_output=True,
+                       text=True, timeout=30)
     assert result.returncode == 0, result.stderr
 
 
 def test_auto_says_which_it_took(tmp_path: Path) -> None:
-    with open_can("auto", (f"hvc{_TAG}",), directory=tmp_path / "ns") as chosen:
+    with open_can("auto", ("vcan0",), directory=tmp_path / "ns") as chosen:
         assert chosen.kind in ("kernel", "userspace")
         if not kernel_vcan_available():
             assert chosen.kind == "userspace"
