@@ -28,6 +28,7 @@ from hilbench import bus as keys
 from hilbench.bus import RunBus, run_prefix, zenoh_config
 from hilbench.clock import Clock, RealTimeClock
 from hilbench.drivers.base import Limits
+from hilbench.emulation import emulated_cpu
 from hilbench.faults.base import Channels
 from hilbench.nodes.base import Node, RunContext
 from hilbench.nodes.can_nodes import CanMonitorNode, JoystickNode, PowerModuleNode
@@ -282,6 +283,11 @@ def run_scenario(
     timing = {node: asdict(stats) for node, stats in clock.lateness().items()}
     degraded = [n for n, s in timing.items()
                 if s["p99_ms"] > DEGRADED_P99_MS or s["max_ms"] > DEGRADED_MAX_MS]
+    # On an emulated CPU lateness is the emulator's, not the bench's or the DUT's: timing
+    # is then not judged at all -- no verdict, neither failed nor passed.
+    not_judged = None if lockstep else emulated_cpu()
+    if not_judged:
+        degraded = []
     if degraded:
         verdicts.append(Verdict("timing", False,
                                 f"TIMING_DEGRADED: the bench fell behind real time in "
@@ -291,6 +297,7 @@ def run_scenario(
         dut=opts.controller or "external",
         run_id=run_id, run_dir=str(run_dir), verdicts=verdicts, metrics=metrics(series),
         timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded),
+                "judged": not not_judged, **({"not_judged": not_judged} if not_judged else {}),
                 "nodes": node_figures, "nice": nice, "can_backend": can_info,
                 "bench_cpu_s": round(_cpu_now() - cpu0, 3),
                 **({"lockstep": lockstep_figures} if lockstep else {})},

@@ -156,6 +156,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         for v in result.verdicts:
             if not v.passed:
                 console.print(f"     [red]{v.name}[/]: {v.detail}")
+        if not result.timing.get("judged", True):
+            console.print(f"     [yellow]timing not judged[/]: {result.timing['not_judged']}")
         if not result.passed:
             console.print(f"     reproduce: {reproduce_command(record)}")
     write_junit(args.out / "junit.xml", records)
