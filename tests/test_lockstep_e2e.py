@@ -124,6 +124,18 @@ def test_lockstep_refuses_what_it_cannot_virtualise(tmp_path) -> None:
     assert "--clock lockstep" in proc.stderr and "external" in proc.stderr
 
 
+def test_lockstep_refuses_kernel_can_before_anything_runs(tmp_path) -> None:
+    # Refused on any machine, with or without kernel CAN: the kernel's socket queues cannot
+    # tell when the DUT's frames have all been taken, so virtual time would not be exact.
+    proc = hilbench("run", str(SAFETY / "ahead.toml"), "--clock", "lockstep",
+                    "--can-backend", "kernel", "--out", str(tmp_path))
+    assert proc.returncode == 2, proc.stderr
+    (line,) = proc.stderr.strip().splitlines()
+    assert line.startswith("hilbench: --clock lockstep runs on the userspace CAN only")
+    assert "--can-backend userspace" in line
+    assert not list(tmp_path.glob("runs/*/can.log"))
+
+
 def test_dut_that_stops_blocking_mid_run_fails_with_lockstep_escape(lockstep_built, tmp_path):
     # It sleeps on virtual time (so it passes the t = 0 handshake), then spins for ever.
     out = tmp_path / "out"
