@@ -8,6 +8,8 @@ vcan1 clash with nothing, not even a vcan0 of the machine's.
 
 from __future__ import annotations
 
+import subprocess
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -85,6 +87,44 @@ def test_unmodified_binary_via_child_env(setup: CanSetup) -> None:
         got = rx.recv(2.0)
         assert got is not None and got.arbitration_id == 0x5A5
         assert bytes(got.data) == b"\xc0\xff\xee"
+
+
+def test_candump_filters_what_cansend_sends(setup: CanSetup) -> None:
+    # can-utils as shipped: candump keeps only 0x123; cansend sends 0x456 (dropped by the
+    # filter) and 0x123 until candump has its two (it may start listening late).
+    dump = setup.popen([require_tool("candump"), "-L", "-n", "2", "vcan0,123:7FF"],
+                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 20
+    while dump.poll() is None and time.monotonic() < deadline:
+        for frame in ("456#02", "123#01"):
+            setup.run([require_tool("cansend"), "vcan0", frame], check=True, timeout=10)
+        time.sleep(0.05)
+    out, err = dump.communicate(timeout=10)
+    assert dump.returncode == 0, err
+    assert [line.split()[1:] for line in out.splitlines()] == [["vcan0", "123#01"]] * 2
+
+
+def test_cangen_to_the_bench_in_order(setup: CanSetup) -> None:
+    with setup.bus("vcan0") as rx:
+        setup.run([require_tool("cangen"), "vcan0", "-n", "50", "-g", "1", "-I", "321",
+                   "-L", "4", "-D", "i"], check=True, timeout=60)
+        got = [rx.recv(2.0) for _ in range(50)]
+    assert all(m is not None and m.arbitration_id == 0x321 for m in got)
+    # -D i: the first data byte counts up, so order and completeness show.
+    assert [m.data[0] for m in got if m is not None] == list(range(50))
+
+
+def test_python_can_send_periodic(setup: CanSetup) -> None:
+    # On the kernel python-can opens a CAN_BCM socket for this when it is called: it must
+    # open in the run's world too.
+    with setup.bus("vcan0") as tx, setup.bus("vcan0") as rx:
+        task = tx.send_periodic(can.Message(arbitration_id=0x55, data=b"\x07",
+                                            is_extended_id=False), 0.02, duration=0.3)
+        got = []
+        while (m := rx.recv(1.0)) is not None:
+            got.append(m)
+        task.stop()
+    assert 8 <= len(got) <= 16 and all(m.arbitration_id == 0x55 for m in got), len(got)
 
 
 @pytest.mark.parametrize("case", ["loopback", "own_msgs", "filters", "join_filters",

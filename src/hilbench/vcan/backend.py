@@ -21,6 +21,7 @@ from types import TracebackType
 from typing import Any
 
 import can
+from can.interfaces.socketcan import SocketcanBus
 
 from hilbench.errors import BadInput
 from hilbench.vcan import netns, protocol
@@ -69,6 +70,21 @@ def _vcan_commands(name: str) -> list[str]:
     """`ip` commands that create and raise kernel vcan `name`."""
     # MTU 72 so CAN FD works, as on the userspace interfaces.
     return [f"link add {name} type vcan", f"link set {name} mtu 72", f"link set {name} up"]
+
+
+class _NamespacedSocketcanBus(SocketcanBus):
+    """python-can's socketcan bus with every socket in a run's network namespace: the raw
+    socket made here, and the broadcast-manager socket that send_periodic() makes later,
+    from whichever thread calls it (python-can's hook for that is _get_bcm_socket)."""
+
+    def __init__(self, channel: str, netns_fd: int, **kwargs: Any) -> None:
+        self._netns_fd = netns_fd
+        with netns.inside(netns_fd):
+            super().__init__(channel=channel, **kwargs)
+
+    def _get_bcm_socket(self, channel: str) -> socket.socket:
+        with netns.inside(self._netns_fd):
+            return super()._get_bcm_socket(channel)
 
 
 class CanSetup:
@@ -124,8 +140,9 @@ class CanSetup:
         """A python-can bus on `channel`; receive_own_messages, fd, can_filters pass through."""
         if self.namespace is not None:
             return self.namespace.bus(channel, **kwargs)
-        with self.inside():
-            return can.Bus(interface="socketcan", channel=channel, **kwargs)
+        if self.netns_fd is not None:
+            return _NamespacedSocketcanBus(channel, self.netns_fd, **kwargs)
+        return can.Bus(interface="socketcan", channel=channel, **kwargs)
 
     def child_env(self, base: dict[str, str] | None = None) -> dict[str, str]:
         """Environment for the DUT: the preload for userspace, unchanged for the kernel."""
