@@ -6,7 +6,7 @@ PACKAGE := src/hilbench
 DATA := $(PACKAGE)/data
 SUBDIRS := fmu $(PACKAGE)/vcan $(PACKAGE)/lockstep $(PACKAGE)/world firmware_stub
 
-.PHONY: all setup run test lint clean package-native $(SUBDIRS)
+.PHONY: all setup run test test-guest lint clean package-native $(SUBDIRS)
 
 all: $(SUBDIRS) package-native
 
@@ -35,6 +35,11 @@ run: setup
 test: setup
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m pytest
+
+# The kernel_can cases alone: on a kernel with CAN natively, elsewhere in one
+# guest kernel boot (tests/guest_plugin.py).
+test-guest: setup
+	$(PYTHON) -m pytest -m kernel_can
 
 lint:
 	$(PYTHON) -m ruff check .
