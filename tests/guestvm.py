@@ -14,7 +14,14 @@ Python import several times slower. Booted this way the guest reaches its
 command in ~8-13 s.
 
 KVM is used where it works; where /dev/kvm is missing or cannot run a
-stock kernel (a PVM host) QEMU emulates the CPU (TCG).
+stock kernel (a PVM host) QEMU emulates the CPU (TCG). Emulated, the guest's
+clock runs on instruction count (`-icount shift=0`: 1 ns an instruction), so
+a guest second is a fixed amount of work however loaded this machine is:
+on the wall clock a real-time run fell ~46x behind under load and the DUT
+safe-stopped on late inputs; on counted time it keeps real time (max
+lateness ~8 ms) and its verdicts are the hub's. icount runs one vCPU
+thread, so the emulated guest has one CPU; `sleep=on` lets idle time (a
+9p read, a timer) pass at the wall clock's pace instead of jumping ahead.
 """
 
 from __future__ import annotations
@@ -39,7 +46,8 @@ BUSYBOX = Path("/bin/busybox")
 #: What mounting the root over virtio 9p needs (their dependencies follow from modules.dep).
 BOOT_MODULES = ("9p", "9pnet_virtio", "virtio_pci", "virtio-rng")
 MEMORY = "4G"
-CPUS = 2
+ICOUNT = "shift=0,sleep=on"
+CPUS = 2  # under KVM; an emulated guest has one (icount)
 #: Environment variable set in the guest: tests that need a guest kernel know they have one.
 IN_GUEST_ENV = "HILBENCH_IN_GUEST"
 #: A probe boot must reach its command within this (a KVM that cannot run the kernel hangs).
@@ -214,9 +222,12 @@ def kvm_usable() -> bool:
 
 
 def _qemu_argv(kernel: Kernel, initrd: Path, out_dir: Path, accel: str) -> list[str]:
-    cpu = "host" if accel == "kvm" else "max"
-    return [QEMU, "-M", "q35", "-accel", accel, "-cpu", cpu, "-m", MEMORY,
-            "-smp", str(CPUS), "-nographic", "-nodefaults", "-no-reboot",
+    if accel == "kvm":
+        cpu, timing, cpus = ["-cpu", "host"], [], CPUS
+    else:
+        cpu, timing, cpus = ["-cpu", "max"], ["-icount", ICOUNT], 1
+    return [QEMU, "-M", "q35", "-accel", accel, *timing, *cpu, "-m", MEMORY,
+            "-smp", str(cpus), "-nographic", "-nodefaults", "-no-reboot",
             "-serial", f"file:{out_dir / 'console.log'}",
             "-fsdev", "local,id=root,path=/,security_model=none,readonly=on,multidevs=remap",
             "-device", "virtio-9p-pci,fsdev=root,mount_tag=root",
