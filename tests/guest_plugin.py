@@ -75,14 +75,17 @@ class GuestKernelPlugin:
             self._run_guest()
         assert self.reports is not None
         item.ihook.pytest_runtest_logstart(nodeid=item.nodeid, location=item.location)
-        for report in self.reports.get(item.nodeid) or [self._missing(item)]:
+        reports = self.reports.get(item.nodeid, [])
+        if not reports or reports[-1].when != "teardown":  # cut short in the guest
+            reports = [*reports, self._missing(item)]
+        for report in reports:
             item.ihook.pytest_runtest_logreport(report=report)
         item.ihook.pytest_runtest_logfinish(nodeid=item.nodeid, location=item.location)
         return True
 
     def _run_guest(self) -> None:
         out = Path(tempfile.mkdtemp(prefix="hilbench-guest-"))
-        command = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", "-rA",
+        command = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-v", "-rA",
                    "--junitxml", "/tmp/guest/junit.xml", *self.guest_ids]
         self.result = guestvm.boot(command, out, timeout=GUEST_TIMEOUT_S,
                                    env={REPORTS_ENV: "/tmp/guest/reports.json"},
@@ -102,7 +105,10 @@ class GuestKernelPlugin:
             self.reports.setdefault(report.nodeid, []).append(report)
 
     def _missing(self, item: pytest.Item) -> pytest.TestReport:
-        why = self.problem or "the guest's pytest did not run this case (see junit.xml there)"
+        assert self.result is not None
+        why = self.problem or (f"the guest's pytest did not finish this case (exit "
+                               f"{self.result.returncode}, {self.result.wall_s} s):\n"
+                               f"{self.result.console_tail()}")
         return pytest.TestReport(item.nodeid, item.location, {}, "failed", why, "call")
 
     def pytest_terminal_summary(self, terminalreporter: Any) -> None:
@@ -117,13 +123,11 @@ class GuestKernelPlugin:
     # ---- in the guest ----
 
     def pytest_runtest_logreport(self, report: pytest.TestReport) -> None:
-        if os.environ.get(REPORTS_ENV):
-            self.collected.append(self.config.hook.pytest_report_to_serializable(
-                config=self.config, report=report))
-
-    def pytest_sessionfinish(self) -> None:
         path = os.environ.get(REPORTS_ENV)
         if path and os.environ.get(guestvm.IN_GUEST_ENV):
+            self.collected.append(self.config.hook.pytest_report_to_serializable(
+                config=self.config, report=report))
+            # After every report: what finished is kept if the guest is cut short.
             Path(path).write_text(json.dumps(self.collected))
 
 
