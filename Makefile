@@ -4,7 +4,7 @@
 PYTHON ?= python3
 PACKAGE := src/hilbench
 DATA := $(PACKAGE)/data
-SUBDIRS := fmu $(PACKAGE)/vcan $(PACKAGE)/lockstep $(PACKAGE)/world firmware_stub
+SUBDIRS := fmu $(PACKAGE)/vcan $(PACKAGE)/lockstep $(PACKAGE)/world firmware_stub tests/vcan
 
 .PHONY: all setup run test test-guest lint clean package-native $(SUBDIRS)
 

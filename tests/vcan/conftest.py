@@ -32,15 +32,9 @@ def namespace() -> Iterator[VcanNamespace]:
 
 
 @pytest.fixture(scope="session")
-def semantics_binary(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """tests/vcan/can_semantics.c, compiled with the project's warning flags."""
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
+def semantics_binary() -> Path:
+    """tests/vcan/can_semantics.c, built with the project's warning flags (tests/vcan/Makefile)."""
+    if shutil.which(os.environ.get("CC") or "cc") is None and shutil.which("gcc") is None:
         pytest.fail("no C compiler: install gcc to build tests/vcan/can_semantics.c")
-    out = tmp_path_factory.mktemp("vcan-c") / "can_semantics"
-    subprocess.run(
-        [cc, "-std=gnu11", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O1",
-         "-o", str(out), str(HERE / "can_semantics.c")],
-        check=True,
-    )
-    return out
+    subprocess.run(["make", "-s", "-C", str(HERE)], check=True)
+    return HERE / "build" / "can_semantics"
