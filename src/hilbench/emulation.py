@@ -23,5 +23,5 @@ def emulated_cpu() -> str | None:
     for line in text.splitlines():
         if line.startswith("model name") and TCG_MODEL in line:
             model = line.split(":", 1)[1].strip()
-            return f"emulated CPU ({model}): the bench cannot keep real time on it"
+            return f"emulated CPU ({model}): its timing is the emulator's, not a machine's"
     return None
