@@ -130,7 +130,7 @@ def test_campaign_with_two_workers_on_kernel(solo, tmp_path) -> None:
         'name = "kernel-pair"\nseed = 1\n'
         f"scenarios = {json.dumps([str(p) for p in SCENARIOS.values()])}\n"
         'seeds = [1]\ndrivers = ["scenario"]\n'
-        f"[run]\nduration = {DURATION_S}\n[design]\ntype = \"grid\"\nbudget = 2\n")
+        f"[run]\nduration = {DURATION_S}\n[design]\ntype = \"grid\"\nbudget = 2\nbaseline = true\n")
     out = tmp_path / "campaign"
     proc = subprocess.run([*HILBENCH, "campaign", str(spec), "--workers", "2", "--out",
                            str(out)], cwd=REPO_ROOT, capture_output=True, text=True,
