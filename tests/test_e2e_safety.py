@@ -18,18 +18,13 @@ import time
 from pathlib import Path
 
 import pytest
-from support import REPO_ROOT
+from support import HILBENCH, REPO_ROOT, hilbench
 
 from hilbench.scenario import BUILTIN_DIR
 
 SAFETY = BUILTIN_DIR / "safety"
-HILBENCH = [sys.executable, "-m", "hilbench.cli"]
 pytestmark = pytest.mark.slow
 
-
-def hilbench(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*HILBENCH, *args], capture_output=True, text=True, timeout=timeout,
-                          cwd=REPO_ROOT)
 
 
 def results(out: Path) -> list[dict]:
@@ -84,7 +79,7 @@ def test_reference_controller_passes_all_six_safety_scenarios(bench_built, tmp_p
         assert (Path(r["run_dir"]) / "can.log").stat().st_size > 0
 
 
-# The passthrough DUT's collisions: tests/test_lockstep_e2e.py (in lockstep; a 16 s
+# The passthrough DUT's collisions: tests/lockstep/test_lockstep_e2e.py (in lockstep; a 16 s
 # real-time twin here showed nothing more).
 
 

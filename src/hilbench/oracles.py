@@ -1,4 +1,4 @@
-"""Oracles: the verdicts of one run (DESIGN 8), judged from what the recorder saw.
+"""Oracles: the verdicts of one run (docs/design.md#verdicts), judged from what the recorder saw.
 
 Each oracle reads the recorded series (key suffix -> samples in arrival
 order) and returns a `Verdict`. They never look at the DUT's internals: only
@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from hilbench import bus as keys
+from hilbench.protocol.timing import LINK_LOSS_S, STATUS_SILENCE_S
 from hilbench.scenario import Scenario
 
 Series = Mapping[str, Sequence[Mapping[str, Any]]]
@@ -199,7 +200,7 @@ def dut_alive(series: Series, scenario: Scenario) -> Verdict:
                        f"DUT_EXITED at t={e['t']:.2f} s with {e['description']}",
                        {"t": e["t"], "returncode": e["returncode"]})
     problems = []
-    for name, max_gap in (("MOTOR_COMMAND", 0.1), ("CONTROLLER_STATUS", 0.3)):
+    for name, max_gap in (("MOTOR_COMMAND", LINK_LOSS_S), ("CONTROLLER_STATUS", STATUS_SILENCE_S)):
         ts = [f["t"] for f in _frames(series, name) if f["t"] >= STARTUP_GRACE_S]
         if not ts:
             problems.append(f"no {name} after t={STARTUP_GRACE_S} s")
@@ -251,6 +252,22 @@ def judge(series: Series, scenario: Scenario) -> list[Verdict]:
     return out
 
 
+def commands_altered(series: Series) -> int:
+    """MOTOR_COMMAND frames that differ from every demand they may answer: the assistance
+    (and safe stops) the driver felt, counted the way the transparency oracle compares."""
+    demands = valid_demands(series)
+    times = [f["t"] for f in demands]
+    altered = 0
+    for cmd in _frames(series, "MOTOR_COMMAND"):
+        s = cmd["signals"]
+        cands = _demand_before(demands, times, cmd["t"])
+        if cands and not any(abs(d["signals"]["v_d"] - s["v_cmd"]) <= VELOCITY_TOL
+                             and abs(d["signals"]["w_d"] - s["w_cmd"]) <= VELOCITY_TOL
+                             for d in cands):
+            altered += 1
+    return altered
+
+
 def metrics(series: Series) -> dict[str, Any]:
     """Figures of a run that are not pass/fail: path length, assist time, etc."""
     states = series.get(keys.PLANT_STATE, ())
@@ -269,4 +286,5 @@ def metrics(series: Series) -> dict[str, Any]:
         "longitudinal_assist_s": round(long_t, 3),
         "lateral_assist_s": round(lat_t, 3),
         "motor_commands": len(cmds),
+        "commands_altered": commands_altered(series),
     }

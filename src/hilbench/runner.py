@@ -1,4 +1,4 @@
-"""The runner: one run = one scenario + one DUT + one seed (DESIGN 2).
+"""The runner: one run = one scenario + one DUT + one seed (docs/design.md#data-flow).
 
 It owns the clock, wires the nodes to the run's own Zenoh prefix, CAN
 interface and pty, steps the nodes on sim time, and judges the run. Nothing
@@ -30,6 +30,7 @@ from hilbench.clock import Clock, RealTimeClock
 from hilbench.drivers.base import Limits
 from hilbench.emulation import emulated_cpu
 from hilbench.faults.base import Channels
+from hilbench.live.pace import Pace, paced
 from hilbench.nodes.base import Node, RunContext
 from hilbench.nodes.can_nodes import CanMonitorNode, JoystickNode, PowerModuleNode
 from hilbench.nodes.driver_node import DriverNode
@@ -40,6 +41,7 @@ from hilbench.nodes.ultrasonic import UltrasonicNode
 from hilbench.nodes.world_node import WorldNode
 from hilbench.oracles import Verdict, judge, metrics
 from hilbench.plant.fmu import ChairModel
+from hilbench.run_end import DecidedEnd
 from hilbench.scenario import Scenario
 from hilbench.vcan.backend import open_can
 from hilbench.world.geometry import World
@@ -59,13 +61,15 @@ AFTER_COLLISION_S = 1.0
 
 #: Node names, in the order they are stepped within one instant.
 # What the DUT sees (CAN, serial) goes first so its timing jitters least.
+# The live view (only with --live) follows the recorder, whose samples it shows.
 NODE_ORDER = ("dut", "faults", "driver", "joystick", "power_module", "ultrasonic", "plant",
-              "world", "can_monitor", "recorder")
+              "world", "can_monitor", "recorder", "live")
 
 
 @dataclass
 class RunOptions:
-    controller: str | None  # DUT command template (DESIGN 4.3); None for an external DUT
+    # DUT command template (docs/contracts/dut-launch.md); None for an external DUT
+    controller: str | None
     out_dir: Path
     seed: int | None = None
     can_backend: str = "auto"
@@ -79,6 +83,8 @@ class RunOptions:
     faults: Sequence[Mapping[str, Any]] = ()  # extra faults (the CLI's --fault), as tables
     fault_args: Sequence[str] = ()  # the same faults as typed, to reproduce the run
     clock: str = "realtime"  # "realtime" | "lockstep" (virtual time, src/hilbench/lockstep)
+    live: Any = None  # a hilbench.live.server.LiveServer to show the run on (--live)
+    pace: float | None = None  # lockstep: sim time at most this many times the wall clock
 
 
 @dataclass
@@ -96,6 +102,8 @@ class RunResult:
     sim_s: float
     faults: list[dict[str, Any]] = field(default_factory=list)
     cli_faults: list[str] = field(default_factory=list)
+    #: Why the run ended when it did (its duration, a collision, the DUT's exit, decided).
+    ended: str = "duration reached"
     passed: bool = field(init=False)
 
     def __post_init__(self) -> None:
@@ -123,6 +131,11 @@ def make_nodes(names: Sequence[str], dut_template: str | None,
 
         return FaultNode()
 
+    def live_node() -> Node:
+        from hilbench.live.node import LiveNode
+
+        return LiveNode()
+
     factories: dict[str, Callable[[], Node]] = {
         "dut": lambda: DutNode(dut_template),
         "faults": fault_node,
@@ -134,6 +147,7 @@ def make_nodes(names: Sequence[str], dut_template: str | None,
         "ultrasonic": ultrasonic_node,
         "can_monitor": CanMonitorNode,
         "recorder": RecorderNode,
+        "live": live_node,
     }
     return [factories[n]() for n in NODE_ORDER if n in names]
 
@@ -195,7 +209,7 @@ def run_scenario(
     clock: Clock = RealTimeClock()
     fault_specs = [*scenario.faults, *opts.faults]
     names = [n for n in NODE_ORDER if n not in opts.remote_nodes
-             and (n != "faults" or fault_specs)]
+             and (n != "faults" or fault_specs) and (n != "live" or opts.live is not None)]
     nodes = make_nodes(names, opts.controller, opts.ultrasonic)
     nice = raise_priority()
     # Python's default 5 ms GIL switch interval lets a callback thread (Zenoh, python-can)
@@ -228,7 +242,7 @@ def run_scenario(
                          faults=fault_channels(fault_specs, seed),
                          can_channel=channel, can=can_setup, pty_master=master, baud=opts.baud,
                          pty_path=slave_path, clock=clock, limits=chair_limits(scenario),
-                         world=World(scenario.obstacles))
+                         world=World(scenario.obstacles), live=opts.live)
         dut = next((n for n in nodes if isinstance(n, DutNode)), None)
         started: list[Node] = []
         # In real time the DUT starts first: its exec and start-up overlap the bench's (the
@@ -251,7 +265,8 @@ def run_scenario(
             # stalls the tick for tens of ms. Reference counting frees nearly all of it.
             gc.disable()
             try:
-                sim_end = _step_loop(nodes, clock, scenario.duration, dut, bus, progress)
+                sim_end, ended = _step_loop(nodes, clock, scenario, fault_specs, dut, bus,
+                                            progress, opts.pace)
             finally:
                 gc.enable()
             bus.put(keys.RUN_EVENT, {"t": round(sim_end, 6), "event": "end"})
@@ -268,6 +283,7 @@ def run_scenario(
         series = dict(recorder.series)
         node_figures = {n.name: f for n in nodes if n in started and (f := n.figures())}
         lockstep_figures = clock.describe()
+        live_feed = next((n.feed for n in nodes if n.name == "live" and n in started), None)
     # Judge the run as it was: the scenario's faults and the command line's together.
     judged = dataclasses.replace(scenario, faults=tuple(fault_specs))
     verdicts = judge(series, judged)
@@ -292,6 +308,10 @@ def run_scenario(
         verdicts.append(Verdict("timing", False,
                                 f"TIMING_DEGRADED: the bench fell behind real time in "
                                 f"{', '.join(degraded)}", {"nodes": degraded}))
+    if live_feed is not None:
+        opts.live.end_run(live_feed, [{"name": v.name, "passed": v.passed, "detail": v.detail}
+                                      for v in verdicts],
+                          all(v.passed for v in verdicts), sim_end)
     return RunResult(
         scenario=scenario.name, scenario_path=str(scenario.path), seed=seed,
         dut=opts.controller or "external",
@@ -300,8 +320,9 @@ def run_scenario(
                 "judged": not not_judged, **({"not_judged": not_judged} if not_judged else {}),
                 "nodes": node_figures, "nice": nice, "can_backend": can_info,
                 "bench_cpu_s": round(_cpu_now() - cpu0, 3),
-                **({"lockstep": lockstep_figures} if lockstep else {})},
-        wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3),
+                **({"lockstep": lockstep_figures} if lockstep else {}),
+                **({"pace": opts.pace} if opts.pace is not None else {})},
+        wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3), ended=ended,
         faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
     )
 
@@ -339,17 +360,24 @@ def _wait_for_remote_nodes(bus: RunBus, names: Sequence[str], timeout: float = 6
         missing.discard(p.get("node"))
 
 
-def _step_loop(nodes: Sequence[Node], clock: Clock, duration: float,
-               dut: DutNode | None, bus: RunBus,
-               progress: Callable[[float], None] | None) -> float:
-    """Step every node on its period until `duration` (or shortly after the DUT exits)."""
-    ticks = round(duration / TICK_S)
+def _step_loop(nodes: Sequence[Node], clock: Clock, scenario: Scenario,
+               fault_specs: Sequence[Mapping[str, Any]], dut: DutNode | None, bus: RunBus,
+               progress: Callable[[float], None] | None,
+               pace: float | None = None) -> tuple[float, str]:
+    """Step every node on its period until the scenario's duration, or until the run ends
+    sooner (the DUT exited, a collision, the outcome decided); returns (end time, why).
+    With `pace`, sim time runs at most that many times as fast as the wall clock."""
+    ticks = round(scenario.duration / TICK_S)
     world = next((n for n in nodes if isinstance(n, WorldNode)), None)
+    driver = next((n for n in nodes if isinstance(n, DriverNode)), None)
+    decided = DecidedEnd(scenario, fault_specs)
+    decides = decided.enabled and world is not None and driver is not None
     # (node, its step, every how many ticks, settle after it?) in stepping order. Lockstep
     # settles after a node that feeds the DUT, until the DUT has taken that input.
     plan = [(n.name, n.step, max(1, round(n.period / TICK_S)), clock.settles_after(n.name))
             for n in nodes]
-    note_step, wait_until, put, settle = clock.note_step, clock.wait_until, bus.put, clock.settle
+    note_step, put, settle = clock.note_step, bus.put, clock.settle
+    wait_until = paced(clock.wait_until, Pace(pace) if pace is not None else None)
     clock.start()
     t = 0.0
     for k in range(ticks + 1):
@@ -363,10 +391,14 @@ def _step_loop(nodes: Sequence[Node], clock: Clock, duration: float,
                 if settles:
                     settle()
         if dut is not None and dut.exited_at is not None and t >= dut.exited_at + AFTER_EXIT_S:
-            break
+            return t, f"the DUT exited at t={dut.exited_at:.2f} s"
         if world is not None and world.first_collision_t is not None and (
                 t >= world.first_collision_t + AFTER_COLLISION_S):
-            break
-        if progress is not None and k % 10 == 0:
-            progress(t)
-    return t
+            return t, f"a collision at t={world.first_collision_t:.2f} s"
+        if k % 10 == 0:
+            if decides and (why := decided.check(t, driver.settled(t), world.last_state,
+                                                 world.last_clearance)):
+                return t, why
+            if progress is not None:
+                progress(t)
+    return t, "duration reached"

@@ -1,4 +1,4 @@
-"""Fault oracles: what the DUT should have done under each fault (issue 7).
+"""Fault oracles: what the DUT should have done under each fault.
 
 Each fault gets one verdict named `fault<i>:<kind>:<target>`, judged from the
 recorded bus like hilbench.oracles (never from the DUT's internals). Every
@@ -36,14 +36,12 @@ from typing import Any
 from hilbench import bus as keys
 from hilbench.faults.injector import BUS_FULL_FPS, BUS_STARVED_SHARE
 from hilbench.faults.spec import FaultSpec, validate_specs
-from hilbench.oracles import STOPPED_V, VELOCITY_TOL, Verdict
+from hilbench.oracles import STOPPED_V, VELOCITY_TOL, Series, Verdict
+from hilbench.protocol.timing import INPUT_TIMEOUT_S, SENSOR_TIMEOUT_S
 
-Series = Mapping[str, Sequence[Mapping[str, Any]]]
 FAULT_EVENT = "faults/event"
-#: The DUT's input timeout (DESIGN 7, the reference's supervisor) plus bus/step slack.
-INPUT_TIMEOUT_S = 0.100
+#: Bus and step slack on top of the DUT's input timeouts (hilbench.protocol.timing).
 TIMEOUT_SLACK_S = 0.040
-SENSOR_TIMEOUT_S = 0.200
 #: How far back a stall of the bench's own inputs still explains a DUT's safe stop.
 STALL_LOOKBACK_S = 0.5
 #: CONTROLLER_STATUS goes every 100 ms and holds bit4 for 1 s after a reject.
@@ -467,3 +465,10 @@ _JUDGES: dict[str, Callable[[_View, FaultSpec], Verdict]] = {
     "stop": _stop, "stop_rejected": _stop_rejected, "rejected": _rejected, "fresh": _fresh,
     "tolerated": _tolerated, "safe": _safe, "ghost": _ghost,
 }
+
+
+def expected_behaviour(spec: FaultSpec) -> str:
+    """What a good DUT does under `spec`, in a sentence: the first paragraph of the
+    docstring of the judge that `spec`'s verdict comes from (docs/reference/faults.md)."""
+    doc = _JUDGES[_expectation(spec)].__doc__ or ""
+    return " ".join(doc.strip().split("\n\n")[0].split())

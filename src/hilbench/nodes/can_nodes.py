@@ -14,9 +14,7 @@ from hilbench.clock import Listening
 from hilbench.faults.base import CanFrameOut, Channels
 from hilbench.nodes.base import Node, RunContext
 from hilbench.protocol.can_codec import CounterCheck, CounterSender, WheelchairCan
-
-#: No valid MOTOR_COMMAND for this long and the power module brakes (the CAN contract).
-LINK_LOSS_S = 0.100
+from hilbench.protocol.timing import LINK_LOSS_S
 
 
 class FaultableSender:
@@ -118,7 +116,7 @@ class JoystickNode(CanNode):
 
 
 class PowerModuleNode(CanNode):
-    """Plays the chair's power module (DESIGN 4.1).
+    """Plays the chair's power module (docs/contracts/can.md#power-module).
 
     Applies the last valid MOTOR_COMMAND to the plant, brakes after 100 ms
     without one, and sends ODOMETRY every 20 ms. A frame with a bad CRC or a
