@@ -219,10 +219,10 @@ def run_scenario(
     cpu0 = _cpu_now()
     with contextlib.ExitStack() as stack:
         # The run's own CAN world: a hub, or a network namespace on the kernel. Only
-        # interfaces named with --can that already exist are shared with the machine.
+        # existing interfaces named with --can (or an external DUT's) are shared.
         can_setup = stack.enter_context(open_can(
             "userspace" if lockstep and opts.can_backend == "auto" else opts.can_backend,
-            [channel], existing=opts.can_channel is not None))
+            [channel], existing=opts.can_channel is not None or opts.controller is None))
         can_info = {"kind": can_setup.kind, "reason": can_setup.reason,
                     "isolated": can_setup.isolated}
         master, slave, slave_path = _open_pty(opts.baud)
