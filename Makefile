@@ -4,9 +4,9 @@
 PYTHON ?= python3
 PACKAGE := src/hilbench
 DATA := $(PACKAGE)/data
-SUBDIRS := fmu $(PACKAGE)/vcan $(PACKAGE)/lockstep $(PACKAGE)/world firmware_stub
+SUBDIRS := fmu $(PACKAGE)/vcan $(PACKAGE)/lockstep $(PACKAGE)/world firmware_stub tests/vcan
 
-.PHONY: all setup run test lint docs clean package-native simavr-data $(SUBDIRS)
+.PHONY: all setup run test test-guest lint docs clean package-native simavr-data $(SUBDIRS)
 
 all: $(SUBDIRS) package-native simavr-data
 
@@ -44,6 +44,11 @@ run: setup
 test: setup
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m pytest
+
+# The kernel_can cases alone: on a kernel with CAN natively, elsewhere in one
+# guest kernel boot (tests/guest_plugin.py).
+test-guest: setup
+	$(PYTHON) -m pytest -m kernel_can
 
 lint:
 	$(PYTHON) -m ruff check .

@@ -27,6 +27,7 @@ from hilbench import bus as keys
 from hilbench.bus import RunBus, run_prefix
 from hilbench.clock import Clock, RealTimeClock
 from hilbench.drivers.base import Limits
+from hilbench.emulation import emulated_cpu
 from hilbench.faults.base import Channels
 from hilbench.live.pace import Pace, paced
 from hilbench.nodes.base import Node, RunContext
@@ -205,7 +206,8 @@ def run_scenario(
     if opts.clock != "realtime":
         from hilbench.lockstep.seam import check_options
 
-        check_options(opts.clock, opts.remote_nodes, opts.ultrasonic, opts.controller)
+        check_options(opts.clock, opts.remote_nodes, opts.ultrasonic, opts.controller,
+                      opts.can_backend)
     clock: Clock = RealTimeClock()
     fault_specs = [*scenario.faults, *opts.faults]
     names = [n for n in NODE_ORDER if n not in opts.remote_nodes
@@ -218,11 +220,13 @@ def run_scenario(
     wall0 = time.monotonic()
     cpu0 = _cpu_now()
     with contextlib.ExitStack() as stack:
-        # A private namespace per run (a short /tmp path: AF_UNIX paths are limited).
+        # The run's own CAN world: a hub, or a network namespace on the kernel. Only
+        # existing interfaces named with --can (or an external DUT's) are shared.
         can_setup = stack.enter_context(open_can(
             "userspace" if lockstep and opts.can_backend == "auto" else opts.can_backend,
-            [channel]))
-        can_info = {"kind": can_setup.kind, "reason": getattr(can_setup, "reason", "")}
+            [channel], existing=opts.can_channel is not None or opts.controller is None))
+        can_info = {"kind": can_setup.kind, "reason": can_setup.reason,
+                    "isolated": can_setup.isolated}
         # A run that unplugs the board gets a port that hangs up like a pulled USB board,
         # its path a link that goes and comes back. Lockstep counts the bytes of one pty.
         hotplug = not lockstep and any(f.get("kind") == "sonar_unplug" for f in fault_specs)
@@ -301,6 +305,11 @@ def run_scenario(
     timing = {node: asdict(stats) for node, stats in clock.lateness().items()}
     degraded = [n for n, s in timing.items()
                 if s["p99_ms"] > DEGRADED_P99_MS or s["max_ms"] > DEGRADED_MAX_MS]
+    # On an emulated CPU lateness is the emulator's, not the bench's or the DUT's: timing
+    # is then not judged at all -- no verdict, neither failed nor passed.
+    not_judged = None if lockstep else emulated_cpu()
+    if not_judged:
+        degraded = []
     if degraded:
         verdicts.append(Verdict("timing", False,
                                 f"TIMING_DEGRADED: the bench fell behind real time in "
@@ -314,6 +323,7 @@ def run_scenario(
         dut=opts.controller or "external",
         run_id=run_id, run_dir=str(run_dir), verdicts=verdicts, metrics=metrics(series),
         timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded),
+                "judged": not not_judged, **({"not_judged": not_judged} if not_judged else {}),
                 "nodes": node_figures, "nice": nice, "can_backend": can_info,
                 "bench_cpu_s": round(_cpu_now() - cpu0, 3),
                 **({"lockstep": lockstep_figures} if lockstep else {}),

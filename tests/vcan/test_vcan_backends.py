@@ -1,12 +1,15 @@
 """One back-to-back suite over both CAN backends (kernel vcan and the userspace hub).
 
-Kernel cases skip, saying why, where the kernel has no CAN or vcan cannot be created.
+The kernel cases are `kernel_can`: where this kernel has no CAN they run in
+the guest kernel (tests/guest_plugin.py). Each setup is a world of its own --
+a hub, or a network namespace on the kernel -- so the plain names vcan0 and
+vcan1 clash with nothing, not even a vcan0 of the machine's.
 """
 
 from __future__ import annotations
 
-import os
 import subprocess
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -15,22 +18,11 @@ import pytest
 from vcan_helpers import require_tool
 
 from hilbench.vcan.backend import CanSetup, kernel_vcan_available, open_can
-from hilbench.vcan.hubproc import VcanError
-
-# Kernel interface names are global to the machine: make them unique per run.
-_TAG = f"{os.getpid() % 100000}"
 
 
-@pytest.fixture(params=["kernel", "userspace"])
+@pytest.fixture(params=[pytest.param("kernel", marks=pytest.mark.kernel_can), "userspace"])
 def setup(request: pytest.FixtureRequest) -> Iterator[CanSetup]:
-    names = (f"hva{_TAG}", f"hvb{_TAG}")
-    if request.param == "kernel" and not kernel_vcan_available():
-        pytest.skip("kernel vcan: this kernel has no CAN support (socket(AF_CAN, SOCK_RAW) fails)")
-    try:
-        opened = open_can(request.param, names)
-    except VcanError as exc:
-        pytest.skip(f"kernel vcan unavailable here: {exc}")
-    with opened:
+    with open_can(request.param, ("vcan0", "vcan1")) as opened:
         assert opened.kind == request.param
         yield opened
 
@@ -91,11 +83,48 @@ def test_interfaces_are_separate(setup: CanSetup) -> None:
 def test_unmodified_binary_via_child_env(setup: CanSetup) -> None:
     a_name, _ = _names(setup)
     with setup.bus(a_name) as rx:
-        subprocess.run([require_tool("cansend"), a_name, "5A5#C0FFEE"], env=setup.child_env(),
-                       check=True, timeout=10)
+        setup.run([require_tool("cansend"), a_name, "5A5#C0FFEE"], check=True, timeout=10)
         got = rx.recv(2.0)
         assert got is not None and got.arbitration_id == 0x5A5
         assert bytes(got.data) == b"\xc0\xff\xee"
+
+
+def test_candump_filters_what_cansend_sends(setup: CanSetup) -> None:
+    # can-utils as shipped: candump keeps only 0x123; cansend sends 0x456 (dropped by the
+    # filter) and 0x123 until candump has its two (it may start listening late).
+    dump = setup.popen([require_tool("candump"), "-L", "-n", "2", "vcan0,123:7FF"],
+                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 20
+    while dump.poll() is None and time.monotonic() < deadline:
+        for frame in ("456#02", "123#01"):
+            setup.run([require_tool("cansend"), "vcan0", frame], check=True, timeout=10)
+        time.sleep(0.05)
+    out, err = dump.communicate(timeout=10)
+    assert dump.returncode == 0, err
+    assert [line.split()[1:] for line in out.splitlines()] == [["vcan0", "123#01"]] * 2
+
+
+def test_cangen_to_the_bench_in_order(setup: CanSetup) -> None:
+    with setup.bus("vcan0") as rx:
+        setup.run([require_tool("cangen"), "vcan0", "-n", "50", "-g", "1", "-I", "321",
+                   "-L", "4", "-D", "i"], check=True, timeout=60)
+        got = [rx.recv(2.0) for _ in range(50)]
+    assert all(m is not None and m.arbitration_id == 0x321 for m in got)
+    # -D i: the first data byte counts up, so order and completeness show.
+    assert [m.data[0] for m in got if m is not None] == list(range(50))
+
+
+def test_python_can_send_periodic(setup: CanSetup) -> None:
+    # On the kernel python-can opens a CAN_BCM socket for this when it is called: it must
+    # open in the run's world too.
+    with setup.bus("vcan0") as tx, setup.bus("vcan0") as rx:
+        task = tx.send_periodic(can.Message(arbitration_id=0x55, data=b"\x07",
+                                            is_extended_id=False), 0.02, duration=0.3)
+        got = []
+        while (m := rx.recv(1.0)) is not None:
+            got.append(m)
+        task.stop()
+    assert 8 <= len(got) <= 16 and all(m.arbitration_id == 0x55 for m in got), len(got)
 
 
 @pytest.mark.parametrize("case", ["loopback", "own_msgs", "filters", "join_filters",
@@ -104,13 +133,13 @@ def test_unmodified_binary_via_child_env(setup: CanSetup) -> None:
                                   "before_bind", "bcm_tx"])
 def test_c_semantics(setup: CanSetup, semantics_binary: Path, case: str) -> None:
     a_name, b_name = _names(setup)
-    result = subprocess.run([str(semantics_binary), case, a_name, b_name], env=setup.child_env(),
-                            capture_output=True, text=True, timeout=30)
+    result = setup.run([str(semantics_binary), case, a_name, b_name], capture_output=True,
+                       text=True, timeout=30)
     assert result.returncode == 0, result.stderr
 
 
 def test_auto_says_which_it_took(tmp_path: Path) -> None:
-    with open_can("auto", (f"hvc{_TAG}",), directory=tmp_path / "ns") as chosen:
+    with open_can("auto", ("vcan0",), directory=tmp_path / "ns") as chosen:
         assert chosen.kind in ("kernel", "userspace")
         if not kernel_vcan_available():
             assert chosen.kind == "userspace"

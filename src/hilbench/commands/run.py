@@ -205,6 +205,8 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
         for v in result.verdicts:
             if not v.passed:
                 console.print(f"     [red]{v.name}[/]: {v.detail}")
+        if not result.timing.get("judged", True):
+            console.print(f"     [yellow]timing not judged[/]: {result.timing['not_judged']}")
         if not result.passed:
             console.print(f"     reproduce: {reproduce_command(record)}")
     return records
