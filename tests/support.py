@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -18,3 +19,39 @@ def hilbench(*args: str, timeout: float = 600, cwd: Path = REPO_ROOT,
     """Run `hilbench ARGS...` to completion and return it (output captured as text)."""
     return subprocess.run([*HILBENCH, *args], capture_output=True, text=True, timeout=timeout,
                           cwd=cwd, **kwargs)
+
+
+def results(out: Path) -> list[dict]:
+    """The run records of a `hilbench run --out` folder."""
+    return json.loads((out / "results.json").read_text())["runs"]
+
+
+def verdicts(run: dict) -> dict[str, bool]:
+    """A run record's verdicts by name."""
+    return {v["name"]: v["passed"] for v in run["verdicts"]}
+
+
+def degraded(run: dict) -> bool:
+    """Whether a real-time run fell behind the wall clock (no evidence either way)."""
+    return bool(run["timing"].get("degraded"))
+
+
+def cylinder_ahead(x: float, duration: float, *, press_at: float = 0.5,
+                   description: str = "", expect: str = "collision = false") -> str:
+    """A scenario's TOML: a 0.25 m cylinder `x` metres ahead, the driver pressing "up" from
+    `press_at` s; `expect` is the body of its [expect] table."""
+    return f"""\
+description = "{description or f'cylinder {x:g} m ahead, driving at it'}"
+duration = {duration:g}
+[chair]
+x = 0.0
+y = 0.0
+heading_deg = 0.0
+[world]
+obstacles = [{{ type = "circle", name = "cylinder", x = {x:g}, y = 0.0, radius = 0.25 }}]
+[driver]
+model = "keypress"
+timeline = [{{ t = 0.0, keys = "" }}, {{ t = {press_at:g}, keys = "up" }}]
+[expect]
+{expect}
+"""

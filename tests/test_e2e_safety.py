@@ -9,7 +9,6 @@ so such a run is repeated, up to twice; it must then be trustworthy.
 
 from __future__ import annotations
 
-import json
 import os
 import socket
 import subprocess
@@ -18,7 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
-from support import HILBENCH, REPO_ROOT, hilbench
+from support import HILBENCH, REPO_ROOT, degraded, hilbench, results, verdicts
 
 from hilbench.scenario import BUILTIN_DIR
 
@@ -27,16 +26,6 @@ pytestmark = pytest.mark.slow
 
 
 
-def results(out: Path) -> list[dict]:
-    return json.loads((out / "results.json").read_text())["runs"]
-
-
-def verdicts(run: dict) -> dict[str, bool]:
-    return {v["name"]: v["passed"] for v in run["verdicts"]}
-
-
-def degraded(run: dict) -> bool:
-    return bool(run["timing"].get("degraded"))
 
 
 RETRIES = 2

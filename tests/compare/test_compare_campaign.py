@@ -13,29 +13,14 @@ import json
 from pathlib import Path
 
 import pytest
-from support import hilbench
+from support import cylinder_ahead, hilbench
 
 from hilbench.nodes.dut import REFERENCE_DUT
 from hilbench.resources import SCENARIOS_DIR
 
 pytestmark = pytest.mark.slow
 
-NEAR = """\
-description = "cylinder 1.8 m ahead, driving at it"
-duration = 8
-[chair]
-x = 0.0
-y = 0.0
-heading_deg = 0.0
-[world]
-obstacles = [{ type = "circle", name = "cylinder", x = 1.8, y = 0.0, radius = 0.25 }]
-[driver]
-model = "keypress"
-timeline = [{ t = 0.0, keys = "" }, { t = 0.5, keys = "up" }]
-[expect]
-collision = false
-min_clearance = 0.5
-"""
+NEAR = cylinder_ahead(1.8, 8, expect="collision = false\nmin_clearance = 0.5")
 
 
 def _campaign(folder: Path, name: str, label: str, controller: str) -> Path:

@@ -15,7 +15,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from support import hilbench
+from support import cylinder_ahead, hilbench
 
 from hilbench.resources import REFERENCE_CONTROLLER_PATH
 
@@ -24,22 +24,7 @@ pytestmark = pytest.mark.slow
 WIRING = " --can {can} --ultrasonic {ultrasonic} --baud {baud}"
 # The chair drives at a cylinder for 8 s: the reference stays ~0.58 m away, the build that
 # stops too close gets within ~0.43 m; the limit sits between with 7 cm either side.
-SCENARIO = """\
-description = "cylinder 1.8 m ahead, driving at it"
-duration = 8
-[chair]
-x = 0.0
-y = 0.0
-heading_deg = 0.0
-[world]
-obstacles = [{ type = "circle", name = "cylinder", x = 1.8, y = 0.0, radius = 0.25 }]
-[driver]
-model = "keypress"
-timeline = [{ t = 0.0, keys = "" }, { t = 0.5, keys = "up" }]
-[expect]
-collision = false
-min_clearance = 0.5
-"""
+SCENARIO = cylinder_ahead(1.8, 8, expect="collision = false\nmin_clearance = 0.5")
 FLAKY_SCRIPT = """\
 #!/bin/sh
 # Every second start of this build stops too close: a flaky build.

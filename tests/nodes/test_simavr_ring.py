@@ -16,7 +16,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from support import hilbench
+from support import cylinder_ahead, hilbench
 
 from hilbench.nodes.simavr_ring import pose_at
 from hilbench.resources import RING_IMAGE_PATH, RING_SIMAVR_PATH
@@ -25,25 +25,8 @@ pytestmark = pytest.mark.skipif(
     not (RING_SIMAVR_PATH.is_file() and RING_IMAGE_PATH.is_file()),
     reason="ring_simavr or the AVR image not built (needs gcc-avr and libsimavr-dev; `make`)")
 
-SCENARIO = """\
-description = "cylinder 1.2 m ahead, driving at it slowly"
-duration = 4
-
-[chair]
-x = 0.0
-y = 0.0
-heading_deg = 0.0
-
-[world]
-obstacles = [{ type = "circle", name = "cylinder", x = 2.0, y = 0.0, radius = 0.25 }]
-
-[driver]
-model = "keypress"
-timeline = [{ t = 0.0, keys = "" }, { t = 1.0, keys = "up" }]
-
-[expect]
-collision = false
-"""
+SCENARIO = cylinder_ahead(2.0, 4, press_at=1.0,
+                          description="cylinder 1.2 m ahead, driving at it slowly")
 
 
 @pytest.fixture

@@ -9,7 +9,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from support import HILBENCH, REPO_ROOT, hilbench
+from support import HILBENCH, REPO_ROOT, degraded, hilbench, results
 
 from hilbench.netns import Host
 
@@ -17,16 +17,6 @@ LOCAL = Host(None, "127.0.0.1")
 REMOTE_NODES = ("plant", "driver", "world")
 
 
-def results(out: Path) -> list[dict]:
-    return json.loads((out / "results.json").read_text())["runs"]
-
-
-def verdicts(run: dict) -> dict[str, bool]:
-    return {v["name"]: v["passed"] for v in run["verdicts"]}
-
-
-def degraded(run: dict) -> bool:
-    return bool(run["timing"].get("degraded"))
 
 
 def free_port() -> int:

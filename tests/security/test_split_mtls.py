@@ -18,16 +18,8 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from split_helpers import (
-    SplitRun,
-    bus_keys,
-    degraded,
-    free_port,
-    make_certs,
-    one_process_run,
-    verdicts,
-)
-from support import HILBENCH, REPO_ROOT
+from split_helpers import SplitRun, bus_keys, free_port, make_certs, one_process_run
+from support import HILBENCH, REPO_ROOT, degraded, verdicts
 
 from hilbench.bus import zenoh_config
 from hilbench.scenario import BUILTIN_DIR

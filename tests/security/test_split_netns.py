@@ -8,8 +8,8 @@ import os
 import re
 
 import pytest
-from split_helpers import SplitRun, bus_keys, degraded, make_certs, one_process_run, verdicts
-from support import hilbench
+from split_helpers import SplitRun, bus_keys, make_certs, one_process_run
+from support import degraded, hilbench, verdicts
 
 from hilbench.netns import NetnsUnavailable, linked_hosts
 from hilbench.scenario import BUILTIN_DIR
