@@ -27,6 +27,7 @@ import zenoh
 from hilbench import bus as keys
 from hilbench.bus import RunBus, run_prefix, zenoh_config
 from hilbench.clock import RealTimeClock
+from hilbench.containment import DEFAULT_LIMITS, DutLimits
 from hilbench.drivers.base import Limits
 from hilbench.faults.base import Channels
 from hilbench.nodes.base import Node, RunContext
@@ -78,6 +79,7 @@ class RunOptions:
     faults: Sequence[Mapping[str, Any]] = ()  # extra faults (the CLI's --fault), as tables
     fault_args: Sequence[str] = ()  # the same faults as typed, to reproduce the run
     clock: str = "realtime"  # "realtime" | "lockstep" (virtual time, src/hilbench/lockstep)
+    limits: DutLimits = DEFAULT_LIMITS  # the DUT's resource limits (hilbench.containment)
 
 
 @dataclass
@@ -95,6 +97,8 @@ class RunResult:
     sim_s: float
     faults: list[dict[str, Any]] = field(default_factory=list)
     cli_faults: list[str] = field(default_factory=list)
+    #: What the DUT's unit of processes used and what had to be killed (hilbench.containment).
+    containment: dict[str, Any] = field(default_factory=dict)
     passed: bool = field(init=False)
 
     def __post_init__(self) -> None:
@@ -107,7 +111,7 @@ class RunResult:
 
 
 def make_nodes(names: Sequence[str], dut_template: str | None,
-               ultrasonic: str = "emulated") -> list[Node]:
+               ultrasonic: str = "emulated", limits: DutLimits = DEFAULT_LIMITS) -> list[Node]:
     """The nodes this process runs, in stepping order."""
 
     def ultrasonic_node() -> Node:
@@ -123,7 +127,7 @@ def make_nodes(names: Sequence[str], dut_template: str | None,
         return FaultNode()
 
     factories: dict[str, Callable[[], Node]] = {
-        "dut": lambda: DutNode(dut_template),
+        "dut": lambda: DutNode(dut_template, limits),
         "faults": fault_node,
         "driver": DriverNode,
         "joystick": JoystickNode,
@@ -194,7 +198,7 @@ def run_scenario(
     fault_specs = [*scenario.faults, *opts.faults]
     names = [n for n in NODE_ORDER if n not in opts.remote_nodes
              and (n != "faults" or fault_specs)]
-    nodes = make_nodes(names, opts.controller, opts.ultrasonic)
+    nodes = make_nodes(names, opts.controller, opts.ultrasonic, opts.limits)
     nice = raise_priority()
     # Python's default 5 ms GIL switch interval lets a callback thread (Zenoh, python-can)
     # hold the stepping thread back for a whole tick's worth; 1 ms keeps the schedule.
@@ -273,6 +277,8 @@ def run_scenario(
 
         verdicts += fault_verdicts(series, judged, fault_specs)
         verdicts = _apply_supersedes(verdicts)
+    if dut is not None:
+        verdicts += dut.verdicts()  # limits reached, processes that had to be killed
     if lockstep_figures and lockstep_figures["escapes"]:
         verdicts.append(Verdict("lockstep", False,
                                 f"LOCKSTEP_ESCAPE: the DUT left virtual time "
@@ -294,6 +300,7 @@ def run_scenario(
                 **({"lockstep": lockstep_figures} if lockstep else {})},
         wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3),
         faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
+        containment=dut.containment if dut is not None else {},
     )
 
 

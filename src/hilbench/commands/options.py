@@ -30,3 +30,26 @@ def add_clock(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--clock", choices=CLOCKS, default="realtime",
                         help="realtime (paced to the wall clock) or lockstep (the DUT on "
                              "virtual time: the same verdicts, bit-identical recordings)")
+
+
+def add_dut_limits(parser: argparse.ArgumentParser) -> None:
+    """`--dut-limit NAME=VALUE` (repeatable): the DUT's resource limits."""
+    from hilbench.containment.limits import DEFAULT_LIMITS, NAMES
+
+    defaults = ", ".join(f"{n}={'none' if (v := getattr(DEFAULT_LIMITS, n)) is None else v}"
+                         for n in NAMES)
+    parser.add_argument("--dut-limit", action="append", default=[], metavar="NAME=VALUE",
+                        help=f"a resource limit of the DUT and everything it starts, an "
+                             f"integer or 'none' (defaults: {defaults}); a DUT that reaches "
+                             "one gets a failing dut_limits verdict")
+
+
+def dut_limits(args: argparse.Namespace):
+    """The DutLimits of `--dut-limit` options, or BadInput naming the option."""
+    from hilbench.containment.limits import LimitError, limits_from_args
+    from hilbench.errors import BadInput
+
+    try:
+        return limits_from_args(list(args.dut_limit))
+    except LimitError as exc:
+        raise BadInput(f"--dut-limit: {exc}") from None

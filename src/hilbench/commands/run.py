@@ -29,6 +29,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
     options.add_can_backend(p)
     options.add_clock(p)
+    options.add_dut_limits(p)
     p.add_argument("--can", default=None, metavar="IFACE",
                    help="CAN interface name (default: vcan0 in a private namespace)")
     p.add_argument("--ultrasonic", default="emulated", metavar="emulated|serial:DEV[@BAUD]")
@@ -114,6 +115,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise BadInput(f"--repeat-degraded {args.repeat_degraded}: give 0 (never) or more")
     _check_ultrasonic(args.ultrasonic)
     extra_faults = _faults(args, scenarios)
+    limits = options.dut_limits(args)
     controller = None if args.controller == "external" else args.controller
     if controller is not None:
         try:
@@ -130,7 +132,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                           baud=args.baud, zenoh_listen=args.zenoh_listen,
                           zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
                           run_id=args.run_id, ultrasonic=args.ultrasonic,
-                          faults=extra_faults, fault_args=args.fault, clock=args.clock)
+                          faults=extra_faults, fault_args=args.fault, clock=args.clock,
+                          limits=limits)
         discarded: list[dict] = []
         while True:
             with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:

@@ -2,6 +2,9 @@
 
 Standard input is closed; standard output and error go to the run's folder.
 A DUT that exits during the run is a verdict (DUT_EXITED), not a bench error.
+The DUT and everything it starts run as one unit (hilbench.containment): limited,
+watched, and ended together at the end of the run; the run's record says what had to
+be killed.
 """
 
 from __future__ import annotations
@@ -15,7 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from hilbench import bus as keys
+from hilbench.containment import DEFAULT_LIMITS, GRACE_S, DutLimits, ProcessUnit
 from hilbench.nodes.base import Node, RunContext
+from hilbench.oracles import Verdict
 from hilbench.resources import REFERENCE_CONTROLLER_PATH
 
 REFERENCE_DUT = (
@@ -64,9 +69,15 @@ class DutNode(Node):
 
     name = "dut"
     period = 0.01
+    #: The unit's use of its limits is sampled every this many steps (0.1 s of sim time).
+    WATCH_EVERY = 10
 
-    def __init__(self, template: str | None) -> None:
+    def __init__(self, template: str | None, limits: DutLimits = DEFAULT_LIMITS) -> None:
         self.template = template  # None: external DUT, the bench starts nothing
+        self.limits = limits
+        self.unit: ProcessUnit | None = None
+        self.containment: dict[str, Any] = {}
+        self._steps = 0
         self.argv: list[str] | None = None
         self.proc: subprocess.Popen[bytes] | None = None
         self.exited_at: float | None = None
@@ -90,15 +101,22 @@ class DutNode(Node):
         lockstep = getattr(clock, "mode", "realtime") == "lockstep"
         if lockstep:
             env = clock.child_env(env, serial_path=ctx.options["pty_path"])
+        self.unit = ProcessUnit(self.limits)
         self.proc = subprocess.Popen(
             self.argv, stdin=subprocess.DEVNULL, stdout=self.stdout, stderr=self.stderr,
-            env=env, start_new_session=True,
+            env=env, **self.unit.popen_kwargs(),
         )
+        self.unit.started(self.proc)
         if lockstep:
             clock.adopt_dut(self.proc)
 
     def step(self, t: float) -> None:
-        if self.proc is None or self.exited_at is not None:
+        if self.proc is None:
+            return
+        self._steps += 1
+        if self._steps % self.WATCH_EVERY == 0:
+            self.unit.watch(t)  # type: ignore[union-attr]
+        if self.exited_at is not None:
             return
         rc = self.proc.poll()
         if rc is not None:
@@ -120,6 +138,28 @@ class DutNode(Node):
     def figures(self) -> dict[str, Any]:
         return {"cpu_s": self.cpu_s, "pid": self.pid}
 
+    def verdicts(self) -> list[Verdict]:
+        """Failing verdicts of the unit: limits it reached, processes that had to be killed."""
+        c = self.containment
+        out = []
+        if c.get("limit_hits"):
+            out.append(Verdict("dut_limits", False, "DUT_LIMIT: " + "; ".join(
+                f"{h['limit']}: {h['detail']}" for h in c["limit_hits"]), {
+                    "hits": c["limit_hits"], "limits": c["limits"], "peaks": c["peaks"]}))
+        if c.get("killed_count") or c.get("still_running"):
+            names = ", ".join(f"pid {k['pid']} ({k['cmd']})" for k in c["killed"][:5])
+            more = c["killed_count"] - min(5, len(c["killed"]))
+            detail = (f"DUT_UNCONTAINED: {c['killed_count']} process(es) ignored SIGTERM for "
+                      f"{c.get('grace_s', 0):g} s and were killed: {names}"
+                      f"{f' and {more} more' if more > 0 else ''}")
+            if c.get("still_running"):
+                detail += (f"; STILL RUNNING after SIGKILL: "
+                           f"{', '.join(str(k['pid']) for k in c['still_running'])}")
+            out.append(Verdict("dut_shutdown", False, detail,
+                               {"killed_count": c["killed_count"],
+                                "still_running": c["still_running"]}))
+        return out
+
     def stop(self) -> None:
         proc = self.proc
         if proc is None:
@@ -127,13 +167,13 @@ class DutNode(Node):
         self.cpu_s = self._cpu_seconds()
         self.pid = proc.pid
         self.proc = None
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=3.0)
-            except subprocess.TimeoutExpired:
+        unit = self.unit
+        try:
+            self.containment = {**unit.end(GRACE_S), "grace_s": GRACE_S}  # type: ignore[union-attr]
+        finally:
+            if proc.poll() is None:  # only if the unit could not end it
                 proc.kill()
                 proc.wait()
-        self.stdout.close()
-        self.stderr.close()
+            self.stdout.close()
+            self.stderr.close()
         Path(self.ctx.run_dir / "dut.exit").write_text(describe_exit(proc.returncode) + "\n")
