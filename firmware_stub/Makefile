@@ -43,7 +43,11 @@ LINUX_OBJ := $(patsubst src/%.c,$(OBJ)/%.o,$(LINUX_SRC))
 
 .PHONY: all gen check fuzz avr clean clean-avr
 
-all: $(BUILD)/wheelchair-assist $(BUILD)/passthrough-dut
+# Hostile test DUTs (test_duts/README.md): each misbehaves in one way the bench must survive.
+HOSTILE := forkbomb alloc can_flood every_frame serial_garbage pty_settings ignore_signals
+HOSTILE_BIN := $(patsubst %,$(BUILD)/hostile-%,$(subst _,-,$(HOSTILE)))
+
+all: $(BUILD)/wheelchair-assist $(BUILD)/passthrough-dut $(HOSTILE_BIN)
 	@if [ -f arduino/Makefile ]; then $(MAKE) -C arduino; fi
 
 gen: $(GENERATED)
@@ -75,6 +79,12 @@ $(BUILD)/wheelchair-assist: $(OBJ)/main.o $(LINUX_OBJ) $(LOGIC_OBJ)
 
 $(BUILD)/passthrough-dut: $(OBJ)/passthrough.o $(LINUX_OBJ) $(LOGIC_OBJ)
 	$(CC) $(OPT) $^ -lm -o $@
+
+# Linked with the runtime, so those that end up behaving as the reference controller can.
+.SECONDEXPANSION:
+$(BUILD)/hostile-%: test_duts/hostile_$$(subst -,_,$$*).c test_duts/hostile.h $(LINUX_OBJ) \
+		$(LOGIC_OBJ) $(HEADERS) $(GENERATED)
+	$(CC) $(CFLAGS_ALL) $< $(LINUX_OBJ) $(LOGIC_OBJ) -lm -o $@
 
 # C unit tests of the control core and the controller.
 $(BUILD)/test_firmware: $(CTESTS)/test_firmware.c $(LOGIC_OBJ) $(HEADERS)

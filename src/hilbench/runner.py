@@ -229,7 +229,7 @@ def run_scenario(
                          can_channel=channel, can=can_setup, pty_master=master, baud=opts.baud,
                          options={"clock": clock, "limits": chair_limits(scenario),
                                   "world": World(scenario.obstacles),
-                                  "pty_path": slave_path})
+                                  "pty_path": slave_path, "fault_specs": fault_specs})
         dut = next((n for n in nodes if isinstance(n, DutNode)), None)
         started: list[Node] = []
         # In real time the DUT starts first: its exec and start-up overlap the bench's (the
@@ -277,8 +277,8 @@ def run_scenario(
 
         verdicts += fault_verdicts(series, judged, fault_specs)
         verdicts = _apply_supersedes(verdicts)
-    if dut is not None:
-        verdicts += dut.verdicts()  # limits reached, processes that had to be killed
+    for node in started:  # the DUT's limits and shutdown, a babbling DUT on CAN
+        verdicts += node.verdicts() if hasattr(node, "verdicts") else []
     if lockstep_figures and lockstep_figures["escapes"]:
         verdicts.append(Verdict("lockstep", False,
                                 f"LOCKSTEP_ESCAPE: the DUT left virtual time "

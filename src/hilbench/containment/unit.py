@@ -249,15 +249,22 @@ class ProcessUnit:
                     todo.append(c)
         return sorted(found)
 
-    def reap(self) -> None:
-        """Collect the exit status of adopted orphans, so none stays a zombie."""
+    def reap(self) -> int:
+        """Collect the exit status of adopted orphans, so none stays a zombie; returns how
+        many adopted processes are still there (alive or not yet reaped)."""
+        left = 0
         for pid in _children_of(self.me):
             if pid == self.main_pid or pid in self._before:
                 continue
             info = read_stat(pid)
-            if info is not None and info.state == "Z" and info.start >= self._main_start:
+            if info is None or info.start < self._main_start:
+                continue
+            left += 1
+            if info.state in "ZX":
                 with contextlib.suppress(ChildProcessError, OSError):
-                    os.waitpid(pid, os.WNOHANG)
+                    if os.waitpid(pid, os.WNOHANG)[0] == pid:
+                        left -= 1
+        return left
 
     # ---- the watch (during the run) ----
 
@@ -352,9 +359,9 @@ class ProcessUnit:
         deadline = time.monotonic() + timeout_s
         while True:
             self._poll_main()
-            self.reap()
+            adopted = self.reap()
             left = self.members()
-            if not left or time.monotonic() >= deadline:
+            if (not left and not adopted) or time.monotonic() >= deadline:
                 return left
             time.sleep(0.02)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 from typing import Any
 
 import can
@@ -12,6 +13,7 @@ import can
 from hilbench import bus as keys
 from hilbench.faults.base import CanFrameOut, Channels
 from hilbench.nodes.base import Node, RunContext
+from hilbench.nodes.can_load import FrameBudget
 from hilbench.protocol.can_codec import CounterCheck, CounterSender, WheelchairCan
 
 #: DESIGN 4.1: no valid MOTOR_COMMAND for this long and the power module brakes.
@@ -177,6 +179,22 @@ class PowerModuleNode(Node):
         return {"accepted": self.accepted, "rejected": self.rejected,
                 "receipt_latency_ms": percentiles_ms(lat)}
 
+    def _flush(self) -> None:
+        while not self.frames.empty():
+            self.step(0.0)
+
+    def figures(self) -> dict[str, Any]:
+        budget = getattr(self, "budget", None)
+        return budget.figures() if budget is not None else {}
+
+    def verdicts(self) -> list:
+        """A failing can_babble verdict when the DUT flooded the bus."""
+        budget = getattr(self, "budget", None)
+        if budget is None:
+            return []
+        v = budget.babble_verdict(self.ctx.options.get("fault_specs", ()))
+        return [] if v is None else [v]
+
     def stop(self) -> None:
         notifier = getattr(self, "notifier", None)
         if notifier is not None:
@@ -205,13 +223,16 @@ class CanMonitorNode(Node):
         self._keys: dict[tuple[int, bool], str] = {}
         self.frames: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
         self.can_bus = ctx.can.bus(ctx.can_channel)
-        self.listeners: list[can.Listener] = [_QueueListener(self.frames)]
         log_path = ctx.run_dir / "can.log"
         self.log_writer = can.CanutilsLogWriter(str(log_path), channel=ctx.can_channel)
-        self.listeners.append(self.log_writer)
+        # A flooded bus: only what the budget admits is queued and logged (can_load.py).
+        self.budget = FrameBudget()
         self.clock = ctx.options["clock"]
         # Lockstep (hilbench.lockstep): drained by the clock in the stepping thread, virtual stamps.
         self.lockstep = getattr(self.clock, "mode", "realtime") == "lockstep"
+        self.listeners: list[can.Listener] = [
+            _BudgetListener(self.budget, [_QueueListener(self.frames), self.log_writer],
+                            throttle=not self.lockstep)]
         if self.lockstep:
             self.notifier = None
             self.clock.add_drain(
@@ -220,9 +241,14 @@ class CanMonitorNode(Node):
         else:
             self.notifier = can.Notifier(self.can_bus, self.listeners, timeout=0.05)
 
+    #: Frames published per step at most (a 500 kbit/s bus carries ~45 in 10 ms); the rest wait.
+    PUBLISH_PER_STEP = 60
+
     def step(self, t: float) -> None:
         frames, put, key_of = self.frames, self.ctx.bus.put, self._keys
-        while not frames.empty():
+        for _ in range(self.PUBLISH_PER_STEP):
+            if frames.empty():
+                break
             msg = frames.get()
             kind = (msg.arbitration_id, msg.is_error_frame)
             key = key_of.get(kind)
@@ -248,19 +274,40 @@ class CanMonitorNode(Node):
             sample["signals"], sample["counter"], sample["crc_ok"] = fields
         return sample
 
+    def _flush(self) -> None:
+        while not self.frames.empty():
+            self.step(0.0)
+
+    def figures(self) -> dict[str, Any]:
+        budget = getattr(self, "budget", None)
+        return budget.figures() if budget is not None else {}
+
+    def verdicts(self) -> list:
+        """A failing can_babble verdict when the DUT flooded the bus."""
+        budget = getattr(self, "budget", None)
+        if budget is None:
+            return []
+        v = budget.babble_verdict(self.ctx.options.get("fault_specs", ()))
+        return [] if v is None else [v]
+
     def stop(self) -> None:
         notifier = getattr(self, "notifier", None)
         if notifier is not None:
             notifier.stop()
-            self.step(0.0)
+            self._flush()
             self.log_writer.stop()
             self.can_bus.shutdown()
             self.notifier = None
         elif getattr(self, "lockstep", False):
             self.lockstep = False
-            self.step(0.0)
+            self._flush()
             self.log_writer.stop()
             self.can_bus.shutdown()
+
+
+#: Frames one lockstep drain takes at most: a DUT that floods the bus without ever blocking
+#: would otherwise keep the drain (and the run) in one instant for ever.
+DRAIN_MAX = 20_000
 
 
 def drain_on_virtual_time(can_bus: can.BusABC, clock: Any, handlers: list[Any]) -> int:
@@ -269,7 +316,7 @@ def drain_on_virtual_time(can_bus: can.BusABC, clock: Any, handlers: list[Any]) 
     recv = getattr(can_bus, "recv_nowait", None) or (lambda: can_bus.recv(timeout=0))
     calls = [getattr(h, "on_message_received", h) for h in handlers]
     n = 0
-    while (msg := recv()) is not None:
+    while n < DRAIN_MAX and (msg := recv()) is not None:
         msg.timestamp = clock.stamp()
         for call in calls:
             call(msg)
@@ -287,6 +334,28 @@ def percentiles_ms(values: list[float]) -> dict[str, float] | None:
         return round(v[min(len(v) - 1, int(q * len(v)))] * 1e3, 4)
 
     return {"p50": pick(0.5), "p99": pick(0.99), "max": round(v[-1] * 1e3, 4), "n": len(v)}
+
+
+class _BudgetListener(can.Listener):
+    """Counts every frame; hands on only those the frame budget admits."""
+
+    #: In real time, after this many frames beyond the budget the receiving thread pauses
+    #: THROTTLE_S, so that a flood is dropped by the socket's queue, not by the bench's
+    #: Python holding the interpreter lock the stepping thread needs.
+    THROTTLE_EVERY = 64
+    THROTTLE_S = 0.002
+
+    def __init__(self, budget: FrameBudget, listeners: list[Any], throttle: bool) -> None:
+        self.budget = budget
+        self.calls = [h.on_message_received for h in listeners]
+        self.throttle = throttle
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if self.budget.admit(msg.arbitration_id, msg.timestamp, msg.is_error_frame):
+            for call in self.calls:
+                call(msg)
+        elif self.throttle and self.budget.dropped % self.THROTTLE_EVERY == 0:
+            time.sleep(self.THROTTLE_S)
 
 
 class _QueueListener(can.Listener):
