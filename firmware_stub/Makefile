@@ -44,7 +44,8 @@ LINUX_OBJ := $(patsubst src/%.c,$(OBJ)/%.o,$(LINUX_SRC))
 .PHONY: all gen check fuzz avr clean clean-avr
 
 # Hostile test DUTs (test_duts/README.md): each misbehaves in one way the bench must survive.
-HOSTILE := forkbomb alloc can_flood every_frame serial_garbage pty_settings ignore_signals
+HOSTILE := forkbomb alloc fd_leak can_flood every_frame serial_garbage pty_settings \
+	ignore_signals
 HOSTILE_BIN := $(patsubst %,$(BUILD)/hostile-%,$(subst _,-,$(HOSTILE)))
 
 all: $(BUILD)/wheelchair-assist $(BUILD)/passthrough-dut $(HOSTILE_BIN)

@@ -3,7 +3,8 @@
  * CAN FD frames of every FD length (with and without bit-rate switch) on
  * every id the bench knows -- the ids the bench decodes get every wrong length.
  * Then it runs as the reference controller. The bench must decode or skip
- * every one without harm. */
+ * every one without harm. It starts once it hears the bench's first
+ * JOYSTICK_DEMAND, so the bench is listening. */
 #include "hostile.h"
 #include "runtime.h"
 
@@ -33,6 +34,13 @@ int main(int argc, char **argv)
 {
     const struct hostile_args a = hostile_parse(argc, argv);
     const int s = hostile_can(a.can, 1);
+    struct canfd_frame first;
+    for (int waited = 0; waited < 10000; waited++) {
+        if (recv(s, &first, sizeof first, MSG_DONTWAIT) > 0 && first.can_id == 0x101) {
+            break;
+        }
+        hostile_sleep_ms(1);
+    }
     struct can_frame f;
     for (canid_t id = 0; id <= CAN_SFF_MASK; id++) {
         for (int dlc = 0; dlc <= 8; dlc++) {

@@ -32,6 +32,8 @@ KILL_WAIT_S = 5.0
 REPORT_NAMES = 20
 #: A process-table scan (no cgroup) is costly; the watch does one at most this often (s).
 SCAN_EVERY_S = 1.0
+#: A sampled peak this close to a limit the kernel enforces counts as reaching it.
+NEAR_LIMIT = 0.9
 PR_SET_CHILD_SUBREAPER = 36
 MIB = 1 << 20
 _PAGE = os.sysconf("SC_PAGE_SIZE")
@@ -321,11 +323,14 @@ class ProcessUnit:
             if refused:
                 self._hit("processes", f"the DUT tried to run more than {lim.processes} "
                                        f"processes: {refused} forks refused", None)
-        if lim.open_files is not None and peaks.open_files >= lim.open_files:
-            self._hit("open_files", f"the DUT held {peaks.open_files} descriptors open, its "
-                                    f"limit of {lim.open_files} (further opens refused)", None)
+        # Refusals are not counted by the kernel: a peak within NEAR_LIMIT of the limit is
+        # taken as having reached it (the watch samples every 0.1 s and can miss the top).
+        if lim.open_files is not None and peaks.open_files >= NEAR_LIMIT * lim.open_files:
+            self._hit("open_files", f"the DUT held up to {peaks.open_files} descriptors open, "
+                                    f"at its limit of {lim.open_files} (opens beyond it are "
+                                    "refused)", None)
         if (lim.address_space_mb is not None
-                and peaks.address_space_mb >= 0.9 * lim.address_space_mb):
+                and peaks.address_space_mb >= NEAR_LIMIT * lim.address_space_mb):
             self._hit("address_space_mb", f"the DUT's address space peaked at "
                                           f"{peaks.address_space_mb:.0f} MiB of its "
                                           f"{lim.address_space_mb} MiB limit (allocations "
