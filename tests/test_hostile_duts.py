@@ -170,11 +170,15 @@ def test_the_sigterm_ignoring_wrapper_leaves_nothing(built, tmp_path, clock) -> 
 
 
 def test_the_next_run_is_unharmed(built, tmp_path) -> None:
-    """After the hostile runs: the reference passes, in lockstep (exact) and in real time."""
-    for clock in ("lockstep", "realtime"):
+    """After the hostile runs the reference passes: a safety scenario in lockstep (exact),
+    and a short real-time run on time (a loaded machine may need the repeats)."""
+    scenario = tmp_path / "next.toml"
+    scenario.write_text(SCENARIO.format(duration=3.0))
+    for clock, path in (("lockstep", "safety/ahead.toml"), ("realtime", str(scenario))):
         out = tmp_path / clock
-        proc = hilbench("run", "safety/ahead.toml", "--clock", clock, "--out", str(out),
+        proc = hilbench("run", path, "--clock", clock, "--out", str(out),
                         "--repeat-degraded", "2", timeout=300)
         assert proc.returncode == 0, proc.stderr
         (record,) = json.loads((out / "results.json").read_text())["runs"]
         assert record["containment"]["killed_count"] == 0
+        assert record["containment"]["left_behind_count"] == 0
