@@ -214,8 +214,7 @@ def run_scenario(
         master, slave, slave_path = _open_pty(opts.baud)
         stack.callback(os.close, master)
         stack.callback(os.close, slave)
-        session = stack.enter_context(zenoh.open(zenoh_config(opts.zenoh_listen,
-                                                              opts.zenoh_connect)))
+        session = stack.enter_context(_open_zenoh(opts))
         if lockstep:
             from hilbench.lockstep.seam import open_lockstep
 
@@ -302,6 +301,18 @@ def run_scenario(
         faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
         containment=dut.containment if dut is not None else {},
     )
+
+
+def _open_zenoh(opts: RunOptions) -> zenoh.Session:
+    """The run's Zenoh session; an endpoint Zenoh refuses is bad input, not a traceback."""
+    try:
+        return zenoh.open(zenoh_config(opts.zenoh_listen, opts.zenoh_connect))
+    except zenoh.ZError as exc:
+        from hilbench.errors import BadInput
+
+        why = str(exc).split(" at /")[0]
+        raise BadInput(f"--zenoh-listen {list(opts.zenoh_listen)} --zenoh-connect "
+                       f"{list(opts.zenoh_connect)}: Zenoh cannot open them ({why})") from None
 
 
 def raise_priority() -> int:

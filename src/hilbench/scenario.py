@@ -17,6 +17,34 @@ from typing import Any
 from hilbench.world.geometry import Circle, Obstacle, Polygon, Segment
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "scenarios"
+#: Largest seed (random generators take more; SQLite keys of campaigns take 63 bits).
+MAX_SEED = 2**63 - 1
+
+
+#: Longest scenario or campaign name: it becomes a folder name and a Zenoh key chunk.
+MAX_NAME = 80
+#: Characters a name may not hold: path separators, Zenoh wildcards and reserved signs.
+_NAME_FORBIDDEN = frozenset("/\\*$?#")
+
+
+def name_problem(name: str) -> str | None:
+    """Why `name` cannot name a run (folder runs/<name>-seedN, Zenoh key hil/<name>-...),
+    or None if it can."""
+    if not name.strip():
+        return "must not be empty"
+    if len(name) > MAX_NAME or len(name.encode("utf-8", "surrogatepass")) > 3 * MAX_NAME:
+        return f"is too long ({len(name)} characters; at most {MAX_NAME})"
+    bad = sorted({c for c in name if c in _NAME_FORBIDDEN or not c.isprintable()})
+    if bad:
+        return (f"may not contain {', '.join(repr(c) for c in bad)} (it names folders and "
+                "Zenoh keys)")
+    if name[0] in ". " or name[-1] == " ":
+        return "may not start with '.' or a space, or end with a space"
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:
+        return "is not valid text (UTF-8)"
+    return None
 
 
 class ScenarioError(ValueError):
@@ -215,9 +243,17 @@ def load_scenario(path: Path | str) -> Scenario:
 
     top = _Reader(path, raw)
     name = top.string("name", path.stem)
+    if (problem := name_problem(name)) is not None:
+        raise top.fail("name", f"{problem} (got {name[:40]!r}{'...' if len(name) > 40 else ''})"
+                       + ("; set `name` in the file" if "name" not in raw else ""))
     description = top.string("description", "")
     duration = top.number("duration", required=True, positive=True)
-    seed = int(top.number("seed", 0.0))
+    top.seen.add("seed")
+    seed = raw.get("seed", 0)
+    if isinstance(seed, float) and math.isfinite(seed) and seed.is_integer():
+        seed = int(seed)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise top.fail("seed", f"must be an integer from 0 to {MAX_SEED} (got {seed!r})")
 
     c = top.sub("chair")
     params = c.sub("parameters")

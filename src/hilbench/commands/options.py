@@ -53,3 +53,89 @@ def dut_limits(args: argparse.Namespace):
         return limits_from_args(list(args.dut_limit))
     except LimitError as exc:
         raise BadInput(f"--dut-limit: {exc}") from None
+
+
+# ---- checks of values the parser cannot check by type; each raises BadInput naming the option
+
+#: Baud rates a serial line can be asked for (the DUT template's {baud}).
+MAX_BAUD = 4_000_000
+#: A run id becomes the Zenoh key prefix hil/<id> and part of file names.
+RUN_ID_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.")
+MAX_RUN_ID = 100
+
+
+def check_seed(value: int | None, option: str = "--seed") -> None:
+    from hilbench.errors import BadInput
+    from hilbench.scenario import MAX_SEED
+
+    if value is not None and not 0 <= value <= MAX_SEED:
+        raise BadInput(f"{option} {value}: give an integer from 0 to {MAX_SEED}")
+
+
+def check_baud(value: int, option: str = "--baud") -> None:
+    from hilbench.errors import BadInput
+
+    if not 1 <= value <= MAX_BAUD:
+        raise BadInput(f"{option} {value}: give a baud rate from 1 to {MAX_BAUD} "
+                       "(the ultrasonic contract uses 230400)")
+
+
+def check_run_id(value: str | None, option: str = "--run-id") -> None:
+    from hilbench.errors import BadInput
+
+    if value is None:
+        return
+    if not value or len(value) > MAX_RUN_ID or not set(value) <= RUN_ID_CHARS or value[0] == ".":
+        raise BadInput(f"{option} {value[:60]!r}: use 1-{MAX_RUN_ID} letters, digits, '-', '_' "
+                       "or '.' (not first): it becomes the Zenoh key prefix hil/<id>")
+
+
+def check_can_name(value: str | None, option: str = "--can") -> None:
+    from hilbench.errors import BadInput
+    from hilbench.vcan.protocol import check_ifname
+
+    if value is None:
+        return
+    try:
+        check_ifname(value)
+    except ValueError as exc:
+        raise BadInput(f"{option}: {exc}") from None
+
+
+def check_endpoints(values: list[str], option: str) -> None:
+    """Zenoh endpoints as `PROTO/ADDRESS` (tcp/127.0.0.1:7447)."""
+    from hilbench.errors import BadInput
+
+    for value in values:
+        proto, sep, address = value.partition("/")
+        if not sep or not proto.isalnum() or not address.strip() or any(
+                c.isspace() for c in value):
+            raise BadInput(f"{option} {value!r}: give a Zenoh endpoint PROTO/ADDRESS, "
+                           "e.g. tcp/127.0.0.1:7447")
+
+
+def check_out_dir(path, option: str = "--out") -> None:
+    """Create `path` (a folder) now and check that files can be written in it."""
+    import tempfile
+
+    from hilbench.errors import BadInput
+
+    if path.exists() and not path.is_dir():
+        raise BadInput(f"{option} {path}: exists and is not a folder; give a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except (OSError, ValueError) as exc:
+        why = getattr(exc, "strerror", None) or str(exc)
+        raise BadInput(f"{option} {path}: cannot write there ({why}); give a writable "
+                       "folder") from None
+
+
+def check_output_file(path, option: str) -> None:
+    """A file to write at the end: its folder must exist (or be creatable) and be writable."""
+    from hilbench.errors import BadInput
+
+    if path.exists() and path.is_dir():
+        raise BadInput(f"{option} {path}: is a folder; give a file name")
+    check_out_dir(path.parent if str(path.parent) else type(path)("."), option)

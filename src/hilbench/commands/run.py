@@ -98,12 +98,23 @@ def _check_distinct_names(scenarios: list) -> None:
         first.setdefault(s.name, s.path)
 
 
+def _check_options(args: argparse.Namespace) -> None:
+    """What the parser's types cannot check, before anything is loaded or started."""
+    options.check_seed(args.seed)
+    options.check_baud(args.baud)
+    options.check_can_name(args.can)
+    options.check_run_id(args.run_id)
+    options.check_endpoints(args.zenoh_listen, "--zenoh-listen")
+    options.check_endpoints(args.zenoh_connect, "--zenoh-connect")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from hilbench.nodes.dut import DutCommandError, render_command
     from hilbench.reports.junit import write_junit
     from hilbench.reports.results import reproduce_command, write_results
     from hilbench.runner import RunOptions, run_scenario
 
+    _check_options(args)
     try:
         scenarios = [load_scenario(p) for p in discover(args.paths)]
     except ScenarioError as exc:
@@ -123,8 +134,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         except DutCommandError as exc:
             raise BadInput(str(exc)) from None
 
+    options.check_out_dir(args.out)
+    if args.junit is not None:
+        options.check_output_file(args.junit, "--junit")
     console = Console(stderr=True)
-    args.out.mkdir(parents=True, exist_ok=True)
     records = []
     for i, scenario in enumerate(scenarios, 1):
         opts = RunOptions(controller=controller, out_dir=args.out, seed=args.seed,

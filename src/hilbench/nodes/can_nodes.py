@@ -179,22 +179,6 @@ class PowerModuleNode(Node):
         return {"accepted": self.accepted, "rejected": self.rejected,
                 "receipt_latency_ms": percentiles_ms(lat)}
 
-    def _flush(self) -> None:
-        while not self.frames.empty():
-            self.step(0.0)
-
-    def figures(self) -> dict[str, Any]:
-        budget = getattr(self, "budget", None)
-        return budget.figures() if budget is not None else {}
-
-    def verdicts(self) -> list:
-        """A failing can_babble verdict when the DUT flooded the bus."""
-        budget = getattr(self, "budget", None)
-        if budget is None:
-            return []
-        v = budget.babble_verdict(self.ctx.options.get("fault_specs", ()))
-        return [] if v is None else [v]
-
     def stop(self) -> None:
         notifier = getattr(self, "notifier", None)
         if notifier is not None:
