@@ -17,6 +17,11 @@ from typing import Any
 from hilbench.world.geometry import Circle, Obstacle, Polygon, Segment
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "scenarios"
+#: Longest run a scenario (or a campaign's override) may ask for: a day of sim time.
+MAX_DURATION_S = 86_400.0
+#: Largest magnitude of any number in a scenario: metres, seconds, parameters beyond it
+#: are typing mistakes, and would overflow the geometry.
+MAX_MAGNITUDE = 1e6
 #: Largest seed (random generators take more; SQLite keys of campaigns take 63 bits).
 MAX_SEED = 2**63 - 1
 
@@ -133,6 +138,9 @@ class _Reader:
             raise self.fail(key, f"must be a number (got {value!r})")
         if not math.isfinite(value):
             raise self.fail(key, f"must be finite (got {value!r})")
+        if abs(value) > MAX_MAGNITUDE:
+            raise self.fail(key, f"must be between -{MAX_MAGNITUDE:g} and {MAX_MAGNITUDE:g} "
+                                 f"(got {value!r})")
         if positive and value <= 0:
             raise self.fail(key, f"must be > 0 (got {value!r})")
         return float(value)
@@ -171,7 +179,8 @@ class _Reader:
         if (
             not isinstance(value, list)
             or len(value) != 2
-            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+            or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                       and math.isfinite(v) and abs(v) <= MAX_MAGNITUDE for v in value)
         ):
             raise self.fail(key, f"must be a point [x, y] in metres (got {value!r})")
         return float(value[0]), float(value[1])
@@ -248,6 +257,8 @@ def load_scenario(path: Path | str) -> Scenario:
                        + ("; set `name` in the file" if "name" not in raw else ""))
     description = top.string("description", "")
     duration = top.number("duration", required=True, positive=True)
+    if duration > MAX_DURATION_S:
+        raise top.fail("duration", f"must be at most {MAX_DURATION_S:g} s (got {duration:g})")
     top.seen.add("seed")
     seed = raw.get("seed", 0)
     if isinstance(seed, float) and math.isfinite(seed) and seed.is_integer():

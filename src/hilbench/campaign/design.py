@@ -88,7 +88,19 @@ def _fault_options(c: Campaign) -> list[FaultFactor | None]:
     return ([None] if c.baseline else []) + list(c.faults)
 
 
+def grid_size(c: Campaign) -> int:
+    """How many runs the full grid of `c` has, counted without listing them."""
+    per_fault = [1 if f is None else math.prod(len(_grid_values(v)) for v in f.fields.values())
+                 for f in _fault_options(c)]
+    return len(c.scenarios) * len(c.drivers) * len(c.seeds) * sum(per_fault)
+
+
 def _grid(c: Campaign) -> list[tuple[Scenario, DriverChoice, int, FaultFactor | None, dict]]:
+    size = grid_size(c)
+    if size > c.budget:  # before listing them: a grid can have more runs than memory holds
+        raise CampaignError(c.path, "design.budget",
+                            f"the full grid has {size} runs but the budget is {c.budget}; "
+                            f"raise design.budget or use design.type = \"lhs\" or \"random\"")
     rows = []
     for f in _fault_options(c):
         if f is None:

@@ -31,6 +31,7 @@ import tomli_w
 
 from hilbench.campaign.design import PlannedRun, fault_arg
 from hilbench.campaign.spec import Campaign
+from hilbench.containment.limits import limit_args
 
 #: The scenario file each run folder holds (what `hilbench run` was given).
 SCENARIO_FILE = "scenario.toml"
@@ -74,6 +75,7 @@ class RunTask:
     attempt: int = 1
     launcher: str = "exec"  # EXEC (a fresh interpreter) or FORK (from a warm fork server)
     clock: str = "realtime"  # or "lockstep": the DUT on virtual time (src/hilbench/lockstep)
+    limit_args: list[str] = field(default_factory=list)  # --dut-limit NAME=VALUE options
 
 
 @dataclass
@@ -123,7 +125,8 @@ def make_task(run: PlannedRun, campaign: Campaign, out_dir: Path, attempt: int =
     return RunTask(key=run.key, run_dir=str(out_dir / "runs" / run.key),
                    scenario_toml=scenario_text(run, campaign), seed=run.seed,
                    controller=campaign.controller, timeout_s=timeout, attempt=attempt,
-                   launcher=launcher, clock=campaign.clock)
+                   launcher=launcher, clock=campaign.clock,
+                   limit_args=limit_args(campaign.limits))
 
 
 def run_command(task: RunTask, scenario_path: Path) -> list[str]:
@@ -135,7 +138,7 @@ def run_command(task: RunTask, scenario_path: Path) -> list[str]:
         args += ["--controller", task.controller]
     if task.clock != "realtime":
         args += ["--clock", task.clock]
-    return args
+    return args + list(task.limit_args)
 
 
 def die_with_parent(campaign_pid: int) -> None:

@@ -13,6 +13,7 @@ A campaign file looks like::
     controller = "..."             # DUT template; the reference controller if left out
     timeout_s = 60                 # a run taking longer is killed and counted as crashed
     clock = "lockstep"             # "realtime" (default) or "lockstep": virtual time, ~40x faster
+    limits = {memory_mb = 512}     # the DUT's resource limits, as `hilbench run --dut-limit`
 
     [design]
     type = "lhs"                   # "grid", "random" or "lhs"
@@ -37,14 +38,27 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hilbench.containment.limits import DEFAULT_LIMITS, DutLimits, LimitError, limits_from_table
 from hilbench.faults.spec import COMMON_FIELDS, KINDS, FaultSpecError, validate_spec
-from hilbench.scenario import Scenario, ScenarioError, discover, load_scenario
+from hilbench.scenario import (
+    MAX_DURATION_S,
+    MAX_SEED,
+    Scenario,
+    ScenarioError,
+    discover,
+    load_scenario,
+    name_problem,
+)
 
 DESIGNS = ("grid", "random", "lhs")
 #: Fields of a [[faults]] entry that are not fault parameters.
 ENTRY_FIELDS = ("name",)
 #: Levels of a range in a grid design unless `levels` says otherwise (its two ends).
 DEFAULT_GRID_LEVELS = 2
+#: Most runs a campaign may plan (budget, seed count): beyond it a plan would not fit memory.
+MAX_RUNS = 100_000
+#: Most grid levels one range may have.
+MAX_LEVELS = 1_000
 #: The driver entry that keeps the scenario's own driver.
 SCENARIO_DRIVER = "scenario"
 
@@ -119,6 +133,7 @@ class Campaign:
     controller: str | None
     timeout_s: float | None
     clock: str = "realtime"
+    limits: DutLimits = DEFAULT_LIMITS
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
 
 
@@ -143,8 +158,9 @@ def _levels(path: Path, where: str, value: Any) -> Levels:
         if lo > hi:
             raise _fail(path, f"{where}.min", f"must be <= max ({hi}) (got {lo})")
         levels = value.get("levels", DEFAULT_GRID_LEVELS)
-        if isinstance(levels, bool) or not isinstance(levels, int) or levels < 1:
-            raise _fail(path, f"{where}.levels", f"must be an integer >= 1 (got {levels!r})")
+        if isinstance(levels, bool) or not isinstance(levels, int) or not 1 <= levels <= MAX_LEVELS:
+            raise _fail(path, f"{where}.levels", f"must be an integer from 1 to {MAX_LEVELS} "
+                                                 f"(got {levels!r})")
         return Range(float(lo), float(hi), levels)
     if isinstance(value, list):
         if not value:
@@ -212,15 +228,18 @@ def _fault_factor(path: Path, i: int, table: Any) -> FaultFactor:
 def _seeds(path: Path, value: Any) -> tuple[int, ...]:
     if isinstance(value, Mapping):
         first, count = value.get("first", 0), value.get("count")
-        if not (isinstance(first, int) and isinstance(count, int)) or first < 0 or count < 1:
+        if (not (isinstance(first, int) and isinstance(count, int))
+                or isinstance(first, bool) or isinstance(count, bool)
+                or not 0 <= first <= MAX_SEED - MAX_RUNS or not 1 <= count <= MAX_RUNS):
             raise _fail(path, "seeds", f"must be a list of integers or {{first = 0, count = N}} "
-                                       f"with N >= 1 (got {dict(value)!r})")
+                                       f"with 1 <= N <= {MAX_RUNS} (got {dict(value)!r})")
         return tuple(range(first, first + count))
     if not isinstance(value, list) or not value:
         raise _fail(path, "seeds", f"must be a non-empty list of integers >= 0 (got {value!r})")
     for i, s in enumerate(value):
-        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-            raise _fail(path, f"seeds[{i}]", f"must be an integer >= 0 (got {s!r})")
+        if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s <= MAX_SEED:
+            raise _fail(path, f"seeds[{i}]", f"must be an integer from 0 to {MAX_SEED} "
+                                             f"(got {s!r})")
     return tuple(value)
 
 
@@ -297,24 +316,29 @@ def load_campaign(path: Path | str) -> Campaign:
     if unknown:
         raise _fail(path, unknown[0], f"unknown key (known: {', '.join(sorted(known))})")
     seed = raw.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise _fail(path, "seed", f"must be an integer >= 0 (got {seed!r})")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise _fail(path, "seed", f"must be an integer from 0 to {MAX_SEED} (got {seed!r})")
 
     run = raw.get("run", {})
     if not isinstance(run, Mapping):
         raise _fail(path, "run", f"must be a table (got {run!r})")
-    unknown = sorted(set(run) - {"duration", "controller", "timeout_s", "clock"})
+    unknown = sorted(set(run) - {"duration", "controller", "timeout_s", "clock", "limits"})
     if unknown:
         raise _fail(path, f"run.{unknown[0]}", "unknown key (known: clock, duration, "
-                                               "controller, timeout_s)")
+                                               "controller, timeout_s, limits)")
+    try:
+        limits = limits_from_table(run.get("limits", {}))
+    except LimitError as exc:
+        raise _fail(path, "run.limits", str(exc)) from None
     clock = run.get("clock", "realtime")
     if clock not in ("realtime", "lockstep"):
         raise _fail(path, "run.clock", f'must be "realtime" or "lockstep" (got {clock!r})')
     duration = run.get("duration")
-    if duration is not None and (not _is_number(duration) or duration <= 0):
-        raise _fail(path, "run.duration", f"must be a number of seconds > 0 (got {duration!r})")
+    if duration is not None and (not _is_number(duration) or not 0 < duration <= MAX_DURATION_S):
+        raise _fail(path, "run.duration", f"must be a number of seconds > 0, at most "
+                                          f"{MAX_DURATION_S:g} (got {duration!r})")
     timeout_s = run.get("timeout_s")
-    if timeout_s is not None and (not _is_number(timeout_s) or timeout_s <= 0):
+    if timeout_s is not None and (not _is_number(timeout_s) or not 0 < timeout_s <= 1e7):
         raise _fail(path, "run.timeout_s", f"must be a number of seconds > 0 (got {timeout_s!r})")
     controller = run.get("controller")
     if controller is not None and not isinstance(controller, str):
@@ -338,9 +362,9 @@ def load_campaign(path: Path | str) -> Campaign:
     if kind not in DESIGNS:
         raise _fail(path, "design.type", f"must be one of {', '.join(DESIGNS)} (got {kind!r})")
     budget = design.get("budget")
-    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
+    if isinstance(budget, bool) or not isinstance(budget, int) or not 1 <= budget <= MAX_RUNS:
         raise _fail(path, "design.budget", f"is required: the most runs to plan, an integer "
-                                           f">= 1 (got {budget!r})")
+                                           f"from 1 to {MAX_RUNS} (got {budget!r})")
     baseline = design.get("baseline", False)
     if not isinstance(baseline, bool):
         raise _fail(path, "design.baseline", f"must be true or false (got {baseline!r})")
@@ -360,6 +384,8 @@ def load_campaign(path: Path | str) -> Campaign:
     name = raw.get("name", path.stem)
     if not isinstance(name, str) or not name:
         raise _fail(path, "name", f"must be a non-empty string (got {name!r})")
+    if (problem := name_problem(name)) is not None:
+        raise _fail(path, "name", f"{problem} (got {name[:40]!r})")
     return Campaign(
         name=name, path=path, seed=seed,
         scenarios=_scenarios(path, raw.get("scenarios")),
@@ -367,7 +393,8 @@ def load_campaign(path: Path | str) -> Campaign:
         drivers=_drivers(path, raw.get("drivers", [SCENARIO_DRIVER])),
         faults=faults, design=kind, budget=budget, baseline=baseline,
         duration=None if duration is None else float(duration), controller=controller,
-        timeout_s=None if timeout_s is None else float(timeout_s), clock=clock, raw=raw,
+        timeout_s=None if timeout_s is None else float(timeout_s), clock=clock, limits=limits,
+        raw=raw,
     )
 
 

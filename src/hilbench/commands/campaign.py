@@ -53,12 +53,20 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 def _load(args: argparse.Namespace):
     from hilbench.campaign.spec import CampaignError, load_campaign
 
+    from hilbench.campaign.design import plan
+
     if args.workers < 1:
         raise BadInput(f"--workers must be >= 1 (got {args.workers})")
+    if args.minimise < 0:
+        raise BadInput(f"--minimise {args.minimise}: give 0 (none) or more failing runs")
+    if args.minimise_budget < 1:
+        raise BadInput(f"--minimise-budget {args.minimise_budget}: give 1 or more probe runs")
     try:
-        return load_campaign(args.file)
+        campaign = load_campaign(args.file)
+        plan(campaign)  # a design that cannot be planned (grid over budget) is bad input too
     except CampaignError as exc:
         raise BadInput(str(exc)) from None
+    return campaign
 
 
 def _executor(address: str | None) -> Executor | None:
@@ -71,7 +79,7 @@ def _executor(address: str | None) -> Executor | None:
                        ) from None
     try:
         client = Client(address, timeout="10s")
-    except (OSError, TimeoutError) as exc:
+    except (OSError, TimeoutError, ValueError) as exc:
         raise BadInput(f"--scheduler {address}: cannot reach the Dask scheduler ({exc}); "
                        f"start one with `dask scheduler` and workers with `dask worker "
                        f"{address}`") from None
@@ -202,6 +210,10 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     if args.plan:
         return _print_plan(campaign)
     out = args.out or Path("out") / f"campaign-{campaign.name}"
+    if not args.summary_only:
+        from hilbench.commands.options import check_out_dir
+
+        check_out_dir(out, "--out")
     console = Console(stderr=True)
     store_file = store_path(out)
     if not args.summary_only:
