@@ -27,6 +27,14 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
+def one_line(text: str) -> str:
+    """`text` with newlines and other unprintable characters escaped: a user's field names
+    and paths may hold any of them, and an error message stays one line."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the full `hilbench` parser from the command modules."""
     parser = _Parser(prog="hilbench", description=__doc__.splitlines()[0])
@@ -42,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         status = args.func(args)
     except BadInput as exc:
-        print(f"hilbench: {exc}", file=sys.stderr)
+        print(f"hilbench: {one_line(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 130

@@ -333,6 +333,13 @@ def discover(paths: list[str | Path]) -> list[Path]:
     """Expand files and folders (recursively, *.toml) into scenario files, in order."""
     found: list[Path] = []
     for p in map(Path, paths):
+        try:
+            p.stat()
+        except FileNotFoundError:
+            pass
+        except (OSError, ValueError) as exc:  # a name too long, a NUL byte, no permission
+            raise ScenarioError(p, "", f"cannot be read ({getattr(exc, 'strerror', None) or exc})"
+                                ) from None
         if p.is_dir():
             found.extend(sorted(q for q in p.rglob("*.toml") if q.is_file()))
         elif p.exists():

@@ -201,7 +201,7 @@ def _fault_factor(path: Path, i: int, table: Any) -> FaultFactor:
         raise _fail(path, where, f"must be a table such as {{kind = \"sonar_off\", "
                                  f"target = \"all\", start = 1}} (got {table!r})")
     kind = table.get("kind")
-    if kind not in KINDS:
+    if not isinstance(kind, str) or kind not in KINDS:
         raise _fail(path, f"{where}.kind", f"unknown fault kind {kind!r}; known kinds: "
                                            f"{', '.join(KINDS)}")
     name = table.get("name", kind)
@@ -274,6 +274,13 @@ def _drivers(path: Path, value: Any) -> tuple[DriverChoice, ...]:
     return tuple(out)
 
 
+def _exists(path: Path) -> bool:
+    try:
+        return path.exists()
+    except (OSError, ValueError):  # too long, a NUL byte: discover() names the problem
+        return False
+
+
 def _scenarios(path: Path, value: Any) -> tuple[Scenario, ...]:
     if isinstance(value, str):
         value = [value]
@@ -287,7 +294,7 @@ def _scenarios(path: Path, value: Any) -> tuple[Scenario, ...]:
         # Relative to the campaign file first, then the built-in scenarios.
         local = path.parent / entry
         try:
-            files = discover([local if local.exists() else entry])
+            files = discover([local if _exists(local) else entry])
             found += [load_scenario(p) for p in files]
         except ScenarioError as exc:
             raise _fail(path, f"scenarios[{i}]", str(exc)) from None

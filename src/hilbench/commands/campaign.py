@@ -51,9 +51,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _load(args: argparse.Namespace):
-    from hilbench.campaign.spec import CampaignError, load_campaign
-
     from hilbench.campaign.design import plan
+    from hilbench.campaign.spec import CampaignError, load_campaign
 
     if args.workers < 1:
         raise BadInput(f"--workers must be >= 1 (got {args.workers})")
@@ -210,9 +209,10 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     if args.plan:
         return _print_plan(campaign)
     out = args.out or Path("out") / f"campaign-{campaign.name}"
-    if not args.summary_only:
-        from hilbench.commands.options import check_out_dir
+    from hilbench.commands.options import check_out_dir, check_path
 
+    check_path(out, "--out")
+    if not args.summary_only:
         check_out_dir(out, "--out")
     console = Console(stderr=True)
     store_file = store_path(out)

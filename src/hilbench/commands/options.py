@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 
 CAN_BACKENDS = ("auto", "kernel", "userspace")
 CLOCKS = ("realtime", "lockstep")
@@ -120,9 +121,9 @@ def check_out_dir(path, option: str = "--out") -> None:
 
     from hilbench.errors import BadInput
 
-    if path.exists() and not path.is_dir():
-        raise BadInput(f"{option} {path}: exists and is not a folder; give a folder")
     try:
+        if path.exists() and not path.is_dir():
+            raise BadInput(f"{option} {path}: exists and is not a folder; give a folder")
         path.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=path):
             pass
@@ -136,6 +137,24 @@ def check_output_file(path, option: str) -> None:
     """A file to write at the end: its folder must exist (or be creatable) and be writable."""
     from hilbench.errors import BadInput
 
-    if path.exists() and path.is_dir():
-        raise BadInput(f"{option} {path}: is a folder; give a file name")
+    try:
+        if path.is_dir():
+            raise BadInput(f"{option} {path}: is a folder; give a file name")
+        if len(os.fsencode(path.name)) > 255:
+            raise BadInput(f"{option} {path}: the file name is too long; give a shorter one")
+    except (OSError, ValueError) as exc:
+        raise BadInput(f"{option} {path}: cannot write there ({exc})") from None
     check_out_dir(path.parent if str(path.parent) else type(path)("."), option)
+
+
+def check_path(path, option: str) -> None:
+    """A path that may not exist yet but must be a usable name (length, NUL, permissions)."""
+    from hilbench.errors import BadInput
+
+    try:
+        path.stat()
+    except FileNotFoundError:
+        pass
+    except (OSError, ValueError) as exc:
+        raise BadInput(f"{option} {path}: cannot be used "
+                       f"({getattr(exc, 'strerror', None) or exc})") from None

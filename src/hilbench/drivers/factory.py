@@ -54,7 +54,7 @@ def make_driver(
     valid = ", ".join(sorted(_REGISTRY))
     if model is None:
         raise DriverSpecError(reader.field("model"), f"is required (one of: {valid})")
-    if model not in _REGISTRY:
+    if not isinstance(model, str) or model not in _REGISTRY:
         raise DriverSpecError(reader.field("model"), f"unknown model {model!r} (valid: {valid})")
     _, builder = _REGISTRY[model]
     return builder(reader, seed=seed, limits=limits)

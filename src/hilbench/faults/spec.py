@@ -256,7 +256,7 @@ def validate_spec(table: Mapping[str, Any], index: int = 0, where: str = "faults
     kind_name = table.get("kind")
     if kind_name is None:
         raise FaultSpecError(f"{base}.kind", f"is required; one of {', '.join(KINDS)}")
-    if kind_name not in KINDS:
+    if not isinstance(kind_name, str) or kind_name not in KINDS:
         raise FaultSpecError(f"{base}.kind", f"unknown fault kind {kind_name!r}; known kinds: "
                                              f"{', '.join(KINDS)}")
     kind = KINDS[kind_name]
