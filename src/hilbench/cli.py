@@ -46,12 +46,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run `hilbench` with `argv` and return its exit status."""
+    from hilbench.interrupt import Interrupted, stop_on_signals
+
     args = build_parser().parse_args(argv)
     try:
-        status = args.func(args)
+        with stop_on_signals():
+            status = args.func(args)
     except BadInput as exc:
         print(f"hilbench: {one_line(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Interrupted as exc:
+        print(f"hilbench: stopped by {exc.name}" + (f"; {exc.detail}" if exc.detail else ""),
+              file=sys.stderr)
+        return exc.exit_status
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:  # `hilbench list | head`: the reader left; nothing to report

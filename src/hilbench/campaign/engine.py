@@ -15,7 +15,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hilbench.campaign.design import PlannedRun, fault_arg, plan, plan_digest
-from hilbench.campaign.execute import CRASHED, EXEC, RunOutcome, execute_run, make_task
+from hilbench.campaign.execute import (
+    CRASHED,
+    EXEC,
+    RunOutcome,
+    execute_run,
+    make_task,
+    stop_live_runs,
+)
 from hilbench.campaign.spec import Campaign
 from hilbench.campaign.store import STORE_FILE, CampaignStore, PlanRow
 
@@ -103,6 +110,13 @@ def run_campaign(campaign: Campaign, out_dir: Path, executor: Executor | None = 
                         on_outcome(outcome, final, finished, len(runs))
                     if not final:
                         break  # as_completed does not see the retry's future; start over
+        except BaseException:
+            # Stopped (SIGINT/SIGTERM) or failing: the runs under way stop now, each ending
+            # its DUT; they leave no row, so --resume starts them again.
+            for fut in futures:
+                fut.cancel()
+            stop_live_runs()
+            raise
         finally:
             if own_pool:
                 pool.shutdown(wait=True, cancel_futures=True)

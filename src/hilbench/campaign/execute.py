@@ -203,6 +203,33 @@ def _execute_locked(task: RunTask, run_dir: Path) -> RunOutcome:
                       f"BENCH_CRASHED: {why}, no record\n{_tail(log_path)}")
 
 
+#: Run processes of this campaign process now running: stopped together when it is.
+_live: set[Any] = set()
+_live_lock = threading.Lock()
+
+
+def stop_live_runs() -> int:
+    """SIGTERM every run process still running (each then ends its DUT and hub and exits);
+    returns how many there were."""
+    with _live_lock:
+        procs = list(_live)
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    return len(procs)
+
+
+@contextlib.contextmanager
+def _tracked(proc: Any):
+    with _live_lock:
+        _live.add(proc)
+    try:
+        yield proc
+    finally:
+        with _live_lock:
+            _live.discard(proc)
+
+
 def _launch_exec(args: list[str], log_path: Path, timeout_s: float) -> tuple[int | None, bool]:
     """A fresh interpreter per run: slower to start, works anywhere (Dask workers too)."""
     cmd = [sys.executable, "-m", "hilbench.campaign.child", *args]
@@ -210,20 +237,25 @@ def _launch_exec(args: list[str], log_path: Path, timeout_s: float) -> tuple[int
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log,
                                 stderr=subprocess.STDOUT, env=_env(),
                                 preexec_fn=functools.partial(die_with_parent, os.getpid()))
+        with _tracked(proc):
+            return _wait_exec(proc, timeout_s)
+
+
+def _wait_exec(proc: subprocess.Popen, timeout_s: float) -> tuple[int | None, bool]:
+    try:
+        return proc.wait(timeout=timeout_s), False
+    except subprocess.TimeoutExpired:
+        proc.terminate()
         try:
-            return proc.wait(timeout=timeout_s), False
+            return proc.wait(timeout=TERM_GRACE_S), True
         except subprocess.TimeoutExpired:
+            proc.kill()
+            return proc.wait(), True
+    except BaseException:
+        # The worker itself is going down: do not leave the run behind.
+        with contextlib.suppress(ProcessLookupError):
             proc.terminate()
-            try:
-                return proc.wait(timeout=TERM_GRACE_S), True
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                return proc.wait(), True
-        except BaseException:
-            # The worker itself is going down: do not leave the run behind.
-            with contextlib.suppress(ProcessLookupError):
-                proc.terminate()
-            raise
+        raise
 
 
 _fork_lock = threading.Lock()
@@ -249,6 +281,11 @@ def _launch_forked(args: list[str], log_path: Path, timeout_s: float) -> tuple[i
     proc = _fork_context().Process(target=run_forked, args=(args, str(log_path), os.getpid()),
                                    name="hilbench-run")
     proc.start()
+    with _tracked(proc):
+        return _wait_forked(proc, timeout_s)
+
+
+def _wait_forked(proc: Any, timeout_s: float) -> tuple[int | None, bool]:
     try:
         proc.join(timeout_s)
         if proc.exitcode is not None:

@@ -205,6 +205,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     from hilbench.campaign.store import CampaignStore
     from hilbench.campaign.summary import summarise
 
+    from hilbench.interrupt import Interrupted
+
+    stopped: Interrupted | None = None
     campaign = _load(args)
     if args.plan:
         return _print_plan(campaign)
@@ -222,12 +225,22 @@ def cmd_campaign(args: argparse.Namespace) -> int:
                 if store.finished_keys():
                     raise BadInput(f"{out} already holds campaign runs; pass --resume to "
                                    f"continue it or choose another --out")
-        _run(campaign, args, out, console)
+        try:
+            _run(campaign, args, out, console)
+        except Interrupted as exc:
+            stopped = exc
     elif not store_file.exists():
         raise BadInput(f"{out}: no campaign store ({store_file.name}) to summarise")
     with CampaignStore(store_file) as store:
         summary = summarise(campaign.name, store.plan(), store.final_runs())
     _print_summary(summary, console)
+    if stopped is not None:  # what the store holds is summarised; the rest is for --resume
+        (out / SUMMARY_FILE).write_text(json.dumps(summary.as_dict(), indent=2),
+                                        encoding="utf-8")
+        write_page(summary, out, [])
+        raise Interrupted(stopped.signum, f"{summary.finished} of {summary.planned} runs are "
+                                          f"recorded in {out}; continue with `hilbench campaign "
+                                          f"{args.file} --out {out} --resume`")
     cases = [] if args.summary_only else _minimise(campaign, summary, out, args.minimise,
                                                    args.minimise_budget, console,
                                                    _launcher(args))

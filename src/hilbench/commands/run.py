@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -109,10 +110,9 @@ def _check_options(args: argparse.Namespace) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from hilbench.interrupt import Interrupted
     from hilbench.nodes.dut import DutCommandError, render_command
     from hilbench.reports.junit import write_junit
-    from hilbench.reports.results import reproduce_command, write_results
-    from hilbench.runner import RunOptions, run_scenario
 
     _check_options(args)
     try:
@@ -138,7 +138,59 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.junit is not None:
         options.check_output_file(args.junit, "--junit")
     console = Console(stderr=True)
-    records = []
+    records: list[dict[str, Any]] = []
+    try:
+        _run_all(args, scenarios, controller, extra_faults, limits, console, records)
+    except Interrupted as exc:
+        # The stopped run's DUT and hub were ended on the way out; what finished is kept.
+        stopped = {"signal": exc.name, "scenario": exc.detail,
+                   "finished_runs": len(records)}
+        _write_or_fail(args.out / "results.json", records, stopped)
+        write_junit(args.out / "junit.xml", records)
+        raise Interrupted(exc.signum, f"the run of {exc.detail or 'the first scenario'} was "
+                                      f"stopped; results.json holds the {len(records)} that "
+                                      f"finished ({args.out / 'results.json'})") from None
+    write_junit(args.out / "junit.xml", records)
+    if args.junit is not None:
+        write_junit(args.junit, records)
+    from hilbench.reports.outdir import finish_out_dir  # report.html + MCAP
+
+    finish_out_dir(args.out)
+    failed = sum(1 for r in records if not r["passed"])
+    console.print(f"{len(records) - failed} passed, {failed} failed; results in "
+                  f"{args.out / 'results.json'}")
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def _write_or_fail(path: Path, records: list[dict[str, Any]],
+                   interrupted: dict[str, Any] | None = None) -> None:
+    """results.json, or a clear error when the disk is full (the previous file stays)."""
+    from hilbench.reports.results import write_results
+
+    try:
+        write_results(path, records, interrupted)
+    except OSError as exc:
+        raise BenchOutputError(f"--out {path.parent}: cannot write results.json "
+                               f"({exc.strerror}); it still holds the runs before this one "
+                               f"({max(0, len(records) - 1)})") from None
+
+
+#: Errors of the output folder itself: a full disk or quota, read-only, gone.
+OUTPUT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.ENOENT,
+                           errno.EFBIG})
+
+
+class BenchOutputError(BadInput):
+    """The output folder cannot take more (full disk, removed, read-only). Exits 2."""
+
+
+def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
+             extra_faults: list, limits: Any, console: Console,
+             records: list[dict[str, Any]]) -> None:
+    from hilbench.interrupt import Interrupted
+    from hilbench.reports.results import reproduce_command
+    from hilbench.runner import RunOptions, run_scenario
+
     for i, scenario in enumerate(scenarios, 1):
         opts = RunOptions(controller=controller, out_dir=args.out, seed=args.seed,
                           can_backend=args.can_backend, can_channel=args.can,
@@ -153,7 +205,17 @@ def cmd_run(args: argparse.Namespace) -> int:
                 def progress(t: float, s=scenario, st=status, i=i) -> None:
                     st.update(f"[{i}/{len(scenarios)}] {s.name}: t = {t:5.1f} / "
                               f"{s.duration:.0f} s")
-                result = run_scenario(scenario, opts, progress)
+                try:
+                    result = run_scenario(scenario, opts, progress)
+                except Interrupted as exc:
+                    raise Interrupted(exc.signum, scenario.name) from None
+                except OSError as exc:
+                    if exc.errno not in OUTPUT_ERRNOS:
+                        raise
+                    raise BenchOutputError(
+                        f"--out {args.out}: cannot write the run of {scenario.name} "
+                        f"({exc.strerror}: {exc.filename or 'a recording'}); results.json "
+                        f"holds the {len(records)} run(s) before it") from None
             # A split run is not repeated: its remote nodes left when their run ended.
             repeats = 0 if args.remote_node else args.repeat_degraded
             if not result.timing.get("degraded") or len(discarded) >= repeats:
@@ -166,7 +228,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if discarded:
             record["degraded_attempts"] = discarded
         records.append(record)
-        write_results(args.out / "results.json", records)  # after every run: nothing lost
+        _write_or_fail(args.out / "results.json", records)  # after every run: nothing lost
         mark = "[green]PASS[/]" if result.passed else "[red]FAIL[/]"
         console.print(f"{mark} {scenario.name} (seed {result.seed}, {result.wall_s:.1f} s)")
         for v in result.verdicts:
@@ -174,13 +236,3 @@ def cmd_run(args: argparse.Namespace) -> int:
                 console.print(f"     [red]{v.name}[/]: {v.detail}")
         if not result.passed:
             console.print(f"     reproduce: {reproduce_command(record)}")
-    write_junit(args.out / "junit.xml", records)
-    if args.junit is not None:
-        write_junit(args.junit, records)
-    from hilbench.reports.outdir import finish_out_dir  # report.html + MCAP
-
-    finish_out_dir(args.out)
-    failed = sum(1 for r in records if not r["passed"])
-    console.print(f"{len(records) - failed} passed, {failed} failed; results in "
-                  f"{args.out / 'results.json'}")
-    return EXIT_FAILED if failed else EXIT_OK

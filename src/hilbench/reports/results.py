@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from collections.abc import Sequence
@@ -23,11 +24,21 @@ def reproduce_command(record: dict[str, Any]) -> str:
     return shlex.join(parts)
 
 
-def write_results(path: Path, records: Sequence[dict[str, Any]]) -> None:
-    """Write results.json atomically, so a crash never leaves half a file."""
+def write_results(path: Path, records: Sequence[dict[str, Any]],
+                  interrupted: dict[str, Any] | None = None) -> None:
+    """Write results.json atomically, so a crash never leaves half a file; a full disk
+    leaves the previous results.json as it was (OSError ENOSPC is raised)."""
     tmp = path.with_suffix(".json.tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        json.dump({"version": 1, "runs": list(records)}, f, indent=2)
-        f.flush()
-        os.fsync(f.fileno())
+    doc: dict[str, Any] = {"version": 1, "runs": list(records)}
+    if interrupted is not None:
+        doc["interrupted"] = interrupted
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(doc, f, indent=2)
+            f.flush()
+            os.fsync(f.fileno())
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
     os.replace(tmp, path)
