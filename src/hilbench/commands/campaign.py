@@ -204,7 +204,6 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     from hilbench.campaign.page import write_page
     from hilbench.campaign.store import CampaignStore
     from hilbench.campaign.summary import summarise
-
     from hilbench.interrupt import Interrupted
 
     stopped: Interrupted | None = None
