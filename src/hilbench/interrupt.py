@@ -31,22 +31,50 @@ class Interrupted(KeyboardInterrupt):
         return 128 + self.signum
 
 
+_deferring = 0
+_pending: int | None = None
+
+
 def _stop(signum: int, _frame: object) -> None:
+    global _pending
     for s in SIGNALS:
-        signal.signal(s, signal.SIG_IGN)
+        with contextlib.suppress(ValueError):
+            if signal.getsignal(s) is _stop:
+                signal.signal(s, signal.SIG_IGN)
+    if _deferring:
+        _pending = signum  # raised when the cleanup under way is done
+        return
     raise Interrupted(signum)
 
 
 @contextlib.contextmanager
 def stop_on_signals() -> Iterator[None]:
-    """Within this block SIGINT and SIGTERM raise Interrupted (main thread only)."""
+    """Within this block SIGINT and SIGTERM raise Interrupted (main thread only). A signal
+    ignored when the command started (SIGINT of a background job) stays ignored."""
+    previous: dict[int, object] = {}
     try:
-        previous = {s: signal.signal(s, _stop) for s in SIGNALS}
+        for s in SIGNALS:
+            if signal.getsignal(s) is not signal.SIG_IGN:
+                previous[s] = signal.signal(s, _stop)
     except ValueError:  # not the main thread: leave signals as they are
-        yield
-        return
+        pass
     try:
         yield
     finally:
         for s, handler in previous.items():
-            signal.signal(s, handler)
+            signal.signal(s, handler)  # type: ignore[arg-type]
+
+
+@contextlib.contextmanager
+def deferred() -> Iterator[None]:
+    """A cleanup that must not be cut short (ending the DUT's processes): a stop signal that
+    comes meanwhile is raised as Interrupted once the block is done."""
+    global _deferring, _pending
+    _deferring += 1
+    try:
+        yield
+    finally:
+        _deferring -= 1
+        if not _deferring and _pending is not None:
+            signum, _pending = _pending, None
+            raise Interrupted(signum)

@@ -30,6 +30,7 @@ from hilbench.clock import RealTimeClock
 from hilbench.containment import DEFAULT_LIMITS, DutLimits
 from hilbench.drivers.base import Limits
 from hilbench.faults.base import Channels
+from hilbench.interrupt import deferred
 from hilbench.nodes.base import Node, RunContext
 from hilbench.nodes.can_nodes import CanMonitorNode, JoystickNode, PowerModuleNode
 from hilbench.nodes.driver_node import DriverNode
@@ -238,8 +239,8 @@ def run_scenario(
         start_order = [n for n in nodes if n is not dut] + [dut] if lockstep and dut else nodes
         try:
             for node in start_order:
+                started.append(node)  # first: a node stopped half-started still stops
                 node.start(ctx)
-                started.append(node)
             if lockstep:
                 from hilbench.lockstep.seam import wire_serial
 
@@ -261,9 +262,10 @@ def run_scenario(
                 if isinstance(node, RecorderNode):
                     node.step(sim_end)
         finally:
-            for node in reversed([n for n in nodes if n in started]):
-                with contextlib.suppress(Exception):
-                    node.stop()
+            with deferred():  # a stop signal now waits until every node (the DUT) is stopped
+                for node in reversed([n for n in nodes if n in started]):
+                    with contextlib.suppress(Exception):
+                        node.stop()
         recorder = next(n for n in nodes if isinstance(n, RecorderNode))
         series = dict(recorder.series)
         node_figures = {n.name: f for n in nodes if n in started and (f := n.figures())}

@@ -23,6 +23,7 @@ from typing import Any
 
 from hilbench.containment import cgroups
 from hilbench.containment.limits import DEFAULT_LIMITS, DutLimits
+from hilbench.interrupt import deferred
 
 #: After SIGTERM, how long the unit's processes get to exit before SIGKILL.
 GRACE_S = 2.0
@@ -379,6 +380,10 @@ class ProcessUnit:
         and return the report (also kept as `.report`)."""
         if self.report is not None:
             return self.report
+        with deferred():  # a stop signal must not leave half the unit running
+            return self._end(grace_s)
+
+    def _end(self, grace_s: float) -> dict[str, Any]:
         ending = _Ending()
         if self.main_pid is not None:
             self.watch()
