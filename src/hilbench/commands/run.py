@@ -184,12 +184,19 @@ class BenchOutputError(BadInput):
     """The output folder cannot take more (full disk, removed, read-only). Exits 2."""
 
 
+class BenchSetupError(BadInput):
+    """The bench's own parts could not be set up (the CAN hub gone). Exits 2."""
+
+
 def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
              extra_faults: list, limits: Any, console: Console,
              records: list[dict[str, Any]]) -> None:
+    import can
+
     from hilbench.interrupt import Interrupted
     from hilbench.reports.results import reproduce_command
     from hilbench.runner import RunOptions, run_scenario
+    from hilbench.vcan.hubproc import VcanError
 
     for i, scenario in enumerate(scenarios, 1):
         opts = RunOptions(controller=controller, out_dir=args.out, seed=args.seed,
@@ -209,6 +216,11 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
                     result = run_scenario(scenario, opts, progress)
                 except Interrupted as exc:
                     raise Interrupted(exc.signum, scenario.name) from None
+                except (can.CanError, VcanError) as exc:
+                    # The bench's own CAN failed before the run could start (the hub died).
+                    raise BenchSetupError(
+                        f"the bench's CAN could not be set up for {scenario.name}: {exc}; "
+                        f"results.json holds the {len(records)} run(s) before it") from None
                 except OSError as exc:
                     if exc.errno not in OUTPUT_ERRNOS:
                         raise

@@ -267,12 +267,25 @@ class CanMonitorNode(Node):
         return budget.figures() if budget is not None else {}
 
     def verdicts(self) -> list:
-        """A failing can_babble verdict when the DUT flooded the bus."""
+        """A failing can_babble verdict when the DUT flooded the bus; a failing bench_can
+        verdict when the bench lost its CAN bus mid-run."""
+        from hilbench.oracles import Verdict
+
         budget = getattr(self, "budget", None)
         if budget is None:
             return []
+        out = []
         v = budget.babble_verdict(self.ctx.options.get("fault_specs", ()))
-        return [] if v is None else [v]
+        if v is not None:
+            out.append(v)
+        error = self.listeners[0].error if self.listeners else None
+        if error is not None:
+            at = self.clock.epoch_to_sim(error[0])
+            out.append(Verdict("bench_can", False,
+                               f"BENCH_FAULT: the bench lost its CAN bus at t={at:.2f} s "
+                               f"({error[1]}); what follows is no evidence about the DUT",
+                               {"t": round(at, 3), "error": error[1]}))
+        return out
 
     def stop(self) -> None:
         notifier = getattr(self, "notifier", None)
@@ -329,10 +342,21 @@ class _BudgetListener(can.Listener):
     THROTTLE_EVERY = 64
     THROTTLE_S = 0.002
 
+    #: After a receive error (the bus gone) the receiving thread retries this often.
+    ERROR_RETRY_S = 0.1
+
     def __init__(self, budget: FrameBudget, listeners: list[Any], throttle: bool) -> None:
         self.budget = budget
         self.calls = [h.on_message_received for h in listeners]
         self.throttle = throttle
+        self.error: tuple[float, str] | None = None  # (wall time, what) of the first error
+
+    def on_error(self, exc: Exception) -> None:
+        # The bench's own bus failed (the userspace hub died, the interface was deleted):
+        # kept for the run's verdict, no traceback; python-can retries the receive.
+        if self.error is None:
+            self.error = (time.time(), str(exc))
+        time.sleep(self.ERROR_RETRY_S)
 
     def on_message_received(self, msg: can.Message) -> None:
         if self.budget.admit(msg.arbitration_id, msg.timestamp, msg.is_error_frame):
