@@ -41,6 +41,7 @@ from hilbench.nodes.ultrasonic import UltrasonicNode
 from hilbench.nodes.world_node import WorldNode
 from hilbench.oracles import Verdict, judge, metrics
 from hilbench.plant.fmu import ChairModel
+from hilbench.remote_watch import RemoteWatch
 from hilbench.scenario import Scenario
 from hilbench.vcan.backend import open_can
 from hilbench.world.geometry import World
@@ -246,6 +247,8 @@ def run_scenario(
 
                 wire_serial(clock, nodes, slave)
             _wait_for_remote_nodes(bus, opts.remote_nodes)
+            remote = RemoteWatch(session, run_prefix(run_id), opts.remote_nodes, clock)
+            stack.callback(remote.close)
             bus.put(keys.RUN_EVENT, {"t": 0.0, "event": "start", "scenario": scenario.name,
                                      "seed": seed})
             # The recording grows to 10^5-10^6 objects; a full cyclic GC pass over it
@@ -255,6 +258,7 @@ def run_scenario(
                 sim_end = _step_loop(nodes, clock, scenario.duration, dut, bus, progress)
             finally:
                 gc.enable()
+            remote.run_ended()
             bus.put(keys.RUN_EVENT, {"t": round(sim_end, 6), "event": "end"})
             # Let the last samples of remote nodes reach the recorder.
             time.sleep(0.05 if opts.remote_nodes else 0.0)
@@ -280,6 +284,7 @@ def run_scenario(
         verdicts = _apply_supersedes(verdicts)
     for node in started:  # the DUT's limits and shutdown, a babbling DUT on CAN
         verdicts += node.verdicts() if hasattr(node, "verdicts") else []
+    verdicts += remote.verdicts()  # a remote node whose Zenoh session went away
     if lockstep_figures and lockstep_figures["escapes"]:
         verdicts.append(Verdict("lockstep", False,
                                 f"LOCKSTEP_ESCAPE: the DUT left virtual time "

@@ -18,6 +18,7 @@ from hilbench import bus as keys
 from hilbench.bus import RunBus, run_prefix, zenoh_config
 from hilbench.errors import BadInput
 from hilbench.nodes.base import RunContext
+from hilbench.remote_watch import declare_alive
 from hilbench.scenario import ScenarioError, load_scenario
 
 #: Nodes that need neither the run's CAN interface nor its pty, so they can live anywhere.
@@ -55,6 +56,8 @@ def cmd_node(args: argparse.Namespace) -> int:
     every = max(1, round(node.period / TICK_S))
     with zenoh.open(zenoh_config(args.listen, args.connect)) as session:
         bus = RunBus(session, run_prefix(args.run_id))
+        # Lives as long as this session: the runner sees this node leave (remote_watch.py).
+        alive = declare_alive(session, run_prefix(args.run_id), args.name)
         ticks: queue.SimpleQueue[tuple[str, dict]] = bus.queue(keys.CLOCK)
         events = bus.queue(keys.RUN_EVENT)
         ctx = RunContext(bus=bus, run_dir=args.out, scenario=scenario, seed=seed,
@@ -84,6 +87,7 @@ def cmd_node(args: argparse.Namespace) -> int:
                     return 0
         finally:
             node.stop()
+            alive.undeclare()
             bus.close()
 
 

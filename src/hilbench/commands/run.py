@@ -185,7 +185,7 @@ class BenchOutputError(BadInput):
 
 
 class BenchSetupError(BadInput):
-    """The bench's own parts could not be set up (the CAN hub gone). Exits 2."""
+    """The bench's own CAN failed where no verdict can say so (the hub gone). Exits 2."""
 
 
 def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
@@ -219,8 +219,9 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
                 except (can.CanError, VcanError) as exc:
                     # The bench's own CAN failed before the run could start (the hub died).
                     raise BenchSetupError(
-                        f"the bench's CAN could not be set up for {scenario.name}: {exc}; "
-                        f"results.json holds the {len(records)} run(s) before it") from None
+                        f"the bench's own CAN failed in the run of {scenario.name} ({exc}); "
+                        f"that run is not recorded, results.json holds the {len(records)} "
+                        "before it") from None
                 except OSError as exc:
                     if exc.errno not in OUTPUT_ERRNOS:
                         raise
