@@ -225,10 +225,13 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
                 except OSError as exc:
                     if exc.errno not in OUTPUT_ERRNOS:
                         raise
+                    why = exc.strerror or str(exc)
+                    if exc.filename and str(exc.filename) not in why:
+                        why = f"{exc.filename}: {why}"
                     raise BenchOutputError(
-                        f"--out {args.out}: cannot write the run of {scenario.name} "
-                        f"({exc.strerror}: {exc.filename or 'a recording'}); results.json "
-                        f"holds the {len(records)} run(s) before it") from None
+                        f"--out {args.out}: cannot write the run of {scenario.name} ({why}); "
+                        + (f"results.json holds the {len(records)} run(s) before it" if records
+                           else "no run had finished")) from None
             # A split run is not repeated: its remote nodes left when their run ended.
             repeats = 0 if args.remote_node else args.repeat_degraded
             if not result.timing.get("degraded") or len(discarded) >= repeats:

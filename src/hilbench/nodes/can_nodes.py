@@ -291,14 +291,15 @@ class CanMonitorNode(Node):
         notifier = getattr(self, "notifier", None)
         if notifier is not None:
             notifier.stop()
-            self._flush()
-            self.log_writer.stop()
-            self.can_bus.shutdown()
             self.notifier = None
         elif getattr(self, "lockstep", False):
             self.lockstep = False
+        else:
+            return
+        try:
             self._flush()
             self.log_writer.stop()
+        finally:  # a full disk must not leave the socket open
             self.can_bus.shutdown()
 
 
