@@ -138,3 +138,77 @@ def test_sigterm_stops_a_campaign_and_resume_finishes_it(bench_built, tmp_path) 
     assert resumed.returncode in (0, 1), resumed.stderr
     assert f"resumed: {done} runs were already recorded" in resumed.stderr
     assert json.loads((out / "summary.json").read_text())["finished"] == 6
+
+
+def test_the_userspace_can_hub_killed_mid_run(bench_built, tmp_path) -> None:
+    path = scenario(tmp_path, "hubkill", 20.0)
+    out, tag = tmp_path / "out", uuid.uuid4().hex
+    proc = start("run", str(path), "--out", str(out), "--can-backend", "userspace",
+                 "--repeat-degraded", "0", tag=tag)
+    bus_log = out / "runs" / "hubkill-seed1" / "bus.jsonl"
+    wait_for(lambda: bus_log.exists() and bus_log.stat().st_size > 50_000, 120, "the run")
+    hubs = [p for p in children(proc.pid) if "hilvcan-hub" in cmdline(p)]
+    assert len(hubs) == 1, [cmdline(p) for p in children(proc.pid)]
+    os.kill(hubs[0], signal.SIGKILL)
+    _out, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err, err
+    if proc.returncode == 1:  # the usual case: the run ends with a verdict saying so
+        (record,) = runs_in(out / "results.json")
+        bad = {v["name"]: v["detail"] for v in record["verdicts"] if not v["passed"]}
+        assert "BENCH_FAULT" in bad["bench_can"], bad
+    else:  # the hub went while a socket was being opened: a clear error instead
+        assert proc.returncode == 2 and "the bench's own CAN failed" in err, err
+    assert tagged_processes(tag) == []
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_remote_node_whose_session_goes_is_a_verdict(bench_built, tmp_path) -> None:
+    path = scenario(tmp_path, "split", 12.0)
+    out, tag = tmp_path / "out", uuid.uuid4().hex
+    endpoint, run_id = f"tcp/127.0.0.1:{_free_port()}", f"gone-{uuid.uuid4().hex[:8]}"
+    runner = start("run", str(path), "--out", str(out), "--zenoh-listen", endpoint,
+                   "--remote-node", "plant", "--run-id", run_id, tag=tag)
+    time.sleep(1.0)
+    node = start("node", "plant", "--scenario", str(path), "--run-id", run_id, "--connect",
+                 endpoint, "--out", str(tmp_path / "node"), tag=tag)
+    bus_log = out / "runs" / "split-seed1" / "bus.jsonl"
+    wait_for(lambda: bus_log.exists() and bus_log.stat().st_size > 50_000, 120, "the run")
+    node.kill()  # the node's process, and with it its Zenoh session, is gone
+    node.communicate(timeout=30)
+    _out, err = runner.communicate(timeout=120)
+    assert runner.returncode == 1 and "Traceback" not in err, err
+    (record,) = runs_in(out / "results.json")
+    bad = {v["name"]: v["detail"] for v in record["verdicts"] if not v["passed"]}
+    assert "remote node plant left the run" in bad["bench_remote"], bad
+    assert tagged_processes(tag) == []
+
+
+def test_a_full_output_disk_is_a_clear_error(bench_built, tmp_path) -> None:
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(disk)],
+                             capture_output=True, text=True)
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here: {mounted.stderr.strip()}")
+    try:
+        folder = tmp_path / "scenarios"
+        scenario(folder, "a_fits", 0.5)
+        scenario(folder, "b_overflows", 20.0)
+        tag = uuid.uuid4().hex
+        proc = start("run", str(folder), "--out", str(disk / "out"), "--clock", "lockstep",
+                     tag=tag)
+        _out, err = proc.communicate(timeout=300)
+        assert proc.returncode == 2, err
+        last = err.strip().splitlines()[-1]
+        assert "No space left on device" in last and "b_overflows" in last, err
+        assert "Traceback" not in err, err
+        # What finished before the disk filled is still there and valid.
+        assert [r["scenario"] for r in runs_in(disk / "out" / "results.json")] == ["a_fits"]
+        assert tagged_processes(tag) == []
+    finally:
+        subprocess.run(["umount", str(disk)], check=False)

@@ -133,7 +133,9 @@ class PowerModuleNode(Node):
             self.notifier = None
             self.clock.add_drain(self._drain, self.can_bus.fileno())
         else:
-            self.notifier = can.Notifier(self.can_bus, [self._on_frame], timeout=0.05)
+            # The CAN monitor reports a lost bus (bench_can); here it only must not spin.
+            self.notifier = can.Notifier(self.can_bus, [self._on_frame, BusLostListener()],
+                                         timeout=0.05)
 
     def _drain(self) -> int:
         return drain_on_virtual_time(self.can_bus, self.clock, [self._on_frame])
@@ -334,7 +336,25 @@ def percentiles_ms(values: list[float]) -> dict[str, float] | None:
     return {"p50": pick(0.5), "p99": pick(0.99), "max": round(v[-1] * 1e3, 4), "n": len(v)}
 
 
-class _BudgetListener(can.Listener):
+class BusLostListener(can.Listener):
+    """Takes a receive error of a lost bus (no thread traceback) and slows the retries."""
+
+    #: After a receive error (the bus gone) the receiving thread retries this often.
+    ERROR_RETRY_S = 0.1
+
+    def __init__(self) -> None:
+        self.error: tuple[float, str] | None = None  # (wall time, what) of the first error
+
+    def on_message_received(self, msg: can.Message) -> None:
+        pass
+
+    def on_error(self, exc: Exception) -> None:
+        if self.error is None:
+            self.error = (time.time(), str(exc))
+        time.sleep(self.ERROR_RETRY_S)
+
+
+class _BudgetListener(BusLostListener):
     """Counts every frame; hands on only those the frame budget admits."""
 
     #: In real time, after this many frames beyond the budget the receiving thread pauses
@@ -343,21 +363,11 @@ class _BudgetListener(can.Listener):
     THROTTLE_EVERY = 64
     THROTTLE_S = 0.002
 
-    #: After a receive error (the bus gone) the receiving thread retries this often.
-    ERROR_RETRY_S = 0.1
-
     def __init__(self, budget: FrameBudget, listeners: list[Any], throttle: bool) -> None:
+        super().__init__()  # a lost bus: kept for the run's bench_can verdict
         self.budget = budget
         self.calls = [h.on_message_received for h in listeners]
         self.throttle = throttle
-        self.error: tuple[float, str] | None = None  # (wall time, what) of the first error
-
-    def on_error(self, exc: Exception) -> None:
-        # The bench's own bus failed (the userspace hub died, the interface was deleted):
-        # kept for the run's verdict, no traceback; python-can retries the receive.
-        if self.error is None:
-            self.error = (time.time(), str(exc))
-        time.sleep(self.ERROR_RETRY_S)
 
     def on_message_received(self, msg: can.Message) -> None:
         if self.budget.admit(msg.arbitration_id, msg.timestamp, msg.is_error_frame):
