@@ -49,6 +49,9 @@ def zenoh_config(
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false" if not connect else "true")
+    # Samples are small JSON; shared memory buys nothing and each session left a
+    # /dev/shm segment open in the process (one descriptor per run, `hilbench perf soak`).
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     return conf

@@ -14,6 +14,7 @@ TARGETS: dict[str, str] = {
     "vcan": "hilbench.perf.vcan:main",
     "campaign": "hilbench.perf.campaign:main",
     "lockstep": "hilbench.perf.lockstep:main",
+    "soak": "hilbench.perf.soak:main",
 }
 
 
@@ -21,6 +22,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("perf", help="run a benchmark and print its figures")
     p.add_argument("target", choices=sorted(TARGETS), help="what to measure")
     p.add_argument("--seconds", type=float, default=None, help="how long to measure")
+    p.add_argument("--minutes", type=float, default=None,
+                   help="soak: how long to run the scenario set back to back (default 1)")
     p.add_argument("--repeat", type=_positive_int, default=1, metavar="N",
                    help="lockstep: run each scenario N times and report the fastest run and "
                         "the median (this VM's speed varies by a third between runs)")
