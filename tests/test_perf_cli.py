@@ -14,3 +14,24 @@ def test_repeat_must_be_a_whole_number_of_at_least_one(value: str) -> None:
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert f"--repeat {value!r}: give a whole number >= 1" in proc.stderr
+
+
+def test_soak_runs_and_prints_the_footprint(bench_built) -> None:
+    """A short soak (the 30-minute figure is a benchmark, not a test): runs, and a table."""
+    proc = subprocess.run([sys.executable, "-m", "hilbench", "perf", "soak", "--minutes", "0.1"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert any(line.split(" lockstep runs in ")[0].isdigit() for line in lines), proc.stdout
+    for label in ("resident MiB", "open files", "threads", "child processes", "DUT cgroups"):
+        row = next(line for line in lines if line.startswith(label)).split()
+        # Nothing the runs started is still a child of the bench, nor a cgroup of it.
+        if label in ("child processes", "DUT cgroups"):
+            assert row[-3:-1] == ["0", "0"], row
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "99999"])
+def test_soak_minutes_must_be_sensible(value: str) -> None:
+    proc = subprocess.run([sys.executable, "-m", "hilbench", "perf", "soak", "--minutes", value],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and f"--minutes {float(value):g}" in proc.stderr, proc.stderr
