@@ -1,4 +1,4 @@
-"""The runner: one run = one scenario + one DUT + one seed (DESIGN 2).
+"""The runner: one run = one scenario + one DUT + one seed (docs/design.md#data-flow).
 
 It owns the clock, wires the nodes to the run's own Zenoh prefix, CAN
 interface and pty, steps the nodes on sim time, and judges the run. Nothing
@@ -26,7 +26,7 @@ import zenoh
 
 from hilbench import bus as keys
 from hilbench.bus import RunBus, run_prefix, zenoh_config
-from hilbench.clock import RealTimeClock
+from hilbench.clock import Clock, RealTimeClock
 from hilbench.containment import DEFAULT_LIMITS, DutLimits
 from hilbench.drivers.base import Limits
 from hilbench.faults.base import Channels
@@ -42,6 +42,7 @@ from hilbench.nodes.world_node import WorldNode
 from hilbench.oracles import Verdict, judge, metrics
 from hilbench.plant.fmu import ChairModel
 from hilbench.remote_watch import RemoteWatch
+from hilbench.run_end import DecidedEnd
 from hilbench.scenario import Scenario
 from hilbench.vcan.backend import open_can
 from hilbench.world.geometry import World
@@ -67,7 +68,8 @@ NODE_ORDER = ("dut", "faults", "driver", "joystick", "power_module", "ultrasonic
 
 @dataclass
 class RunOptions:
-    controller: str | None  # DUT command template (DESIGN 4.3); None for an external DUT
+    # DUT command template (docs/contracts/dut-launch.md); None for an external DUT
+    controller: str | None
     out_dir: Path
     seed: int | None = None
     can_backend: str = "auto"
@@ -99,6 +101,8 @@ class RunResult:
     sim_s: float
     faults: list[dict[str, Any]] = field(default_factory=list)
     cli_faults: list[str] = field(default_factory=list)
+    #: Why the run ended when it did (its duration, a collision, the DUT's exit, decided).
+    ended: str = "duration reached"
     #: What the DUT's unit of processes used and what had to be killed (hilbench.containment).
     containment: dict[str, Any] = field(default_factory=dict)
     passed: bool = field(init=False)
@@ -196,7 +200,7 @@ def run_scenario(
         from hilbench.lockstep.seam import check_options
 
         check_options(opts.clock, opts.remote_nodes, opts.ultrasonic, opts.controller)
-    clock: Any = RealTimeClock()
+    clock: Clock = RealTimeClock()
     fault_specs = [*scenario.faults, *opts.faults]
     names = [n for n in NODE_ORDER if n not in opts.remote_nodes
              and (n != "faults" or fault_specs)]
@@ -228,9 +232,8 @@ def run_scenario(
         ctx = RunContext(bus=bus, run_dir=run_dir, scenario=scenario, seed=seed,
                          faults=fault_channels(fault_specs, seed),
                          can_channel=channel, can=can_setup, pty_master=master, baud=opts.baud,
-                         options={"clock": clock, "limits": chair_limits(scenario),
-                                  "world": World(scenario.obstacles),
-                                  "pty_path": slave_path, "fault_specs": fault_specs})
+                         pty_path=slave_path, clock=clock, limits=chair_limits(scenario),
+                         world=World(scenario.obstacles))
         dut = next((n for n in nodes if isinstance(n, DutNode)), None)
         started: list[Node] = []
         # In real time the DUT starts first: its exec and start-up overlap the bench's (the
@@ -255,7 +258,8 @@ def run_scenario(
             # stalls the tick for tens of ms. Reference counting frees nearly all of it.
             gc.disable()
             try:
-                sim_end = _step_loop(nodes, clock, scenario.duration, dut, bus, progress)
+                sim_end, ended = _step_loop(nodes, clock, scenario, fault_specs, dut, bus,
+                                            progress)
             finally:
                 gc.enable()
             remote.run_ended()
@@ -273,7 +277,7 @@ def run_scenario(
         recorder = next(n for n in nodes if isinstance(n, RecorderNode))
         series = dict(recorder.series)
         node_figures = {n.name: f for n in nodes if n in started and (f := n.figures())}
-        lockstep_figures = clock.describe() if lockstep else None
+        lockstep_figures = clock.describe()
     # Judge the run as it was: the scenario's faults and the command line's together.
     judged = dataclasses.replace(scenario, faults=tuple(fault_specs))
     verdicts = judge(series, judged)
@@ -304,7 +308,7 @@ def run_scenario(
                 "nodes": node_figures, "nice": nice, "can_backend": can_info,
                 "bench_cpu_s": round(_cpu_now() - cpu0, 3),
                 **({"lockstep": lockstep_figures} if lockstep else {})},
-        wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3),
+        wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3), ended=ended,
         faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
         containment=dut.containment if dut is not None else {},
     )
@@ -355,21 +359,21 @@ def _wait_for_remote_nodes(bus: RunBus, names: Sequence[str], timeout: float = 6
         missing.discard(p.get("node"))
 
 
-def _step_loop(nodes: Sequence[Node], clock: Any, duration: float,
-               dut: DutNode | None, bus: RunBus,
-               progress: Callable[[float], None] | None) -> float:
-    """Step every node on its period until `duration` (or shortly after the DUT exits)."""
-    ticks = round(duration / TICK_S)
+def _step_loop(nodes: Sequence[Node], clock: Clock, scenario: Scenario,
+               fault_specs: Sequence[Mapping[str, Any]], dut: DutNode | None, bus: RunBus,
+               progress: Callable[[float], None] | None) -> tuple[float, str]:
+    """Step every node on its period until the scenario's duration, or until the run ends
+    sooner (the DUT exited, a collision, the outcome decided); returns (end time, why)."""
+    ticks = round(scenario.duration / TICK_S)
     world = next((n for n in nodes if isinstance(n, WorldNode)), None)
-    # Lockstep: after a node that feeds the DUT, wait until it has taken that input.
-    settle_after: frozenset[str] = frozenset()
-    if clock.mode == "lockstep":
-        from hilbench.lockstep.seam import SETTLE_AFTER as settle_after
-    # (node, its step, every how many ticks, settle after it?) in stepping order.
-    plan = [(n.name, n.step, max(1, round(n.period / TICK_S)), n.name in settle_after)
+    driver = next((n for n in nodes if isinstance(n, DriverNode)), None)
+    decided = DecidedEnd(scenario, fault_specs)
+    decides = decided.enabled and world is not None and driver is not None
+    # (node, its step, every how many ticks, settle after it?) in stepping order. Lockstep
+    # settles after a node that feeds the DUT, until the DUT has taken that input.
+    plan = [(n.name, n.step, max(1, round(n.period / TICK_S)), clock.settles_after(n.name))
             for n in nodes]
-    note_step, wait_until, put = clock.note_step, clock.wait_until, bus.put
-    settle = getattr(clock, "settle", None)  # lockstep only: `settles` is False otherwise
+    note_step, wait_until, put, settle = clock.note_step, clock.wait_until, bus.put, clock.settle
     clock.start()
     t = 0.0
     for k in range(ticks + 1):
@@ -381,12 +385,16 @@ def _step_loop(nodes: Sequence[Node], clock: Any, duration: float,
                 note_step(name, t)
                 step(t)
                 if settles:
-                    settle()  # type: ignore[misc]
+                    settle()
         if dut is not None and dut.exited_at is not None and t >= dut.exited_at + AFTER_EXIT_S:
-            break
+            return t, f"the DUT exited at t={dut.exited_at:.2f} s"
         if world is not None and world.first_collision_t is not None and (
                 t >= world.first_collision_t + AFTER_COLLISION_S):
-            break
-        if progress is not None and k % 10 == 0:
-            progress(t)
-    return t
+            return t, f"a collision at t={world.first_collision_t:.2f} s"
+        if k % 10 == 0:
+            if decides and (why := decided.check(t, driver.settled(t), world.last_state,
+                                                 world.last_clearance)):
+                return t, why
+            if progress is not None:
+                progress(t)
+    return t, "duration reached"

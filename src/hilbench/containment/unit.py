@@ -25,8 +25,9 @@ from hilbench.containment import cgroups
 from hilbench.containment.limits import DEFAULT_LIMITS, DutLimits
 from hilbench.interrupt import deferred
 
-#: After SIGTERM, how long the unit's processes get to exit before SIGKILL.
-GRACE_S = 2.0
+#: After SIGTERM, how long the unit's processes get to exit before SIGKILL (the DUT launch
+#: contract, docs/contracts/dut-launch.md).
+GRACE_S = 3.0
 #: After SIGKILL, how long to wait for the last members to go before reporting them.
 KILL_WAIT_S = 5.0
 #: At most this many processes are named in a report (a fork bomb has hundreds).

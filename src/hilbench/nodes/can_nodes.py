@@ -11,13 +11,12 @@ from typing import Any
 import can
 
 from hilbench import bus as keys
+from hilbench.clock import Listening
 from hilbench.faults.base import CanFrameOut, Channels
 from hilbench.nodes.base import Node, RunContext
 from hilbench.nodes.can_load import FrameBudget
 from hilbench.protocol.can_codec import CounterCheck, CounterSender, WheelchairCan
-
-#: DESIGN 4.1: no valid MOTOR_COMMAND for this long and the power module brakes.
-LINK_LOSS_S = 0.100
+from hilbench.protocol.timing import LINK_LOSS_S
 
 
 class FaultableSender:
@@ -55,7 +54,47 @@ class FaultableSender:
             pass
 
 
-class JoystickNode(Node):
+class CanNode(Node):
+    """A node on the run's CAN interface: opens its bus, maybe listens, closes both once.
+
+    Subclasses open the bus with `open_bus` and, if they receive, hand frames to the
+    clock with `listen`; `stop()` (idempotent) ends the listening, lets `on_close` take
+    what arrived last, and shuts the bus down.
+    """
+
+    can_bus: can.BusABC | None = None
+    listening: Listening | None = None
+
+    def open_bus(self, ctx: RunContext, can_filters: list[dict[str, Any]] | None = None,
+                 ) -> can.BusABC:
+        """This node's bus on the run's interface (`can_filters` as python-can takes them)."""
+        self.can_bus = ctx.can.bus(ctx.can_channel, can_filters=can_filters)
+        return self.can_bus
+
+    def listen(self, handlers: list[Any]) -> None:
+        """Hand every frame this node's bus receives to `handlers`, on the run's clock."""
+        self.listening = self.ctx.clock.listen(self.can_bus, handlers)
+
+    def on_close(self) -> None:
+        """Called once by `stop()` after listening ended, before the bus shuts down."""
+
+    def stop(self) -> None:
+        listening, self.listening = self.listening, None
+        if listening is not None:
+            listening.stop()
+        bus, self.can_bus = self.can_bus, None
+        if bus is not None:
+            try:
+                self.on_close()
+            finally:  # a full disk (can.log) must not leave the socket open
+                bus.shutdown()
+
+
+#: A filter on an ID nobody uses: a send-only bus keeps its receive queue empty.
+SEND_ONLY = [{"can_id": 0x7FF, "can_mask": 0x7FF, "extended": False}]
+
+
+class JoystickNode(CanNode):
     """Sends the driver's latest demand as JOYSTICK_DEMAND every 20 ms."""
 
     name = "joystick"
@@ -70,10 +109,7 @@ class JoystickNode(Node):
         self.pack = codec.packer("JOYSTICK_DEMAND")
         self.counter = CounterSender()
         self.demand = ctx.bus.latest(keys.DRIVER_DEMAND)
-        # Send-only: a filter on an ID nobody uses keeps the receive queue empty.
-        self.can_bus = ctx.can.bus(ctx.can_channel, can_filters=[
-            {"can_id": 0x7FF, "can_mask": 0x7FF, "extended": False}])
-        self.sender = FaultableSender(self.name, self.can_bus, ctx.faults)
+        self.sender = FaultableSender(self.name, self.open_bus(ctx, SEND_ONLY), ctx.faults)
 
     def step(self, t: float) -> None:
         self.sender.flush(t)
@@ -82,14 +118,9 @@ class JoystickNode(Node):
         self.sender.send("JOYSTICK_DEMAND", self.frame_id,
                          self.pack(values, self.counter.next()), t)
 
-    def stop(self) -> None:
-        b = getattr(self, "can_bus", None)
-        if b is not None:
-            b.shutdown()
 
-
-class PowerModuleNode(Node):
-    """Plays the chair's power module (DESIGN 4.1).
+class PowerModuleNode(CanNode):
+    """Plays the chair's power module (docs/contracts/can.md#power-module).
 
     Applies the last valid MOTOR_COMMAND to the plant, brakes after 100 ms
     without one, and sends ODOMETRY every 20 ms. A frame with a bad CRC or a
@@ -107,15 +138,15 @@ class PowerModuleNode(Node):
         self.codec = WheelchairCan()
         self.check = CounterCheck()
         self.odo_counter = CounterSender()
-        self.clock = ctx.options["clock"]
+        self.clock = ctx.clock
         self.state = ctx.bus.latest(keys.PLANT_STATE)
         self.command_id = self.codec.frame_id("MOTOR_COMMAND")
         self.odometry_id = self.codec.frame_id("ODOMETRY")
         # The plant state's keys are the DBC's signal names (v, w).
         self.odometry_signals = self.codec.payload_signals("ODOMETRY")
         self.pack_odometry = self.codec.packer("ODOMETRY")
-        self.can_bus = ctx.can.bus(ctx.can_channel, can_filters=[
-            {"can_id": self.command_id, "can_mask": 0x7FF, "extended": False}])
+        can_bus = self.open_bus(ctx, [{"can_id": self.command_id, "can_mask": 0x7FF,
+                                       "extended": False}])
         self._lock = threading.Lock()
         self.last_valid_t: float | None = None
         self.v_cmd = 0.0
@@ -125,20 +156,9 @@ class PowerModuleNode(Node):
         #: receipt latency of each accepted command: socket timestamp -> in our hands (s)
         self.receipt_latency: list[float] = []
         self._tick = 0
-        self.sender = FaultableSender(self.name, self.can_bus, ctx.faults)
-        # Lockstep (hilbench.lockstep): no listener thread; the clock drains the socket in the
-        # stepping thread at each settle, and the frame's time is the virtual now.
-        self.lockstep = getattr(self.clock, "mode", "realtime") == "lockstep"
-        if self.lockstep:
-            self.notifier = None
-            self.clock.add_drain(self._drain, self.can_bus.fileno())
-        else:
-            # The CAN monitor reports a lost bus (bench_can); here it only must not spin.
-            self.notifier = can.Notifier(self.can_bus, [self._on_frame, BusLostListener()],
-                                         timeout=0.05)
-
-    def _drain(self) -> int:
-        return drain_on_virtual_time(self.can_bus, self.clock, [self._on_frame])
+        self.sender = FaultableSender(self.name, can_bus, ctx.faults)
+        # The CAN monitor reports a lost bus (bench_can); here it only must not spin.
+        self.listen([self._on_frame, BusLostListener()])
 
     def _on_frame(self, msg: can.Message) -> None:
         if msg.arbitration_id != self.command_id or msg.is_error_frame:
@@ -181,18 +201,8 @@ class PowerModuleNode(Node):
         return {"accepted": self.accepted, "rejected": self.rejected,
                 "receipt_latency_ms": percentiles_ms(lat)}
 
-    def stop(self) -> None:
-        notifier = getattr(self, "notifier", None)
-        if notifier is not None:
-            notifier.stop()
-            self.notifier = None
-            self.can_bus.shutdown()
-        elif getattr(self, "lockstep", False):
-            self.lockstep = False
-            self.can_bus.shutdown()
 
-
-class CanMonitorNode(Node):
+class CanMonitorNode(CanNode):
     """Listens to every frame on the interface, decodes it and publishes it on the bus.
 
     Frames are timestamped by the receiving socket; a listener thread only
@@ -208,24 +218,15 @@ class CanMonitorNode(Node):
         # Bus key of each (id, error frame?) seen so far.
         self._keys: dict[tuple[int, bool], str] = {}
         self.frames: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
-        self.can_bus = ctx.can.bus(ctx.can_channel)
+        self.open_bus(ctx)
         log_path = ctx.run_dir / "can.log"
         self.log_writer = can.CanutilsLogWriter(str(log_path), channel=ctx.can_channel)
         # A flooded bus: only what the budget admits is queued and logged (can_load.py).
         self.budget = FrameBudget()
-        self.clock = ctx.options["clock"]
-        # Lockstep (hilbench.lockstep): drained by the clock in the stepping thread, virtual stamps.
-        self.lockstep = getattr(self.clock, "mode", "realtime") == "lockstep"
         self.listeners: list[can.Listener] = [
-            _BudgetListener(self.budget, [_QueueListener(self.frames), self.log_writer],
-                            throttle=not self.lockstep)]
-        if self.lockstep:
-            self.notifier = None
-            self.clock.add_drain(
-                lambda: drain_on_virtual_time(self.can_bus, self.clock, self.listeners),
-                self.can_bus.fileno())
-        else:
-            self.notifier = can.Notifier(self.can_bus, self.listeners, timeout=0.05)
+            _BudgetListener(self.budget, [_QueueListener(self.frames), self.log_writer])]
+        self.clock = ctx.clock
+        self.listen(self.listeners)
 
     #: Frames published per step at most (a 500 kbit/s bus carries ~45 in 10 ms); the rest wait.
     PUBLISH_PER_STEP = 60
@@ -260,9 +261,10 @@ class CanMonitorNode(Node):
             sample["signals"], sample["counter"], sample["crc_ok"] = fields
         return sample
 
-    def _flush(self) -> None:
-        while not self.frames.empty():
+    def on_close(self) -> None:
+        while not self.frames.empty():  # what arrived since the last step
             self.step(0.0)
+        self.log_writer.stop()
 
     def figures(self) -> dict[str, Any]:
         budget = getattr(self, "budget", None)
@@ -277,7 +279,7 @@ class CanMonitorNode(Node):
         if budget is None:
             return []
         out = []
-        v = budget.babble_verdict(self.ctx.options.get("fault_specs", ()))
+        v = budget.babble_verdict(self.ctx.faults.describe())
         if v is not None:
             out.append(v)
         error = self.listeners[0].error if self.listeners else None
@@ -288,40 +290,6 @@ class CanMonitorNode(Node):
                                f"({error[1]}); what follows is no evidence about the DUT",
                                {"t": round(at, 3), "error": error[1]}))
         return out
-
-    def stop(self) -> None:
-        notifier = getattr(self, "notifier", None)
-        if notifier is not None:
-            notifier.stop()
-            self.notifier = None
-        elif getattr(self, "lockstep", False):
-            self.lockstep = False
-        else:
-            return
-        try:
-            self._flush()
-            self.log_writer.stop()
-        finally:  # a full disk must not leave the socket open
-            self.can_bus.shutdown()
-
-
-#: Frames one lockstep drain takes at most: a DUT that floods the bus without ever blocking
-#: would otherwise keep the drain (and the run) in one instant for ever.
-DRAIN_MAX = 20_000
-
-
-def drain_on_virtual_time(can_bus: can.BusABC, clock: Any, handlers: list[Any]) -> int:
-    """Lockstep: hand every queued frame to `handlers`, stamped with the virtual now."""
-    # The userspace CAN's bus takes a frame without BusABC.recv's timing loop.
-    recv = getattr(can_bus, "recv_nowait", None) or (lambda: can_bus.recv(timeout=0))
-    calls = [getattr(h, "on_message_received", h) for h in handlers]
-    n = 0
-    while n < DRAIN_MAX and (msg := recv()) is not None:
-        msg.timestamp = clock.stamp()
-        for call in calls:
-            call(msg)
-        n += 1
-    return n
 
 
 def percentiles_ms(values: list[float]) -> dict[str, float] | None:
@@ -357,24 +325,24 @@ class BusLostListener(can.Listener):
 class _BudgetListener(BusLostListener):
     """Counts every frame; hands on only those the frame budget admits."""
 
-    #: In real time, after this many frames beyond the budget the receiving thread pauses
-    #: THROTTLE_S, so that a flood is dropped by the socket's queue, not by the bench's
-    #: Python holding the interpreter lock the stepping thread needs.
+    #: In a listener thread (real time), after this many frames beyond the budget the
+    #: thread pauses THROTTLE_S, so that a flood is dropped by the socket's queue, not by
+    #: the bench's Python holding the interpreter lock the stepping thread needs.
     THROTTLE_EVERY = 64
     THROTTLE_S = 0.002
 
-    def __init__(self, budget: FrameBudget, listeners: list[Any], throttle: bool) -> None:
+    def __init__(self, budget: FrameBudget, listeners: list[Any]) -> None:
         super().__init__()  # a lost bus: kept for the run's bench_can verdict
         self.budget = budget
         self.calls = [h.on_message_received for h in listeners]
-        self.throttle = throttle
 
     def on_message_received(self, msg: can.Message) -> None:
         if self.budget.admit(msg.arbitration_id, msg.timestamp, msg.is_error_frame):
             for call in self.calls:
                 call(msg)
-        elif self.throttle and self.budget.dropped % self.THROTTLE_EVERY == 0:
-            time.sleep(self.THROTTLE_S)
+        elif (self.budget.dropped % self.THROTTLE_EVERY == 0
+              and threading.current_thread() is not threading.main_thread()):
+            time.sleep(self.THROTTLE_S)  # never in lockstep: its drains run in the main thread
 
 
 class _QueueListener(can.Listener):
