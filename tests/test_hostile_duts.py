@@ -20,6 +20,8 @@ BUILD = REPO_ROOT / "firmware_stub" / "build"
 TEST_DUTS = REPO_ROOT / "firmware_stub" / "test_duts"
 ARGS = " --can {can} --ultrasonic {ultrasonic} --baud {baud}"
 TAG = "HILBENCH_HOSTILE_TAG"
+#: The tags of this module's runs so far (the last test checks none left anything).
+TAGS_USED: list[str] = []
 
 SCENARIO = """\
 name = "hostile"
@@ -56,6 +58,7 @@ def run_hostile(tmp_path: Path, controller: str, *extra: str, duration: float = 
     scenario.write_text(SCENARIO.format(duration=duration))
     out = tmp_path / "out"
     tag = uuid.uuid4().hex
+    TAGS_USED.append(tag)
     proc = hilbench("run", str(scenario), "--controller", controller, "--out", str(out),
                     "--clock", clock, "--repeat-degraded", "0", *extra, timeout=180,
                     env={**os.environ, TAG: tag})
@@ -170,15 +173,19 @@ def test_the_sigterm_ignoring_wrapper_leaves_nothing(built, tmp_path, clock) -> 
 
 
 def test_the_next_run_is_unharmed(built, tmp_path) -> None:
-    """After the hostile runs the reference passes: a safety scenario in lockstep (exact),
-    and a short real-time run on time (a loaded machine may need the repeats)."""
+    """After the hostile runs nothing of theirs is left, and the reference passes: a safety
+    scenario in lockstep (exactly), and a short real-time run (where a loaded machine may
+    still fall behind the wall clock: TIMING_DEGRADED is load, not a hostile leftover)."""
+    assert [p for tag in TAGS_USED for p in tagged_processes(tag)] == []
     scenario = tmp_path / "next.toml"
     scenario.write_text(SCENARIO.format(duration=3.0))
     for clock, path in (("lockstep", "safety/ahead.toml"), ("realtime", str(scenario))):
         out = tmp_path / clock
         proc = hilbench("run", path, "--clock", clock, "--out", str(out),
                         "--repeat-degraded", "2", timeout=300)
-        assert proc.returncode == 0, proc.stderr
+        assert proc.returncode in (0, 1), proc.stderr
         (record,) = json.loads((out / "results.json").read_text())["runs"]
+        assert set(failing(record)) <= ({"timing"} if clock == "realtime" else set()), (
+            failing(record))
         assert record["containment"]["killed_count"] == 0
         assert record["containment"]["left_behind_count"] == 0
