@@ -138,9 +138,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.junit is not None:
         options.check_output_file(args.junit, "--junit")
     console = Console(stderr=True)
+    from hilbench.history.build import binary_sha256
+
+    # The build's identity as it was when the runs started (`hilbench compare`, `history`).
+    dut_digest = binary_sha256(controller)
     records: list[dict[str, Any]] = []
     try:
-        _run_all(args, scenarios, controller, extra_faults, limits, console, records)
+        _run_all(args, scenarios, controller, extra_faults, limits, console, records,
+                 dut_digest)
     except Interrupted as exc:
         # The stopped run's DUT and hub were ended on the way out; what finished is kept.
         stopped = {"signal": exc.name, "scenario": exc.detail,
@@ -190,9 +195,10 @@ class BenchSetupError(BadInput):
 
 def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
              extra_faults: list, limits: Any, console: Console,
-             records: list[dict[str, Any]]) -> None:
+             records: list[dict[str, Any]], dut_digest: Any) -> None:
     import can
 
+    from hilbench.history.build import DUT_SHA256_FIELD
     from hilbench.interrupt import Interrupted
     from hilbench.reports.results import reproduce_command
     from hilbench.runner import RunOptions, run_scenario
@@ -241,6 +247,7 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
                           f"real time (max {discarded[-1]['max_ms']:.0f} ms late); repeating "
                           f"({len(discarded)}/{repeats})")
         record = result.as_record()
+        record[DUT_SHA256_FIELD] = dut_digest
         if discarded:
             record["degraded_attempts"] = discarded
         records.append(record)
