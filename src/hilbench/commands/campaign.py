@@ -241,7 +241,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         except Interrupted as exc:
             stopped = exc
     elif not store_file.exists():
-        raise BadInput(f"{out}: no campaign store ({store_file.name}) to summarise")
+        raise BadInput(f"--out {out}: no campaign store ({store_file.name}) to summarise")
     with CampaignStore(store_file) as store:
         summary = summarise(campaign.name, store.plan(), store.final_runs())
     _print_summary(summary, console)
