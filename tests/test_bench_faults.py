@@ -212,3 +212,31 @@ def test_a_full_output_disk_is_a_clear_error(bench_built, tmp_path) -> None:
         assert tagged_processes(tag) == []
     finally:
         subprocess.run(["umount", str(disk)], check=False)
+
+
+def test_what_a_killed_bench_left_is_ended_by_the_next(bench_built, tmp_path) -> None:
+    """SIGKILL leaves a bench no clean-up: its DUT runs on, in its cgroup. The next bench
+    finds the group of a bench that is gone and ends what is in it."""
+    if not Path("/proc/self/cgroup").read_text().startswith("0::") and not any(
+            "cgroup2" in line for line in Path("/proc/self/mounts").read_text().splitlines()):
+        pytest.skip("no cgroup2 here: nothing outlives a SIGKILLed bench's session")
+    path = scenario(tmp_path, "killed", 30.0)
+    out, tag = tmp_path / "out", uuid.uuid4().hex
+    proc = start("run", str(path), "--out", str(out), "--controller",
+                 str(TEST_DUTS / "ignore_term.sh"), tag=tag)
+    wait_for(lambda: (out / "runs" / "killed-seed1" / "dut.cmd").exists(), 120, "the DUT")
+    time.sleep(1.0)
+    proc.kill()
+    proc.communicate(timeout=30)
+    left = tagged_processes(tag)
+    if not any(name == "sleep" for _pid, name in left):
+        pytest.skip(f"the DUT did not outlive its bench here ({left})")
+    nxt = hilbench("run", str(scenario(tmp_path, "next", 1.0)), "--clock", "lockstep",
+                   "--out", str(tmp_path / "next"), timeout=300)
+    assert nxt.returncode == 0, nxt.stderr
+    (record,) = runs_in(tmp_path / "next" / "results.json")
+    # This run ended them, or another bench that started meanwhile did (any bench sweeps).
+    stale = set(record["containment"]["stale_killed"])
+    wait_for(lambda: not [p for p in tagged_processes(tag) if p[1] == "sleep"], 10,
+             "the stale DUT to go")
+    assert not stale or {p for p, name in left if name == "sleep"} <= stale, (left, stale)

@@ -164,3 +164,45 @@ def make_pids_group(v2_group: Group | None, pids: Mount | None, limit: int) -> G
         group.remove()
         return None
     return group
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def sweep_stale(mounts: tuple[Mount | None, ...]) -> list[int]:
+    """End what a bench killed without its clean-up (SIGKILL, a crash) left running: the
+    members of `hilbench-<pid>-<n>` groups whose bench `pid` is gone; remove the groups.
+    Returns the processes killed. Groups of benches still running are not touched."""
+    import signal
+
+    killed: list[int] = []
+    for mount in mounts:
+        if mount is None or not mount.own.is_dir():
+            continue
+        try:
+            entries = list(mount.own.iterdir())
+        except OSError:
+            continue
+        for path in entries:
+            bench = path.name[len(GROUP_PREFIX):].split("-")[0]
+            if not path.name.startswith(GROUP_PREFIX) or not bench.isdigit() or _alive(
+                    int(bench)):
+                continue
+            group = Group.__new__(Group)
+            group.version, group.path = mount.version, path
+            group.procs_file = os.fsencode(path / "cgroup.procs")
+            pids = group.pids()
+            group.kill()
+            for pid in pids:
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.kill(pid, signal.SIGKILL)
+            killed += pids
+            group.remove(timeout_s=1.0)
+    return killed

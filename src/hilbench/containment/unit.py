@@ -147,6 +147,8 @@ class ProcessUnit:
         self.subreaper = become_subreaper()
         self.me = os.getpid()
         v2, pids_mount = cgroups.find_mounts()
+        # What a bench that was killed outright (SIGKILL) left running ends now.
+        self.stale_killed = cgroups.sweep_stale((v2, pids_mount))
         self.group = cgroups.make_tracking_group(v2)
         self.pids_group = (cgroups.make_pids_group(self.group, pids_mount, limits.processes)
                            if limits.processes is not None else None)
@@ -429,6 +431,7 @@ class ProcessUnit:
             "left_behind_count": len([p for p in e.at_end if p != self.main_pid]),
             "still_running": named(e.left),
             "groups_removed": removed,
+            "stale_killed": self.stale_killed,
         }
 
 
