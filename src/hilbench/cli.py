@@ -28,6 +28,14 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
+def one_line(text: str) -> str:
+    """`text` with newlines and other unprintable characters escaped: a user's field names
+    and paths may hold any of them, and an error message stays one line."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the full `hilbench` parser from the command modules."""
     parser = _Parser(prog="hilbench", description=__doc__.splitlines()[0])
@@ -39,12 +47,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run `hilbench` with `argv` and return its exit status."""
+    from hilbench.interrupt import Interrupted, stop_on_signals
+
     args = build_parser().parse_args(argv)
     try:
-        status = args.func(args)
+        with stop_on_signals():
+            status = args.func(args)
     except BadInput as exc:
-        print(f"hilbench: {exc}", file=sys.stderr)
+        print(f"hilbench: {one_line(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Interrupted as exc:
+        print(f"hilbench: stopped by {exc.name}" + (f"; {exc.detail}" if exc.detail else ""),
+              file=sys.stderr)
+        return exc.exit_status
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:  # `hilbench list | head`: the reader left; nothing to report

@@ -26,9 +26,11 @@ import zenoh
 from hilbench import bus as keys
 from hilbench.bus import RunBus, run_prefix
 from hilbench.clock import Clock, RealTimeClock
+from hilbench.containment import DEFAULT_LIMITS, DutLimits
 from hilbench.drivers.base import Limits
 from hilbench.emulation import emulated_cpu
 from hilbench.faults.base import Channels
+from hilbench.interrupt import deferred
 from hilbench.live.pace import Pace, paced
 from hilbench.nodes.base import Node, RunContext
 from hilbench.nodes.can_nodes import CanMonitorNode, JoystickNode, PowerModuleNode
@@ -41,6 +43,7 @@ from hilbench.nodes.ultrasonic import UltrasonicNode
 from hilbench.nodes.world_node import WorldNode
 from hilbench.oracles import Verdict, judge, metrics
 from hilbench.plant.fmu import ChairModel
+from hilbench.remote_watch import RemoteWatch
 from hilbench.run_end import DecidedEnd
 from hilbench.scenario import Scenario
 from hilbench.security.zenoh_tls import runner_session_config
@@ -90,6 +93,7 @@ class RunOptions:
     live: Any = None  # a hilbench.live.server.LiveServer to show the run on (--live)
     pace: float | None = None  # lockstep: sim time at most this many times the wall clock
     tls_dir: Path | None = None  # mTLS + access control (src/hilbench/security)
+    limits: DutLimits = DEFAULT_LIMITS  # the DUT's resource limits (hilbench.containment)
 
 
 @dataclass
@@ -109,6 +113,8 @@ class RunResult:
     cli_faults: list[str] = field(default_factory=list)
     #: Why the run ended when it did (its duration, a collision, the DUT's exit, decided).
     ended: str = "duration reached"
+    #: What the DUT's unit of processes used and what had to be killed (hilbench.containment).
+    containment: dict[str, Any] = field(default_factory=dict)
     passed: bool = field(init=False)
 
     def __post_init__(self) -> None:
@@ -121,7 +127,7 @@ class RunResult:
 
 
 def make_nodes(names: Sequence[str], dut_template: str | None,
-               ultrasonic: str = "emulated") -> list[Node]:
+               ultrasonic: str = "emulated", limits: DutLimits = DEFAULT_LIMITS) -> list[Node]:
     """The nodes this process runs, in stepping order."""
 
     def ultrasonic_node() -> Node:
@@ -146,7 +152,7 @@ def make_nodes(names: Sequence[str], dut_template: str | None,
         return LiveNode()
 
     factories: dict[str, Callable[[], Node]] = {
-        "dut": lambda: DutNode(dut_template),
+        "dut": lambda: DutNode(dut_template, limits),
         "faults": fault_node,
         "driver": DriverNode,
         "joystick": JoystickNode,
@@ -212,7 +218,7 @@ def run_scenario(
     fault_specs = [*scenario.faults, *opts.faults]
     names = [n for n in NODE_ORDER if n not in opts.remote_nodes
              and (n != "faults" or fault_specs) and (n != "live" or opts.live is not None)]
-    nodes = make_nodes(names, opts.controller, opts.ultrasonic)
+    nodes = make_nodes(names, opts.controller, opts.ultrasonic, opts.limits)
     nice = raise_priority()
     # Python's default 5 ms GIL switch interval lets a callback thread (Zenoh, python-can)
     # hold the stepping thread back for a whole tick's worth; 1 ms keeps the schedule.
@@ -233,8 +239,7 @@ def run_scenario(
         port = PtyPort(run_dir / HOTPLUG_LINK if hotplug else None)
         stack.callback(port.close)
         master, slave, slave_path = port.master, port.slave, port.path
-        session = stack.enter_context(zenoh.open(runner_session_config(
-            opts.zenoh_listen, opts.zenoh_connect, opts.tls_dir, run_id, opts.remote_nodes)))
+        session = stack.enter_context(_open_zenoh(opts, run_id))
         if lockstep:
             from hilbench.lockstep.seam import open_lockstep
 
@@ -258,13 +263,15 @@ def run_scenario(
         start_order = [n for n in nodes if n is not dut] + [dut] if lockstep and dut else nodes
         try:
             for node in start_order:
+                started.append(node)  # first: a node stopped half-started still stops
                 node.start(ctx)
-                started.append(node)
             if lockstep:
                 from hilbench.lockstep.seam import wire_serial
 
                 wire_serial(clock, nodes, slave)
             _wait_for_remote_nodes(bus, opts.remote_nodes)
+            remote = RemoteWatch(session, run_prefix(run_id), opts.remote_nodes, clock)
+            stack.callback(remote.close)
             bus.put(keys.RUN_EVENT, {"t": 0.0, "event": "start", "scenario": scenario.name,
                                      "seed": seed})
             # The recording grows to 10^5-10^6 objects; a full cyclic GC pass over it
@@ -275,6 +282,7 @@ def run_scenario(
                                             progress, opts.pace)
             finally:
                 gc.enable()
+            remote.run_ended()
             bus.put(keys.RUN_EVENT, {"t": round(sim_end, 6), "event": "end"})
             # Let the last samples of remote nodes reach the recorder.
             time.sleep(0.05 if opts.remote_nodes else 0.0)
@@ -282,9 +290,10 @@ def run_scenario(
                 if isinstance(node, RecorderNode):
                     node.step(sim_end)
         finally:
-            for node in reversed([n for n in nodes if n in started]):
-                with contextlib.suppress(Exception):
-                    node.stop()
+            with deferred():  # a stop signal now waits until every node (the DUT) is stopped
+                for node in reversed([n for n in nodes if n in started]):
+                    with contextlib.suppress(Exception):
+                        node.stop()
         recorder = next(n for n in nodes if isinstance(n, RecorderNode))
         series = dict(recorder.series)
         node_figures = {n.name: f for n in nodes if n in started and (f := n.figures())}
@@ -298,6 +307,9 @@ def run_scenario(
 
         verdicts += fault_verdicts(series, judged, fault_specs)
         verdicts = _apply_supersedes(verdicts)
+    for node in started:  # the DUT's limits and shutdown, a babbling DUT on CAN
+        verdicts += node.verdicts() if hasattr(node, "verdicts") else []
+    verdicts += remote.verdicts()  # a remote node whose Zenoh session went away
     if lockstep_figures and lockstep_figures["escapes"]:
         verdicts.append(Verdict("lockstep", False,
                                 f"LOCKSTEP_ESCAPE: the DUT left virtual time "
@@ -330,7 +342,21 @@ def run_scenario(
                 **({"pace": opts.pace} if opts.pace is not None else {})},
         wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3), ended=ended,
         faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
+        containment=dut.containment if dut is not None else {},
     )
+
+
+def _open_zenoh(opts: RunOptions, run_id: str) -> zenoh.Session:
+    """The run's Zenoh session; an endpoint Zenoh refuses is bad input, not a traceback."""
+    try:
+        return zenoh.open(runner_session_config(opts.zenoh_listen, opts.zenoh_connect,
+                                                opts.tls_dir, run_id, opts.remote_nodes))
+    except zenoh.ZError as exc:
+        from hilbench.errors import BadInput
+
+        why = str(exc).split(" at /")[0]
+        raise BadInput(f"--zenoh-listen {list(opts.zenoh_listen)} --zenoh-connect "
+                       f"{list(opts.zenoh_connect)}: Zenoh cannot open them ({why})") from None
 
 
 def raise_priority() -> int:

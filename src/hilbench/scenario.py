@@ -18,6 +18,37 @@ from hilbench.schema import REQUIRED, Derived, Field, by_key, keys
 from hilbench.world.geometry import Circle, Obstacle, Polygon, Segment
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "scenarios"
+#: Longest run a scenario (or a campaign's override) may ask for: a day of sim time.
+MAX_DURATION_S = 86_400.0
+#: Largest magnitude of any number in a scenario: metres, seconds, parameters beyond it
+#: are typing mistakes, and would overflow the geometry.
+MAX_MAGNITUDE = 1e6
+#: Largest seed (random generators take more; SQLite keys of campaigns take 63 bits).
+MAX_SEED = 2**63 - 1
+#: Longest scenario or campaign name: it becomes a folder name and a Zenoh key chunk.
+MAX_NAME = 80
+#: Characters a name may not hold: path separators, Zenoh wildcards and reserved signs.
+_NAME_FORBIDDEN = frozenset("/\\*$?#")
+
+
+def name_problem(name: str) -> str | None:
+    """Why `name` cannot name a run (folder runs/<name>-seedN, Zenoh key hil/<name>-...),
+    or None if it can."""
+    if not name.strip():
+        return "must not be empty"
+    if len(name) > MAX_NAME or len(name.encode("utf-8", "surrogatepass")) > 3 * MAX_NAME:
+        return f"is too long ({len(name)} characters; at most {MAX_NAME})"
+    bad = sorted({c for c in name if c in _NAME_FORBIDDEN or not c.isprintable()})
+    if bad:
+        return (f"may not contain {', '.join(repr(c) for c in bad)} (it names folders and "
+                "Zenoh keys)")
+    if name[0] in ". " or name[-1] == " ":
+        return "may not start with '.' or a space, or end with a space"
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:
+        return "is not valid text (UTF-8)"
+    return None
 
 
 # The schema of a scenario file, table by table. The loader reads every field through these
@@ -240,6 +271,9 @@ def _number(r: _Reader, key: str, value: Any) -> float:
         raise r.fail(key, f"must be a number (got {value!r})")
     if not math.isfinite(value):
         raise r.fail(key, f"must be finite (got {value!r})")
+    if abs(value) > MAX_MAGNITUDE:
+        raise r.fail(key, f"must be between -{MAX_MAGNITUDE:g} and {MAX_MAGNITUDE:g} "
+                          f"(got {value!r})")
     return float(value)
 
 
@@ -260,6 +294,8 @@ def _non_negative(r: _Reader, key: str, value: Any) -> float:
 def _count(r: _Reader, key: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         raise r.fail(key, f"must be an integer >= 0 (got {value!r})")
+    if value > MAX_SEED:
+        raise r.fail(key, f"must be at most {MAX_SEED} (got {value})")
     return value
 
 
@@ -294,7 +330,8 @@ def _point(r: _Reader, key: str, value: Any) -> tuple[float, float]:
     if (
         not isinstance(value, list)
         or len(value) != 2
-        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                   and math.isfinite(v) and abs(v) <= MAX_MAGNITUDE for v in value)
     ):
         raise r.fail(key, f"must be a point [x, y] in metres (got {value!r})")
     return float(value[0]), float(value[1])
@@ -376,8 +413,13 @@ def load_scenario(path: Path | str) -> Scenario:
     top = _Reader(path, raw, "", TOP_FIELDS)
     top.reject_unknown()
     name = top.get("name", path.stem)
+    if (problem := name_problem(name)) is not None:
+        raise top.fail("name", f"{problem} (got {name[:40]!r}{'...' if len(name) > 40 else ''})"
+                       + ("; set `name` in the file" if "name" not in raw else ""))
     description = top.get("description")
     duration = top.get("duration")
+    if duration > MAX_DURATION_S:
+        raise top.fail("duration", f"must be at most {MAX_DURATION_S:g} s (got {duration:g})")
     seed = top.get("seed")
 
     c = top.sub("chair", CHAIR_FIELDS)
@@ -435,6 +477,13 @@ def discover(paths: list[str | Path]) -> list[Path]:
     """Expand files and folders (recursively, *.toml) into scenario files, in order."""
     found: list[Path] = []
     for p in map(Path, paths):
+        try:
+            p.stat()
+        except FileNotFoundError:
+            pass
+        except (OSError, ValueError) as exc:  # a name too long, a NUL byte, no permission
+            raise ScenarioError(p, "", f"cannot be read ({getattr(exc, 'strerror', None) or exc})"
+                                ) from None
         if p.is_dir():
             found.extend(sorted(q for q in p.rglob("*.toml") if q.is_file()))
         elif p.exists():

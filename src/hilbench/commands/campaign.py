@@ -55,12 +55,18 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _load(args: argparse.Namespace):
+    from hilbench.campaign.design import plan
     from hilbench.campaign.spec import CampaignError, load_campaign
 
     if args.workers < 1:
         raise BadInput(f"--workers must be >= 1 (got {args.workers})")
+    if args.minimise < 0:
+        raise BadInput(f"--minimise {args.minimise}: give 0 (none) or more failing runs")
+    if args.minimise_budget < 1:
+        raise BadInput(f"--minimise-budget {args.minimise_budget}: give 1 or more probe runs")
     try:
         campaign = load_campaign(args.file)
+        plan(campaign)  # a design that cannot be planned (grid over budget) is bad input too
     except CampaignError as exc:
         raise BadInput(str(exc)) from None
     if args.controller:  # the command line's build wins over the file's [run] controller
@@ -87,7 +93,7 @@ def _executor(address: str | None, args: argparse.Namespace) -> Executor | None:
                        ) from None
     try:
         client = Client(address, timeout="10s", security=dask_security(args.tls))
-    except (OSError, TimeoutError) as exc:
+    except (OSError, TimeoutError, ValueError) as exc:
         raise BadInput(f"--scheduler {address}: cannot reach the Dask scheduler ({exc}); "
                        f"start one with `dask scheduler` and workers with `dask worker "
                        f"{address}`") from None
@@ -213,11 +219,18 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     from hilbench.campaign.page import write_page
     from hilbench.campaign.store import CampaignStore
     from hilbench.campaign.summary import summarise
+    from hilbench.interrupt import Interrupted
 
+    stopped: Interrupted | None = None
     campaign = _load(args)
     if args.plan:
         return _print_plan(campaign)
     out = args.out or Path("out") / f"campaign-{campaign.name}"
+    from hilbench.commands.options import check_out_dir, check_path
+
+    check_path(out, "--out")
+    if not args.summary_only:
+        check_out_dir(out, "--out")
     console = Console(stderr=True)
     store_file = store_path(out)
     if not args.summary_only:
@@ -226,12 +239,22 @@ def cmd_campaign(args: argparse.Namespace) -> int:
                 if store.finished_keys():
                     raise BadInput(f"{out} already holds campaign runs; pass --resume to "
                                    f"continue it or choose another --out")
-        _run(campaign, args, out, console)
+        try:
+            _run(campaign, args, out, console)
+        except Interrupted as exc:
+            stopped = exc
     elif not store_file.exists():
-        raise BadInput(f"{out}: no campaign store ({store_file.name}) to summarise")
+        raise BadInput(f"--out {out}: no campaign store ({store_file.name}) to summarise")
     with CampaignStore(store_file) as store:
         summary = summarise(campaign.name, store.plan(), store.final_runs())
     _print_summary(summary, console)
+    if stopped is not None:  # what the store holds is summarised; the rest is for --resume
+        (out / SUMMARY_FILE).write_text(json.dumps(summary.as_dict(), indent=2),
+                                        encoding="utf-8")
+        write_page(summary, out, [])
+        raise Interrupted(stopped.signum, f"{summary.finished} of {summary.planned} runs are "
+                                          f"recorded in {out}; continue with `hilbench campaign "
+                                          f"{args.file} --out {out} --resume`")
     cases = [] if args.summary_only else _minimise(campaign, summary, out, args.minimise,
                                                    args.minimise_budget, console,
                                                    _launcher(args))

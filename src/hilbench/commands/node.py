@@ -18,6 +18,7 @@ from hilbench import bus as keys
 from hilbench.bus import RunBus, run_prefix
 from hilbench.errors import BadInput
 from hilbench.nodes.base import RunContext
+from hilbench.remote_watch import declare_alive
 from hilbench.scenario import Scenario, ScenarioError, load_scenario
 from hilbench.security.certs import node_role
 from hilbench.security.options import add_network_security, check_network
@@ -79,6 +80,8 @@ def cmd_node(args: argparse.Namespace) -> int:
                        f"lab and in date?") from None
     with session:
         bus = RunBus(session, run_prefix(args.run_id))
+        # Lives as long as this session: the runner sees this node leave (remote_watch.py).
+        alive = declare_alive(session, run_prefix(args.run_id), args.name)
         ticks: queue.SimpleQueue[tuple[str, dict]] = bus.queue(keys.CLOCK)
         events = bus.queue(keys.RUN_EVENT)
         ctx = node_context(bus, args.out, scenario, seed)
@@ -106,6 +109,7 @@ def cmd_node(args: argparse.Namespace) -> int:
                     return 0
         finally:
             node.stop()
+            alive.undeclare()
             bus.close()
 
 

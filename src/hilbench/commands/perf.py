@@ -16,6 +16,7 @@ TARGETS: dict[str, str] = {
     "lockstep": "hilbench.perf.lockstep:main",
     "simavr": "hilbench.perf.simavr:main",
     "remote": "hilbench.perf.remote:main",
+    "soak": "hilbench.perf.soak:main",
     "compare": "hilbench.perf.compare:main",
     "live": "hilbench.perf.live:main",
 }
@@ -25,6 +26,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("perf", help="run a benchmark and print its figures")
     p.add_argument("target", choices=sorted(TARGETS), help="what to measure")
     p.add_argument("--seconds", type=float, default=None, help="how long to measure")
+    p.add_argument("--minutes", type=float, default=None,
+                   help="soak: how long to run the scenario set back to back (default 1)")
     p.add_argument("--repeat", type=_positive_int, default=1, metavar="N",
                    help="lockstep, live: run each scenario N times and report the fastest run "
                         "and the median (this VM's speed varies by a third between runs)")

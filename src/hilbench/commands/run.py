@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -33,6 +34,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     options.add_can_backend(p)
     options.add_clock(p)
     options.add_live(p)
+    options.add_dut_limits(p)
     p.add_argument("--can", default=None, metavar="IFACE",
                    help="CAN interface name (default: vcan0 in a private namespace)")
     p.add_argument("--ultrasonic", default="emulated",
@@ -113,10 +115,22 @@ def _check_distinct_names(scenarios: list) -> None:
         first.setdefault(s.name, s.path)
 
 
+def _check_options(args: argparse.Namespace) -> None:
+    """What the parser's types cannot check, before anything is loaded or started."""
+    options.check_seed(args.seed)
+    options.check_baud(args.baud)
+    options.check_can_name(args.can)
+    options.check_run_id(args.run_id)
+    options.check_endpoints(args.zenoh_listen, "--zenoh-listen")
+    options.check_endpoints(args.zenoh_connect, "--zenoh-connect")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
+    from hilbench.interrupt import Interrupted
     from hilbench.nodes.dut import DutCommandError, render_command
     from hilbench.reports.junit import write_junit
 
+    _check_options(args)
     try:
         scenarios = [load_scenario(p) for p in discover(args.paths)]
     except ScenarioError as exc:
@@ -131,6 +145,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     check_network(args, args.zenoh_listen, args.zenoh_connect, RUNNER_ROLE,
                   "--zenoh-listen", "--zenoh-connect")
     extra_faults = _faults(args, scenarios)
+    limits = options.dut_limits(args)
     controller = None if args.controller == "external" else args.controller
     if controller is not None:
         try:
@@ -138,11 +153,29 @@ def cmd_run(args: argparse.Namespace) -> int:
         except DutCommandError as exc:
             raise BadInput(str(exc)) from None
 
+    options.check_out_dir(args.out)
+    if args.junit is not None:
+        options.check_output_file(args.junit, "--junit")
     console = Console(stderr=True)
     args.out.mkdir(parents=True, exist_ok=True)
+    from hilbench.history.build import binary_sha256
+
+    # The build's identity as it was when the runs started (`hilbench compare`, `history`).
+    dut_digest = binary_sha256(controller)
+    records: list[dict[str, Any]] = []
     live = options.open_live(args.live, args.zenoh_listen)
     try:
-        records = _run_all(args, scenarios, controller, extra_faults, console, live)
+        _run_all(args, scenarios, controller, extra_faults, limits, console, records,
+                 dut_digest, live)
+    except Interrupted as exc:
+        # The stopped run's DUT and hub were ended on the way out; what finished is kept.
+        stopped = {"signal": exc.name, "scenario": exc.detail,
+                   "finished_runs": len(records)}
+        _write_or_fail(args.out / "results.json", records, stopped)
+        write_junit(args.out / "junit.xml", records)
+        raise Interrupted(exc.signum, f"the run of {exc.detail or 'the first scenario'} was "
+                                      f"stopped; results.json holds the {len(records)} that "
+                                      f"finished ({args.out / 'results.json'})") from None
     finally:
         if live is not None:
             live.close()
@@ -158,16 +191,43 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_FAILED if failed else EXIT_OK
 
 
-def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
-             extra_faults: list[dict], console: Console, live: Any) -> list[dict]:
-    """Run every scenario (repeating degraded real-time runs); results.json after each."""
-    from hilbench.history.build import DUT_SHA256_FIELD, binary_sha256
-    from hilbench.reports.results import reproduce_command, write_results
-    from hilbench.runner import RunOptions, run_scenario
+def _write_or_fail(path: Path, records: list[dict[str, Any]],
+                   interrupted: dict[str, Any] | None = None) -> None:
+    """results.json, or a clear error when the disk is full (the previous file stays)."""
+    from hilbench.reports.results import write_results
 
-    # The build's identity as it was when the runs started (`hilbench compare`, `history`).
-    dut_digest = binary_sha256(controller)
-    records: list[dict] = []
+    try:
+        write_results(path, records, interrupted)
+    except OSError as exc:
+        raise BenchOutputError(f"--out {path.parent}: cannot write results.json "
+                               f"({exc.strerror}); it still holds the runs before this one "
+                               f"({max(0, len(records) - 1)})") from None
+
+
+#: Errors of the output folder itself: a full disk or quota, read-only, gone.
+OUTPUT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.ENOENT,
+                           errno.EFBIG})
+
+
+class BenchOutputError(BadInput):
+    """The output folder cannot take more (full disk, removed, read-only). Exits 2."""
+
+
+class BenchSetupError(BadInput):
+    """The bench's own CAN failed where no verdict can say so (the hub gone). Exits 2."""
+
+
+def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
+             extra_faults: list, limits: Any, console: Console,
+             records: list[dict[str, Any]], dut_digest: Any, live: Any) -> None:
+    import can
+
+    from hilbench.history.build import DUT_SHA256_FIELD
+    from hilbench.interrupt import Interrupted
+    from hilbench.reports.results import reproduce_command
+    from hilbench.runner import RunOptions, run_scenario
+    from hilbench.vcan.hubproc import VcanError
+
     for i, scenario in enumerate(scenarios, 1):
         opts = RunOptions(controller=controller, out_dir=args.out, seed=args.seed,
                           can_backend=args.can_backend, can_channel=args.can,
@@ -175,14 +235,33 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
                           zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
                           run_id=args.run_id, ultrasonic=args.ultrasonic,
                           faults=extra_faults, fault_args=args.fault, clock=args.clock,
-                          live=live, pace=args.pace, tls_dir=args.tls)
+                          live=live, pace=args.pace, tls_dir=args.tls, limits=limits)
         discarded: list[dict] = []
         while True:
             with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:
                 def progress(t: float, s=scenario, st=status, i=i) -> None:
                     st.update(f"[{i}/{len(scenarios)}] {s.name}: t = {t:5.1f} / "
                               f"{s.duration:.0f} s")
-                result = run_scenario(scenario, opts, progress)
+                try:
+                    result = run_scenario(scenario, opts, progress)
+                except Interrupted as exc:
+                    raise Interrupted(exc.signum, scenario.name) from None
+                except (can.CanError, VcanError) as exc:
+                    # The bench's own CAN failed before the run could start (the hub died).
+                    raise BenchSetupError(
+                        f"the bench's own CAN failed in the run of {scenario.name} ({exc}); "
+                        f"that run is not recorded, results.json holds the {len(records)} "
+                        "before it") from None
+                except OSError as exc:
+                    if exc.errno not in OUTPUT_ERRNOS:
+                        raise
+                    why = exc.strerror or str(exc)
+                    if exc.filename and str(exc.filename) not in why:
+                        why = f"{exc.filename}: {why}"
+                    raise BenchOutputError(
+                        f"--out {args.out}: cannot write the run of {scenario.name} ({why}); "
+                        + (f"results.json holds the {len(records)} run(s) before it" if records
+                           else "no run had finished")) from None
             # A split run is not repeated: its remote nodes left when their run ended.
             repeats = 0 if args.remote_node else args.repeat_degraded
             if not result.timing.get("degraded") or len(discarded) >= repeats:
@@ -197,7 +276,7 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
         if discarded:
             record["degraded_attempts"] = discarded
         records.append(record)
-        write_results(args.out / "results.json", records)  # after every run: nothing lost
+        _write_or_fail(args.out / "results.json", records)  # after every run: nothing lost
         mark = "[green]PASS[/]" if result.passed else "[red]FAIL[/]"
         early = "" if result.ended == "duration reached" else f"; {escape(result.ended)}"
         console.print(f"{mark} {scenario.name} (seed {result.seed}, {result.wall_s:.1f} s; "
@@ -209,4 +288,3 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
             console.print(f"     [yellow]timing not judged[/]: {result.timing['not_judged']}")
         if not result.passed:
             console.print(f"     reproduce: {reproduce_command(record)}")
-    return records

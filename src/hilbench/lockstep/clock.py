@@ -439,13 +439,18 @@ def _fifo_bytes(fd: int) -> int:
     return int.from_bytes(buf, "little")
 
 
+#: Frames one drain takes at most: a DUT that floods the bus without ever blocking would
+#: otherwise keep the drain (and the run) in one instant for ever.
+DRAIN_MAX = 20_000
+
+
 def drain_on_virtual_time(can_bus: Any, clock: LockstepClock, handlers: Sequence[Any]) -> int:
     """Hand every queued frame to `handlers`, stamped with the virtual now."""
     # The userspace CAN's bus takes a frame without BusABC.recv's timing loop.
     recv = getattr(can_bus, "recv_nowait", None) or (lambda: can_bus.recv(timeout=0))
     calls = [getattr(h, "on_message_received", h) for h in handlers]
     n = 0
-    while (msg := recv()) is not None:
+    while n < DRAIN_MAX and (msg := recv()) is not None:
         msg.timestamp = clock.stamp()
         for call in calls:
             call(msg)

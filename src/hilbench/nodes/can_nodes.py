@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 from typing import Any
 
 import can
@@ -13,6 +14,7 @@ from hilbench import bus as keys
 from hilbench.clock import Listening
 from hilbench.faults.base import CanFrameOut, Channels
 from hilbench.nodes.base import Node, RunContext
+from hilbench.nodes.can_load import FrameBudget
 from hilbench.protocol.can_codec import CounterCheck, CounterSender, WheelchairCan
 from hilbench.protocol.timing import LINK_LOSS_S
 
@@ -82,8 +84,10 @@ class CanNode(Node):
             listening.stop()
         bus, self.can_bus = self.can_bus, None
         if bus is not None:
-            self.on_close()
-            bus.shutdown()
+            try:
+                self.on_close()
+            finally:  # a full disk (can.log) must not leave the socket open
+                bus.shutdown()
 
 
 #: A filter on an ID nobody uses: a send-only bus keeps its receive queue empty.
@@ -153,7 +157,8 @@ class PowerModuleNode(CanNode):
         self.receipt_latency: list[float] = []
         self._tick = 0
         self.sender = FaultableSender(self.name, can_bus, ctx.faults)
-        self.listen([self._on_frame])
+        # The CAN monitor reports a lost bus (bench_can); here it only must not spin.
+        self.listen([self._on_frame, BusLostListener()])
 
     def _on_frame(self, msg: can.Message) -> None:
         if msg.arbitration_id != self.command_id or msg.is_error_frame:
@@ -214,16 +219,23 @@ class CanMonitorNode(CanNode):
         self._keys: dict[tuple[int, bool], str] = {}
         self.frames: queue.SimpleQueue[can.Message] = queue.SimpleQueue()
         self.open_bus(ctx)
-        self.listeners: list[can.Listener] = [_QueueListener(self.frames)]
         log_path = ctx.run_dir / "can.log"
         self.log_writer = can.CanutilsLogWriter(str(log_path), channel=ctx.can_channel)
-        self.listeners.append(self.log_writer)
+        # A flooded bus: only what the budget admits is queued and logged (can_load.py).
+        self.budget = FrameBudget()
+        self.listeners: list[can.Listener] = [
+            _BudgetListener(self.budget, [_QueueListener(self.frames), self.log_writer])]
         self.clock = ctx.clock
         self.listen(self.listeners)
 
+    #: Frames published per step at most (a 500 kbit/s bus carries ~45 in 10 ms); the rest wait.
+    PUBLISH_PER_STEP = 60
+
     def step(self, t: float) -> None:
         frames, put, key_of = self.frames, self.ctx.bus.put, self._keys
-        while not frames.empty():
+        for _ in range(self.PUBLISH_PER_STEP):
+            if frames.empty():
+                break
             msg = frames.get()
             kind = (msg.arbitration_id, msg.is_error_frame)
             key = key_of.get(kind)
@@ -250,8 +262,34 @@ class CanMonitorNode(CanNode):
         return sample
 
     def on_close(self) -> None:
-        self.step(0.0)  # what arrived since the last step
+        while not self.frames.empty():  # what arrived since the last step
+            self.step(0.0)
         self.log_writer.stop()
+
+    def figures(self) -> dict[str, Any]:
+        budget = getattr(self, "budget", None)
+        return budget.figures() if budget is not None else {}
+
+    def verdicts(self) -> list:
+        """A failing can_babble verdict when the DUT flooded the bus; a failing bench_can
+        verdict when the bench lost its CAN bus mid-run."""
+        from hilbench.oracles import Verdict
+
+        budget = getattr(self, "budget", None)
+        if budget is None:
+            return []
+        out = []
+        v = budget.babble_verdict(self.ctx.faults.describe())
+        if v is not None:
+            out.append(v)
+        error = self.listeners[0].error if self.listeners else None
+        if error is not None:
+            at = self.clock.epoch_to_sim(error[0])
+            out.append(Verdict("bench_can", False,
+                               f"BENCH_FAULT: the bench lost its CAN bus at t={at:.2f} s "
+                               f"({error[1]}); what follows is no evidence about the DUT",
+                               {"t": round(at, 3), "error": error[1]}))
+        return out
 
 
 def percentiles_ms(values: list[float]) -> dict[str, float] | None:
@@ -264,6 +302,47 @@ def percentiles_ms(values: list[float]) -> dict[str, float] | None:
         return round(v[min(len(v) - 1, int(q * len(v)))] * 1e3, 4)
 
     return {"p50": pick(0.5), "p99": pick(0.99), "max": round(v[-1] * 1e3, 4), "n": len(v)}
+
+
+class BusLostListener(can.Listener):
+    """Takes a receive error of a lost bus (no thread traceback) and slows the retries."""
+
+    #: After a receive error (the bus gone) the receiving thread retries this often.
+    ERROR_RETRY_S = 0.1
+
+    def __init__(self) -> None:
+        self.error: tuple[float, str] | None = None  # (wall time, what) of the first error
+
+    def on_message_received(self, msg: can.Message) -> None:
+        pass
+
+    def on_error(self, exc: Exception) -> None:
+        if self.error is None:
+            self.error = (time.time(), str(exc))
+        time.sleep(self.ERROR_RETRY_S)
+
+
+class _BudgetListener(BusLostListener):
+    """Counts every frame; hands on only those the frame budget admits."""
+
+    #: In a listener thread (real time), after this many frames beyond the budget the
+    #: thread pauses THROTTLE_S, so that a flood is dropped by the socket's queue, not by
+    #: the bench's Python holding the interpreter lock the stepping thread needs.
+    THROTTLE_EVERY = 64
+    THROTTLE_S = 0.002
+
+    def __init__(self, budget: FrameBudget, listeners: list[Any]) -> None:
+        super().__init__()  # a lost bus: kept for the run's bench_can verdict
+        self.budget = budget
+        self.calls = [h.on_message_received for h in listeners]
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if self.budget.admit(msg.arbitration_id, msg.timestamp, msg.is_error_frame):
+            for call in self.calls:
+                call(msg)
+        elif (self.budget.dropped % self.THROTTLE_EVERY == 0
+              and threading.current_thread() is not threading.main_thread()):
+            time.sleep(self.THROTTLE_S)  # never in lockstep: its drains run in the main thread
 
 
 class _QueueListener(can.Listener):
