@@ -171,6 +171,10 @@ mount -t 9p -o ro,trans=virtio,version=9p2000.L,cache=loose,msize=512000 root /n
   || { echo "guest: cannot mount the host's root"; reboot -f; }
 mount -t tmpfs -o mode=1777 tmp /newroot/tmp
 mount -t tmpfs run /newroot/run
+# The checkout again at its own path: under /tmp (a CI clone) the tmpfs above hides it.
+mkdir -p "/newroot@CHECKOUT@"
+mount -t 9p -o ro,trans=virtio,version=9p2000.L,cache=loose,msize=512000 checkout \
+  "/newroot@CHECKOUT@" || { echo "guest: cannot mount the checkout"; reboot -f; }
 mount --move /dev /newroot/dev
 mount --move /proc /newroot/proc
 mount -t sysfs sys /newroot/sys
@@ -204,7 +208,7 @@ def _write_initramfs(kernel: Kernel, path: Path) -> None:
     entries: list[tuple[str, int, bytes]] = [(d, 0o40755, b"") for d in
                                              ("bin", "dev", "proc", "sys", "modules")]
     entries.append(("bin/busybox", 0o100755, BUSYBOX.read_bytes()))
-    entries.append(("init", 0o100755, _INIT.encode()))
+    entries.append(("init", 0o100755, _INIT.replace("@CHECKOUT@", str(REPO_ROOT)).encode()))
     for i, module in enumerate(_module_order(kernel)):
         entries.append((f"modules/{i:02d}-{module.name}", 0o100644, module.read_bytes()))
     path.write_bytes(_cpio(entries))
@@ -233,6 +237,9 @@ def _qemu_argv(kernel: Kernel, initrd: Path, out_dir: Path, accel: str) -> list[
             "-device", "virtio-9p-pci,fsdev=root,mount_tag=root",
             "-fsdev", f"local,id=results,path={out_dir},security_model=none,multidevs=remap",
             "-device", "virtio-9p-pci,fsdev=results,mount_tag=results",
+            "-fsdev", f"local,id=checkout,path={REPO_ROOT},security_model=none,readonly=on,"
+                      "multidevs=remap",
+            "-device", "virtio-9p-pci,fsdev=checkout,mount_tag=checkout",
             "-device", "virtio-rng-pci",
             "-kernel", str(kernel.elf()), "-initrd", str(initrd),
             "-append", "console=ttyS0 panic=-1 quiet loglevel=4"]
