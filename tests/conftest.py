@@ -59,3 +59,21 @@ def runs_out(tmp_path_factory: pytest.TempPathFactory, bench_built: Path) -> Pat
     from recorded_runs import recorded_out
 
     return recorded_out(tmp_path_factory.getbasetemp() / "report-runs", bench_built)
+
+
+@pytest.fixture
+def mavutil_v2():
+    """pymavlink's mavutil switched to MAVLink v2 (it picks v1 unless MAVLINK20 is set),
+    then restored."""
+    from pymavlink import mavutil
+
+    saved_env = os.environ.get("MAVLINK20")
+    saved_dialect = mavutil.current_dialect
+    os.environ["MAVLINK20"] = "1"
+    mavutil.set_dialect("common")
+    yield mavutil
+    if saved_env is None:
+        del os.environ["MAVLINK20"]
+    else:
+        os.environ["MAVLINK20"] = saved_env
+    mavutil.set_dialect(saved_dialect)

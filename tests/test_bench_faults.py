@@ -18,18 +18,9 @@ from pathlib import Path
 
 import pytest
 from support import HILBENCH, REPO_ROOT, hilbench
-from test_hostile_duts import TAG, tagged_processes
+from test_hostile_duts import SCENARIO, TAG, tagged_processes
 
 TEST_DUTS = REPO_ROOT / "firmware_stub" / "test_duts"
-SCENARIO = """\
-name = "{name}"
-duration = {duration}
-seed = 1
-[driver]
-model = "blind"
-[expect]
-collision = false
-"""
 
 
 def scenario(folder: Path, name: str, duration: float) -> Path:

@@ -24,7 +24,7 @@ TAG = "HILBENCH_HOSTILE_TAG"
 TAGS_USED: list[str] = []
 
 SCENARIO = """\
-name = "hostile"
+name = "{name}"
 duration = {duration}
 seed = 1
 [driver]
@@ -55,7 +55,7 @@ def run_hostile(tmp_path: Path, controller: str, *extra: str, duration: float = 
     """One run against `controller`; returns its record and run folder. Asserts the bench
     ended with a verdict (exit 0/1, a valid results.json) and left nothing running."""
     scenario = tmp_path / "hostile.toml"
-    scenario.write_text(SCENARIO.format(duration=duration))
+    scenario.write_text(SCENARIO.format(name="hostile", duration=duration))
     out = tmp_path / "out"
     tag = uuid.uuid4().hex
     TAGS_USED.append(tag)
@@ -178,7 +178,7 @@ def test_the_next_run_is_unharmed(built, tmp_path) -> None:
     still fall behind the wall clock: TIMING_DEGRADED is load, not a hostile leftover)."""
     assert [p for tag in TAGS_USED for p in tagged_processes(tag)] == []
     scenario = tmp_path / "next.toml"
-    scenario.write_text(SCENARIO.format(duration=3.0))
+    scenario.write_text(SCENARIO.format(name="hostile", duration=3.0))
     for clock, path in (("lockstep", "safety/ahead.toml"), ("realtime", str(scenario))):
         out = tmp_path / clock
         proc = hilbench("run", path, "--clock", clock, "--out", str(out),

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import itertools
 import math
-import os
 import re
 import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 from support import REPO_ROOT
 
@@ -69,21 +67,6 @@ def sim_stream(ring_sim: Path, tmp_path_factory: pytest.TempPathFactory) -> byte
     assert result.returncode == 0, result.stderr
     assert "0 scans superseded" in result.stderr
     return out.read_bytes()
-
-
-@pytest.fixture
-def mavutil_v2():
-    """mavutil switched to MAVLink v2 (it picks v1 unless MAVLINK20 is set), then restored."""
-    saved_env = os.environ.get("MAVLINK20")
-    saved_dialect = mavutil.current_dialect
-    os.environ["MAVLINK20"] = "1"
-    mavutil.set_dialect("common")
-    yield mavutil
-    if saved_env is None:
-        del os.environ["MAVLINK20"]
-    else:
-        os.environ["MAVLINK20"] = saved_env
-    mavutil.set_dialect(saved_dialect)
 
 
 def test_host_c_tests_pass() -> None:

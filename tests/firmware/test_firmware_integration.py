@@ -25,6 +25,7 @@ from pathlib import Path
 import can
 import cantools
 import pytest
+from make_corpus import crc8_sae_j1850  # written independently of the C
 from support import REPO_ROOT
 
 from hilbench.resources import DBC_PATH
@@ -43,16 +44,6 @@ vcan_namespace = pytest.importorskip(
 ultrasonic = pytest.importorskip(
     "hilbench.protocol.ultrasonic", reason="hilbench.protocol.ultrasonic is not importable yet"
 )
-
-
-def crc8_sae_j1850(data: bytes) -> int:
-    """CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, xorout 0xFF), written independently of the C."""
-    crc = 0xFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
 
 
 def velocity_frame(name: str, v_raw: int, w_raw: int, counter: int, corrupt: bool = False) -> bytes:

@@ -10,7 +10,6 @@ import time
 from pathlib import Path
 
 import pytest
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from hilbench.protocol.ultrasonic import (
@@ -24,21 +23,6 @@ from hilbench.protocol.ultrasonic import (
     quaternion_to_bearing,
 )
 from hilbench.world.ring import SensorSpec, default_ring
-
-
-@pytest.fixture
-def mavutil_v2():
-    """mavutil switched to MAVLink v2 (it picks v1 unless MAVLINK20 is set), then restored."""
-    saved_env = os.environ.get("MAVLINK20")
-    saved_dialect = mavutil.current_dialect
-    os.environ["MAVLINK20"] = "1"
-    mavutil.set_dialect("common")
-    yield mavutil
-    if saved_env is None:
-        del os.environ["MAVLINK20"]
-    else:
-        os.environ["MAVLINK20"] = saved_env
-    mavutil.set_dialect(saved_dialect)
 
 
 def _angle_diff(a: float, b: float) -> float:
@@ -182,13 +166,7 @@ def test_garbage_interleaved_is_skipped() -> None:
         # Garbage rich in magic bytes (0xFD, 0xFE) with plausible lengths is the hard case.
         noise = bytes(rng.choice([0xFD, 0xFE, 0x55, rng.randrange(256)]) for _ in range(40))
         stream += noise + chunk
-    decoder = UltrasonicDecoder()
-    items = []
-    pos = 0
-    while pos < len(stream):
-        step = rng.randrange(1, 200)
-        items += decoder.feed(bytes(stream[pos : pos + step]))
-        pos += step
+    decoder, items = _feed_in_chunks(stream, rng, 200)
     readings = [r for r in items if isinstance(r, Reading)]
     assert sum(isinstance(r, Heartbeat) for r in items) == 1
     assert len(readings) == 12 * 20
@@ -312,13 +290,7 @@ def test_decoder_survives_random_mutations() -> None:
                 del data[at]
             else:
                 data.insert(at, rng.randrange(256))
-        decoder = UltrasonicDecoder()
-        items = []
-        pos = 0
-        while pos < len(data):
-            step = rng.randrange(1, 64)
-            items += decoder.feed(bytes(data[pos : pos + step]))
-            pos += step
+        _decoder, items = _feed_in_chunks(data, rng, 64)
         readings = [r for r in items if isinstance(r, Reading)]
         # CRC-16 with CRC_EXTRA lets through a corrupted frame about once in 65536.
         assert len(readings) <= 48
@@ -361,3 +333,16 @@ def test_monitor_prints_scans_and_board_lost() -> None:
     assert lines[3].startswith("t=50 ms  0@+0=invalid 1@+30=0.50")
     assert lines[4] == "frames 26, bad frames 0, skipped bytes 0"
     assert decoder.frames == 26
+
+
+def _feed_in_chunks(data: bytes | bytearray, rng: random.Random,
+                    longest: int) -> tuple[UltrasonicDecoder, list]:
+    """A fresh decoder fed `data` in random chunks of 1..longest-1 bytes, and what it gave."""
+    decoder = UltrasonicDecoder()
+    items: list = []
+    pos = 0
+    while pos < len(data):
+        step = rng.randrange(1, longest)
+        items += decoder.feed(bytes(data[pos : pos + step]))
+        pos += step
+    return decoder, items

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import can
@@ -90,46 +91,45 @@ def test_crashed_client_does_not_disturb_others(
         assert clients["vcan0"] == 2, "the crashed clients were not cleaned up"
 
 
-def test_socket_survives_hub_restart(namespace: VcanNamespace, semantics_binary: Path) -> None:
+def _survives(namespace: VcanNamespace, semantics_binary: Path, case: str,
+              disrupt: Callable[[subprocess.Popen[str]], None], frame_id: int) -> None:
+    """Run the C case `case` until it has bound, `disrupt` the namespace under it, then let
+    it send: its frame must arrive on vcan0 with `frame_id`."""
     proc = subprocess.Popen(
-        [str(semantics_binary), "rebind_after_restart", "vcan0", "vcan1", "vcan2"],
+        [str(semantics_binary), case, "vcan0", "vcan1", "vcan2"],
         env=namespace.child_env(), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True,
     )
     assert proc.stdout is not None and proc.stdin is not None
     assert proc.stdout.readline().strip() == "bound"
-    pid = hub_pid(namespace.directory)
-    assert pid is not None
-    os.kill(pid, signal.SIGKILL)
-    namespace._hub.wait()
-    namespace.up("vcan0")  # a fresh hub in the same namespace
+    disrupt(proc)
     with namespace.bus("vcan0") as rx:
         proc.stdin.write("go\n")
         proc.stdin.flush()
         got = rx.recv(5.0)
         out, err = proc.communicate(timeout=10)
     assert proc.returncode == 0, out + err
-    assert got is not None and got.arbitration_id == 0x55
+    assert got is not None and got.arbitration_id == frame_id
+
+
+def test_socket_survives_hub_restart(namespace: VcanNamespace, semantics_binary: Path) -> None:
+    def restart_hub(proc: subprocess.Popen[str]) -> None:
+        pid = hub_pid(namespace.directory)
+        assert pid is not None
+        os.kill(pid, signal.SIGKILL)
+        namespace._hub.wait()
+        namespace.up("vcan0")  # a fresh hub in the same namespace
+
+    _survives(namespace, semantics_binary, "rebind_after_restart", restart_hub, 0x55)
 
 
 def test_interface_removed_then_recreated(namespace: VcanNamespace, semantics_binary: Path) -> None:
-    proc = subprocess.Popen(
-        [str(semantics_binary), "iface_recreated", "vcan0", "vcan1", "vcan2"],
-        env=namespace.child_env(), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True,
-    )
-    assert proc.stdout is not None and proc.stdin is not None
-    assert proc.stdout.readline().strip() == "bound"
-    namespace.down("vcan0")
-    assert proc.stdout.readline().strip() == "unbound", proc.stderr.read()
-    namespace.up("vcan0")
-    with namespace.bus("vcan0") as rx:
-        proc.stdin.write("go\n")
-        proc.stdin.flush()
-        got = rx.recv(5.0)
-        out, err = proc.communicate(timeout=10)
-    assert proc.returncode == 0, out + err
-    assert got is not None and got.arbitration_id == 0x56
+    def recreate(proc: subprocess.Popen[str]) -> None:
+        namespace.down("vcan0")
+        assert proc.stdout.readline().strip() == "unbound", proc.stderr.read()
+        namespace.up("vcan0")
+
+    _survives(namespace, semantics_binary, "iface_recreated", recreate, 0x56)
 
 
 def test_socket_inherited_across_execve(namespace: VcanNamespace, semantics_binary: Path) -> None:

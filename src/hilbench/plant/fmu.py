@@ -22,7 +22,6 @@ import threading
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 from fmpy import extract, read_model_description
@@ -41,6 +40,7 @@ from fmpy.fmi2 import (
     fmi2Warning,
 )
 
+from hilbench.lifecycle import ShutsDownOnExit
 from hilbench.resources import BUILD_HINT, FMU_PATH
 
 OUTPUT_NAMES: tuple[str, ...] = (
@@ -102,7 +102,7 @@ def _unpack(fmu_path: Path) -> _Unpacked:
         return found
 
 
-class ChairModel:
+class ChairModel(ShutsDownOnExit):
     """One instance of the chair FMU, initialised and ready to step from t = 0.
 
     Use as a context manager or call terminate(); both are idempotent.
@@ -300,15 +300,8 @@ class ChairModel:
         finally:
             self._fmu.freeInstance()
 
-    def __enter__(self) -> ChairModel:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def shutdown(self) -> None:
+        """The end of a `with` block: terminate()."""
         self.terminate()
 
     def __del__(self) -> None:

@@ -17,13 +17,13 @@ import socket
 import subprocess
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import can
 from can.interfaces.socketcan import SocketcanBus
 
 from hilbench.errors import BadInput
+from hilbench.lifecycle import ShutsDownOnExit
 from hilbench.vcan import netns, protocol
 from hilbench.vcan.namespace import VcanNamespace
 
@@ -87,7 +87,7 @@ class _NamespacedSocketcanBus(SocketcanBus):
             return super()._get_bcm_socket(channel)
 
 
-class CanSetup:
+class CanSetup(ShutsDownOnExit):
     """CAN interfaces ready for a run: kernel vcans in a private network namespace,
     existing kernel interfaces, or the userspace hub."""
 
@@ -106,16 +106,6 @@ class CanSetup:
         self.netns_fd = netns_fd  # the run's own network namespace (kernel), if it has one
         self._closed = False
 
-    def __enter__(self) -> CanSetup:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.shutdown()
 
     def __repr__(self) -> str:
         return f"CanSetup(kind={self.kind!r}, names={self.names!r}, reason={self.reason!r})"

@@ -8,16 +8,16 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import can
 
+from hilbench.lifecycle import ShutsDownOnExit
 from hilbench.vcan import hubproc, protocol
 from hilbench.vcan.pycan import HilVcanBus
 
 
-class VcanNamespace:
+class VcanNamespace(ShutsDownOnExit):
     """Interfaces in one namespace directory, served by one hub process.
 
     ``directory=None`` makes a fresh private directory that shutdown()
@@ -47,16 +47,6 @@ class VcanNamespace:
         self._hub: subprocess.Popen | None = None
         self._closed = False
 
-    def __enter__(self) -> VcanNamespace:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.shutdown()
 
     def _ensure_hub(self) -> None:
         if self._closed:
