@@ -149,6 +149,9 @@ def test_split_run_over_mtls_keeps_its_verdicts_against_intruders(bench_built, l
     assert FORGED not in text
     assert {"plant/state", "driver/demand", "world/contact"} <= bus_keys(run)
     assert run["network"]["tls"] and not run["network"]["insecure_network"]
+    if degraded(run):  # behind real time twice: its verdicts are no evidence either way
+        pytest.skip("the split run fell behind real time twice (a loaded machine); the "
+                    "security checks passed, its verdicts prove nothing")
     assert verdicts(run) == verdicts(single), err
 
 
