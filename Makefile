@@ -45,10 +45,10 @@ test: setup
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m pytest
 
-# The kernel_can cases alone: on a kernel with CAN natively, elsewhere in one
-# guest kernel boot (tests/guest_plugin.py).
+# The kernel_can cases alone (on a kernel with CAN natively, elsewhere in the
+# guest) and the guest_usb cases, in one guest kernel boot (tests/guest_plugin.py).
 test-guest: setup
-	$(PYTHON) -m pytest -m kernel_can
+	$(PYTHON) -m pytest -m "kernel_can or guest_usb"
 
 lint:
 	$(PYTHON) -m ruff check .

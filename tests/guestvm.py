@@ -22,6 +22,13 @@ safe-stopped on late inputs; on counted time it keeps real time (max
 lateness ~8 ms) and its verdicts are the hub's. icount runs one vCPU
 thread, so the emulated guest has one CPU; `sleep=on` lets idle time (a
 9p read, a timer) pass at the wall clock's pace instead of jumping ahead.
+
+With `usb=UsbSerial(SOCKET)` the guest also has an xHCI controller with QEMU's USB
+serial adapter on it (an FTDI FT232 to the guest: ftdi_sio, /dev/ttyUSB0), its far end
+the unix socket SOCKET that QEMU listens on: the adapter is attached while something is
+connected there (hilbench.board.line). With `net=UserNet(PORT)` it has a virtio NIC on
+QEMU's user network, isolated (`restrict=on`: no way out) but for one forward from the
+host's loopback PORT to the guest's GUEST_ZENOH_PORT, where a run in the guest listens.
 """
 
 from __future__ import annotations
@@ -45,6 +52,14 @@ QEMU = "qemu-system-x86_64"
 BUSYBOX = Path("/bin/busybox")
 #: What mounting the root over virtio 9p needs (their dependencies follow from modules.dep).
 BOOT_MODULES = ("9p", "9pnet_virtio", "virtio_pci", "virtio-rng")
+#: What the USB serial adapter needs (the host controller, then the FT232's driver).
+USB_MODULES = ("xhci_pci", "ftdi_sio")
+NET_MODULES = ("virtio_net",)
+#: The guest on QEMU's user network, and the port a run in it listens on for Zenoh.
+GUEST_IP = "10.0.2.15"
+GUEST_ZENOH_PORT = 7447
+#: The adapter's device in the guest (the first USB serial port; there is no other).
+GUEST_USB_TTY = "/dev/ttyUSB0"
 MEMORY = "4G"
 ICOUNT = "shift=0,sleep=on"
 CPUS = 2  # under KVM; an emulated guest has one (icount)
@@ -81,6 +96,21 @@ class Kernel:
             tmp.write_bytes(lzma.LZMADecompressor().decompress(packed[start:]))
             tmp.replace(elf)
         return elf
+
+
+@dataclass(frozen=True)
+class UsbSerial:
+    """QEMU's USB serial adapter, its chardev the unix socket `socket` (QEMU listens)."""
+
+    socket: Path
+
+
+@dataclass(frozen=True)
+class UserNet:
+    """The guest on QEMU's user network; the host's 127.0.0.1:`host_port` reaches
+    GUEST_IP:GUEST_ZENOH_PORT in it."""
+
+    host_port: int
 
 
 @dataclass
@@ -125,13 +155,14 @@ def check_tools() -> None:
                                "(scripts/setup.sh does)")
 
 
-def _module_order(kernel: Kernel) -> list[Path]:
-    """BOOT_MODULES and what they depend on, dependencies first."""
+def _module_order(kernel: Kernel, names: Sequence[str] = BOOT_MODULES) -> list[Path]:
+    """`names` and what they depend on, dependencies first."""
     deps: dict[str, list[str]] = {}
     for line in (kernel.modules / "modules.dep").read_text().splitlines():
         module, _, needs = line.partition(":")
         deps[module] = needs.split()
-    by_name = {Path(m).name.removesuffix(".ko"): m for m in deps}
+    # modprobe's names: '-' and '_' are the same (xhci_pci is xhci-pci.ko).
+    by_name = {Path(m).name.removesuffix(".ko").replace("-", "_"): m for m in deps}
     order: list[str] = []
 
     def add(module: str) -> None:
@@ -141,8 +172,8 @@ def _module_order(kernel: Kernel) -> list[Path]:
         if module not in order:
             order.append(module)
 
-    for name in BOOT_MODULES:
-        add(by_name[name])
+    for name in names:
+        add(by_name[name.replace("-", "_")])
     return [kernel.modules / m for m in order]
 
 
@@ -194,7 +225,7 @@ mkdir -p "$HOME" /run/guest-bin
 printf '#!/bin/sh\\nexec /usr/sbin/modprobe -d {kroot} "$@"\\n' > /run/guest-bin/modprobe
 chmod 755 /run/guest-bin/modprobe
 echo /run/guest-bin/modprobe > /proc/sys/kernel/modprobe
-ip link set lo up
+ip link set lo up {net}
 cut -d' ' -f1 /proc/uptime > /tmp/guest/started
 cd {cwd}
 {command} > /tmp/guest/command.log 2>&1 < /dev/null
@@ -204,12 +235,12 @@ reboot -f
 """
 
 
-def _write_initramfs(kernel: Kernel, path: Path) -> None:
+def _write_initramfs(kernel: Kernel, path: Path, modules: Sequence[str] = BOOT_MODULES) -> None:
     entries: list[tuple[str, int, bytes]] = [(d, 0o40755, b"") for d in
                                              ("bin", "dev", "proc", "sys", "modules")]
     entries.append(("bin/busybox", 0o100755, BUSYBOX.read_bytes()))
     entries.append(("init", 0o100755, _INIT.replace("@CHECKOUT@", str(REPO_ROOT)).encode()))
-    for i, module in enumerate(_module_order(kernel)):
+    for i, module in enumerate(_module_order(kernel, modules)):
         entries.append((f"modules/{i:02d}-{module.name}", 0o100644, module.read_bytes()))
     path.write_bytes(_cpio(entries))
 
@@ -225,7 +256,21 @@ def kvm_usable() -> bool:
     return not Path("/sys/module/kvm_pvm").exists()
 
 
-def _qemu_argv(kernel: Kernel, initrd: Path, out_dir: Path, accel: str) -> list[str]:
+def _device_argv(usb: UsbSerial | None, net: UserNet | None) -> list[str]:
+    argv = []
+    if usb is not None:
+        argv += ["-device", "qemu-xhci,id=xhci",
+                 "-chardev", f"socket,id=board,path={usb.socket},server=on,wait=off",
+                 "-device", "usb-serial,bus=xhci.0,chardev=board,id=board-usb"]
+    if net is not None:
+        argv += ["-netdev", f"user,id=net,restrict=on,hostfwd=tcp:127.0.0.1:{net.host_port}-"
+                            f"{GUEST_IP}:{GUEST_ZENOH_PORT}",
+                 "-device", "virtio-net-pci,netdev=net,romfile="]
+    return argv
+
+
+def _qemu_argv(kernel: Kernel, initrd: Path, out_dir: Path, accel: str,
+               devices: Sequence[str] = ()) -> list[str]:
     if accel == "kvm":
         cpu, timing, cpus = ["-cpu", "host"], [], CPUS
     else:
@@ -240,17 +285,19 @@ def _qemu_argv(kernel: Kernel, initrd: Path, out_dir: Path, accel: str) -> list[
             "-fsdev", f"local,id=checkout,path={REPO_ROOT},security_model=none,readonly=on,"
                       "multidevs=remap",
             "-device", "virtio-9p-pci,fsdev=checkout,mount_tag=checkout",
-            "-device", "virtio-rng-pci",
+            "-device", "virtio-rng-pci", *devices,
             "-kernel", str(kernel.elf()), "-initrd", str(initrd),
             "-append", "console=ttyS0 panic=-1 quiet loglevel=4"]
 
 
 def boot(command: Sequence[str], out_dir: Path | None = None, timeout: float = 1800.0,
-         env: dict[str, str] | None = None, cwd: Path = REPO_ROOT) -> GuestResult:
+         env: dict[str, str] | None = None, cwd: Path = REPO_ROOT,
+         usb: UsbSerial | None = None, net: UserNet | None = None) -> GuestResult:
     """Boot the guest once, run `command` in it as root and power off.
 
     `out_dir` is shared read-write with the guest (as /tmp/guest there): the
     command's output lands in command.log, the kernel's in console.log.
+    `usb` and `net` add the USB serial adapter and the user network (module docstring).
     """
     check_tools()
     kernel = find_kernel()
@@ -260,28 +307,32 @@ def boot(command: Sequence[str], out_dir: Path | None = None, timeout: float = 1
         (out_dir / stale).unlink(missing_ok=True)
     exports = "".join(f" {k}={shlex.quote(v)}" for k, v in {IN_GUEST_ENV: "1",
                                                            **(env or {})}.items())
+    net_up = (f"\nip link set eth0 up && ip addr add {GUEST_IP}/24 dev eth0 "
+              "|| echo 'guest: no network'") if net is not None else ""
     (out_dir / "stage2.sh").write_text(_STAGE2.format(
         env=exports, kroot=shlex.quote(str(KERNEL_ROOT)), cwd=shlex.quote(str(cwd)),
-        command=shlex.join(command)))
+        command=shlex.join(command), net=net_up))
     initrd = out_dir / "initrd.cpio"
-    _write_initramfs(kernel, initrd)
+    modules = (*BOOT_MODULES, *(USB_MODULES if usb else ()), *(NET_MODULES if net else ()))
+    _write_initramfs(kernel, initrd, modules)
+    devices = _device_argv(usb, net)
     accels = (["kvm"] if kvm_usable() else []) + ["tcg"]
     for accel in accels:
-        result = _run_qemu(kernel, initrd, out_dir, accel, timeout)
+        result = _run_qemu(kernel, initrd, out_dir, accel, timeout, devices)
         if result.boot_s is not None or accel == "tcg":
             return result
     raise AssertionError("unreachable: TCG is always tried last")
 
 
 def _run_qemu(kernel: Kernel, initrd: Path, out_dir: Path, accel: str,
-              timeout: float) -> GuestResult:
+              timeout: float, devices: Sequence[str] = ()) -> GuestResult:
     started_file, rc_file = out_dir / "started", out_dir / "returncode"
     t0 = time.monotonic()
     started = ended = None
     # A KVM that cannot run this kernel hangs at its entry: give it a short while to start.
     deadline = t0 + (KVM_PROBE_S if accel == "kvm" else timeout)
     with open(out_dir / "qemu.stderr", "wb") as stderr:
-        proc = subprocess.Popen(_qemu_argv(kernel, initrd, out_dir, accel),
+        proc = subprocess.Popen(_qemu_argv(kernel, initrd, out_dir, accel, devices),
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 stderr=stderr)
         try:

@@ -15,7 +15,7 @@ from hilbench.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput
 
 # Modules that contribute subcommands, in the order `--help` lists them.
 _COMMANDS = ("run", "list", "init", "node", "certs", "perf", "vcan", "report", "replay",
-             "campaign", "faults", "compare", "history")
+             "campaign", "faults", "compare", "history", "board")
 COMMAND_MODULES: tuple[str, ...] = tuple(f"hilbench.commands.{name}" for name in _COMMANDS)
 
 __all__ = ["COMMAND_MODULES", "EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_OK", "BadInput",

@@ -9,7 +9,9 @@ pty at once, so the bench adds no step delay. The same bytes, as the board
 sent them, are decoded for the recorder and published per scan on
 `sonar/real`. When the device goes away (unplugged: read error or the path
 vanishing) the proxy closes it and reopens the path every REOPEN_S until it
-comes back, publishing `unplugged`/`plugged` events.
+comes back, publishing `unplugged`/`plugged` events. A hot-pluggable DUT port
+(a run with a `sonar_unplug` fault) hangs up while the board is out, whether
+it was pulled for real or by the fault, as the board's own port would.
 """
 
 from __future__ import annotations
@@ -106,6 +108,7 @@ class SerialProxyNode(Node):
 
     def _run(self) -> None:
         while not self._stop.is_set():
+            self._plug_dut_port()
             if self.port is None:
                 if self._stop.wait(REOPEN_S):
                     break
@@ -122,9 +125,20 @@ class SerialProxyNode(Node):
             if data:
                 self._forward(data, self._now())
 
+    def _plug_dut_port(self) -> None:
+        """The DUT's port is plugged while the board is there and no fault pulls it (a
+        `sonar_unplug` fault holds it out for its window even when the board was pulled
+        for real as well). Only this thread writes to the port or plugs it: its descriptor
+        changes on a replug."""
+        port = self.ctx.port
+        if port is not None:
+            fault_free = self.ctx.faults.ultrasonic_plugged(self._now())
+            port.set_plugged(fault_free and self.connected)
+
     def _lost(self) -> None:
         port, self.port = self.port, None
         self.connected = False
+        self._plug_dut_port()
         self.unplugs += 1
         self._pending = b""
         if port is not None:
@@ -151,10 +165,12 @@ class SerialProxyNode(Node):
             out = b"".join(rewrite_reading(
                 p, lambda k, d, q: faults.sensor_reading(t, k, d, q)) for p in pieces)
         out = faults.ultrasonic_bytes(t, out)
-        if not out or self.fd is None:
+        port = self.ctx.port
+        fd = port.master if port is not None else self.fd
+        if not out or fd is None:
             return
         try:
-            self.bytes_out += os.write(self.fd, out)
+            self.bytes_out += os.write(fd, out)
         except (BlockingIOError, OSError):
             # The DUT is not reading: a real UART drops bytes rather than waiting.
             self.dropped_bytes += len(out)

@@ -1,0 +1,139 @@
+"""`hilbench board` and `hilbench run --ultrasonic serial:` closing the loop on this host.
+
+The adapter here is a stand-in for QEMU's usb-serial device with its chardev a unix
+socket (tests/test_guest_usb.py has the real one, in a guest kernel): while the board is
+connected to the socket a pty behind a stable link is "the USB device", and the board
+closing the connection removes it (its open port hangs up), as QEMU detaches the adapter.
+Everything else is the real thing: two processes, Zenoh over TCP, the board's emulator
+ray-casting from the run's pose, the serial proxy and the reference controller.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import socket
+import subprocess
+import threading
+import time
+import tty
+from pathlib import Path
+
+import pytest
+from support import HILBENCH, REPO_ROOT, degraded, results, verdicts
+
+from hilbench.board.line import LineSpecError, parse_line_spec
+from hilbench.scenario import BUILTIN_DIR
+
+UNPLUG = BUILTIN_DIR / "faults" / "sonar_unplug.toml"
+
+
+class AdapterStandIn:
+    """QEMU's usb-serial as its chardev socket's peer sees it: a connection plugs a device
+    (a pty slave behind `link`) in, its end unplugs it; bytes in go to the device."""
+
+    def __init__(self, sock_path: Path, link: Path) -> None:
+        self.link = link
+        self.server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self.server.bind(str(sock_path))
+        self.server.listen(1)
+        self.attaches = 0
+        self._stop = False
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    def _serve(self) -> None:
+        while not self._stop:
+            try:
+                conn, _ = self.server.accept()
+            except OSError:
+                return
+            master, slave = os.openpty()
+            tty.setraw(slave)
+            tmp = self.link.with_suffix(".new")
+            tmp.unlink(missing_ok=True)
+            tmp.symlink_to(os.ttyname(slave))
+            tmp.replace(self.link)
+            os.close(slave)
+            self.attaches += 1
+            with conn:
+                while data := conn.recv(4096):
+                    with contextlib.suppress(OSError):
+                        os.write(master, data)
+            self.link.unlink(missing_ok=True)
+            os.close(master)  # detached: the port that is open on it hangs up
+
+    def close(self) -> None:
+        self._stop = True
+        self.server.close()
+
+
+def test_line_spec() -> None:
+    assert parse_line_spec("unix:/tmp/x.sock") == Path("/tmp/x.sock")
+    with pytest.raises(LineSpecError, match="unix:PATH"):
+        parse_line_spec("/dev/ttyUSB0")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_board_closes_the_loop_and_pulls_its_cable(tmp_path: Path) -> None:
+    sock, link = tmp_path / "adapter.sock", tmp_path / "ttyUSB0"
+    adapter = AdapterStandIn(sock, link)
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    run_id = f"board-loop-{os.getpid()}"
+    board = subprocess.Popen([*HILBENCH, "board", str(UNPLUG), "--run-id", run_id,
+                              "--connect", endpoint, "--line", f"unix:{sock}",
+                              "--out", str(tmp_path / "board"), "--timeout", "60"],
+                             cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not link.exists():
+            assert board.poll() is None and time.monotonic() < deadline, board.stdout.read()
+            time.sleep(0.05)
+        for attempt in range(2):
+            out = tmp_path / f"run{attempt}"
+            run = subprocess.run(
+                [*HILBENCH, "run", str(UNPLUG), "--ultrasonic", f"serial:{link}@230400",
+                 "--zenoh-listen", endpoint, "--run-id", run_id, "--out", str(out),
+                 "--repeat-degraded", "0"],
+                cwd=REPO_ROOT, capture_output=True, text=True, timeout=120)
+            (record,) = results(out)
+            if not degraded(record) or attempt:
+                break
+            # A run that fell behind real time is no evidence; the board serves one more.
+            board.wait(timeout=30)
+            board = subprocess.Popen(board.args, cwd=REPO_ROOT, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True)
+        board_log, _ = board.communicate(timeout=30)
+    finally:
+        if board.poll() is None:
+            board.kill()
+            board.wait()
+        adapter.close()
+    assert board.returncode == 0, board_log
+    assert run.returncode == 0, run.stdout + run.stderr
+    got = verdicts(record)
+    assert all(got.values()), record["verdicts"]
+    fault = next(v for v in record["verdicts"] if v["name"] == "fault0:sonar_unplug:board")
+    assert fault["data"]["exercised"] and fault["data"]["resumed"], fault
+    proxy = record["timing"]["nodes"]["ultrasonic"]
+    assert proxy["unplugs"] == 1 and proxy["reopens"] == 1, proxy
+    assert proxy["mavlink_frames"] > 1000 and proxy["mavlink_bad"] == 0, proxy
+    served = json.loads((tmp_path / "board" / "board.json").read_text())
+    (served_run,) = served["runs"][-1:]
+    assert served_run["unplugged_at"] == [pytest.approx(3.0, abs=0.06)], served_run
+    assert served_run["plugged_at"] == [pytest.approx(6.0, abs=0.06)], served_run
+    assert adapter.attaches >= 2
+    # The board ray-cast the run's world from the run's pose: the cylinder 4.5 m ahead
+    # came into range as the chair drove at it, in what the proxy passed to the DUT.
+    real = [json.loads(ln) for ln in
+            (Path(record["run_dir"]) / "recording.jsonl").read_text().splitlines()
+            if '"sonar/real"' in ln]
+    assert real, "no sonar/real in the recording"
