@@ -21,7 +21,7 @@ import tty
 from pathlib import Path
 
 import pytest
-from support import HILBENCH, REPO_ROOT, degraded, results, verdicts
+from support import HILBENCH, REPO_ROOT, degraded, hilbench, results, verdicts
 
 from hilbench.board.line import LineSpecError, parse_line_spec
 from hilbench.scenario import BUILTIN_DIR
@@ -73,6 +73,19 @@ def test_line_spec() -> None:
     assert parse_line_spec("unix:/tmp/x.sock") == Path("/tmp/x.sock")
     with pytest.raises(LineSpecError, match="unix:PATH"):
         parse_line_spec("/dev/ttyUSB0")
+
+
+def test_bad_board_options_exit_2_naming_the_option(tmp_path: Path) -> None:
+    common = [str(UNPLUG), "--run-id", "r1", "--connect", "tcp/127.0.0.1:1",
+              "--out", str(tmp_path)]
+    for extra, says in ((["--line", "/dev/ttyUSB0"], "--line '/dev/ttyUSB0': give unix:PATH"),
+                        (["--line", f"unix:{tmp_path / 'none.sock'}", "--timeout", "0.3"],
+                         "nothing listens there"),
+                        (["--line", "unix:/x", "--runs", "0"], "--runs 0"),
+                        (["--line", "unix:/x", "--run-id", "a/b"], "--run-id 'a/b'")):
+        proc = hilbench("board", *common, *extra, timeout=60)
+        assert proc.returncode == 2 and says in proc.stderr, (extra, proc.stderr)
+        assert "Traceback" not in proc.stderr
 
 
 def _free_port() -> int:
@@ -133,7 +146,12 @@ def test_board_closes_the_loop_and_pulls_its_cable(tmp_path: Path) -> None:
     assert adapter.attaches >= 2
     # The board ray-cast the run's world from the run's pose: the cylinder 4.5 m ahead
     # came into range as the chair drove at it, in what the proxy passed to the DUT.
-    real = [json.loads(ln) for ln in
-            (Path(record["run_dir"]) / "recording.jsonl").read_text().splitlines()
-            if '"sonar/real"' in ln]
-    assert real, "no sonar/real in the recording"
+    scans = [p for p in _bus(record, "sonar/real") if "d" in p]
+    assert any(d is not None for s in scans for d in s["d"]), "the board never saw the cylinder"
+    board_events = [p["event"] for p in _bus(record, "sonar/board") if "event" in p]
+    assert board_events == ["unplugged", "plugged"], board_events
+
+
+def _bus(record: dict, key: str) -> list[dict]:
+    path = Path(record["run_dir"]) / "bus.jsonl"
+    return [s["p"] for s in map(json.loads, path.read_text().splitlines()) if s["key"] == key]
