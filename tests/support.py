@@ -31,6 +31,12 @@ def verdicts(run: dict) -> dict[str, bool]:
     return {v["name"]: v["passed"] for v in run["verdicts"]}
 
 
+def bus_samples(run: dict, key: str) -> list[dict]:
+    """The payloads a run recorded on bus key `key` (its bus.jsonl), in order."""
+    lines = (Path(run["run_dir"]) / "bus.jsonl").read_text().splitlines()
+    return [s["p"] for s in map(json.loads, lines) if s["key"] == key]
+
+
 def degraded(run: dict) -> bool:
     """Whether a real-time run fell behind the wall clock (no evidence either way)."""
     return bool(run["timing"].get("degraded"))

@@ -18,11 +18,10 @@ import shutil
 import subprocess
 import time
 from pathlib import Path
-from typing import Any
 
 import pytest
 from guest_plugin import REPORTS_ENV, USB_TTY_ENV, ZENOH_ENV
-from support import HILBENCH, REPO_ROOT, results, verdicts
+from support import HILBENCH, REPO_ROOT, bus_samples, results, verdicts
 
 from hilbench.scenario import BUILTIN_DIR
 
@@ -35,11 +34,6 @@ APPEAR_S = 60.0
 
 pytestmark = [pytest.mark.guest_usb(board=[str(UNPLUG), str(SAFETY)], run_id=RUN_ID),
               pytest.mark.slow]
-
-
-def _bus(record: dict[str, Any], key: str) -> list[dict[str, Any]]:
-    path = Path(record["run_dir"]) / "bus.jsonl"
-    return [s["p"] for s in map(json.loads, path.read_text().splitlines()) if s["key"] == key]
 
 
 def _dmesg() -> str:
@@ -73,8 +67,9 @@ def _run(tty: str, out: Path, *paths: Path) -> subprocess.CompletedProcess[str]:
         [*HILBENCH, "run", *map(str, paths), "--ultrasonic", f"serial:{tty}@{BAUD}",
          # Plaintext off loopback: the guest's network is QEMU's isolated user network,
          # whose only way in is the host's forward to this port (tests/guestvm.py).
-         "--zenoh-listen", os.environ[ZENOH_ENV], "--insecure-network", "--run-id", RUN_ID,
-         "--out", str(out), "--repeat-degraded", "0"],
+         # --remote-node board: each run waits for the board to join before t = 0.
+         "--zenoh-listen", os.environ[ZENOH_ENV], "--insecure-network", "--remote-node",
+         "board", "--run-id", RUN_ID, "--out", str(out)],
         cwd=REPO_ROOT, capture_output=True, text=True, timeout=1200)
     assert (out / "results.json").exists(), f"exit {run.returncode}: {run.stderr[-3000:]}"
     return run
@@ -94,8 +89,8 @@ def test_unplugged_for_real_the_dut_safe_stops_and_resumes(adapter: str, tmp_pat
     assert proxy["mavlink_frames"] > 1000, proxy
     # The board pulled the cable on the run's clock; the guest's kernel saw the adapter
     # go and come back, and the proxy saw its port fail and the device return.
-    board = {e["event"]: e["t"] for e in _bus(record, "sonar/board") if "event" in e}
-    real = {e["event"]: e["t"] for e in _bus(record, "sonar/real") if "event" in e}
+    board = {e["event"]: e["t"] for e in bus_samples(record, "sonar/board") if "event" in e}
+    real = {e["event"]: e["t"] for e in bus_samples(record, "sonar/real") if "event" in e}
     assert board["unplugged"] == pytest.approx(3.0, abs=0.06), board
     assert board["plugged"] == pytest.approx(6.0, abs=0.06), board
     assert 0.0 <= real["unplugged"] - board["unplugged"] < 0.5, (board, real)
@@ -104,7 +99,7 @@ def test_unplugged_for_real_the_dut_safe_stops_and_resumes(adapter: str, tmp_pat
     assert f"now disconnected from {Path(adapter).name}" in kernel, kernel
     assert f"now attached to {Path(adapter).name}" in kernel, kernel
     # Real ranges from the run's own pose: the cylinder 4.5 m ahead came into range.
-    scans = [s for s in _bus(record, "sonar/real") if "d" in s]
+    scans = [s for s in bus_samples(record, "sonar/real") if "d" in s]
     assert any(d is not None for s in scans for d in s["d"]), "the board never saw the cylinder"
     print(json.dumps({"unplug_seen_s": round(real["unplugged"] - board["unplugged"], 3),
                       "replug_seen_s": round(real["plugged"] - board["plugged"], 3),
@@ -123,4 +118,4 @@ def test_safety_suite_over_the_usb_adapter(adapter: str, tmp_path: Path) -> None
     for r in records:
         proxy = r["timing"]["nodes"]["ultrasonic"]
         assert proxy["mavlink_frames"] > 100 and proxy["unplugs"] == 0, (r["scenario"], proxy)
-        assert _bus(r, "sonar/board"), r["scenario"]  # served by the board on the host
+        assert bus_samples(r, "sonar/board"), r["scenario"]  # served by the board on the host

@@ -21,10 +21,12 @@ import tty
 from pathlib import Path
 
 import pytest
-from support import HILBENCH, REPO_ROOT, degraded, hilbench, results, verdicts
+from support import HILBENCH, REPO_ROOT, bus_samples, degraded, hilbench, results, verdicts
 
 from hilbench.board.line import LineSpecError, parse_line_spec
 from hilbench.scenario import BUILTIN_DIR
+
+OPEN_SPACE = BUILTIN_DIR / "basic" / "open_space.toml"
 
 UNPLUG = BUILTIN_DIR / "faults" / "sonar_unplug.toml"
 
@@ -114,8 +116,8 @@ def test_board_closes_the_loop_and_pulls_its_cable(tmp_path: Path) -> None:
             out = tmp_path / f"run{attempt}"
             run = subprocess.run(
                 [*HILBENCH, "run", str(UNPLUG), "--ultrasonic", f"serial:{link}@230400",
-                 "--zenoh-listen", endpoint, "--run-id", run_id, "--out", str(out),
-                 "--repeat-degraded", "0"],
+                 "--zenoh-listen", endpoint, "--remote-node", "board", "--run-id", run_id,
+                 "--out", str(out), "--repeat-degraded", "0"],
                 cwd=REPO_ROOT, capture_output=True, text=True, timeout=120)
             (record,) = results(out)
             if not degraded(record) or attempt:
@@ -146,12 +148,53 @@ def test_board_closes_the_loop_and_pulls_its_cable(tmp_path: Path) -> None:
     assert adapter.attaches >= 2
     # The board ray-cast the run's world from the run's pose: the cylinder 4.5 m ahead
     # came into range as the chair drove at it, in what the proxy passed to the DUT.
-    scans = [p for p in _bus(record, "sonar/real") if "d" in p]
+    scans = [p for p in bus_samples(record, "sonar/real") if "d" in p]
     assert any(d is not None for s in scans for d in s["d"]), "the board never saw the cylinder"
-    board_events = [p["event"] for p in _bus(record, "sonar/board") if "event" in p]
+    board_events = [p["event"] for p in bus_samples(record, "sonar/board") if "event" in p]
     assert board_events == ["unplugged", "plugged"], board_events
 
 
-def _bus(record: dict, key: str) -> list[dict]:
-    path = Path(record["run_dir"]) / "bus.jsonl"
-    return [s["p"] for s in map(json.loads, path.read_text().splitlines()) if s["key"] == key]
+
+@pytest.mark.slow
+def test_board_serves_a_suite_run_after_run(tmp_path: Path) -> None:
+    """One `hilbench run` of three scenarios, one board: each run waits for the board
+    (`--remote-node board`), which hears each start and serves that scenario."""
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    for name in ("one", "two", "three"):
+        text = OPEN_SPACE.read_text().replace("duration = ", "duration = 2 #", 1)
+        (suite / f"{name}.toml").write_text(text)
+    sock, link = tmp_path / "adapter.sock", tmp_path / "ttyUSB0"
+    adapter = AdapterStandIn(sock, link)
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    board = subprocess.Popen([*HILBENCH, "board", str(suite), "--run-id", "suite1",
+                              "--connect", endpoint, "--line", f"unix:{sock}",
+                              "--out", str(tmp_path / "board"), "--timeout", "60"],
+                             cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not link.exists():
+            assert board.poll() is None and time.monotonic() < deadline, board.stdout.read()
+            time.sleep(0.05)
+        run = subprocess.run(
+            [*HILBENCH, "run", str(suite), "--ultrasonic", f"serial:{link}",
+             "--zenoh-listen", endpoint, "--remote-node", "board", "--run-id", "suite1",
+             "--out", str(tmp_path / "out")],
+            cwd=REPO_ROOT, capture_output=True, text=True, timeout=180)
+        board_log, _ = board.communicate(timeout=30)
+    finally:
+        if board.poll() is None:
+            board.kill()
+            board.wait()
+        adapter.close()
+    records = results(tmp_path / "out")
+    assert board.returncode == 0, board_log
+    served = json.loads((tmp_path / "board" / "board.json").read_text())
+    assert [r["scenario"] for r in served["runs"]] == ["one", "three", "two"], served
+    assert served["missed_runs"] == 0
+    for r in records:
+        if degraded(r):
+            continue  # a loaded machine: no evidence either way
+        assert r["passed"], (r["scenario"], r["verdicts"], run.stderr)
+        assert r["timing"]["nodes"]["ultrasonic"]["mavlink_frames"] > 400, r["scenario"]

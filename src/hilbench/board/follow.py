@@ -2,7 +2,8 @@
 
 A run elsewhere (in a guest kernel, on another machine) reads its ring board through
 `--ultrasonic serial:DEV`, and DEV is a USB serial adapter whose far end is here. This
-follows that run on its Zenoh bus: each `run/event` start names the scenario (one of those
+follows that run on its Zenoh bus as its remote node `board` (`hilbench run --remote-node
+board` waits for it before t = 0): each `run/event` start names the scenario (one of those
 given), whose world and chair make a fresh hilbench.nodes.ultrasonic.UltrasonicNode; that
 node steps on the run's own `clock` samples, ray-casts from the run's latest `plant/state`
 and writes the board's MAVLink stream into the line (hilbench.board.line). So the ranges
@@ -36,11 +37,16 @@ from hilbench.faults.base import Channels
 from hilbench.faults.injector import make_channels
 from hilbench.nodes.base import RunContext
 from hilbench.nodes.ultrasonic import UltrasonicNode
+from hilbench.remote_watch import declare_alive
 from hilbench.scenario import Scenario
 from hilbench.world.geometry import World
 
 #: The board's scans and cable events (docs/contracts/zenoh-keys.md).
 SONAR_BOARD = "sonar/board"
+#: The board's name as a remote node of the run: `hilbench run --remote-node board` holds
+#: the run's t = 0 until the board has said it is ready, so it hears the run's start.
+BOARD_NODE = "board"
+READY_EVERY_S = 0.2
 TICK_S = 0.01
 #: How long a run may go without a clock sample before the board gives it up as gone.
 RUN_SILENT_S = 30.0
@@ -71,11 +77,14 @@ class ServedRun:
 
 
 def client_config(connect: Sequence[str], wait_s: float) -> zenoh.Config:
-    """A Zenoh client of the run's session that keeps trying until the run listens."""
+    """A Zenoh client of the run's session that keeps trying until the run listens. When
+    that run's runner closes its session the client connects again by itself, to the next
+    run's listener, within a retry period: well before that run's nodes have started and
+    it announces its start."""
     conf = zenoh_config(connect=connect, mode="client")
     conf.insert_json5("connect/timeout_ms", json.dumps({"client": int(wait_s * 1000)}))
     conf.insert_json5("connect/retry", json.dumps(
-        {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2}))
+        {"period_init_ms": 50, "period_max_ms": 100, "period_increase_factor": 2}))
     return conf
 
 
@@ -94,34 +103,55 @@ class BoardFollower:
         self.served: list[ServedRun] = []
         #: Set while a run is served (its steps plug and unplug the line).
         self.serving = threading.Event()
+        self.missed = 0  # runs under way when the board joined, not served
 
-    def serve(self, session: zenoh.Session, start_timeout: float) -> ServedRun | None:
+    def attach(self, session: zenoh.Session) -> None:
+        """Listen on the run's keys through `session` (kept for every run served)."""
+        self.bus = BoardBus(session, run_prefix(self.run_id))
+        self.events = self.bus.queue(keys.RUN_EVENT)
+        self.ticks = self.bus.queue(keys.CLOCK)
+        # Lives as long as the session: a run that waits for the board sees it leave.
+        self.alive = declare_alive(session, run_prefix(self.run_id), BOARD_NODE)
+
+    def serve(self, start_timeout: float) -> ServedRun | None:
         """Wait up to `start_timeout` s for the next run to start, serve it to its end."""
-        bus = BoardBus(session, run_prefix(self.run_id))
-        events = bus.queue(keys.RUN_EVENT)
-        ticks = bus.queue(keys.CLOCK)
-        try:
-            scenario = self._wait_start(events, ticks, start_timeout)
-            if scenario is None:
-                return None
-            return self._serve(bus, scenario, events, ticks)
-        finally:
+        scenario = self._wait_start(start_timeout)
+        if scenario is None:
+            return None
+        return self._serve(self.bus, scenario, self.events, self.ticks)
+
+    def close(self) -> None:
+        bus = getattr(self, "bus", None)
+        if bus is not None:
+            self.alive.undeclare()
             bus.close()
 
-    def _wait_start(self, events: queue.SimpleQueue, ticks: queue.SimpleQueue,
-                    timeout: float) -> Scenario | None:
+    def _wait_start(self, timeout: float) -> Scenario | None:
+        events, ticks = self.events, self.ticks
         deadline = time.monotonic() + timeout
+        missed = False
         while time.monotonic() < deadline:
+            self.bus.put(f"node/{BOARD_NODE}/ready", {"t": 0.0, "node": BOARD_NODE})
             try:
-                _k, e = events.get(timeout=0.2)
+                _k, e = events.get(timeout=READY_EVERY_S)
             except queue.Empty:
+                if ticks.empty():
+                    continue
                 # Joined after the start was announced: with one scenario there is no
-                # doubt which run this is.
-                if not ticks.empty() and len(self.by_name) == 1:
+                # doubt which run this is; with several it cannot be told, so it is missed.
+                if len(self.by_name) == 1:
                     return next(iter(self.by_name.values()))
+                if not missed:
+                    missed = True
+                    self.missed += 1
+                    self.log("board: a run is under way whose start was not heard; it is "
+                             "not served (its DUT gets no ring data)")
+                _drain(ticks)
                 continue
             if e.get("event") != "start":
                 continue
+            # Clock samples before this start are of an earlier run.
+            _drain(ticks)
             name = e.get("scenario")
             if name not in self.by_name:
                 self.log(f"board: run started scenario {name!r}, which was not given "
@@ -163,7 +193,7 @@ class BoardFollower:
                     continue
                 last_sample = time.monotonic()
                 t = float(tick["t"])
-                if round(t / TICK_S) % every:
+                if t < record.last_t or round(t / TICK_S) % every:
                     continue
                 was = self.line.master is not None
                 node.step(t)
@@ -196,6 +226,11 @@ def keep_plugged(follower: BoardFollower, done: threading.Event, every_s: float 
             follower.line.set_plugged(True)
 
 
+def _drain(q: queue.SimpleQueue) -> None:
+    while not q.empty():
+        q.get()
+
+
 def _ended(events: queue.SimpleQueue) -> bool:
     while not events.empty():
         _k, e = events.get()
@@ -204,8 +239,9 @@ def _ended(events: queue.SimpleQueue) -> bool:
     return False
 
 
-def summary(served: Sequence[ServedRun], line: UsbLine) -> Mapping[str, Any]:
+def summary(follower: BoardFollower) -> Mapping[str, Any]:
     """What `hilbench board` writes to board.json."""
-    return {"runs": [r.as_dict() for r in served],
+    line = follower.line
+    return {"runs": [r.as_dict() for r in follower.served], "missed_runs": follower.missed,
             "line": {"path": str(line.path), "plugs": line.plugs, "unplugs": line.unplugs,
                      "hangups": line.hangups}}

@@ -77,19 +77,20 @@ def cmd_board(args: argparse.Namespace) -> int:
     done = threading.Event()
     threading.Thread(target=keep_plugged, args=(follower, done), daemon=True).start()
     try:
-        while len(follower.served) < runs:
-            # A session per run: each run's runner opens (and closes) its own listener.
-            with _reach_run(args.connect, args.timeout) as session:
-                served = follower.serve(session, args.timeout)
-            if served is None:
-                raise BadInput(f"run {args.run_id!r} did not start within {args.timeout:.0f} s "
-                               f"(served {len(follower.served)} of {runs})")
-            time.sleep(0.1)  # the runner's listener goes with its run: connect to the next
+        # One session for every run: each runner opens (and closes) its own listener, and
+        # the client follows from one to the next by itself.
+        with _reach_run(args.connect, args.timeout) as session:
+            follower.attach(session)
+            while len(follower.served) + follower.missed < runs:
+                if follower.serve(args.timeout) is None:
+                    raise BadInput(f"run {args.run_id!r} did not start within "
+                                   f"{args.timeout:.0f} s (served {len(follower.served)} of "
+                                   f"{runs})")
+            follower.close()
     finally:
         done.set()
         line.close()
-        (args.out / "board.json").write_text(json.dumps(summary(follower.served, line),
-                                                        indent=1) + "\n")
+        (args.out / "board.json").write_text(json.dumps(summary(follower), indent=1) + "\n")
     return 0
 
 
