@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -30,7 +31,13 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                    help="where results.json, junit.xml and recordings go (default: out)")
     p.add_argument("--junit", type=Path, default=None, metavar="FILE",
                    help="also write the JUnit XML here")
+    p.add_argument("--mcap", action="store_true",
+                   help="also write each run's bus.mcap (Foxglove) now; by default it is made "
+                        "on demand by `hilbench report DIR`")
     p.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="runs at once (default: in lockstep, one per core; real time, one): "
+                        "lockstep runs side by side give the recordings they give alone")
     options.add_can_backend(p)
     options.add_clock(p)
     options.add_live(p)
@@ -153,6 +160,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         except DutCommandError as exc:
             raise BadInput(str(exc)) from None
 
+    from hilbench.run_pool import choose_jobs, why_one_at_a_time
+
+    args.jobs = choose_jobs(args.jobs, len(scenarios), why_one_at_a_time(
+        args.clock, controller, bool(args.live), bool(args.remote_node), args.can is not None,
+        bool(args.zenoh_listen or args.zenoh_connect), args.ultrasonic.startswith("serial:")))
     options.check_out_dir(args.out)
     if args.junit is not None:
         options.check_output_file(args.junit, "--junit")
@@ -182,9 +194,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     write_junit(args.out / "junit.xml", records)
     if args.junit is not None:
         write_junit(args.junit, records)
-    from hilbench.reports.outdir import finish_out_dir  # report.html + MCAP
+    from hilbench.reports.outdir import finish_out_dir  # report.html (+ MCAP with --mcap)
 
-    finish_out_dir(args.out)
+    finish_out_dir(args.out, mcap=args.mcap)
     failed = sum(1 for r in records if not r["passed"])
     console.print(f"{len(records) - failed} passed, {failed} failed; results in "
                   f"{args.out / 'results.json'}")
@@ -220,48 +232,41 @@ class BenchSetupError(BadInput):
 def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
              extra_faults: list, limits: Any, console: Console,
              records: list[dict[str, Any]], dut_digest: Any, live: Any) -> None:
-    import can
-
-    from hilbench.history.build import DUT_SHA256_FIELD
     from hilbench.interrupt import Interrupted
-    from hilbench.reports.results import reproduce_command
+    from hilbench.run_pool import RunPool
     from hilbench.runner import RunOptions, run_scenario
-    from hilbench.vcan.hubproc import VcanError
 
+    opts = RunOptions(controller=controller, out_dir=args.out, seed=args.seed,
+                      can_backend=args.can_backend, can_channel=args.can,
+                      baud=args.baud, zenoh_listen=args.zenoh_listen,
+                      zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
+                      run_id=args.run_id, ultrasonic=args.ultrasonic,
+                      faults=extra_faults, fault_args=args.fault, clock=args.clock,
+                      live=live, pace=args.pace, tls_dir=args.tls, limits=limits)
+    n = len(scenarios)
+    if args.jobs > 1:
+        pool = RunPool(args.jobs)
+        try:
+            waits = pool.submit_all([(s, opts) for s in scenarios])
+            for i, (scenario, wait) in enumerate(zip(scenarios, waits, strict=True), 1):
+                with console.status(f"[{i}/{n}] {scenario.name} ({args.jobs} at a time)"):
+                    result = _attempt(args, scenario, records, wait)
+                _record(args, result, records, dut_digest, [], console, scenario)
+        except Interrupted as exc:
+            pool.stop()
+            raise Interrupted(exc.signum, exc.detail) from None
+        finally:
+            pool.close()
+        return
     for i, scenario in enumerate(scenarios, 1):
-        opts = RunOptions(controller=controller, out_dir=args.out, seed=args.seed,
-                          can_backend=args.can_backend, can_channel=args.can,
-                          baud=args.baud, zenoh_listen=args.zenoh_listen,
-                          zenoh_connect=args.zenoh_connect, remote_nodes=args.remote_node,
-                          run_id=args.run_id, ultrasonic=args.ultrasonic,
-                          faults=extra_faults, fault_args=args.fault, clock=args.clock,
-                          live=live, pace=args.pace, tls_dir=args.tls, limits=limits)
         discarded: list[dict] = []
         while True:
-            with console.status(f"[{i}/{len(scenarios)}] {scenario.name}") as status:
+            with console.status(f"[{i}/{n}] {scenario.name}") as status:
                 def progress(t: float, s=scenario, st=status, i=i) -> None:
-                    st.update(f"[{i}/{len(scenarios)}] {s.name}: t = {t:5.1f} / "
-                              f"{s.duration:.0f} s")
-                try:
-                    result = run_scenario(scenario, opts, progress)
-                except Interrupted as exc:
-                    raise Interrupted(exc.signum, scenario.name) from None
-                except (can.CanError, VcanError) as exc:
-                    # The bench's own CAN failed before the run could start (the hub died).
-                    raise BenchSetupError(
-                        f"the bench's own CAN failed in the run of {scenario.name} ({exc}); "
-                        f"that run is not recorded, results.json holds the {len(records)} "
-                        "before it") from None
-                except OSError as exc:
-                    if exc.errno not in OUTPUT_ERRNOS:
-                        raise
-                    why = exc.strerror or str(exc)
-                    if exc.filename and str(exc.filename) not in why:
-                        why = f"{exc.filename}: {why}"
-                    raise BenchOutputError(
-                        f"--out {args.out}: cannot write the run of {scenario.name} ({why}); "
-                        + (f"results.json holds the {len(records)} run(s) before it" if records
-                           else "no run had finished")) from None
+                    st.update(f"[{i}/{n}] {s.name}: t = {t:5.1f} / {s.duration:.0f} s")
+
+                result = _attempt(args, scenario, records,
+                                  lambda s=scenario, p=progress: run_scenario(s, opts, p))
             # A split run is not repeated: its remote nodes left when their run ended.
             repeats = 0 if args.remote_node else args.repeat_degraded
             if not result.timing.get("degraded") or len(discarded) >= repeats:
@@ -270,21 +275,61 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
             console.print(f"[yellow]TIMING_DEGRADED[/] {scenario.name}: the bench fell behind "
                           f"real time (max {discarded[-1]['max_ms']:.0f} ms late); repeating "
                           f"({len(discarded)}/{repeats})")
-        record = result.as_record()
-        record["network"] = network_record(args, args.zenoh_listen, args.zenoh_connect)
-        record[DUT_SHA256_FIELD] = dut_digest
-        if discarded:
-            record["degraded_attempts"] = discarded
-        records.append(record)
-        _write_or_fail(args.out / "results.json", records)  # after every run: nothing lost
-        mark = "[green]PASS[/]" if result.passed else "[red]FAIL[/]"
-        early = "" if result.ended == "duration reached" else f"; {escape(result.ended)}"
-        console.print(f"{mark} {scenario.name} (seed {result.seed}, {result.wall_s:.1f} s; "
-                      f"{result.sim_s:g} of {scenario.duration:g} s simulated{early})")
-        for v in result.verdicts:
-            if not v.passed:
-                console.print(f"     [red]{v.name}[/]: {v.detail}")
-        if not result.timing.get("judged", True):
-            console.print(f"     [yellow]timing not judged[/]: {result.timing['not_judged']}")
-        if not result.passed:
-            console.print(f"     reproduce: {reproduce_command(record)}")
+        _record(args, result, records, dut_digest, discarded, console, scenario)
+
+
+def _attempt(args: argparse.Namespace, scenario: Any, records: list[dict[str, Any]],
+             run: Callable[[], RunResult]) -> RunResult:
+    """One run (`run()` runs it or waits for a worker's), with the bench's own failures
+    turned into one-line errors that say what results.json holds."""
+    import can
+
+    from hilbench.interrupt import Interrupted
+    from hilbench.vcan.hubproc import VcanError
+
+    try:
+        return run()
+    except Interrupted as exc:
+        raise Interrupted(exc.signum, scenario.name) from None
+    except (can.CanError, VcanError) as exc:
+        # The bench's own CAN failed before the run could start (the hub died).
+        raise BenchSetupError(
+            f"the bench's own CAN failed in the run of {scenario.name} ({exc}); "
+            f"that run is not recorded, results.json holds the {len(records)} "
+            "before it") from None
+    except OSError as exc:
+        if exc.errno not in OUTPUT_ERRNOS:
+            raise
+        why = exc.strerror or str(exc)
+        if exc.filename and str(exc.filename) not in why:
+            why = f"{exc.filename}: {why}"
+        raise BenchOutputError(
+            f"--out {args.out}: cannot write the run of {scenario.name} ({why}); "
+            + (f"results.json holds the {len(records)} run(s) before it" if records
+               else "no run had finished")) from None
+
+
+def _record(args: argparse.Namespace, result: RunResult, records: list[dict[str, Any]],
+            dut_digest: Any, discarded: list[dict], console: Console, scenario: Any) -> None:
+    """Keep a finished run: results.json rewritten at once (nothing lost), and one line."""
+    from hilbench.history.build import DUT_SHA256_FIELD
+    from hilbench.reports.results import reproduce_command
+
+    record = result.as_record()
+    record["network"] = network_record(args, args.zenoh_listen, args.zenoh_connect)
+    record[DUT_SHA256_FIELD] = dut_digest
+    if discarded:
+        record["degraded_attempts"] = discarded
+    records.append(record)
+    _write_or_fail(args.out / "results.json", records)  # after every run: nothing lost
+    mark = "[green]PASS[/]" if result.passed else "[red]FAIL[/]"
+    early = "" if result.ended == "duration reached" else f"; {escape(result.ended)}"
+    console.print(f"{mark} {scenario.name} (seed {result.seed}, {result.wall_s:.1f} s; "
+                  f"{result.sim_s:g} of {scenario.duration:g} s simulated{early})")
+    for v in result.verdicts:
+        if not v.passed:
+            console.print(f"     [red]{v.name}[/]: {v.detail}")
+    if not result.timing.get("judged", True):
+        console.print(f"     [yellow]timing not judged[/]: {result.timing['not_judged']}")
+    if not result.passed:
+        console.print(f"     reproduce: {reproduce_command(record)}")

@@ -15,6 +15,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from hilbench.containment.procfs import read_small
+
 _counter = itertools.count()
 #: Prefix of every group the bench makes, so a stale one is recognisable.
 GROUP_PREFIX = "hilbench-"
@@ -86,7 +88,7 @@ class Group:
 
     def read(self, name: str) -> str:
         try:
-            return (self.path / name).read_text()
+            return read_small(os.fsdecode(self.path / name))
         except OSError:
             return ""
 

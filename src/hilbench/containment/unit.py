@@ -13,9 +13,11 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import os
+import re
 import resource
 import signal
 import subprocess
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +25,7 @@ from typing import Any
 
 from hilbench.containment import cgroups
 from hilbench.containment.limits import DEFAULT_LIMITS, DutLimits
+from hilbench.containment.procfs import read_small
 from hilbench.interrupt import deferred
 
 #: After SIGTERM, how long the unit's processes get to exit before SIGKILL (the DUT launch
@@ -71,7 +74,7 @@ class ProcInfo:
 def read_stat(pid: int) -> ProcInfo | None:
     """/proc/PID/stat, or None when the process is gone."""
     try:
-        text = Path(f"/proc/{pid}/stat").read_text()
+        text = read_small(f"/proc/{pid}/stat")
     except OSError:
         return None
     head, _, tail = text.rpartition(")")
@@ -288,8 +291,7 @@ class ProcessUnit:
         peaks.memory_mb = max(peaks.memory_mb, rss)
         main = self.main_pid
         if main in members:
-            status = _status(main)
-            peaks.address_space_mb = max(peaks.address_space_mb, status.get("VmPeak", 0) / 1024)
+            peaks.address_space_mb = max(peaks.address_space_mb, _vm_peak_kib(main) / 1024)
             with contextlib.suppress(OSError):
                 peaks.open_files = max(peaks.open_files, len(os.listdir(f"/proc/{main}/fd")))
             if (info := read_stat(main)) is not None:
@@ -459,34 +461,44 @@ def _rlimits(limits: DutLimits, nproc: int | None) -> list[tuple[int, tuple[int,
 
 
 def _children_of(pid: int) -> list[int]:
-    """Direct children of `pid` (all its threads' children)."""
+    """Direct children of `pid` (all its threads' children; for this process, the threads
+    that can have any)."""
     out: list[int] = []
-    try:
-        tasks = os.listdir(f"/proc/{pid}/task")
-    except OSError:
-        return out
+    if pid == os.getpid():
+        # Children belong to the thread that forked them, and orphans handed to a subreaper
+        # go to its first live thread, the main one. Only Python threads fork here (Zenoh's
+        # ~30 runtime threads never do), and reading every thread's file was ~0.5 ms a call,
+        # a seventh of a lockstep run's wall time.
+        tasks = sorted({str(pid)} | {str(t.native_id) for t in threading.enumerate()
+                                     if t.native_id is not None})
+    else:
+        try:
+            tasks = os.listdir(f"/proc/{pid}/task")
+        except OSError:
+            return out
     for tid in tasks:
         with contextlib.suppress(OSError, ValueError):
-            out += [int(c) for c in Path(f"/proc/{pid}/task/{tid}/children").read_text().split()]
+            out += [int(c) for c in read_small(f"/proc/{pid}/task/{tid}/children").split()]
     return out
 
 
 def _rss_bytes(pid: int) -> int:
     try:
-        return int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * _PAGE
+        return int(read_small(f"/proc/{pid}/statm").split()[1]) * _PAGE
     except (OSError, IndexError, ValueError):
         return 0
 
 
-def _status(pid: int) -> dict[str, int]:
-    out: dict[str, int] = {}
+_VM_PEAK = re.compile(r"^VmPeak:\s*(\d+)", re.MULTILINE)
+
+
+def _vm_peak_kib(pid: int) -> int:
+    """The process's VmPeak (KiB) from /proc/PID/status, 0 if unknown."""
     with contextlib.suppress(OSError):
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            key, _, value = line.partition(":")
-            if key.startswith("Vm"):
-                with contextlib.suppress(ValueError, IndexError):
-                    out[key] = int(value.split()[0])
-    return out
+        m = _VM_PEAK.search(read_small(f"/proc/{pid}/status"))
+        if m:
+            return int(m.group(1))
+    return 0
 
 
 def _uid_of(pid: int) -> int | None:

@@ -12,8 +12,10 @@ run's wall time less its waits for the DUT and the hub, the ceiling of the
 speed-up while the bench's nodes stay as they are. Last, two maze runs side by
 side, as a campaign's two workers run them: each one's wall time and the runs
 per second against one run at a time; the whole `hilbench run maze --clock lockstep`
-command as a user types it (start-up, three trials, report and recordings) against the
-270 s its trials last at most; and a lockstep campaign on one worker and on two.
+command as a user types it (start-up, three trials, report) against the 270 s its trials
+last at most, and the safety suite's against its 140 s, each with its runs side by side
+(the default, one per core) and with `--jobs 1`; and a lockstep campaign on one worker
+and on two.
 Zenoh costs nothing in lockstep with a private session: local delivery is
 synchronous (src/hilbench/lockstep/bus.py) and nothing is published.
 """
@@ -133,9 +135,9 @@ def _hilbench(*args: str) -> float:
     return wall
 
 
-def whole_maze_command(out: Path) -> tuple[float, float]:
-    """`hilbench run maze --clock lockstep` end to end: (wall s, simulated s)."""
-    wall = _hilbench("run", "maze", "--clock", "lockstep", "--out", str(out))
+def whole_command(suite: str, out: Path, *extra: str) -> tuple[float, float]:
+    """`hilbench run SUITE --clock lockstep` end to end: (wall s, simulated s)."""
+    wall = _hilbench("run", suite, "--clock", "lockstep", "--out", str(out), *extra)
     runs = json.loads((out / "results.json").read_text())["runs"]
     return wall, sum(float(r["sim_s"]) for r in runs)
 
@@ -188,10 +190,16 @@ def main(args: argparse.Namespace) -> int:
               f"{' and '.join(f'{w:.2f}' for w in walls)} s wall, "
               f"{len(walls) / max(walls):.2f} runs/s; one at a time {1 / alone:.2f} runs/s "
               f"(median {alone:.2f} s)", flush=True)
-        wall, sim = whole_maze_command(Path(tmp) / "maze-command")
-        print(f"hilbench run maze --clock lockstep, end to end: {wall:.2f} s wall for 270 s "
-              f"of trials = {270 / wall:.1f}x real time (target >= 100x); {sim:.0f} s "
-              f"simulated (runs end when decided) = {sim / wall:.1f}x", flush=True)
+        from hilbench.run_pool import cores
+
+        for suite, longest in (("maze", 270), ("safety", 140)):
+            wall, sim = whole_command(suite, Path(tmp) / f"{suite}-command")
+            wall1, _ = whole_command(suite, Path(tmp) / f"{suite}-command-1", "--jobs", "1")
+            print(f"hilbench run {suite} --clock lockstep, end to end ({cores()} runs at once, "
+                  f"one per core): {wall:.2f} s wall for {longest} s of scenarios = "
+                  f"{longest / wall:.1f}x real time (target >= 100x); {sim:.0f} s simulated "
+                  f"(runs end when decided) = {sim / wall:.1f}x; with --jobs 1 {wall1:.2f} s "
+                  f"= {longest / wall1:.1f}x ({wall1 / wall:.2f}x slower)", flush=True)
         scaling = campaign_scaling(Path(tmp))
         print(f"lockstep campaign of 12 runs: 1 worker {scaling[1]:.2f} s, 2 workers "
               f"{scaling[2]:.2f} s = {scaling[1] / scaling[2]:.2f}x (target >= 1.8x on 2 cores)",

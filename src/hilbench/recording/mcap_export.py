@@ -12,8 +12,6 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from mcap.writer import CompressionType, Writer
-
 from hilbench.recording.bus_log import iter_samples
 
 MCAP_NAME = "bus.mcap"
@@ -89,6 +87,9 @@ def export_mcap(run_dir: Path, out: Path | None = None) -> Path:
     Topics are ``/hil/<key>`` (e.g. ``/hil/plant/state``), message encoding ``json``,
     schema encoding ``jsonschema``.
     """
+    import orjson
+    from mcap.writer import CompressionType, Writer  # imported here: only exports need it
+
     run_dir = Path(run_dir)
     out = Path(out) if out is not None else run_dir / MCAP_NAME
     samples = list(iter_samples(run_dir))
@@ -117,7 +118,7 @@ def export_mcap(run_dir: Path, out: Path | None = None) -> Path:
                 last_ns = max(0, round(t * 1e9))
             writer.add_message(channel_id=channels[key], log_time=last_ns, publish_time=last_ns,
                                sequence=sequence[key],
-                               data=json.dumps(p, separators=(",", ":")).encode())
+                               data=orjson.dumps(p))
             sequence[key] += 1
         writer.finish()
     return out

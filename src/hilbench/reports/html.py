@@ -17,6 +17,8 @@ import math
 from html import escape
 from pathlib import Path
 
+from hilbench.recording.bus_log import BUS_LOG
+from hilbench.recording.mcap_export import MCAP_NAME
 from hilbench.reports import maze
 from hilbench.reports.results import reproduce_command
 from hilbench.reports.run_data import RunView, load_results, load_run
@@ -192,7 +194,7 @@ def _run_section(v: RunView) -> str:
 
 
 #: Files of a run folder worth opening in other tools, and what opens them.
-RECORDING_FILES = (("bus.mcap", "Foxglove"), ("can.log", "candump log: canplayer, SavvyCAN"),
+RECORDING_FILES = ((MCAP_NAME, "Foxglove"), ("can.log", "candump log: canplayer, SavvyCAN"),
                    ("ultrasonic.tlog", "MAVLink: mavlogdump.py, QGroundControl"),
                    ("bus.jsonl", "every bus sample"), ("dut.stdout", "DUT output"),
                    ("dut.stderr", "DUT errors"))
@@ -207,6 +209,9 @@ def _recording_links(v: RunView) -> str:
         if (v.run_dir / name).is_file():
             href = f"runs/{v.run_dir.name}/{name}"
             links.append(f'<a href="{escape(href)}">{escape(name)}</a> ({escape(what)})')
+        elif name == MCAP_NAME and (v.run_dir / BUS_LOG).is_file():
+            links.append(f"{name} ({escape(what)}): not written yet, "
+                         "<code>hilbench report</code> on this folder makes it")
     return ", ".join(links)
 
 

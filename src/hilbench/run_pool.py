@@ -1,0 +1,153 @@
+"""Lockstep runs of one command side by side: one worker process per core.
+
+A lockstep run is exact whatever else the machine does (its time is virtual), so the
+scenarios of one `hilbench run` may run at once, each in its own worker process with its
+own CAN world, DUT and Zenoh session, and give the recordings and verdicts they give one
+at a time. Real-time runs never do: their timing is judged, and runs sharing the cores
+would judge each other's load.
+
+Results come back in the scenarios' order, so results.json, the console and the report
+read as they do for one run at a time. A stop signal (SIGINT, SIGTERM) is the main
+process's to handle: workers ignore SIGINT (a terminal sends it to the whole group) and
+turn SIGTERM, which the main process sends them when it is stopped, into the same clean
+stop as a run in the main process (the DUT's processes ended, the hub closed).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+import pickle
+import signal
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from typing import TYPE_CHECKING
+
+from hilbench.errors import BadInput
+
+if TYPE_CHECKING:
+    from hilbench.runner import RunOptions, RunResult
+    from hilbench.scenario import Scenario
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def why_one_at_a_time(clock: str, controller: str | None, live: bool, remote_nodes: bool,
+                      fixed_can: bool, endpoints: bool, serial_port: bool) -> str | None:
+    """Why these runs must go one at a time (None: they may run side by side)."""
+    if clock != "lockstep":
+        return "real-time runs are judged on their timing, which runs beside them would load"
+    if controller is None:
+        return "an external controller is one process, started once, for one run at a time"
+    if live:
+        return "the live view shows one run at a time"
+    if remote_nodes:
+        return "remote nodes join one run at a time"
+    if fixed_can:
+        return "--can names one set of interfaces, which runs side by side would share"
+    if endpoints:
+        return "--zenoh-listen/--zenoh-connect endpoints can be bound by one run at a time"
+    if serial_port:
+        return "a serial port is one board, for one run at a time"
+    return None
+
+
+def choose_jobs(requested: int | None, scenarios: int, why_not: str | None) -> int:
+    """How many runs go at once: `requested` (--jobs), or by default every core when the runs
+    may share the machine. A --jobs above 1 that cannot be honoured is bad input."""
+    if requested is not None:
+        if requested < 1:
+            raise BadInput(f"--jobs {requested}: give 1 or more")
+        if requested > 1 and why_not is not None:
+            raise BadInput(f"--jobs {requested}: these runs go one at a time ({why_not}); "
+                           "drop --jobs or use --clock lockstep without it")
+        return min(requested, max(1, scenarios))
+    if why_not is not None:
+        return 1
+    return max(1, min(cores(), scenarios))
+
+
+def _worker_init() -> None:
+    from hilbench.interrupt import stop_on_signals
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # stays ignored in the block below
+    # SIGTERM from the main process stops the worker's run cleanly (Interrupted), as in a
+    # command's main thread; the block stays open for the worker's whole life.
+    stop_on_signals().__enter__()
+
+
+def _run_in_worker(scenario: Scenario, opts: RunOptions) -> RunResult:
+    from hilbench.runner import run_scenario
+
+    try:
+        return run_scenario(scenario, opts, None)
+    except BaseException as exc:
+        raise _portable(exc) from None
+
+
+def _portable(exc: BaseException) -> BaseException:
+    """`exc` as it can cross back to the main process: itself when pickle round-trips it,
+    else its message in a type that does (bad input stays bad input: exit 2)."""
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:  # any failure to pickle or unpickle: not portable
+        kind = BadInput if isinstance(exc, BadInput) else RuntimeError
+        return kind(f"{type(exc).__name__}: {exc}" if kind is RuntimeError else str(exc))
+
+
+class RunPool:
+    """Worker processes that run scenarios, at most `jobs` at once; results in order."""
+
+    def __init__(self, jobs: int) -> None:
+        # Fork while this process has one thread (nothing started yet): the workers then
+        # share the bench's imports instead of paying ~1 s each to import them again.
+        method = "fork" if threading.active_count() == 1 else "spawn"
+        self.jobs = jobs
+        self._pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=jobs, mp_context=multiprocessing.get_context(method),
+            initializer=_worker_init)
+        self._futures: list[concurrent.futures.Future[RunResult]] = []
+
+    def submit_all(self, work: Sequence[tuple[Scenario, RunOptions]]
+                   ) -> Iterator[Callable[[], RunResult]]:
+        """Yields, in order, a call that waits for that run's result (and raises what the
+        run raised). A run is handed to a worker only when one is free, never queued ahead
+        (the executor would start a queued run even after a stop)."""
+        work = list(work)
+        futures = self._futures
+
+        def fill() -> None:
+            while len(futures) < len(work) and sum(not f.done() for f in futures) < self.jobs:
+                futures.append(self._pool.submit(_run_in_worker, *work[len(futures)]))
+
+        def waiter(i: int) -> Callable[[], RunResult]:
+            def wait() -> RunResult:
+                fill()
+                while not futures[i].done():
+                    concurrent.futures.wait([f for f in futures if not f.done()],
+                                            return_when=concurrent.futures.FIRST_COMPLETED)
+                    fill()
+                return futures[i].result()
+            return wait
+
+        for i in range(len(work)):
+            yield waiter(i)
+
+    def stop(self) -> None:
+        """Stop the running runs cleanly (SIGTERM each worker: its run ends as a stopped
+        run does) and wait for the workers; nothing new starts."""
+        for process in list(getattr(self._pool, "_processes", {}).values()):
+            if process.is_alive():
+                os.kill(process.pid, signal.SIGTERM)
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)

@@ -1,0 +1,94 @@
+"""`hilbench run --jobs`: lockstep runs side by side, one worker process each, record what
+they record one at a time; real-time runs never share the machine; a stop signal ends
+every worker's run cleanly."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+from support import HILBENCH, REPO_ROOT, hilbench
+from test_hostile_duts import SCENARIO, TAG, tagged_processes
+
+RECORDINGS = ("bus.jsonl", "can.log", "ultrasonic.tlog")
+
+
+def _scenarios(folder: Path, durations: dict[str, float]) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, duration in durations.items():
+        (folder / f"{name}.toml").write_text(SCENARIO.format(name=name, duration=duration))
+    return folder
+
+
+def _runs(out: Path) -> dict[str, dict]:
+    return {r["scenario"]: r for r in json.loads((out / "results.json").read_text())["runs"]}
+
+
+@pytest.mark.slow
+def test_lockstep_runs_side_by_side_record_what_they_record_alone(bench_built,
+                                                                 tmp_path) -> None:
+    folder = _scenarios(tmp_path / "s", {"a_one": 12.0, "b_two": 12.0, "c_three": 4.0})
+    for jobs in ("1", "2"):
+        done = hilbench("run", str(folder), "--clock", "lockstep", "--jobs", jobs,
+                        "--out", str(tmp_path / f"jobs{jobs}"), timeout=600)
+        assert done.returncode == 0, done.stderr
+    alone, together = tmp_path / "jobs1", tmp_path / "jobs2"
+    # Results in the scenarios' order, with the same verdicts.
+    assert list(_runs(together)) == ["a_one", "b_two", "c_three"]
+    for name, record in _runs(alone).items():
+        assert [(v["name"], v["passed"]) for v in _runs(together)[name]["verdicts"]] == [
+            (v["name"], v["passed"]) for v in record["verdicts"]]
+        for f in RECORDINGS:
+            a = (alone / "runs" / f"{name}-seed1" / f).read_bytes()
+            assert a == (together / "runs" / f"{name}-seed1" / f).read_bytes(), (name, f)
+    # They did run at once: the second DUT started before the first one's run ended.
+    first, second = (together / "runs" / f"{n}-seed1" for n in ("a_one", "b_two"))
+    assert (second / "dut.cmd").stat().st_mtime < (first / "dut.exit").stat().st_mtime
+
+
+@pytest.mark.parametrize(("extra", "why"), [
+    (["--clock", "realtime"], "real-time runs"),
+    (["--clock", "lockstep", "--controller", "external"], "external controller"),
+    (["--clock", "lockstep", "--can", "vcan7"], "--can names one set"),
+])
+def test_jobs_that_cannot_be_honoured_exit_2(tmp_path, extra, why) -> None:
+    folder = _scenarios(tmp_path / "s", {"a_one": 1.0, "b_two": 1.0})
+    done = hilbench("run", str(folder), "--jobs", "2", *extra, "--out", str(tmp_path / "o"))
+    assert done.returncode == 2, done.stderr
+    assert "--jobs 2" in done.stderr and why in done.stderr and "Traceback" not in done.stderr
+
+
+def test_jobs_below_one_exit_2(tmp_path) -> None:
+    folder = _scenarios(tmp_path / "s", {"a_one": 1.0})
+    done = hilbench("run", str(folder), "--jobs", "0", "--out", str(tmp_path / "o"))
+    assert done.returncode == 2 and "--jobs 0: give 1 or more" in done.stderr, done.stderr
+
+
+@pytest.mark.slow
+def test_sigterm_stops_every_worker_run_cleanly(bench_built, tmp_path) -> None:
+    folder = _scenarios(tmp_path / "s", {"a_long": 600.0, "b_long": 600.0, "c_never": 1.0})
+    out, tag = tmp_path / "out", uuid.uuid4().hex
+    proc = subprocess.Popen([*HILBENCH, "run", str(folder), "--clock", "lockstep",
+                             "--jobs", "2", "--out", str(out)], cwd=REPO_ROOT, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env={**os.environ, TAG: tag})
+    deadline = time.monotonic() + 120
+    while not all((out / "runs" / f"{n}-seed1" / "dut.cmd").exists()
+                  for n in ("a_long", "b_long")):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.1)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    _out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "stopped by SIGTERM" in err and "Traceback" not in err, err
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["runs"] == [] and doc["interrupted"]["signal"] == "SIGTERM"
+    assert not (out / "runs" / "c_never-seed1").exists()  # never started
+    assert tagged_processes(tag) == []
