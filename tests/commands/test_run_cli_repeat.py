@@ -41,7 +41,7 @@ def runs(monkeypatch: pytest.MonkeyPatch) -> list[bool]:
         return _result(f"attempt{len(calls)}", degraded)
 
     monkeypatch.setattr(runner, "run_scenario", fake_run)
-    monkeypatch.setattr("hilbench.reports.outdir.finish_out_dir", lambda out: None)
+    monkeypatch.setattr("hilbench.reports.outdir.finish_out_dir", lambda out, **_: None)
     return plan
 
 
