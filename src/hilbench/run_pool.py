@@ -59,9 +59,23 @@ def why_one_at_a_time(clock: str, controller: str | None, live: bool, remote_nod
     return None
 
 
+def idle_cores() -> int:
+    """Cores not taken by other work: the cores less the 1-minute load average, at least 1.
+
+    Side by side, lockstep runs hand work to each other's processes thousands of times a
+    second; a core that someone else keeps busy turns each hand-over into a wait for a time
+    slice. On this 2-core VM with an emulated guest holding one core, two maze trials side
+    by side took 11.4 s each against 4.0 s one at a time; on the idle machine, 5.0 s each."""
+    try:
+        busy = int(os.getloadavg()[0] + 0.5)
+    except OSError:
+        busy = 0
+    return max(1, cores() - busy)
+
+
 def choose_jobs(requested: int | None, scenarios: int, why_not: str | None) -> int:
-    """How many runs go at once: `requested` (--jobs), or by default every core when the runs
-    may share the machine. A --jobs above 1 that cannot be honoured is bad input."""
+    """How many runs go at once: `requested` (--jobs), or by default one per idle core when
+    the runs may share the machine. A --jobs above 1 that cannot be honoured is bad input."""
     if requested is not None:
         if requested < 1:
             raise BadInput(f"--jobs {requested}: give 1 or more")
@@ -71,7 +85,7 @@ def choose_jobs(requested: int | None, scenarios: int, why_not: str | None) -> i
         return min(requested, max(1, scenarios))
     if why_not is not None:
         return 1
-    return max(1, min(cores(), scenarios))
+    return max(1, min(idle_cores(), scenarios))
 
 
 def _worker_init() -> None:

@@ -190,13 +190,14 @@ def main(args: argparse.Namespace) -> int:
               f"{' and '.join(f'{w:.2f}' for w in walls)} s wall, "
               f"{len(walls) / max(walls):.2f} runs/s; one at a time {1 / alone:.2f} runs/s "
               f"(median {alone:.2f} s)", flush=True)
-        from hilbench.run_pool import cores
+        from hilbench.run_pool import idle_cores
 
         for suite, longest in (("maze", 270), ("safety", 140)):
+            jobs = idle_cores()  # what the command's default will choose
             wall, sim = whole_command(suite, Path(tmp) / f"{suite}-command")
             wall1, _ = whole_command(suite, Path(tmp) / f"{suite}-command-1", "--jobs", "1")
-            print(f"hilbench run {suite} --clock lockstep, end to end ({cores()} runs at once, "
-                  f"one per core): {wall:.2f} s wall for {longest} s of scenarios = "
+            print(f"hilbench run {suite} --clock lockstep, end to end ({jobs} run(s) at "
+                  f"once, one per idle core): {wall:.2f} s wall for {longest} s of scenarios = "
                   f"{longest / wall:.1f}x real time (target >= 100x); {sim:.0f} s simulated "
                   f"(runs end when decided) = {sim / wall:.1f}x; with --jobs 1 {wall1:.2f} s "
                   f"= {longest / wall1:.1f}x ({wall1 / wall:.2f}x slower)", flush=True)
