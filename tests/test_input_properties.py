@@ -288,6 +288,7 @@ def _run_option_values(tmp: Path) -> dict[str, st.SearchStrategy[str]]:
 def no_runs(monkeypatch):
     """Stop `hilbench run` and `hilbench campaign` where they would start the first run."""
     import hilbench.campaign.engine as engine
+    import hilbench.run_pool as run_pool
     import hilbench.runner as runner
 
     def would_run(*_a, **_k):
@@ -295,6 +296,8 @@ def no_runs(monkeypatch):
 
     monkeypatch.setattr(runner, "run_scenario", would_run)
     monkeypatch.setattr(engine, "run_campaign", would_run)
+    # Lockstep runs would otherwise go to worker processes, which may not see the patch.
+    monkeypatch.setattr(run_pool, "idle_cores", lambda: 1)
 
 
 @PROPERTY
