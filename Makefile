@@ -6,7 +6,7 @@ PACKAGE := src/hilbench
 DATA := $(PACKAGE)/data
 SUBDIRS := fmu $(PACKAGE)/vcan $(PACKAGE)/lockstep $(PACKAGE)/world firmware_stub tests/vcan
 
-.PHONY: all setup run test test-guest lint docs clean package-native simavr-data $(SUBDIRS)
+.PHONY: all setup run test test-guest lint format docs clean package-native simavr-data $(SUBDIRS)
 
 all: $(SUBDIRS) package-native simavr-data
 
@@ -52,6 +52,11 @@ test-guest: setup
 
 lint:
 	$(PYTHON) -m ruff check .
+
+# One C style for every C part (.clang-format; tests/test_c_style.py checks it).
+CLANG_FORMAT ?= $(shell command -v clang-format-14 || command -v clang-format)
+format:
+	git ls-files '*.c' '*.h' | xargs $(CLANG_FORMAT) -i --style=file
 
 # The generated sections of docs/ (CAN matrix, scenario, fault and campaign references),
 # from the DBC and the loaders' schema tables; tests/test_docs.py fails while they are stale.

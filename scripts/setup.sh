@@ -7,8 +7,9 @@ cd "$(dirname "$0")/.."
 # can-utils: real candump/cansend in tests; gcc-avr/avr-libc: the ATmega2560
 # builds; clang + compiler-rt: libFuzzer for the firmware input paths;
 # chromium: the headless check of report.html; libsimavr-dev: runs the
-# ultrasonic Arduino image on a simulated ATmega2560 in tests.
-APT_PACKAGES=(can-utils gcc-avr avr-libc clang libclang-rt-14-dev chromium libsimavr-dev)
+# ultrasonic Arduino image on a simulated ATmega2560 in tests; clang-format:
+# the one C style (.clang-format, tests/test_c_style.py).
+APT_PACKAGES=(can-utils gcc-avr avr-libc clang libclang-rt-14-dev clang-format chromium libsimavr-dev)
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")

@@ -19,7 +19,7 @@ static sensor_table_t g_table;
 
 int main(void)
 {
-    const assist_params_t params = {ASSIST_DEFAULT_D_STOP_M, ASSIST_DEFAULT_D_MAX_M};
+    const assist_params_t params = { ASSIST_DEFAULT_D_STOP_M, ASSIST_DEFAULT_D_MAX_M };
     sensor_table_init(&g_table);
     freshness_t joystick;
     freshness_init(&joystick, g_clock_ms);
@@ -42,12 +42,16 @@ int main(void)
         assist_compute(&params, &in, &out);
         g_out_raw[0] = assist_apply_gain_raw(g_in_raw[0], out.f_v);
         g_out_raw[1] = assist_apply_gain_raw(g_in_raw[1], out.f_w);
-        supervisor_inputs_t sup = {freshness_is_stale(&joystick, now, 100u), false,
-                                   sensor_table_any_stale(&g_table, now, 200u), false, true,
-                                   false, false};
+        supervisor_inputs_t sup = { freshness_is_stale(&joystick, now, 100u),
+                                    false,
+                                    sensor_table_any_stale(&g_table, now, 200u),
+                                    false,
+                                    true,
+                                    false,
+                                    false };
         g_out_status[0] = (uint8_t)supervisor_state(&sup);
         g_out_status[1] = supervisor_faults(&sup);
-        const uint8_t frame[7] = {(uint8_t)g_out_raw[0], (uint8_t)g_out_raw[1], 0, 0, 0, 0, 0};
+        const uint8_t frame[7] = { (uint8_t)g_out_raw[0], (uint8_t)g_out_raw[1], 0, 0, 0, 0, 0 };
         g_out_status[2] = crc8_sae_j1850(frame, sizeof frame);
     }
 }

@@ -22,12 +22,11 @@ static void seed_sensors(controller_t *ctl, uint32_t now, uint16_t ahead_cm)
     n += mavlink_msg_to_send_buffer(buf + n, &msg);
     for (uint8_t i = 0; i < 12; ++i) {
         const float yaw = -(float)i * 0.5235988f;
-        const float q[4] = {cosf(yaw / 2.0f), 0.0f, 0.0f, sinf(yaw / 2.0f)};
-        mavlink_msg_distance_sensor_pack_chan(1, 158, MAVLINK_COMM_1, &msg, now, 4, 280,
-                                              i == 0 ? ahead_cm : (uint16_t)(120 + 10 * i),
-                                              MAV_DISTANCE_SENSOR_ULTRASOUND, i,
-                                              MAV_SENSOR_ROTATION_CUSTOM, 255, 0.785f, 0.0f, q,
-                                              100);
+        const float q[4] = { cosf(yaw / 2.0f), 0.0f, 0.0f, sinf(yaw / 2.0f) };
+        mavlink_msg_distance_sensor_pack_chan(
+            1, 158, MAVLINK_COMM_1, &msg, now, 4, 280, i == 0 ? ahead_cm : (uint16_t)(120 + 10 * i),
+            MAV_DISTANCE_SENSOR_ULTRASOUND, i, MAV_SENSOR_ROTATION_CUSTOM, 255, 0.785f, 0.0f, q,
+            100);
         n += mavlink_msg_to_send_buffer(buf + n, &msg);
     }
     controller_on_serial(ctl, buf, n, now);

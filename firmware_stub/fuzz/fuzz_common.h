@@ -13,11 +13,11 @@
 #include "crc8.h"
 
 /* abort() makes libFuzzer record the input as a crash. */
-#define FUZZ_REQUIRE(cond)                                                                 \
-    do {                                                                                   \
-        if (!(cond)) {                                                                     \
-            abort();                                                                       \
-        }                                                                                  \
+#define FUZZ_REQUIRE(cond)                                                                         \
+    do {                                                                                           \
+        if (!(cond)) {                                                                             \
+            abort();                                                                               \
+        }                                                                                          \
     } while (0)
 
 static inline int16_t fuzz_le16(const uint8_t *p)

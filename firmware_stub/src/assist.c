@@ -57,7 +57,8 @@ float assist_transition(float d_m, const assist_params_t *params)
 bool assist_longitudinal_applies(float v_d, float v, float theta_deg)
 {
     const float theta = assist_wrap_deg(theta_deg);
-    const bool ahead = theta > -ASSIST_LONGITUDINAL_CONE_DEG && theta < ASSIST_LONGITUDINAL_CONE_DEG;
+    const bool ahead =
+        theta > -ASSIST_LONGITUDINAL_CONE_DEG && theta < ASSIST_LONGITUDINAL_CONE_DEG;
     const bool rear = theta > 180.0f - ASSIST_LONGITUDINAL_CONE_DEG ||
                       theta < -180.0f + ASSIST_LONGITUDINAL_CONE_DEG;
     return (v_d > 0.0f && v >= 0.0f && ahead) || (v_d < 0.0f && v <= 0.0f && rear);
@@ -77,8 +78,7 @@ bool assist_lateral_applies(float v_d, float v, float w_d, float w, float theta_
     return false;
 }
 
-void assist_compute(const assist_params_t *params, const assist_input_t *in,
-                    assist_output_t *out)
+void assist_compute(const assist_params_t *params, const assist_input_t *in, assist_output_t *out)
 {
     out->f_v = 0.0f;
     out->f_w = 0.0f;

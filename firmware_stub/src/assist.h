@@ -31,20 +31,20 @@ typedef struct {
 } assist_params_t;
 
 typedef struct {
-    float v_d;        /* user's demanded linear velocity, m/s */
-    float w_d;        /* user's demanded angular velocity, rad/s */
-    float v;          /* measured linear velocity, m/s */
-    float w;          /* measured angular velocity, rad/s */
+    float v_d;         /* user's demanded linear velocity, m/s */
+    float w_d;         /* user's demanded angular velocity, rad/s */
+    float v;           /* measured linear velocity, m/s */
+    float w;           /* measured angular velocity, rad/s */
     bool has_obstacle; /* false: nothing in range, no assistance */
-    float d_m;        /* distance to the nearest obstacle, m */
-    float theta_deg;  /* its bearing, degrees, any range (wrapped internally) */
+    float d_m;         /* distance to the nearest obstacle, m */
+    float theta_deg;   /* its bearing, degrees, any range (wrapped internally) */
 } assist_input_t;
 
 typedef struct {
-    float f_v;  /* gain applied to v_d: v_u = f_v * v_d (0 when Algorithm 1 is off) */
-    float f_w;  /* gain applied to w_d: w_u = f_w * w_d (0 when Algorithm 2 is off) */
-    float v_u;  /* longitudinal correction, m/s */
-    float w_u;  /* lateral correction, rad/s */
+    float f_v;                /* gain applied to v_d: v_u = f_v * v_d (0 when Algorithm 1 is off) */
+    float f_w;                /* gain applied to w_d: w_u = f_w * w_d (0 when Algorithm 2 is off) */
+    float v_u;                /* longitudinal correction, m/s */
+    float w_u;                /* lateral correction, rad/s */
     bool longitudinal_active; /* Algorithm 1's condition holds and f < 0 */
     bool lateral_active;      /* Algorithm 2's condition holds and f < 0 */
 } assist_output_t;
@@ -73,8 +73,7 @@ bool assist_longitudinal_applies(float v_d, float v, float theta_deg);
 bool assist_lateral_applies(float v_d, float v, float w_d, float w, float theta_deg);
 
 /* Algorithms 1 and 2 together: fills out with gains and corrections. */
-void assist_compute(const assist_params_t *params, const assist_input_t *in,
-                    assist_output_t *out);
+void assist_compute(const assist_params_t *params, const assist_input_t *in, assist_output_t *out);
 
 /* Applies a gain f in [-1, 0] to a raw wire value (int16 x0.001): returns
  * raw + f * raw rounded toward zero, so the result never exceeds the

@@ -76,8 +76,7 @@ void can_build_motor_command(int16_t v_cmd_raw, int16_t w_cmd_raw, uint8_t flags
 }
 
 void can_build_controller_status(uint8_t state, uint8_t faults, uint16_t nearest_mm,
-                                 int16_t nearest_centideg, uint8_t counter,
-                                 can_tx_frame_t *frame)
+                                 int16_t nearest_centideg, uint8_t counter, can_tx_frame_t *frame)
 {
     struct wheelchair_controller_status_t msg;
     wheelchair_controller_status_init(&msg);

@@ -9,16 +9,16 @@
 
 #include "wheelchair.h"
 
-#define CAN_ID_JOYSTICK_DEMAND WHEELCHAIR_JOYSTICK_DEMAND_FRAME_ID
-#define CAN_ID_ODOMETRY WHEELCHAIR_ODOMETRY_FRAME_ID
-#define CAN_ID_MOTOR_COMMAND WHEELCHAIR_MOTOR_COMMAND_FRAME_ID
+#define CAN_ID_JOYSTICK_DEMAND   WHEELCHAIR_JOYSTICK_DEMAND_FRAME_ID
+#define CAN_ID_ODOMETRY          WHEELCHAIR_ODOMETRY_FRAME_ID
+#define CAN_ID_MOTOR_COMMAND     WHEELCHAIR_MOTOR_COMMAND_FRAME_ID
 #define CAN_ID_CONTROLLER_STATUS WHEELCHAIR_CONTROLLER_STATUS_FRAME_ID
-#define CAN_FRAME_LEN 8u
+#define CAN_FRAME_LEN            8u
 
 /* MOTOR_COMMAND.flags bits (docs/contracts/can.md). */
 #define MOTOR_FLAG_LONGITUDINAL_ASSIST 0x01u
-#define MOTOR_FLAG_LATERAL_ASSIST 0x02u
-#define MOTOR_FLAG_SAFE_STOP 0x04u
+#define MOTOR_FLAG_LATERAL_ASSIST      0x02u
+#define MOTOR_FLAG_SAFE_STOP           0x04u
 
 typedef enum {
     CAN_RX_ACCEPTED = 0,
@@ -62,7 +62,6 @@ void can_build_motor_command(int16_t v_cmd_raw, int16_t w_cmd_raw, uint8_t flags
 
 /* Builds a CONTROLLER_STATUS frame. nearest_mm 0xFFFF means none. */
 void can_build_controller_status(uint8_t state, uint8_t faults, uint16_t nearest_mm,
-                                 int16_t nearest_centideg, uint8_t counter,
-                                 can_tx_frame_t *frame);
+                                 int16_t nearest_centideg, uint8_t counter, can_tx_frame_t *frame);
 
 #endif

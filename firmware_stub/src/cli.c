@@ -21,17 +21,17 @@ enum {
 };
 
 static const struct option LONG_OPTIONS[] = {
-    {"can", required_argument, NULL, OPT_CAN},
-    {"ultrasonic", required_argument, NULL, OPT_ULTRASONIC},
-    {"baud", required_argument, NULL, OPT_BAUD},
-    {"d-stop", required_argument, NULL, OPT_D_STOP},
-    {"d-max", required_argument, NULL, OPT_D_MAX},
-    {"joystick-timeout", required_argument, NULL, OPT_JOYSTICK_TIMEOUT},
-    {"odometry-timeout", required_argument, NULL, OPT_ODOMETRY_TIMEOUT},
-    {"sensor-timeout", required_argument, NULL, OPT_SENSOR_TIMEOUT},
-    {"heartbeat-timeout", required_argument, NULL, OPT_HEARTBEAT_TIMEOUT},
-    {"help", no_argument, NULL, OPT_HELP},
-    {NULL, 0, NULL, 0},
+    { "can", required_argument, NULL, OPT_CAN },
+    { "ultrasonic", required_argument, NULL, OPT_ULTRASONIC },
+    { "baud", required_argument, NULL, OPT_BAUD },
+    { "d-stop", required_argument, NULL, OPT_D_STOP },
+    { "d-max", required_argument, NULL, OPT_D_MAX },
+    { "joystick-timeout", required_argument, NULL, OPT_JOYSTICK_TIMEOUT },
+    { "odometry-timeout", required_argument, NULL, OPT_ODOMETRY_TIMEOUT },
+    { "sensor-timeout", required_argument, NULL, OPT_SENSOR_TIMEOUT },
+    { "heartbeat-timeout", required_argument, NULL, OPT_HEARTBEAT_TIMEOUT },
+    { "help", no_argument, NULL, OPT_HELP },
+    { NULL, 0, NULL, 0 },
 };
 
 void cli_print_usage(const char *program, controller_mode_t mode, FILE *out)
@@ -130,22 +130,28 @@ int cli_parse(int argc, char **argv, cli_options_t *options, FILE *err)
             break;
         case OPT_BAUD:
             if (!parse_long_in(arg, 1, 4000000, &options->baud)) {
-                fprintf(err, "%s: --baud must be a positive integer baud rate (got '%s'); "
-                             "e.g. --baud 230400\n", program, arg);
+                fprintf(err,
+                        "%s: --baud must be a positive integer baud rate (got '%s'); "
+                        "e.g. --baud 230400\n",
+                        program, arg);
                 return 2;
             }
             break;
         case OPT_D_STOP:
             if (!parse_metres(arg, &options->controller.assist.d_stop_m)) {
-                fprintf(err, "%s: --d-stop must be a distance in metres between 0 and 100 "
-                             "(got '%s'); e.g. --d-stop 0.5\n", program, arg);
+                fprintf(err,
+                        "%s: --d-stop must be a distance in metres between 0 and 100 "
+                        "(got '%s'); e.g. --d-stop 0.5\n",
+                        program, arg);
                 return 2;
             }
             break;
         case OPT_D_MAX:
             if (!parse_metres(arg, &options->controller.assist.d_max_m)) {
-                fprintf(err, "%s: --d-max must be a distance in metres between 0 and 100 "
-                             "(got '%s'); e.g. --d-max 2.8\n", program, arg);
+                fprintf(err,
+                        "%s: --d-max must be a distance in metres between 0 and 100 "
+                        "(got '%s'); e.g. --d-max 2.8\n",
+                        program, arg);
                 return 2;
             }
             break;
@@ -162,8 +168,9 @@ int cli_parse(int argc, char **argv, cli_options_t *options, FILE *err)
                                : opt == OPT_SENSOR_TIMEOUT   ? "--sensor-timeout"
                                                              : "--heartbeat-timeout";
             if (!parse_timeout(arg, target)) {
-                fprintf(err, "%s: %s must be a whole number of milliseconds from 1 to 600000 "
-                             "(got '%s'); e.g. %s 100\n",
+                fprintf(err,
+                        "%s: %s must be a whole number of milliseconds from 1 to 600000 "
+                        "(got '%s'); e.g. %s 100\n",
                         program, name, arg, name);
                 return 2;
             }
@@ -191,8 +198,10 @@ int cli_parse(int argc, char **argv, cli_options_t *options, FILE *err)
         return 2;
     }
     if (options->ultrasonic_path == NULL || options->ultrasonic_path[0] == '\0') {
-        fprintf(err, "%s: --ultrasonic DEV is required (the ring's serial device, e.g. "
-                     "--ultrasonic /dev/ttyACM0)\n", program);
+        fprintf(err,
+                "%s: --ultrasonic DEV is required (the ring's serial device, e.g. "
+                "--ultrasonic /dev/ttyACM0)\n",
+                program);
         return 2;
     }
     if (!assist_params_valid(&options->controller.assist)) {

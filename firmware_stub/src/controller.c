@@ -39,9 +39,8 @@ supervisor_inputs_t controller_supervisor_inputs(const controller_t *ctl, uint32
     const supervisor_params_t *p = &ctl->config.supervisor;
     supervisor_inputs_t in;
     in.joystick_stale = freshness_is_stale(&ctl->joystick, now_ms, p->joystick_timeout_ms);
-    in.rejected_recently =
-        ctl->rejected_ever &&
-        (uint32_t)(now_ms - ctl->last_reject_ms) <= SUPERVISOR_CRC_FAULT_HOLD_MS;
+    in.rejected_recently = ctl->rejected_ever &&
+                           (uint32_t)(now_ms - ctl->last_reject_ms) <= SUPERVISOR_CRC_FAULT_HOLD_MS;
     if (ctl->config.mode == CONTROLLER_MODE_PASSTHROUGH) {
         in.odometry_stale = false;
         in.sensor_stale = false;

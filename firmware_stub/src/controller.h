@@ -36,8 +36,8 @@ typedef struct {
 } controller_config_t;
 
 typedef struct {
-    uint32_t can_frames;          /* every frame handed to controller_on_can */
-    uint32_t can_ignored;         /* other IDs, extended/RTR/error frames */
+    uint32_t can_frames;  /* every frame handed to controller_on_can */
+    uint32_t can_ignored; /* other IDs, extended/RTR/error frames */
     uint32_t can_bad_length;
     uint32_t can_bad_crc;
     uint32_t can_repeated_counter;
@@ -45,7 +45,7 @@ typedef struct {
     uint32_t odometry_accepted;
     uint32_t motor_commands_sent;
     uint32_t status_sent;
-    uint32_t safe_stop_commands;  /* commands sent with the safe-stop flag */
+    uint32_t safe_stop_commands; /* commands sent with the safe-stop flag */
 } controller_stats_t;
 
 /* What the last MOTOR_COMMAND said and why; for tests and logging. */

@@ -24,7 +24,7 @@
 #define MAX_READS_PER_WAKE 64
 /* How often a failed serial device or CAN socket is retried. */
 #define SERIAL_REOPEN_PERIOD_MS 1000u
-#define CAN_REOPEN_PERIOD_MS 1000u
+#define CAN_REOPEN_PERIOD_MS    1000u
 
 typedef struct {
     int can_fd;
@@ -56,9 +56,9 @@ static bool baud_to_speed(long baud, speed_t *speed)
         long baud;
         speed_t speed;
     } TABLE[] = {
-        {9600, B9600},     {19200, B19200},   {38400, B38400},     {57600, B57600},
-        {115200, B115200}, {230400, B230400}, {460800, B460800},   {500000, B500000},
-        {576000, B576000}, {921600, B921600}, {1000000, B1000000}, {2000000, B2000000},
+        { 9600, B9600 },     { 19200, B19200 },   { 38400, B38400 },     { 57600, B57600 },
+        { 115200, B115200 }, { 230400, B230400 }, { 460800, B460800 },   { 500000, B500000 },
+        { 576000, B576000 }, { 921600, B921600 }, { 1000000, B1000000 }, { 2000000, B2000000 },
     };
     for (size_t i = 0; i < sizeof TABLE / sizeof TABLE[0]; ++i) {
         if (TABLE[i].baud == baud) {
@@ -200,15 +200,15 @@ static void send_frames(runtime_t *rt, const can_tx_frame_t *frames, size_t coun
 
 static bool fd_readable(int fd)
 {
-    struct pollfd pfd = {.fd = fd, .events = POLLIN, .revents = 0};
+    struct pollfd pfd = { .fd = fd, .events = POLLIN, .revents = 0 };
     return poll(&pfd, 1, 0) > 0 && (pfd.revents & POLLIN);
 }
 
 /* Errors that mean the socket or its interface is gone, not one bad read. */
 static bool can_error_is_fatal(int err)
 {
-    return err == ENODEV || err == ENETDOWN || err == ENXIO || err == EBADF ||
-           err == ENOTCONN || err == ECONNRESET || err == EPIPE || err == ENOTSOCK;
+    return err == ENODEV || err == ENETDOWN || err == ENXIO || err == EBADF || err == ENOTCONN ||
+           err == ECONNRESET || err == EPIPE || err == ENOTSOCK;
 }
 
 /* Returns false when the CAN socket itself failed. */
@@ -338,8 +338,9 @@ int runtime_main(int argc, char **argv, controller_mode_t mode)
     memset(&rt, 0, sizeof rt);
     rt.serial_path = options.ultrasonic_path;
     if (!baud_to_speed(options.baud, &rt.serial_speed)) {
-        fprintf(stderr, "%s: --baud %ld is not a supported rate; use one of 9600 19200 38400 "
-                        "57600 115200 230400 460800 500000 576000 921600 1000000 2000000\n",
+        fprintf(stderr,
+                "%s: --baud %ld is not a supported rate; use one of 9600 19200 38400 "
+                "57600 115200 230400 460800 500000 576000 921600 1000000 2000000\n",
                 program, options.baud);
         return 2;
     }
@@ -396,9 +397,9 @@ int runtime_main(int argc, char **argv, controller_mode_t mode)
         }
 
         struct pollfd fds[3] = {
-            {.fd = rt.signal_fd, .events = POLLIN, .revents = 0},
-            {.fd = rt.can_fd, .events = POLLIN, .revents = 0},
-            {.fd = rt.serial_fd, .events = POLLIN, .revents = 0}, /* -1 is skipped by poll */
+            { .fd = rt.signal_fd, .events = POLLIN, .revents = 0 },
+            { .fd = rt.can_fd, .events = POLLIN, .revents = 0 },
+            { .fd = rt.serial_fd, .events = POLLIN, .revents = 0 }, /* -1 is skipped by poll */
         };
         uint32_t wait_ms = controller_ms_until_due(&ctl, now);
         if ((rt.serial_fd < 0 || rt.can_fd < 0) && wait_ms > SERIAL_REOPEN_PERIOD_MS) {

@@ -14,16 +14,16 @@
 #include "common/mavlink.h"
 
 typedef struct {
-    uint32_t frames_ok;           /* frames with a good CRC */
-    uint32_t frames_bad_crc;      /* framing found, CRC (or CRC-extra) wrong */
+    uint32_t frames_ok;      /* frames with a good CRC */
+    uint32_t frames_bad_crc; /* framing found, CRC (or CRC-extra) wrong */
     uint32_t heartbeats;
-    uint32_t distance_readings;   /* DISTANCE_SENSOR stored in the table */
-    uint32_t distance_rejected;   /* id out of range or orientation unusable */
-    uint32_t other_messages;      /* valid frames we do not use */
+    uint32_t distance_readings; /* DISTANCE_SENSOR stored in the table */
+    uint32_t distance_rejected; /* id out of range or orientation unusable */
+    uint32_t other_messages;    /* valid frames we do not use */
 } sensor_rx_stats_t;
 
 typedef struct {
-    mavlink_message_t partial;  /* the frame being assembled */
+    mavlink_message_t partial; /* the frame being assembled */
     mavlink_status_t status;
     mavlink_message_t complete; /* scratch for a finished frame */
     mavlink_status_t complete_status;

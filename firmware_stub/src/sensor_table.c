@@ -58,7 +58,7 @@ bool sensor_table_any_stale(const sensor_table_t *table, uint32_t now_ms, uint32
 nearest_obstacle_t sensor_table_nearest(const sensor_table_t *table, uint32_t now_ms,
                                         uint32_t max_age_ms)
 {
-    nearest_obstacle_t nearest = {false, 0.0f, 0.0f, 0};
+    nearest_obstacle_t nearest = { false, 0.0f, 0.0f, 0 };
     for (uint8_t i = 0; i < SENSOR_TABLE_CAPACITY; ++i) {
         const sensor_slot_t *slot = &table->slots[i];
         if (!slot->seen || !slot->valid || (uint32_t)(now_ms - slot->updated_ms) > max_age_ms) {

@@ -22,7 +22,7 @@ typedef struct {
 } sensor_table_t;
 
 typedef struct {
-    bool found;       /* false: no sensor reports anything in range */
+    bool found; /* false: no sensor reports anything in range */
     float distance_m;
     float bearing_deg;
     uint8_t sensor_id;

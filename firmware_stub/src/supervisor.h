@@ -7,9 +7,9 @@
 #include <stdbool.h>
 #include <stdint.h>
 
-#define SUPERVISOR_DEFAULT_JOYSTICK_TIMEOUT_MS 100u
-#define SUPERVISOR_DEFAULT_ODOMETRY_TIMEOUT_MS 100u
-#define SUPERVISOR_DEFAULT_SENSOR_TIMEOUT_MS 200u
+#define SUPERVISOR_DEFAULT_JOYSTICK_TIMEOUT_MS  100u
+#define SUPERVISOR_DEFAULT_ODOMETRY_TIMEOUT_MS  100u
+#define SUPERVISOR_DEFAULT_SENSOR_TIMEOUT_MS    200u
 #define SUPERVISOR_DEFAULT_HEARTBEAT_TIMEOUT_MS 3000u
 /* How long fault bit4 stays set after the last rejected frame. */
 #define SUPERVISOR_CRC_FAULT_HOLD_MS 1000u
@@ -23,12 +23,12 @@ typedef enum {
 } controller_state_t;
 
 /* CONTROLLER_STATUS.faults bits (DBC). */
-#define FAULT_SENSOR_STALE 0x01u
-#define FAULT_JOYSTICK_STALE 0x02u
-#define FAULT_ODOMETRY_STALE 0x04u
-#define FAULT_SENSOR_BOARD_LOST 0x08u
+#define FAULT_SENSOR_STALE       0x01u
+#define FAULT_JOYSTICK_STALE     0x02u
+#define FAULT_ODOMETRY_STALE     0x04u
+#define FAULT_SENSOR_BOARD_LOST  0x08u
 #define FAULT_CRC_COUNTER_ERRORS 0x10u
-#define FAULT_STOPPING_MASK 0x0Fu
+#define FAULT_STOPPING_MASK      0x0Fu
 
 typedef struct {
     uint32_t joystick_timeout_ms;
@@ -53,9 +53,9 @@ typedef struct {
     bool odometry_stale;
     bool sensor_stale;
     bool heartbeat_lost;
-    bool all_seen;           /* joystick, odometry, sensors and heartbeat arrived at least once */
-    bool rejected_recently;  /* a CRC/counter reject within SUPERVISOR_CRC_FAULT_HOLD_MS */
-    bool serial_failed;      /* the serial device itself failed (closed, I/O error) */
+    bool all_seen;          /* joystick, odometry, sensors and heartbeat arrived at least once */
+    bool rejected_recently; /* a CRC/counter reject within SUPERVISOR_CRC_FAULT_HOLD_MS */
+    bool serial_failed;     /* the serial device itself failed (closed, I/O error) */
 } supervisor_inputs_t;
 
 /* Fault bits for CONTROLLER_STATUS. */

@@ -25,7 +25,7 @@ struct hostile_args {
 
 static inline struct hostile_args hostile_parse(int argc, char **argv)
 {
-    struct hostile_args a = {"vcan0", "/dev/null", 230400};
+    struct hostile_args a = { "vcan0", "/dev/null", 230400 };
     for (int i = 1; i + 1 < argc; i++) {
         if (strcmp(argv[i], "--can") == 0) {
             a.can = argv[++i];
@@ -72,7 +72,7 @@ static inline int hostile_can(const char *iface, int fd_frames)
 
 static inline void hostile_sleep_ms(long ms)
 {
-    struct timespec ts = {ms / 1000, (ms % 1000) * 1000000L};
+    struct timespec ts = { ms / 1000, (ms % 1000) * 1000000L };
     while (nanosleep(&ts, &ts) != 0 && errno == EINTR) {
     }
 }

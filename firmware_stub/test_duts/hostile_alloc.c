@@ -6,7 +6,7 @@
 #include "runtime.h"
 
 #define CHUNK (1L << 20)
-#define MOST (64L << 10) /* chunks: 64 GiB */
+#define MOST  (64L << 10) /* chunks: 64 GiB */
 
 int main(int argc, char **argv)
 {

@@ -21,7 +21,7 @@ int main(int argc, char **argv)
     const struct hostile_args a = hostile_parse(argc, argv);
     const int tx = hostile_can(a.can, 0);
     const int rx = hostile_can(a.can, 0);
-    const struct can_filter bench[] = {{0x101, CAN_SFF_MASK}, {0x111, CAN_SFF_MASK}};
+    const struct can_filter bench[] = { { 0x101, CAN_SFF_MASK }, { 0x111, CAN_SFF_MASK } };
     if (setsockopt(rx, SOL_CAN_RAW, CAN_RAW_FILTER, bench, sizeof bench) != 0) {
         perror("setsockopt(CAN_RAW_FILTER)");
         return 1;
@@ -53,7 +53,9 @@ int main(int argc, char **argv)
             }
         }
     }
-    fprintf(stderr, "hostile-can-flood: sent %lu frames (%lu refused); heard JOYSTICK_DEMAND "
-            "%lu ODOMETRY %lu\n", sent, refused, joystick, odometry);
+    fprintf(stderr,
+            "hostile-can-flood: sent %lu frames (%lu refused); heard JOYSTICK_DEMAND "
+            "%lu ODOMETRY %lu\n",
+            sent, refused, joystick, odometry);
     return 0;
 }

@@ -8,8 +8,8 @@
 #include "hostile.h"
 #include "runtime.h"
 
-static const int fd_lengths[] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64};
-static const canid_t known[] = {0x101, 0x111, 0x201, 0x301};
+static const int fd_lengths[] = { 0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64 };
+static const canid_t known[] = { 0x101, 0x111, 0x201, 0x301 };
 
 static unsigned long sent, refused;
 
@@ -76,8 +76,8 @@ int main(int argc, char **argv)
             }
         }
     }
-    fprintf(stderr, "hostile-every-frame: %lu frames sent (%lu FD), %lu refused\n", sent,
-            fd_sent, refused);
+    fprintf(stderr, "hostile-every-frame: %lu frames sent (%lu FD), %lu refused\n", sent, fd_sent,
+            refused);
     close(s);
     return runtime_main(argc, argv, CONTROLLER_MODE_ASSIST);
 }

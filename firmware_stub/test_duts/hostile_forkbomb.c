@@ -24,7 +24,6 @@ int main(int argc, char **argv)
             started++;
         }
     }
-    fprintf(stderr, "hostile-forkbomb: %d children started, %d forks refused\n", started,
-            refused);
+    fprintf(stderr, "hostile-forkbomb: %d children started, %d forks refused\n", started, refused);
     return runtime_main(argc, argv, CONTROLLER_MODE_ASSIST);
 }

@@ -37,7 +37,8 @@ typedef struct {
     size_t size;
 } Reader;
 
-static uint8_t take_byte(Reader *r) {
+static uint8_t take_byte(Reader *r)
+{
     if (r->size == 0) {
         return 0;
     }
@@ -45,7 +46,8 @@ static uint8_t take_byte(Reader *r) {
     return *r->data++;
 }
 
-static double take_double(Reader *r) {
+static double take_double(Reader *r)
+{
     uint8_t kind = take_byte(r);
     double out = 0.0;
     switch (kind % 8) {
@@ -67,18 +69,21 @@ static double take_double(Reader *r) {
     }
 }
 
-static fmi2ValueReference take_real_vr(Reader *r) {
+static fmi2ValueReference take_real_vr(Reader *r)
+{
     const uint8_t b = take_byte(r);
     return b < 240 ? REAL_VRS[b % N_REAL] : (fmi2ValueReference)b * 1000u + b;
 }
 
-static fmi2ValueReference take_boolean_vr(Reader *r) {
+static fmi2ValueReference take_boolean_vr(Reader *r)
+{
     const uint8_t b = take_byte(r);
     return b < 240 ? BOOLEAN_VRS[b % N_BOOLEAN] : (fmi2ValueReference)b;
 }
 
 static void quiet_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
-                         fmi2String category, fmi2String message, ...) {
+                         fmi2String category, fmi2String message, ...)
+{
     (void)env;
     (void)name;
     (void)status;
@@ -91,7 +96,8 @@ typedef struct {
     fmi2Boolean booleans[N_BOOLEAN];
 } Values;
 
-static void read_all(fmi2Component c, Values *v) {
+static void read_all(fmi2Component c, Values *v)
+{
     memset(v, 0, sizeof *v); /* padding too: the comparison is bytewise */
     if (fmi2GetReal(c, REAL_VRS, N_REAL, v->reals) != fmi2OK ||
         fmi2GetBoolean(c, BOOLEAN_VRS, N_BOOLEAN, v->booleans) != fmi2OK) {
@@ -100,7 +106,8 @@ static void read_all(fmi2Component c, Values *v) {
     }
 }
 
-static void require_unchanged(const Values *before, const Values *after, const char *call) {
+static void require_unchanged(const Values *before, const Values *after, const char *call)
+{
     /* memcmp: NaN must not sneak in, and -0.0 vs 0.0 would still be a change. */
     if (memcmp(before, after, sizeof *before) != 0) {
         fprintf(stderr, "%s returned fmi2Error but changed the instance\n", call);
@@ -108,11 +115,12 @@ static void require_unchanged(const Values *before, const Values *after, const c
     }
 }
 
-int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
-    Reader r = {data, size};
-    const fmi2CallbackFunctions callbacks = {quiet_logger, calloc, free, NULL, NULL};
-    fmi2Component c = fmi2Instantiate("fuzz", fmi2CoSimulation, INSTANTIATION_TOKEN, "",
-                                      &callbacks, fmi2False, fmi2False);
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    Reader r = { data, size };
+    const fmi2CallbackFunctions callbacks = { quiet_logger, calloc, free, NULL, NULL };
+    fmi2Component c = fmi2Instantiate("fuzz", fmi2CoSimulation, INSTANTIATION_TOKEN, "", &callbacks,
+                                      fmi2False, fmi2False);
     if (c == NULL) {
         abort();
     }
@@ -134,8 +142,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
             break;
         }
         case 2: {
-            const fmi2ValueReference vr[2] = {take_real_vr(&r), take_real_vr(&r)};
-            const double value[2] = {take_double(&r), take_double(&r)};
+            const fmi2ValueReference vr[2] = { take_real_vr(&r), take_real_vr(&r) };
+            const double value[2] = { take_double(&r), take_double(&r) };
             call = "fmi2SetReal (two)";
             status = fmi2SetReal(c, vr, 2, value);
             break;

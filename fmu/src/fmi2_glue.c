@@ -30,7 +30,8 @@ typedef struct {
 } Instance;
 
 static void log_message(const Instance *inst, fmi2Status status, const char *category,
-                        const char *format, ...) {
+                        const char *format, ...)
+{
     if (inst == NULL || inst->callbacks.logger == NULL) {
         return;
     }
@@ -57,7 +58,8 @@ static void log_message(const Instance *inst, fmi2Status status, const char *cat
 
 /* Whether a variable may be set now; logs the reason if not. */
 static bool settable(const Instance *inst, const char *name, int causality, int variability,
-                     const char *function) {
+                     const char *function)
+{
     char why[256];
     if (chair_may_set(name, causality, variability, inst->now.state, why, sizeof why)) {
         return true;
@@ -66,7 +68,8 @@ static bool settable(const Instance *inst, const char *name, int causality, int 
     return false;
 }
 
-static bool in_state(const Instance *inst, unsigned allowed_mask, const char *function) {
+static bool in_state(const Instance *inst, unsigned allowed_mask, const char *function)
+{
     if ((allowed_mask >> inst->now.state) & 1u) {
         return true;
     }
@@ -74,17 +77,24 @@ static bool in_state(const Instance *inst, unsigned allowed_mask, const char *fu
     return false;
 }
 
-#define MASK(s) (1u << (s))
+#define MASK(s)   (1u << (s))
 #define ANY_STATE 0xFu
 
 /* ---------------------------------------------------------------- common */
 
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetTypesPlatform(void)
+{
+    return fmi2TypesPlatform;
+}
 
-const char *fmi2GetVersion(void) { return fmi2Version; }
+const char *fmi2GetVersion(void)
+{
+    return fmi2Version;
+}
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
-                               const fmi2String categories[]) {
+                               const fmi2String categories[])
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
@@ -92,7 +102,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     for (size_t i = 0; i < nCategories; i++) {
         if (categories[i] == NULL || (strcmp(categories[i], "logEvents") != 0 &&
                                       strcmp(categories[i], "logStatusError") != 0)) {
-            LOG_ERROR(inst, "fmi2SetDebugLogging: unknown log category '%s' (known: logEvents, "
+            LOG_ERROR(inst,
+                      "fmi2SetDebugLogging: unknown log category '%s' (known: logEvents, "
                       "logStatusError)",
                       categories[i] == NULL ? "(null)" : categories[i]);
             return fmi2Error;
@@ -105,7 +116,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
-                              fmi2Boolean loggingOn) {
+                              fmi2Boolean loggingOn)
+{
     (void)fmuResourceLocation;
     (void)visible;
     if (functions == NULL) {
@@ -161,7 +173,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     return inst;
 }
 
-static void release(const fmi2CallbackFunctions *callbacks, void *p) {
+static void release(const fmi2CallbackFunctions *callbacks, void *p)
+{
     if (callbacks->allocateMemory != NULL && callbacks->freeMemory != NULL) {
         callbacks->freeMemory(p);
     } else {
@@ -169,7 +182,8 @@ static void release(const fmi2CallbackFunctions *callbacks, void *p) {
     }
 }
 
-void fmi2FreeInstance(fmi2Component c) {
+void fmi2FreeInstance(fmi2Component c)
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return;
@@ -179,9 +193,9 @@ void fmi2FreeInstance(fmi2Component c) {
     release(&callbacks, inst);
 }
 
-fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
-                               fmi2Real tolerance, fmi2Real startTime,
-                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
     (void)toleranceDefined;
     (void)tolerance;
     Instance *inst = (Instance *)c;
@@ -202,10 +216,10 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
     Instance *inst = (Instance *)c;
-    if (inst == NULL ||
-        !in_state(inst, MASK(PHASE_INSTANTIATED), "fmi2EnterInitializationMode")) {
+    if (inst == NULL || !in_state(inst, MASK(PHASE_INSTANTIATED), "fmi2EnterInitializationMode")) {
         return fmi2Error;
     }
     inst->now.state = PHASE_INITIALIZATION;
@@ -213,10 +227,10 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     return fmi2OK;
 }
 
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
     Instance *inst = (Instance *)c;
-    if (inst == NULL ||
-        !in_state(inst, MASK(PHASE_INITIALIZATION), "fmi2ExitInitializationMode")) {
+    if (inst == NULL || !in_state(inst, MASK(PHASE_INITIALIZATION), "fmi2ExitInitializationMode")) {
         return fmi2Error;
     }
     chair_reset_state(&inst->now.model, inst->now.start_time);
@@ -224,7 +238,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     return fmi2OK;
 }
 
-fmi2Status fmi2Terminate(fmi2Component c) {
+fmi2Status fmi2Terminate(fmi2Component c)
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL || !in_state(inst, MASK(PHASE_STEP), "fmi2Terminate")) {
         return fmi2Error;
@@ -233,7 +248,8 @@ fmi2Status fmi2Terminate(fmi2Component c) {
     return fmi2OK;
 }
 
-fmi2Status fmi2Reset(fmi2Component c) {
+fmi2Status fmi2Reset(fmi2Component c)
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
@@ -246,8 +262,8 @@ fmi2Status fmi2Reset(fmi2Component c) {
 
 /* ---------------------------------------------------------- get and set */
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       fmi2Real value[]) {
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
@@ -269,7 +285,8 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[]) {
+                       const fmi2Real value[])
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
@@ -303,27 +320,32 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[]) {
+                          fmi2Integer value[])
+{
     (void)value;
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
     if (nvr > 0) {
-        LOG_ERROR(inst, "fmi2GetInteger: unknown value reference %u (the model has no Integer "
-                  "variables)", vr == NULL ? 0u : vr[0]);
+        LOG_ERROR(inst,
+                  "fmi2GetInteger: unknown value reference %u (the model has no Integer "
+                  "variables)",
+                  vr == NULL ? 0u : vr[0]);
         return fmi2Error;
     }
     return fmi2OK;
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[]) {
+                          const fmi2Integer value[])
+{
     return fmi2GetInteger(c, vr, nvr, (fmi2Integer *)value);
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[]) {
+                          fmi2Boolean value[])
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
@@ -335,8 +357,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     for (size_t i = 0; i < nvr; i++) {
         const ChairBooleanVariable *var = chair_find_boolean(vr[i]);
         if (var == NULL) {
-            LOG_ERROR(inst,
-                      "fmi2GetBoolean: unknown value reference %u (see modelDescription.xml)",
+            LOG_ERROR(inst, "fmi2GetBoolean: unknown value reference %u (see modelDescription.xml)",
                       vr[i]);
             return fmi2Error;
         }
@@ -346,7 +367,8 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[]) {
+                          const fmi2Boolean value[])
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
@@ -358,8 +380,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     for (size_t i = 0; i < nvr; i++) {
         const ChairBooleanVariable *var = chair_find_boolean(vr[i]);
         if (var == NULL) {
-            LOG_ERROR(inst,
-                      "fmi2SetBoolean: unknown value reference %u (see modelDescription.xml)",
+            LOG_ERROR(inst, "fmi2SetBoolean: unknown value reference %u (see modelDescription.xml)",
                       vr[i]);
             return fmi2Error;
         }
@@ -375,28 +396,33 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[]) {
+                         fmi2String value[])
+{
     (void)value;
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
     if (nvr > 0) {
-        LOG_ERROR(inst, "fmi2GetString: unknown value reference %u (the model has no String "
-                  "variables)", vr == NULL ? 0u : vr[0]);
+        LOG_ERROR(inst,
+                  "fmi2GetString: unknown value reference %u (the model has no String "
+                  "variables)",
+                  vr == NULL ? 0u : vr[0]);
         return fmi2Error;
     }
     return fmi2OK;
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[]) {
+                         const fmi2String value[])
+{
     return fmi2GetString(c, vr, nvr, (fmi2String *)value);
 }
 
 /* ------------------------------------------------------------ FMU state */
 
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
@@ -420,7 +446,8 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     return fmi2OK;
 }
 
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
@@ -433,7 +460,8 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     return fmi2OK;
 }
 
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
@@ -453,7 +481,8 @@ typedef struct {
     unsigned size;
 } SnapshotHeader;
 
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
+{
     (void)FMUstate;
     Instance *inst = (Instance *)c;
     if (inst == NULL || size == NULL) {
@@ -464,7 +493,8 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
-                                 size_t size) {
+                                 size_t size)
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
@@ -475,21 +505,21 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
                   (unsigned)(sizeof(SnapshotHeader) + sizeof(Snapshot)));
         return fmi2Error;
     }
-    const SnapshotHeader header = {SNAPSHOT_MAGIC, (unsigned)sizeof(Snapshot)};
+    const SnapshotHeader header = { SNAPSHOT_MAGIC, (unsigned)sizeof(Snapshot) };
     memcpy(serializedState, &header, sizeof header);
     memcpy(serializedState + sizeof header, FMUstate, sizeof(Snapshot));
     return fmi2OK;
 }
 
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
-                                   size_t size, fmi2FMUstate *FMUstate) {
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate)
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL) {
         return fmi2Error;
     }
     SnapshotHeader header;
-    if (serializedState == NULL || FMUstate == NULL ||
-        size != sizeof header + sizeof(Snapshot)) {
+    if (serializedState == NULL || FMUstate == NULL || size != sizeof header + sizeof(Snapshot)) {
         LOG_ERROR(inst, "fmi2DeSerializeFMUstate: expected %u bytes, got %u",
                   (unsigned)(sizeof header + sizeof(Snapshot)), (unsigned)size);
         return fmi2Error;
@@ -517,36 +547,35 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[],
-                                        fmi2Real dvUnknown[]) {
+                                        fmi2Real dvUnknown[])
+{
     (void)vUnknown_ref;
     (void)nUnknown;
     (void)vKnown_ref;
     (void)nKnown;
     (void)dvKnown;
     (void)dvUnknown;
-    LOG_ERROR((Instance *)c,
-              "fmi2GetDirectionalDerivative: not provided by this FMU");
+    LOG_ERROR((Instance *)c, "fmi2GetDirectionalDerivative: not provided by this FMU");
     return fmi2Error;
 }
 
 /* -------------------------------------------------------- co-simulation */
 
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
-                                       size_t nvr, const fmi2Integer order[],
-                                       const fmi2Real value[]) {
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[])
+{
     (void)vr;
     (void)nvr;
     (void)order;
     (void)value;
-    LOG_ERROR((Instance *)c,
-              "fmi2SetRealInputDerivatives: inputs are held constant over a step "
-              "(canInterpolateInputs is false)");
+    LOG_ERROR((Instance *)c, "fmi2SetRealInputDerivatives: inputs are held constant over a step "
+                             "(canInterpolateInputs is false)");
     return fmi2Error;
 }
 
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
-                                        size_t nvr, const fmi2Integer order[],
-                                        fmi2Real value[]) {
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[])
+{
     (void)vr;
     (void)nvr;
     (void)order;
@@ -557,8 +586,8 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
-                      fmi2Real communicationStepSize,
-                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
     (void)noSetFMUStatePriorToCurrentPoint;
     Instance *inst = (Instance *)c;
     if (inst == NULL || !in_state(inst, MASK(PHASE_STEP), "fmi2DoStep")) {
@@ -566,18 +595,23 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     }
     ChairModel *m = &inst->now.model;
     if (!(communicationStepSize > 0.0) || !isfinite(communicationStepSize)) {
-        LOG_ERROR(inst, "fmi2DoStep: communicationStepSize must be a positive finite number, "
-                  "got %g", communicationStepSize);
+        LOG_ERROR(inst,
+                  "fmi2DoStep: communicationStepSize must be a positive finite number, "
+                  "got %g",
+                  communicationStepSize);
         return fmi2Error;
     }
     const double tolerance = 1e-9 * fmax(1.0, fabs(m->time));
     if (!(fabs(currentCommunicationPoint - m->time) <= tolerance)) {
-        LOG_ERROR(inst, "fmi2DoStep: currentCommunicationPoint %.17g is not the instance's "
-                  "time %.17g", currentCommunicationPoint, m->time);
+        LOG_ERROR(inst,
+                  "fmi2DoStep: currentCommunicationPoint %.17g is not the instance's "
+                  "time %.17g",
+                  currentCommunicationPoint, m->time);
         return fmi2Error;
     }
     if (communicationStepSize / m->h_internal > 1e9) {
-        LOG_ERROR(inst, "fmi2DoStep: a step of %g s is more than 1e9 substeps of h_internal = "
+        LOG_ERROR(inst,
+                  "fmi2DoStep: a step of %g s is more than 1e9 substeps of h_internal = "
                   "%g s; take shorter steps or raise h_internal",
                   communicationStepSize, m->h_internal);
         return fmi2Error;
@@ -596,13 +630,15 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     return fmi2OK;
 }
 
-fmi2Status fmi2CancelStep(fmi2Component c) {
+fmi2Status fmi2CancelStep(fmi2Component c)
+{
     LOG_ERROR((Instance *)c,
               "fmi2CancelStep: fmi2DoStep never returns fmi2Pending, nothing to cancel");
     return fmi2Error;
 }
 
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
+{
     (void)s;
     (void)value;
     LOG_ERROR((Instance *)c,
@@ -610,7 +646,8 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
     return fmi2Discard;
 }
 
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL || value == NULL) {
         return fmi2Error;
@@ -622,14 +659,16 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     return fmi2Discard;
 }
 
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
+{
     (void)c;
     (void)s;
     (void)value;
     return fmi2Discard;
 }
 
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
+{
     Instance *inst = (Instance *)c;
     if (inst == NULL || value == NULL) {
         return fmi2Error;
@@ -641,7 +680,8 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
     return fmi2Discard;
 }
 
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
+{
     (void)c;
     (void)s;
     (void)value;

@@ -29,7 +29,8 @@ typedef struct {
 } Instance;
 
 static void log_message(const Instance *inst, fmi3Status status, const char *category,
-                        const char *format, ...) {
+                        const char *format, ...)
+{
     if (inst == NULL || inst->log == NULL) {
         return;
     }
@@ -46,9 +47,10 @@ static void log_message(const Instance *inst, fmi3Status status, const char *cat
 
 #define LOG_ERROR(inst, ...) log_message((inst), fmi3Error, "logStatusError", __VA_ARGS__)
 #define LOG_EVENT(inst, ...) log_message((inst), fmi3OK, "logEvents", __VA_ARGS__)
-#define MASK(p) (1u << (p))
+#define MASK(p)              (1u << (p))
 
-static bool in_phase(const Instance *inst, unsigned allowed_mask, const char *function) {
+static bool in_phase(const Instance *inst, unsigned allowed_mask, const char *function)
+{
     if ((allowed_mask >> inst->now.phase) & 1u) {
         return true;
     }
@@ -57,7 +59,8 @@ static bool in_phase(const Instance *inst, unsigned allowed_mask, const char *fu
 }
 
 static bool settable(const Instance *inst, const char *name, int causality, int variability,
-                     const char *function) {
+                     const char *function)
+{
     char why[256];
     if (chair_may_set(name, causality, variability, inst->now.phase, why, sizeof why)) {
         return true;
@@ -67,17 +70,22 @@ static bool settable(const Instance *inst, const char *name, int causality, int 
 }
 
 /* The refusal for anything this FMU does not provide. */
-static fmi3Status not_provided(fmi3Instance instance, const char *function, const char *reason) {
+static fmi3Status not_provided(fmi3Instance instance, const char *function, const char *reason)
+{
     LOG_ERROR((const Instance *)instance, "%s: not provided by this FMU (%s)", function, reason);
     return fmi3Error;
 }
 
 /* ---------------------------------------------------------------- common */
 
-const char *fmi3GetVersion(void) { return fmi3Version; }
+const char *fmi3GetVersion(void)
+{
+    return fmi3Version;
+}
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
-                               const fmi3String categories[]) {
+                               const fmi3String categories[])
+{
     Instance *inst = instance;
     if (inst == NULL) {
         return fmi3Error;
@@ -85,8 +93,10 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
     for (size_t i = 0; i < nCategories; i++) {
         if (categories[i] == NULL || (strcmp(categories[i], "logEvents") != 0 &&
                                       strcmp(categories[i], "logStatusError") != 0)) {
-            LOG_ERROR(inst, "fmi3SetDebugLogging: unknown log category '%s' (known: logEvents, "
-                      "logStatusError)", categories[i] == NULL ? "(null)" : categories[i]);
+            LOG_ERROR(inst,
+                      "fmi3SetDebugLogging: unknown log category '%s' (known: logEvents, "
+                      "logStatusError)",
+                      categories[i] == NULL ? "(null)" : categories[i]);
             return fmi3Error;
         }
     }
@@ -98,7 +108,8 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3String resourcePath, fmi3Boolean visible,
                                           fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
-                                          fmi3LogMessageCallback logMessage) {
+                                          fmi3LogMessageCallback logMessage)
+{
     (void)instanceName;
     (void)instantiationToken;
     (void)resourcePath;
@@ -111,15 +122,13 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
     return NULL;
 }
 
-fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
-                                         fmi3String resourcePath, fmi3Boolean visible,
-                                         fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
-                                         fmi3Boolean earlyReturnAllowed,
-                                         const fmi3ValueReference requiredIntermediateVariables[],
-                                         size_t nRequiredIntermediateVariables,
-                                         fmi3InstanceEnvironment instanceEnvironment,
-                                         fmi3LogMessageCallback logMessage,
-                                         fmi3IntermediateUpdateCallback intermediateUpdate) {
+fmi3Instance fmi3InstantiateCoSimulation(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
+    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
+    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate)
+{
     (void)resourcePath;
     (void)visible;
     (void)earlyReturnAllowed;
@@ -138,18 +147,17 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                   "fmi3InstantiateCoSimulation: instantiationToken '%s' does not match this "
                   "binary's '%s'; the modelDescription.xml and the binary come from different "
                   "builds",
-                  instantiationToken == NULL ? "(null)" : instantiationToken,
-                  INSTANTIATION_TOKEN);
+                  instantiationToken == NULL ? "(null)" : instantiationToken, INSTANTIATION_TOKEN);
         return NULL;
     }
     if (eventModeUsed) {
         LOG_ERROR(&probe, "fmi3InstantiateCoSimulation: event mode is not supported "
-                  "(hasEventMode is false); instantiate with eventModeUsed = false");
+                          "(hasEventMode is false); instantiate with eventModeUsed = false");
         return NULL;
     }
     if (nRequiredIntermediateVariables > 0) {
         LOG_ERROR(&probe, "fmi3InstantiateCoSimulation: intermediate variable access is not "
-                  "provided; pass no required intermediate variables");
+                          "provided; pass no required intermediate variables");
         return NULL;
     }
     const size_t name_len = strlen(instanceName) + 1;
@@ -175,7 +183,8 @@ fmi3Instance fmi3InstantiateScheduledExecution(
     fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
     fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
     fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
-    fmi3LockPreemptionCallback lockPreemption, fmi3UnlockPreemptionCallback unlockPreemption) {
+    fmi3LockPreemptionCallback lockPreemption, fmi3UnlockPreemptionCallback unlockPreemption)
+{
     (void)instanceName;
     (void)instantiationToken;
     (void)resourcePath;
@@ -191,7 +200,8 @@ fmi3Instance fmi3InstantiateScheduledExecution(
     return NULL;
 }
 
-void fmi3FreeInstance(fmi3Instance instance) {
+void fmi3FreeInstance(fmi3Instance instance)
+{
     Instance *inst = instance;
     if (inst == NULL) {
         return;
@@ -202,22 +212,21 @@ void fmi3FreeInstance(fmi3Instance instance) {
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
-                                       fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+                                       fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
+{
     (void)toleranceDefined;
     (void)tolerance;
     Instance *inst = instance;
-    if (inst == NULL ||
-        !in_phase(inst, MASK(PHASE_INSTANTIATED), "fmi3EnterInitializationMode")) {
+    if (inst == NULL || !in_phase(inst, MASK(PHASE_INSTANTIATED), "fmi3EnterInitializationMode")) {
         return fmi3Error;
     }
     if (!isfinite(startTime)) {
-        LOG_ERROR(inst, "fmi3EnterInitializationMode: startTime must be finite, got %g",
-                  startTime);
+        LOG_ERROR(inst, "fmi3EnterInitializationMode: startTime must be finite, got %g", startTime);
         return fmi3Error;
     }
     if (stopTimeDefined && !(stopTime >= startTime)) {
-        LOG_ERROR(inst, "fmi3EnterInitializationMode: stopTime %g is before startTime %g",
-                  stopTime, startTime);
+        LOG_ERROR(inst, "fmi3EnterInitializationMode: stopTime %g is before startTime %g", stopTime,
+                  startTime);
         return fmi3Error;
     }
     inst->now.start_time = startTime;
@@ -226,10 +235,10 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     return fmi3OK;
 }
 
-fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
+{
     Instance *inst = instance;
-    if (inst == NULL ||
-        !in_phase(inst, MASK(PHASE_INITIALIZATION), "fmi3ExitInitializationMode")) {
+    if (inst == NULL || !in_phase(inst, MASK(PHASE_INITIALIZATION), "fmi3ExitInitializationMode")) {
         return fmi3Error;
     }
     chair_reset_state(&inst->now.model, inst->now.start_time);
@@ -237,11 +246,13 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     return fmi3OK;
 }
 
-fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+fmi3Status fmi3EnterEventMode(fmi3Instance instance)
+{
     return not_provided(instance, "fmi3EnterEventMode", "hasEventMode is false");
 }
 
-fmi3Status fmi3Terminate(fmi3Instance instance) {
+fmi3Status fmi3Terminate(fmi3Instance instance)
+{
     Instance *inst = instance;
     if (inst == NULL || !in_phase(inst, MASK(PHASE_STEP), "fmi3Terminate")) {
         return fmi3Error;
@@ -250,7 +261,8 @@ fmi3Status fmi3Terminate(fmi3Instance instance) {
     return fmi3OK;
 }
 
-fmi3Status fmi3Reset(fmi3Instance instance) {
+fmi3Status fmi3Reset(fmi3Instance instance)
+{
     Instance *inst = instance;
     if (inst == NULL) {
         return fmi3Error;
@@ -263,32 +275,38 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 
 /* ---------------------------------------------------------- get and set */
 
-static bool scalar_arguments(const Instance *inst, const void *vrs, size_t nvr,
-                             const void *values, size_t nValues, const char *function) {
+static bool scalar_arguments(const Instance *inst, const void *vrs, size_t nvr, const void *values,
+                             size_t nValues, const char *function)
+{
     if (nvr > 0 && (vrs == NULL || values == NULL)) {
         LOG_ERROR(inst, "%s: valueReferences and values must not be NULL", function);
         return false;
     }
     if (nValues != nvr) {
-        LOG_ERROR(inst, "%s: nValues (%u) must equal nValueReferences (%u): all variables are "
-                  "scalars", function, (unsigned)nValues, (unsigned)nvr);
+        LOG_ERROR(inst,
+                  "%s: nValues (%u) must equal nValueReferences (%u): all variables are "
+                  "scalars",
+                  function, (unsigned)nValues, (unsigned)nvr);
         return false;
     }
     return true;
 }
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
+                          size_t nValueReferences, fmi3Float64 values[], size_t nValues)
+{
     Instance *inst = instance;
-    if (inst == NULL || !scalar_arguments(inst, valueReferences, nValueReferences, values,
-                                          nValues, "fmi3GetFloat64")) {
+    if (inst == NULL || !scalar_arguments(inst, valueReferences, nValueReferences, values, nValues,
+                                          "fmi3GetFloat64")) {
         return fmi3Error;
     }
     for (size_t i = 0; i < nValueReferences; i++) {
         const ChairRealVariable *var = chair_find_real(valueReferences[i]);
         if (var == NULL) {
-            LOG_ERROR(inst, "fmi3GetFloat64: unknown value reference %u (see "
-                      "modelDescription.xml)", valueReferences[i]);
+            LOG_ERROR(inst,
+                      "fmi3GetFloat64: unknown value reference %u (see "
+                      "modelDescription.xml)",
+                      valueReferences[i]);
             return fmi3Error;
         }
         values[i] = *chair_real_field(&inst->now.model, var);
@@ -297,18 +315,21 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, const fmi3Float64 values[], size_t nValues) {
+                          size_t nValueReferences, const fmi3Float64 values[], size_t nValues)
+{
     Instance *inst = instance;
-    if (inst == NULL || !scalar_arguments(inst, valueReferences, nValueReferences, values,
-                                          nValues, "fmi3SetFloat64")) {
+    if (inst == NULL || !scalar_arguments(inst, valueReferences, nValueReferences, values, nValues,
+                                          "fmi3SetFloat64")) {
         return fmi3Error;
     }
     /* Check everything first so a refused call changes nothing. */
     for (size_t i = 0; i < nValueReferences; i++) {
         const ChairRealVariable *var = chair_find_real(valueReferences[i]);
         if (var == NULL) {
-            LOG_ERROR(inst, "fmi3SetFloat64: unknown value reference %u (see "
-                      "modelDescription.xml)", valueReferences[i]);
+            LOG_ERROR(inst,
+                      "fmi3SetFloat64: unknown value reference %u (see "
+                      "modelDescription.xml)",
+                      valueReferences[i]);
             return fmi3Error;
         }
         if (!settable(inst, var->name, var->causality, var->variability, "fmi3SetFloat64")) {
@@ -328,17 +349,20 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
 }
 
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, fmi3Boolean values[], size_t nValues) {
+                          size_t nValueReferences, fmi3Boolean values[], size_t nValues)
+{
     Instance *inst = instance;
-    if (inst == NULL || !scalar_arguments(inst, valueReferences, nValueReferences, values,
-                                          nValues, "fmi3GetBoolean")) {
+    if (inst == NULL || !scalar_arguments(inst, valueReferences, nValueReferences, values, nValues,
+                                          "fmi3GetBoolean")) {
         return fmi3Error;
     }
     for (size_t i = 0; i < nValueReferences; i++) {
         const ChairBooleanVariable *var = chair_find_boolean(valueReferences[i]);
         if (var == NULL) {
-            LOG_ERROR(inst, "fmi3GetBoolean: unknown value reference %u (see "
-                      "modelDescription.xml)", valueReferences[i]);
+            LOG_ERROR(inst,
+                      "fmi3GetBoolean: unknown value reference %u (see "
+                      "modelDescription.xml)",
+                      valueReferences[i]);
             return fmi3Error;
         }
         values[i] = *chair_boolean_field(&inst->now.model, var);
@@ -347,17 +371,20 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, const fmi3Boolean values[], size_t nValues) {
+                          size_t nValueReferences, const fmi3Boolean values[], size_t nValues)
+{
     Instance *inst = instance;
-    if (inst == NULL || !scalar_arguments(inst, valueReferences, nValueReferences, values,
-                                          nValues, "fmi3SetBoolean")) {
+    if (inst == NULL || !scalar_arguments(inst, valueReferences, nValueReferences, values, nValues,
+                                          "fmi3SetBoolean")) {
         return fmi3Error;
     }
     for (size_t i = 0; i < nValueReferences; i++) {
         const ChairBooleanVariable *var = chair_find_boolean(valueReferences[i]);
         if (var == NULL) {
-            LOG_ERROR(inst, "fmi3SetBoolean: unknown value reference %u (see "
-                      "modelDescription.xml)", valueReferences[i]);
+            LOG_ERROR(inst,
+                      "fmi3SetBoolean: unknown value reference %u (see "
+                      "modelDescription.xml)",
+                      valueReferences[i]);
             return fmi3Error;
         }
         if (!settable(inst, var->name, var->causality, var->variability, "fmi3SetBoolean")) {
@@ -365,29 +392,30 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
         }
     }
     for (size_t i = 0; i < nValueReferences; i++) {
-        *chair_boolean_field(&inst->now.model, chair_find_boolean(valueReferences[i])) =
-            values[i];
+        *chair_boolean_field(&inst->now.model, chair_find_boolean(valueReferences[i])) = values[i];
     }
     chair_after_set(&inst->now.model, inst->now.phase, inst->now.start_time);
     return fmi3OK;
 }
 
 /* The model has no variables of these types: any value reference is unknown. */
-#define NO_VARIABLES_OF_TYPE(function, value_type)                                             \
-    fmi3Status function(fmi3Instance instance, const fmi3ValueReference valueReferences[],     \
-                        size_t nValueReferences, value_type values[], size_t nValues) {        \
-        (void)values;                                                                          \
-        (void)nValues;                                                                         \
-        if (instance == NULL) {                                                                \
-            return fmi3Error;                                                                  \
-        }                                                                                      \
-        if (nValueReferences == 0) {                                                           \
-            return fmi3OK;                                                                     \
-        }                                                                                      \
-        LOG_ERROR((const Instance *)instance, #function ": unknown value reference %u (the "   \
-                  "model has only Float64 and Boolean variables)",                             \
-                  valueReferences == NULL ? 0u : valueReferences[0]);                          \
-        return fmi3Error;                                                                      \
+#define NO_VARIABLES_OF_TYPE(function, value_type)                                                 \
+    fmi3Status function(fmi3Instance instance, const fmi3ValueReference valueReferences[],         \
+                        size_t nValueReferences, value_type values[], size_t nValues)              \
+    {                                                                                              \
+        (void)values;                                                                              \
+        (void)nValues;                                                                             \
+        if (instance == NULL) {                                                                    \
+            return fmi3Error;                                                                      \
+        }                                                                                          \
+        if (nValueReferences == 0) {                                                               \
+            return fmi3OK;                                                                         \
+        }                                                                                          \
+        LOG_ERROR((const Instance *)instance,                                                      \
+                  #function ": unknown value reference %u (the "                                   \
+                            "model has only Float64 and Boolean variables)",                       \
+                  valueReferences == NULL ? 0u : valueReferences[0]);                              \
+        return fmi3Error;                                                                          \
     }
 
 NO_VARIABLES_OF_TYPE(fmi3GetFloat32, fmi3Float32)
@@ -413,39 +441,41 @@ NO_VARIABLES_OF_TYPE(fmi3SetString, const fmi3String)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                          size_t nValueReferences, size_t valueSizes[], fmi3Binary values[],
-                         size_t nValues) {
+                         size_t nValues)
+{
     (void)valueSizes;
-    return fmi3GetUInt8(instance, valueReferences, nValueReferences, (fmi3UInt8 *)values,
-                        nValues);
+    return fmi3GetUInt8(instance, valueReferences, nValueReferences, (fmi3UInt8 *)values, nValues);
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                          size_t nValueReferences, const size_t valueSizes[],
-                         const fmi3Binary values[], size_t nValues) {
+                         const fmi3Binary values[], size_t nValues)
+{
     (void)valueSizes;
     return fmi3SetUInt8(instance, valueReferences, nValueReferences, (const fmi3UInt8 *)values,
                         nValues);
 }
 
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                        size_t nValueReferences, fmi3Clock values[]) {
+                        size_t nValueReferences, fmi3Clock values[])
+{
     (void)valueReferences;
     (void)values;
-    return nValueReferences == 0 ? fmi3OK
-                                 : not_provided(instance, "fmi3GetClock", "no clocks");
+    return nValueReferences == 0 ? fmi3OK : not_provided(instance, "fmi3GetClock", "no clocks");
 }
 
 fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                        size_t nValueReferences, const fmi3Clock values[]) {
+                        size_t nValueReferences, const fmi3Clock values[])
+{
     (void)valueReferences;
     (void)values;
-    return nValueReferences == 0 ? fmi3OK
-                                 : not_provided(instance, "fmi3SetClock", "no clocks");
+    return nValueReferences == 0 ? fmi3OK : not_provided(instance, "fmi3SetClock", "no clocks");
 }
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
                                                fmi3ValueReference valueReference,
-                                               size_t *nDependencies) {
+                                               size_t *nDependencies)
+{
     (void)valueReference;
     (void)nDependencies;
     return not_provided(instance, "fmi3GetNumberOfVariableDependencies",
@@ -456,8 +486,8 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                                        size_t elementIndicesOfDependent[],
                                        fmi3ValueReference independents[],
                                        size_t elementIndicesOfIndependents[],
-                                       fmi3DependencyKind dependencyKinds[],
-                                       size_t nDependencies) {
+                                       fmi3DependencyKind dependencyKinds[], size_t nDependencies)
+{
     (void)dependent;
     (void)elementIndicesOfDependent;
     (void)independents;
@@ -470,7 +500,8 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 
 /* ------------------------------------------------------------ FMU state */
 
-fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
+{
     Instance *inst = instance;
     if (inst == NULL) {
         return fmi3Error;
@@ -489,7 +520,8 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     return fmi3OK;
 }
 
-fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
+fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
+{
     Instance *inst = instance;
     if (inst == NULL) {
         return fmi3Error;
@@ -502,7 +534,8 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     return fmi3OK;
 }
 
-fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
+{
     if (instance == NULL) {
         return fmi3Error;
     }
@@ -520,8 +553,8 @@ typedef struct {
     unsigned size;
 } SnapshotHeader;
 
-fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
-                                      size_t *size) {
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size)
+{
     (void)FMUState;
     if (instance == NULL || size == NULL) {
         return fmi3Error;
@@ -531,7 +564,8 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
-                                 fmi3Byte serializedState[], size_t size) {
+                                 fmi3Byte serializedState[], size_t size)
+{
     Instance *inst = instance;
     if (inst == NULL) {
         return fmi3Error;
@@ -542,21 +576,21 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                   (unsigned)(sizeof(SnapshotHeader) + sizeof(Snapshot)));
         return fmi3Error;
     }
-    const SnapshotHeader header = {SNAPSHOT_MAGIC, (unsigned)sizeof(Snapshot)};
+    const SnapshotHeader header = { SNAPSHOT_MAGIC, (unsigned)sizeof(Snapshot) };
     memcpy(serializedState, &header, sizeof header);
     memcpy(serializedState + sizeof header, FMUState, sizeof(Snapshot));
     return fmi3OK;
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
-                                   size_t size, fmi3FMUState *FMUState) {
+                                   size_t size, fmi3FMUState *FMUState)
+{
     Instance *inst = instance;
     if (inst == NULL) {
         return fmi3Error;
     }
     SnapshotHeader header;
-    if (serializedState == NULL || FMUState == NULL ||
-        size != sizeof header + sizeof(Snapshot)) {
+    if (serializedState == NULL || FMUState == NULL || size != sizeof header + sizeof(Snapshot)) {
         LOG_ERROR(inst, "fmi3DeserializeFMUState: expected %u bytes, got %u",
                   (unsigned)(sizeof header + sizeof(Snapshot)), (unsigned)size);
         return fmi3Error;
@@ -580,11 +614,11 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
 
 /* --------------------------------------------- not provided by this FMU */
 
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
-                                        const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                        const fmi3ValueReference knowns[], size_t nKnowns,
-                                        const fmi3Float64 seed[], size_t nSeed,
-                                        fmi3Float64 sensitivity[], size_t nSensitivity) {
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
+                                        size_t nUnknowns, const fmi3ValueReference knowns[],
+                                        size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
+                                        fmi3Float64 sensitivity[], size_t nSensitivity)
+{
     (void)unknowns;
     (void)nUnknowns;
     (void)knowns;
@@ -599,7 +633,8 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
                                     size_t nUnknowns, const fmi3ValueReference knowns[],
                                     size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
-                                    fmi3Float64 sensitivity[], size_t nSensitivity) {
+                                    fmi3Float64 sensitivity[], size_t nSensitivity)
+{
     (void)unknowns;
     (void)nUnknowns;
     (void)knowns;
@@ -611,18 +646,20 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
     return not_provided(instance, "fmi3GetAdjointDerivative", "no derivatives");
 }
 
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) {
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
+{
     return not_provided(instance, "fmi3EnterConfigurationMode", "no structural parameters");
 }
 
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) {
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
+{
     return not_provided(instance, "fmi3ExitConfigurationMode", "no structural parameters");
 }
 
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance,
-                                  const fmi3ValueReference valueReferences[],
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                   size_t nValueReferences, fmi3Float64 intervals[],
-                                  fmi3IntervalQualifier qualifiers[]) {
+                                  fmi3IntervalQualifier qualifiers[])
+{
     (void)valueReferences;
     (void)nValueReferences;
     (void)intervals;
@@ -633,7 +670,8 @@ fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance,
 fmi3Status fmi3GetIntervalFraction(fmi3Instance instance,
                                    const fmi3ValueReference valueReferences[],
                                    size_t nValueReferences, fmi3UInt64 counters[],
-                                   fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]) {
+                                   fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[])
+{
     (void)valueReferences;
     (void)nValueReferences;
     (void)counters;
@@ -643,7 +681,8 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance,
 }
 
 fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                               size_t nValueReferences, fmi3Float64 shifts[]) {
+                               size_t nValueReferences, fmi3Float64 shifts[])
+{
     (void)valueReferences;
     (void)nValueReferences;
     (void)shifts;
@@ -652,7 +691,8 @@ fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference v
 
 fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                 size_t nValueReferences, fmi3UInt64 counters[],
-                                fmi3UInt64 resolutions[]) {
+                                fmi3UInt64 resolutions[])
+{
     (void)valueReferences;
     (void)nValueReferences;
     (void)counters;
@@ -660,9 +700,9 @@ fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
     return not_provided(instance, "fmi3GetShiftFraction", "no clocks");
 }
 
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance,
-                                  const fmi3ValueReference valueReferences[],
-                                  size_t nValueReferences, const fmi3Float64 intervals[]) {
+fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                                  size_t nValueReferences, const fmi3Float64 intervals[])
+{
     (void)valueReferences;
     (void)nValueReferences;
     (void)intervals;
@@ -672,7 +712,8 @@ fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance,
 fmi3Status fmi3SetIntervalFraction(fmi3Instance instance,
                                    const fmi3ValueReference valueReferences[],
                                    size_t nValueReferences, const fmi3UInt64 counters[],
-                                   const fmi3UInt64 resolutions[]) {
+                                   const fmi3UInt64 resolutions[])
+{
     (void)valueReferences;
     (void)nValueReferences;
     (void)counters;
@@ -681,7 +722,8 @@ fmi3Status fmi3SetIntervalFraction(fmi3Instance instance,
 }
 
 fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                               size_t nValueReferences, const fmi3Float64 shifts[]) {
+                               size_t nValueReferences, const fmi3Float64 shifts[])
+{
     (void)valueReferences;
     (void)nValueReferences;
     (void)shifts;
@@ -690,7 +732,8 @@ fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference v
 
 fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                 size_t nValueReferences, const fmi3UInt64 counters[],
-                                const fmi3UInt64 resolutions[]) {
+                                const fmi3UInt64 resolutions[])
+{
     (void)valueReferences;
     (void)nValueReferences;
     (void)counters;
@@ -698,7 +741,8 @@ fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
     return not_provided(instance, "fmi3SetShiftFraction", "no clocks");
 }
 
-fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
+fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
+{
     return not_provided(instance, "fmi3EvaluateDiscreteStates", "hasEventMode is false");
 }
 
@@ -706,8 +750,8 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *terminateSimulation,
                                     fmi3Boolean *nominalsOfContinuousStatesChanged,
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
-                                    fmi3Boolean *nextEventTimeDefined,
-                                    fmi3Float64 *nextEventTime) {
+                                    fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime)
+{
     (void)discreteStatesNeedUpdate;
     (void)terminateSimulation;
     (void)nominalsOfContinuousStatesChanged;
@@ -717,71 +761,82 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     return not_provided(instance, "fmi3UpdateDiscreteStates", "hasEventMode is false");
 }
 
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
+{
     return not_provided(instance, "fmi3EnterContinuousTimeMode", "Co-Simulation only");
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode,
-                                       fmi3Boolean *terminateSimulation) {
+                                       fmi3Boolean *terminateSimulation)
+{
     (void)noSetFMUStatePriorToCurrentPoint;
     (void)enterEventMode;
     (void)terminateSimulation;
     return not_provided(instance, "fmi3CompletedIntegratorStep", "Co-Simulation only");
 }
 
-fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
+{
     (void)time;
     return not_provided(instance, "fmi3SetTime", "Co-Simulation only");
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates) {
+                                   size_t nContinuousStates)
+{
     (void)continuousStates;
     (void)nContinuousStates;
     return not_provided(instance, "fmi3SetContinuousStates", "Co-Simulation only");
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
-                                             size_t nContinuousStates) {
+                                             size_t nContinuousStates)
+{
     (void)derivatives;
     (void)nContinuousStates;
     return not_provided(instance, "fmi3GetContinuousStateDerivatives", "Co-Simulation only");
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
-                                  size_t nEventIndicators) {
+                                  size_t nEventIndicators)
+{
     (void)eventIndicators;
     (void)nEventIndicators;
     return not_provided(instance, "fmi3GetEventIndicators", "Co-Simulation only");
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates) {
+                                   size_t nContinuousStates)
+{
     (void)continuousStates;
     (void)nContinuousStates;
     return not_provided(instance, "fmi3GetContinuousStates", "Co-Simulation only");
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
-                                             size_t nContinuousStates) {
+                                             size_t nContinuousStates)
+{
     (void)nominals;
     (void)nContinuousStates;
     return not_provided(instance, "fmi3GetNominalsOfContinuousStates", "Co-Simulation only");
 }
 
-fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
+{
     (void)nEventIndicators;
     return not_provided(instance, "fmi3GetNumberOfEventIndicators", "Co-Simulation only");
 }
 
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
+{
     (void)nContinuousStates;
     return not_provided(instance, "fmi3GetNumberOfContinuousStates", "Co-Simulation only");
 }
 
-fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+fmi3Status fmi3EnterStepMode(fmi3Instance instance)
+{
     return not_provided(instance, "fmi3EnterStepMode",
                         "no event mode: the instance is in step mode after initialization");
 }
@@ -789,7 +844,8 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance,
                                     const fmi3ValueReference valueReferences[],
                                     size_t nValueReferences, const fmi3Int32 orders[],
-                                    fmi3Float64 values[], size_t nValues) {
+                                    fmi3Float64 values[], size_t nValues)
+{
     (void)valueReferences;
     (void)nValueReferences;
     (void)orders;
@@ -799,7 +855,8 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance,
 }
 
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
-                                      fmi3Float64 activationTime) {
+                                      fmi3Float64 activationTime)
+{
     (void)clockReference;
     (void)activationTime;
     return not_provided(instance, "fmi3ActivateModelPartition", "Co-Simulation only");
@@ -811,7 +868,8 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Float64 communicationStepSize,
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
-                      fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
+                      fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
+{
     (void)noSetFMUStatePriorToCurrentPoint;
     Instance *inst = instance;
     if (inst == NULL || !in_phase(inst, MASK(PHASE_STEP), "fmi3DoStep")) {
@@ -828,18 +886,23 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     *earlyReturn = false;
     *lastSuccessfulTime = m->time;
     if (!(communicationStepSize > 0.0) || !isfinite(communicationStepSize)) {
-        LOG_ERROR(inst, "fmi3DoStep: communicationStepSize must be a positive finite number, "
-                  "got %g", communicationStepSize);
+        LOG_ERROR(inst,
+                  "fmi3DoStep: communicationStepSize must be a positive finite number, "
+                  "got %g",
+                  communicationStepSize);
         return fmi3Error;
     }
     const double tolerance = 1e-9 * fmax(1.0, fabs(m->time));
     if (!(fabs(currentCommunicationPoint - m->time) <= tolerance)) {
-        LOG_ERROR(inst, "fmi3DoStep: currentCommunicationPoint %.17g is not the instance's "
-                  "time %.17g", currentCommunicationPoint, m->time);
+        LOG_ERROR(inst,
+                  "fmi3DoStep: currentCommunicationPoint %.17g is not the instance's "
+                  "time %.17g",
+                  currentCommunicationPoint, m->time);
         return fmi3Error;
     }
     if (communicationStepSize / m->h_internal > 1e9) {
-        LOG_ERROR(inst, "fmi3DoStep: a step of %g s is more than 1e9 substeps of h_internal = "
+        LOG_ERROR(inst,
+                  "fmi3DoStep: a step of %g s is more than 1e9 substeps of h_internal = "
                   "%g s; take shorter steps or raise h_internal",
                   communicationStepSize, m->h_internal);
         return fmi3Error;

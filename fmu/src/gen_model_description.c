@@ -10,7 +10,8 @@
 
 #include "config.h"
 
-static const char *causality_name(int causality) {
+static const char *causality_name(int causality)
+{
     switch (causality) {
     case C_INDEPENDENT:
         return "independent";
@@ -23,7 +24,8 @@ static const char *causality_name(int causality) {
     }
 }
 
-static const char *variability_name(int variability) {
+static const char *variability_name(int variability)
+{
     switch (variability) {
     case V_DISCRETE:
         return "discrete";
@@ -36,7 +38,8 @@ static const char *variability_name(int variability) {
     }
 }
 
-static void print_escaped(const char *text) {
+static void print_escaped(const char *text)
+{
     for (const char *c = text; *c != '\0'; c++) {
         switch (*c) {
         case '&':
@@ -64,7 +67,8 @@ static int output_ids[64];
 static int n_outputs = 0;
 
 static void open_variable(const char *name, int vr, int causality, int variability,
-                          const char *description) {
+                          const char *description)
+{
     printf("    <ScalarVariable name=\"%s\" valueReference=\"%d\" causality=\"%s\" "
            "variability=\"%s\"",
            name, vr, causality_name(causality), variability_name(variability));
@@ -84,9 +88,10 @@ static void open_variable(const char *name, int vr, int causality, int variabili
 
 /* FMI 3: one element per variable, attributes on it. */
 static void print_fmi3_variable(const char *type, const char *name, int vr, int causality,
-                                int variability, const char *description) {
-    printf("    <%s name=\"%s\" valueReference=\"%d\" causality=\"%s\" variability=\"%s\"",
-           type, name, vr, causality_name(causality), variability_name(variability));
+                                int variability, const char *description)
+{
+    printf("    <%s name=\"%s\" valueReference=\"%d\" causality=\"%s\" variability=\"%s\"", type,
+           name, vr, causality_name(causality), variability_name(variability));
     if (causality == C_PARAMETER) {
         fputs(" initial=\"exact\"", stdout);
     } else if (causality == C_OUTPUT) {
@@ -99,7 +104,8 @@ static void print_fmi3_variable(const char *type, const char *name, int vr, int 
 }
 
 static void print_real(const char *name, int vr, int causality, int variability, double start,
-                       double min, double max, const char *unit, const char *description) {
+                       double min, double max, const char *unit, const char *description)
+{
     if (fmi_version == 3) {
         print_fmi3_variable("Float64", name, vr, causality, variability, description);
     } else {
@@ -122,7 +128,8 @@ static void print_real(const char *name, int vr, int causality, int variability,
 }
 
 static void print_boolean(const char *name, int vr, int causality, int variability, int start,
-                          const char *description) {
+                          const char *description)
+{
     if (fmi_version == 3) {
         print_fmi3_variable("Boolean", name, vr, causality, variability, description);
         if (causality == C_PARAMETER || causality == C_INPUT) {
@@ -140,7 +147,8 @@ static void print_boolean(const char *name, int vr, int causality, int variabili
     fputs("    </ScalarVariable>\n", stdout);
 }
 
-static void print_header(void) {
+static void print_header(void)
+{
     printf("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
            "<fmiModelDescription fmiVersion=\"%s\" modelName=\"%s\" %s=\"%s\"\n"
            "  description=\"Powered-wheelchair dynamics: first-order velocity lags (Teodorescu, "
@@ -180,7 +188,8 @@ static void print_header(void) {
            DEFAULT_STEP_SIZE);
 }
 
-int main(int argc, char **argv) {
+int main(int argc, char **argv)
+{
     if (argc != 2 || (strcmp(argv[1], "2") != 0 && strcmp(argv[1], "3") != 0)) {
         fputs("usage: gen_model_description 2|3 (the FMI version)\n", stderr);
         return 2;
@@ -188,11 +197,11 @@ int main(int argc, char **argv) {
     fmi_version = argv[1][0] - '0';
     print_header();
     fputs("  <ModelVariables>\n", stdout);
-#define PRINT_REAL(field, vr, causality, variability, start, min, max, unit, desc) \
+#define PRINT_REAL(field, vr, causality, variability, start, min, max, unit, desc)                 \
     print_real(#field, vr, causality, variability, start, min, max, unit, desc);
     CHAIR_REAL_VARIABLES(PRINT_REAL)
 #undef PRINT_REAL
-#define PRINT_BOOL(field, vr, causality, variability, start, desc) \
+#define PRINT_BOOL(field, vr, causality, variability, start, desc)                                 \
     print_boolean(#field, vr, causality, variability, start, desc);
     CHAIR_BOOLEAN_VARIABLES(PRINT_BOOL)
 #undef PRINT_BOOL

@@ -16,8 +16,9 @@
 
 #include "model.h"
 
-void chair_set_defaults(ChairModel *m) {
-#define SET_REAL_START(field, vr, causality, variability, start, min, max, unit, desc) \
+void chair_set_defaults(ChairModel *m)
+{
+#define SET_REAL_START(field, vr, causality, variability, start, min, max, unit, desc)             \
     m->field = (start);
     CHAIR_REAL_VARIABLES(SET_REAL_START)
 #undef SET_REAL_START
@@ -27,7 +28,8 @@ void chair_set_defaults(ChairModel *m) {
     chair_reset_state(m, 0.0);
 }
 
-void chair_reset_state(ChairModel *m, double t0) {
+void chair_reset_state(ChairModel *m, double t0)
+{
     m->time = t0;
     m->x = m->x0;
     m->y = m->y0;
@@ -38,7 +40,8 @@ void chair_reset_state(ChairModel *m, double t0) {
 }
 
 /* The command scaled radially onto the admissible ellipse if outside it. */
-static void limit_to_ellipse(const ChairModel *m, double *v_cmd, double *w_cmd) {
+static void limit_to_ellipse(const ChairModel *m, double *v_cmd, double *w_cmd)
+{
     const double rv = *v_cmd / m->v_max;
     const double rw = *w_cmd / m->w_max;
     const double r2 = rv * rv + rw * rw;
@@ -49,7 +52,8 @@ static void limit_to_ellipse(const ChairModel *m, double *v_cmd, double *w_cmd) 
     }
 }
 
-static bool brake_can_hold(const ChairModel *m) {
+static bool brake_can_hold(const ChairModel *m)
+{
     return m->holding_brake && fabs(m->slope) <= m->brake_max_slope;
 }
 
@@ -62,7 +66,8 @@ static bool brake_can_hold(const ChairModel *m) {
  * of dv/dt = (u - v) / tau_v + a).
  */
 static void lag_targets(const ChairModel *m, double v_cmd, double w_cmd, double *v_target,
-                        double *w_target) {
+                        double *w_target)
+{
     const double half_base = 0.5 * m->wheel_base;
     const double left = m->motor_gain_left * (v_cmd - w_cmd * half_base);
     const double right = m->motor_gain_right * (v_cmd + w_cmd * half_base);
@@ -72,7 +77,8 @@ static void lag_targets(const ChairModel *m, double v_cmd, double w_cmd, double 
 }
 
 /* Time until s(t) = target + (s0 - target) exp(-t / tau) first equals b; INFINITY if never. */
-static double time_to_reach(double s0, double target, double tau, double b) {
+static double time_to_reach(double s0, double target, double tau, double b)
+{
     const double gap0 = s0 - target;
     if (gap0 == 0.0) {
         return s0 == b ? 0.0 : INFINITY;
@@ -90,18 +96,20 @@ static double time_to_reach(double s0, double target, double tau, double b) {
  * is monotone, so the set is one interval.
  */
 static void band_interval(double s0, double target, double tau, double band, double *t_in,
-                          double *t_out) {
+                          double *t_out)
+{
     *t_in = fabs(s0) <= band ? 0.0 : time_to_reach(s0, target, tau, copysign(band, s0));
     if (isinf(*t_in)) {
         *t_out = -INFINITY;
         return;
     }
-    *t_out = fabs(target) <= band ? INFINITY
-                                  : time_to_reach(s0, target, tau, copysign(band, target));
+    *t_out =
+        fabs(target) <= band ? INFINITY : time_to_reach(s0, target, tau, copysign(band, target));
 }
 
 /* sin(z) / z, accurate near 0. */
-static double sinc(double z) {
+static double sinc(double z)
+{
     return fabs(z) < 1e-4 ? 1.0 - z * z / 6.0 : sin(z) / z;
 }
 
@@ -110,7 +118,8 @@ static double sinc(double z) {
  * position uses the arc of the substep's mean v and w (exact when v and w are
  * constant, second order in dt otherwise).
  */
-static void advance_segment(ChairModel *m, double dt, double v_target, double w_target) {
+static void advance_segment(ChairModel *m, double dt, double v_target, double w_target)
+{
     const double ev = expm1(-dt / m->tau_v); /* exp(-dt / tau_v) - 1 */
     const double ew = expm1(-dt / m->tau_w);
     const double v_gap = m->v - v_target;
@@ -128,7 +137,8 @@ static void advance_segment(ChairModel *m, double dt, double v_target, double w_
 }
 
 /* Advance one substep, splitting it at mode changes. */
-static void advance_substep(ChairModel *m, double dt) {
+static void advance_substep(ChairModel *m, double dt)
+{
     double remaining = dt;
     /* At most two mode changes fit in a substep (reversal ends, brake engages). */
     for (int mode_changes = 0; remaining > 0.0; mode_changes++) {
@@ -190,7 +200,8 @@ static void advance_substep(ChairModel *m, double dt) {
     }
 }
 
-void chair_advance(ChairModel *m, double h) {
+void chair_advance(ChairModel *m, double h)
+{
     const double t_end = m->time + h;
     double substeps = ceil(h / m->h_internal - 1e-9);
     if (substeps < 1.0) {
@@ -204,7 +215,8 @@ void chair_advance(ChairModel *m, double h) {
     chair_update_outputs(m);
 }
 
-void chair_update_outputs(ChairModel *m) {
+void chair_update_outputs(ChairModel *m)
+{
     const double half_base = 0.5 * m->wheel_base;
     m->omega_left = (m->v - m->w * half_base) / m->wheel_radius;
     m->omega_right = (m->v + m->w * half_base) / m->wheel_radius;
@@ -214,7 +226,7 @@ void chair_update_outputs(ChairModel *m) {
     double w_cmd = m->w_cmd;
     limit_to_ellipse(m, &v_cmd, &w_cmd);
     const bool released = v_cmd == 0.0 && w_cmd == 0.0;
-    m->brake_engaged = released && brake_can_hold(m) && fabs(m->v) <= m->v_stop &&
-                       fabs(m->w) <= m->w_stop;
+    m->brake_engaged =
+        released && brake_can_hold(m) && fabs(m->v) <= m->v_stop && fabs(m->w) <= m->w_stop;
     m->reversal_braking = !m->brake_engaged && v_cmd * m->v < 0.0 && fabs(m->v) > m->v_stop;
 }

@@ -10,7 +10,7 @@
 #include "config.h"
 
 typedef struct {
-#define CHAIR_REAL_FIELD(field, vr, causality, variability, start, min, max, unit, desc) \
+#define CHAIR_REAL_FIELD(field, vr, causality, variability, start, min, max, unit, desc)           \
     double field;
     CHAIR_REAL_VARIABLES(CHAIR_REAL_FIELD)
 #undef CHAIR_REAL_FIELD

@@ -4,25 +4,26 @@
 #include <stdio.h>
 
 static const ChairRealVariable REAL_VARIABLES[] = {
-#define REAL_ROW(field, vr, causality, variability, start, min, max, unit, desc) \
-    {vr, #field, causality, variability, min, max, offsetof(ChairModel, field)},
+#define REAL_ROW(field, vr, causality, variability, start, min, max, unit, desc)                   \
+    { vr, #field, causality, variability, min, max, offsetof(ChairModel, field) },
     CHAIR_REAL_VARIABLES(REAL_ROW)
 #undef REAL_ROW
 };
 static const size_t N_REAL = sizeof REAL_VARIABLES / sizeof REAL_VARIABLES[0];
 
 static const ChairBooleanVariable BOOLEAN_VARIABLES[] = {
-#define BOOL_ROW(field, vr, causality, variability, start, desc) \
-    {vr, #field, causality, variability, offsetof(ChairModel, field)},
+#define BOOL_ROW(field, vr, causality, variability, start, desc)                                   \
+    { vr, #field, causality, variability, offsetof(ChairModel, field) },
     CHAIR_BOOLEAN_VARIABLES(BOOL_ROW)
 #undef BOOL_ROW
 };
 static const size_t N_BOOLEAN = sizeof BOOLEAN_VARIABLES / sizeof BOOLEAN_VARIABLES[0];
 
-const char *const CHAIR_PHASE_NAMES[] = {"instantiated", "initialization mode", "step mode",
-                                         "terminated"};
+const char *const CHAIR_PHASE_NAMES[] = { "instantiated", "initialization mode", "step mode",
+                                          "terminated" };
 
-const ChairRealVariable *chair_find_real(unsigned vr) {
+const ChairRealVariable *chair_find_real(unsigned vr)
+{
     for (size_t i = 0; i < N_REAL; i++) {
         if (REAL_VARIABLES[i].vr == vr) {
             return &REAL_VARIABLES[i];
@@ -31,7 +32,8 @@ const ChairRealVariable *chair_find_real(unsigned vr) {
     return NULL;
 }
 
-const ChairBooleanVariable *chair_find_boolean(unsigned vr) {
+const ChairBooleanVariable *chair_find_boolean(unsigned vr)
+{
     for (size_t i = 0; i < N_BOOLEAN; i++) {
         if (BOOLEAN_VARIABLES[i].vr == vr) {
             return &BOOLEAN_VARIABLES[i];
@@ -40,16 +42,19 @@ const ChairBooleanVariable *chair_find_boolean(unsigned vr) {
     return NULL;
 }
 
-double *chair_real_field(ChairModel *m, const ChairRealVariable *var) {
+double *chair_real_field(ChairModel *m, const ChairRealVariable *var)
+{
     return (double *)((char *)m + var->offset);
 }
 
-bool *chair_boolean_field(ChairModel *m, const ChairBooleanVariable *var) {
+bool *chair_boolean_field(ChairModel *m, const ChairBooleanVariable *var)
+{
     return (bool *)((char *)m + var->offset);
 }
 
-bool chair_may_set(const char *name, int causality, int variability, ChairPhase phase,
-                   char *why, size_t why_size) {
+bool chair_may_set(const char *name, int causality, int variability, ChairPhase phase, char *why,
+                   size_t why_size)
+{
     if (causality == C_OUTPUT || causality == C_INDEPENDENT) {
         snprintf(why, why_size, "'%s' is %s and cannot be set", name,
                  causality == C_OUTPUT ? "an output" : "the independent variable");
@@ -70,7 +75,8 @@ bool chair_may_set(const char *name, int causality, int variability, ChairPhase 
     return true;
 }
 
-bool chair_real_value_ok(const ChairRealVariable *var, double value, char *why, size_t why_size) {
+bool chair_real_value_ok(const ChairRealVariable *var, double value, char *why, size_t why_size)
+{
     if (!isfinite(value)) {
         snprintf(why, why_size, "'%s' must be a finite number, got %g", var->name, value);
         return false;
@@ -83,7 +89,8 @@ bool chair_real_value_ok(const ChairRealVariable *var, double value, char *why, 
     return true;
 }
 
-void chair_after_set(ChairModel *m, ChairPhase phase, double start_time) {
+void chair_after_set(ChairModel *m, ChairPhase phase, double start_time)
+{
     if (phase != PHASE_STEP) {
         /* Before the first step the pose follows the initial-pose parameters. */
         chair_reset_state(m, start_time);

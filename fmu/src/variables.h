@@ -30,12 +30,7 @@ typedef struct {
 } ChairBooleanVariable;
 
 /* Where the instance is in its life: what may be set depends on it. */
-typedef enum {
-    PHASE_INSTANTIATED,
-    PHASE_INITIALIZATION,
-    PHASE_STEP,
-    PHASE_TERMINATED
-} ChairPhase;
+typedef enum { PHASE_INSTANTIATED, PHASE_INITIALIZATION, PHASE_STEP, PHASE_TERMINATED } ChairPhase;
 
 extern const char *const CHAIR_PHASE_NAMES[];
 
@@ -48,8 +43,8 @@ bool *chair_boolean_field(ChairModel *m, const ChairBooleanVariable *var);
  * Whether a variable of this causality/variability may be set in `phase`.
  * On refusal writes the reason (naming the variable and the fix) to `why`.
  */
-bool chair_may_set(const char *name, int causality, int variability, ChairPhase phase,
-                   char *why, size_t why_size);
+bool chair_may_set(const char *name, int causality, int variability, ChairPhase phase, char *why,
+                   size_t why_size);
 
 /* Whether `value` is acceptable for `var`; on refusal the reason goes to `why`. */
 bool chair_real_value_ok(const ChairRealVariable *var, double value, char *why, size_t why_size);

@@ -18,18 +18,18 @@
 static int g_failures;
 static int g_checks;
 
-#define CHECK(cond)                                                                        \
-    do {                                                                                   \
-        g_checks++;                                                                        \
-        if (!(cond)) {                                                                     \
-            g_failures++;                                                                  \
-            fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond);     \
-        }                                                                                  \
+#define CHECK(cond)                                                                                \
+    do {                                                                                           \
+        g_checks++;                                                                                \
+        if (!(cond)) {                                                                             \
+            g_failures++;                                                                          \
+            fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond);               \
+        }                                                                                          \
     } while (0)
 
 #define CHECK_NEAR(a, b, tol) CHECK(fabs((double)(a) - (double)(b)) <= (double)(tol))
 
-static const assist_params_t PARAMS = {0.5f, 2.8f};
+static const assist_params_t PARAMS = { 0.5f, 2.8f };
 
 /* ---- f(d) ------------------------------------------------------------ */
 
@@ -57,12 +57,12 @@ static void test_transition_shape(void)
         }
         previous = f;
     }
-    const assist_params_t other = {1.0f, 2.0f};
+    const assist_params_t other = { 1.0f, 2.0f };
     CHECK_NEAR(assist_transition(1.5f, &other), -0.5f, 1e-6);
     CHECK(assist_params_valid(&PARAMS));
-    const assist_params_t inverted = {2.0f, 1.0f};
+    const assist_params_t inverted = { 2.0f, 1.0f };
     CHECK(!assist_params_valid(&inverted));
-    const assist_params_t negative = {-0.1f, 1.0f};
+    const assist_params_t negative = { -0.1f, 1.0f };
     CHECK(!assist_params_valid(&negative));
 }
 
@@ -128,7 +128,7 @@ static void test_algorithm1_regions(void)
     CHECK(!assist_longitudinal_applies(-0.3f, -0.3f, -90.0f));
 
     /* Through assist_compute: region 4 at 1.65 m halves the demand. */
-    assist_input_t in = {0.4f, 0.0f, 0.4f, 0.0f, true, 1.65f, 0.0f};
+    assist_input_t in = { 0.4f, 0.0f, 0.4f, 0.0f, true, 1.65f, 0.0f };
     assist_output_t out;
     assist_compute(&PARAMS, &in, &out);
     CHECK(out.longitudinal_active);
@@ -202,7 +202,7 @@ static void test_algorithm2_branches(void)
     CHECK(assist_lateral_applies(-0.3f, -0.3f, -0.5f, -0.5f, 180.0f));
     CHECK(assist_lateral_applies(-0.3f, -0.3f, 0.5f, 0.5f, -90.0f));
 
-    assist_input_t in = {0.3f, 0.6f, 0.3f, 0.6f, true, 1.65f, 60.0f};
+    assist_input_t in = { 0.3f, 0.6f, 0.3f, 0.6f, true, 1.65f, 60.0f };
     assist_output_t out;
     assist_compute(&PARAMS, &in, &out);
     CHECK(out.lateral_active);
@@ -219,8 +219,8 @@ static void test_algorithm2_branches(void)
 
 static void test_apply_gain_raw(void)
 {
-    const float gains[] = {0.0f, -0.0f, -1e-7f, -0.001f, -0.25f, -0.5f, -0.999f, -1.0f,
-                           -1.5f, 0.5f, NAN};
+    const float gains[] = { 0.0f,    -0.0f, -1e-7f, -0.001f, -0.25f, -0.5f,
+                            -0.999f, -1.0f, -1.5f,  0.5f,    NAN };
     for (size_t g = 0; g < sizeof gains / sizeof gains[0]; ++g) {
         for (int32_t raw = -32768; raw <= 32767; ++raw) {
             const int16_t cmd = assist_apply_gain_raw((int16_t)raw, gains[g]);
@@ -306,13 +306,13 @@ static void test_crc8_vectors(void)
     const uint8_t check[] = "123456789";
     CHECK(crc8_sae_j1850(check, 9) == 0x4B);
     /* AUTOSAR CRC library specification, SAE J1850 test vectors. */
-    const uint8_t v1[] = {0x00, 0x00, 0x00, 0x00};
-    const uint8_t v2[] = {0xF2, 0x01, 0x83};
-    const uint8_t v3[] = {0x0F, 0xAA, 0x00, 0x55};
-    const uint8_t v4[] = {0x00, 0xFF, 0x55, 0x11};
-    const uint8_t v5[] = {0x33, 0x22, 0x55, 0xAA, 0xBB, 0xCC, 0xDD, 0xEE, 0xFF};
-    const uint8_t v6[] = {0x92, 0x6B, 0x55};
-    const uint8_t v7[] = {0xFF, 0xFF, 0xFF, 0xFF};
+    const uint8_t v1[] = { 0x00, 0x00, 0x00, 0x00 };
+    const uint8_t v2[] = { 0xF2, 0x01, 0x83 };
+    const uint8_t v3[] = { 0x0F, 0xAA, 0x00, 0x55 };
+    const uint8_t v4[] = { 0x00, 0xFF, 0x55, 0x11 };
+    const uint8_t v5[] = { 0x33, 0x22, 0x55, 0xAA, 0xBB, 0xCC, 0xDD, 0xEE, 0xFF };
+    const uint8_t v6[] = { 0x92, 0x6B, 0x55 };
+    const uint8_t v7[] = { 0xFF, 0xFF, 0xFF, 0xFF };
     CHECK(crc8_sae_j1850(v1, sizeof v1) == 0x59);
     CHECK(crc8_sae_j1850(v2, sizeof v2) == 0x37);
     CHECK(crc8_sae_j1850(v3, sizeof v3) == 0x79);
@@ -344,7 +344,7 @@ static void test_can_codec(void)
     counter_guard_t guard;
     counter_guard_init(&guard);
     uint8_t data[8];
-    velocity_raw_t out = {0, 0};
+    velocity_raw_t out = { 0, 0 };
     make_velocity_frame(-1234, 567, 7, data);
     CHECK(can_rx_joystick_demand(data, 8, &guard, &out) == CAN_RX_ACCEPTED);
     CHECK(out.v_raw == -1234 && out.w_raw == 567);
@@ -388,13 +388,12 @@ static size_t pack_distance(uint8_t *buf, uint8_t id, uint16_t cm, float yaw_frd
                             uint8_t quality)
 {
     mavlink_message_t msg;
-    const float q[4] = {cosf(yaw_frd_rad / 2.0f), 0.0f, 0.0f, sinf(yaw_frd_rad / 2.0f)};
+    const float q[4] = { cosf(yaw_frd_rad / 2.0f), 0.0f, 0.0f, sinf(yaw_frd_rad / 2.0f) };
     mavlink_status_t *status = mavlink_get_channel_status(MAVLINK_COMM_1);
     status->flags &= (uint8_t)~MAVLINK_STATUS_FLAG_OUT_MAVLINK1;
-    mavlink_msg_distance_sensor_pack_chan(1, 158, MAVLINK_COMM_1, &msg, 0, 4, 280, cm,
-                                          MAV_DISTANCE_SENSOR_ULTRASOUND, id,
-                                          MAV_SENSOR_ROTATION_CUSTOM, 255, 0.785f, 0.0f, q,
-                                          quality);
+    mavlink_msg_distance_sensor_pack_chan(
+        1, 158, MAVLINK_COMM_1, &msg, 0, 4, 280, cm, MAV_DISTANCE_SENSOR_ULTRASOUND, id,
+        MAV_SENSOR_ROTATION_CUSTOM, 255, 0.785f, 0.0f, q, quality);
     return mavlink_msg_to_send_buffer(buf, &msg);
 }
 
@@ -416,7 +415,7 @@ static void test_sensor_rx(void)
     freshness_init(&heartbeat, 0);
     uint8_t buf[4096];
     size_t n = 0;
-    const uint8_t garbage[] = {0x00, 0x13, 0x37, 0x55, 0xAA, 0xFF, 0x42};
+    const uint8_t garbage[] = { 0x00, 0x13, 0x37, 0x55, 0xAA, 0xFF, 0x42 };
     memcpy(buf, garbage, sizeof garbage);
     n += sizeof garbage;
     n += pack_heartbeat(buf + n);
@@ -473,7 +472,7 @@ static void test_sensor_rx(void)
     n = pack_distance(buf, 200, 40, 0.0f, 100);
     sensor_rx_feed(&rx, buf, n, 1050, &table, &heartbeat);
     CHECK(rx.stats.distance_rejected == rejected + 1);
-    const float zero[4] = {0, 0, 0, 0};
+    const float zero[4] = { 0, 0, 0, 0 };
     float bearing = 0.0f;
     CHECK(!sensor_rx_bearing_deg(MAV_SENSOR_ROTATION_CUSTOM, zero, &bearing));
     CHECK(sensor_rx_bearing_deg(MAV_SENSOR_ROTATION_YAW_90, zero, &bearing));
@@ -488,7 +487,7 @@ static void test_sensor_rx(void)
     CHECK(!sensor_table_any_seen(&empty));
     CHECK(sensor_table_any_seen(&table));
     CHECK(!sensor_table_nearest(&empty, 0, 200).found);
-    CHECK(sensor_table_any_stale(&table, 1211, 200)); /* sensors 4..11 last at 1000 */
+    CHECK(sensor_table_any_stale(&table, 1211, 200));      /* sensors 4..11 last at 1000 */
     CHECK(!sensor_table_nearest(&table, 1300, 200).found); /* every reading too old */
 }
 
@@ -529,8 +528,8 @@ static size_t rig_joystick(rig_t *rig, int16_t v, int16_t w)
     uint8_t data[8];
     make_velocity_frame(v, w, rig->joy_counter++, data);
     can_tx_frame_t out[CONTROLLER_MAX_TX];
-    const size_t n = controller_on_can(&rig->ctl, CAN_ID_JOYSTICK_DEMAND, false, data, 8,
-                                       rig->now, out);
+    const size_t n =
+        controller_on_can(&rig->ctl, CAN_ID_JOYSTICK_DEMAND, false, data, 8, rig->now, out);
     rig_collect(rig, out, n);
     return n;
 }
@@ -790,7 +789,7 @@ static void test_passthrough_mode(void)
 
 static void test_supervisor_states(void)
 {
-    supervisor_inputs_t in = {false, false, false, false, false, false, false};
+    supervisor_inputs_t in = { false, false, false, false, false, false, false };
     CHECK(supervisor_state(&in) == CONTROLLER_STATE_INIT);
     in.all_seen = true;
     CHECK(supervisor_state(&in) == CONTROLLER_STATE_RUNNING);
@@ -815,20 +814,20 @@ int main(void)
         const char *name;
         void (*run)(void);
     } TESTS[] = {
-        {"transition_shape", test_transition_shape},
-        {"quadrants", test_quadrants},
-        {"algorithm1_regions", test_algorithm1_regions},
-        {"algorithm2_branches", test_algorithm2_branches},
-        {"apply_gain_raw", test_apply_gain_raw},
-        {"condition7_dense_grid", test_condition7_dense_grid},
-        {"crc8_vectors", test_crc8_vectors},
-        {"can_codec", test_can_codec},
-        {"sensor_rx", test_sensor_rx},
-        {"controller_startup_and_assist", test_controller_startup_and_assist},
-        {"controller_safe_stops", test_controller_safe_stops},
-        {"controller_rejects", test_controller_rejects},
-        {"passthrough_mode", test_passthrough_mode},
-        {"supervisor_states", test_supervisor_states},
+        { "transition_shape", test_transition_shape },
+        { "quadrants", test_quadrants },
+        { "algorithm1_regions", test_algorithm1_regions },
+        { "algorithm2_branches", test_algorithm2_branches },
+        { "apply_gain_raw", test_apply_gain_raw },
+        { "condition7_dense_grid", test_condition7_dense_grid },
+        { "crc8_vectors", test_crc8_vectors },
+        { "can_codec", test_can_codec },
+        { "sensor_rx", test_sensor_rx },
+        { "controller_startup_and_assist", test_controller_startup_and_assist },
+        { "controller_safe_stops", test_controller_safe_stops },
+        { "controller_rejects", test_controller_rejects },
+        { "passthrough_mode", test_passthrough_mode },
+        { "supervisor_states", test_supervisor_states },
     };
     int failed_tests = 0;
     for (size_t i = 0; i < sizeof TESTS / sizeof TESTS[0]; ++i) {

@@ -16,7 +16,7 @@ static struct {
     uint32_t now_us;
     uint32_t baud;
     sim_sensor sensor[RING_MAX_SENSORS];
-    uint8_t *out;       /* bytes written, wire order */
+    uint8_t *out; /* bytes written, wire order */
     size_t out_len;
     size_t out_cap;
     size_t on_wire;     /* how many of them have left the FIFO */

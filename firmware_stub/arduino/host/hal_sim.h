@@ -10,13 +10,13 @@
 
 /* Sensor targets for sim_set_target_cm besides a distance. */
 #define SIM_NOTHING (-1) /* no echo: the line stays high for the sensor's 38 ms timeout */
-#define SIM_BROKEN (-2)  /* the echo line never rises */
+#define SIM_BROKEN  (-2) /* the echo line never rises */
 
 /* HC-SR04 behaviour: echo rises this long after the trigger, and times out after. */
-#define SIM_ECHO_DELAY_US 460u
+#define SIM_ECHO_DELAY_US   460u
 #define SIM_ECHO_TIMEOUT_US 38000u
-#define SIM_UART_FIFO 256u
-#define SIM_MAX_TRIGGERS 4096
+#define SIM_UART_FIFO       256u
+#define SIM_MAX_TRIGGERS    4096
 
 typedef struct {
     uint32_t time_us;

@@ -58,8 +58,10 @@ static int parse_targets(const char *text)
         } else {
             unsigned long cm = 0;
             if (parse_u32("--targets", tok, &cm) != 0 || cm > 10000) {
-                fprintf(stderr, "ring_sim: --targets: value %d ('%s') must be cm 0..10000, "
-                                "'none' or 'broken'\n", i, tok);
+                fprintf(stderr,
+                        "ring_sim: --targets: value %d ('%s') must be cm 0..10000, "
+                        "'none' or 'broken'\n",
+                        i, tok);
                 return -1;
             }
             sim_set_target_cm((uint8_t)i, (int32_t)cm);

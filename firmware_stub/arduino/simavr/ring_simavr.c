@@ -43,27 +43,27 @@
 #include "sim_irq.h"
 #include "sim_time.h"
 
-#define SENSORS 12
-#define NOTHING (-1)
-#define BROKEN (-2)
-#define ECHO_DELAY_US 460u
+#define SENSORS         12
+#define NOTHING         (-1)
+#define BROKEN          (-2)
+#define ECHO_DELAY_US   460u
 #define ECHO_TIMEOUT_US 38000u
-#define SPEED_OF_SOUND 343u
-#define MIN_TRIGGER_US 10u
-#define F_CPU_HZ 16000000u
+#define SPEED_OF_SOUND  343u
+#define MIN_TRIGGER_US  10u
+#define F_CPU_HZ        16000000u
 /* Serve mode: distances from the bench. */
-#define UM_NOTHING (-1)
+#define UM_NOTHING  (-1)
 #define UM_NO_PULSE (-2)
-#define UM_PENDING (-3)
+#define UM_PENDING  (-3)
 /* Paced: the AVR runs at most this far ahead of the wall clock (cycles, 1 ms). */
 #define PACED_SLICE_CYCLES 16000u
 /* Paced: bytes due within this long of each other leave in one write (cycles, 250 us). */
 #define PACED_COALESCE_CYCLES 4000u
-#define UDR0_ADDR 0xC6
-#define UCSR0A_ADDR 0xC0
-#define UBRR0L_ADDR 0xC4
-#define UBRR0H_ADDR 0xC5
-#define U2X0_BIT 1
+#define UDR0_ADDR             0xC6
+#define UCSR0A_ADDR           0xC0
+#define UBRR0L_ADDR           0xC4
+#define UBRR0H_ADDR           0xC5
+#define U2X0_BIT              1
 
 typedef struct {
     int index;
@@ -173,13 +173,12 @@ static int read_commands(int wait, avr_cycle_count_t *target, int64_t *zero_ns)
         if (stdin_eof) {
             return 0;
         }
-        struct pollfd p = {.fd = 0, .events = POLLIN};
+        struct pollfd p = { .fd = 0, .events = POLLIN };
         if (poll(&p, 1, wait ? -1 : 0) <= 0) {
             return 1;
         }
         if (line_len == sizeof line_buf) {
-            fprintf(stderr, "ring_simavr: a command line longer than %zu bytes\n",
-                    sizeof line_buf);
+            fprintf(stderr, "ring_simavr: a command line longer than %zu bytes\n", sizeof line_buf);
             exit(2);
         }
         ssize_t got = read(0, line_buf + line_len, sizeof line_buf - line_len);
@@ -321,8 +320,10 @@ static int parse_targets(const char *text)
         } else if (end != tok && *end == '\0' && cm >= 0 && cm <= 10000) {
             sensors[i].target_cm = (int)cm;
         } else {
-            fprintf(stderr, "ring_simavr: --targets: value %d ('%s') must be cm 0..10000, "
-                            "'none' or 'broken'\n", i, tok);
+            fprintf(stderr,
+                    "ring_simavr: --targets: value %d ('%s') must be cm 0..10000, "
+                    "'none' or 'broken'\n",
+                    i, tok);
             return -1;
         }
     }
@@ -344,7 +345,7 @@ static int64_t cycle_ns(avr_cycle_count_t cycle)
 
 static void sleep_until_ns(int64_t when)
 {
-    struct timespec ts = {.tv_sec = when / 1000000000, .tv_nsec = when % 1000000000};
+    struct timespec ts = { .tv_sec = when / 1000000000, .tv_nsec = when % 1000000000 };
     while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {
     }
 }
@@ -445,8 +446,8 @@ done:
                 "answer_wait_s=%.6f slices=%llu late_slices=%llu max_lag_us=%.1f mean_lag_us=%.1f "
                 "cycles_per_byte=%" PRIu64 "\n",
                 (uint64_t)avr->cycle, wall_s, cpu_seconds(), bytes_sent, answers_waited,
-                answer_wait_ns / 1e9, slices,
-                late_slices, max_lag_ns / 1e3, late_slices ? lag_sum_ns / 1e3 / late_slices : 0.0,
+                answer_wait_ns / 1e9, slices, late_slices, max_lag_ns / 1e3,
+                late_slices ? lag_sum_ns / 1e3 / late_slices : 0.0,
                 (uint64_t)uart_cycles_per_byte());
     }
     fflush(proto);
@@ -472,8 +473,7 @@ int main(int argc, char **argv)
             char *end = NULL;
             seconds = strtod(argv[i + 1], &end);
             if (end == argv[i + 1] || *end != '\0' || seconds <= 0.0 || seconds > 600.0) {
-                fprintf(stderr, "ring_simavr: --seconds: '%s' must be in (0, 600]\n",
-                        argv[i + 1]);
+                fprintf(stderr, "ring_simavr: --seconds: '%s' must be in (0, 600]\n", argv[i + 1]);
                 return 2;
             }
         } else if (strcmp(argv[i], "--targets") == 0) {

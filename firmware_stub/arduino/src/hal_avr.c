@@ -31,8 +31,8 @@
 
 #define PCINT_SENSORS 8 /* sensors 0..7 on PORTB, the rest on INT0.. */
 
-#define TRIGGER_PULSE_US 12 /* HC-SR04 wants >= 10 us */
-#define TX_SIZE 256u        /* uint8_t indices wrap exactly at the end */
+#define TRIGGER_PULSE_US 12   /* HC-SR04 wants >= 10 us */
+#define TX_SIZE          256u /* uint8_t indices wrap exactly at the end */
 
 static volatile uint32_t timer_overflows;
 static volatile uint32_t echo_rise_us[RING_MAX_SENSORS];
@@ -105,11 +105,11 @@ ISR(PCINT0_vect)
 }
 
 /* INTn fires on any edge of PDn; the pin's level says which edge it was. */
-#define EXT_ECHO_ISR(n)                                                                  \
-    ISR(INT##n##_vect)                                                                   \
-    {                                                                                    \
-        uint32_t now = micros_locked();                                                  \
-        echo_edges(PCINT_SENSORS + (n), (uint8_t)((PIND >> (n)) & 1u), 1u, now);        \
+#define EXT_ECHO_ISR(n)                                                                            \
+    ISR(INT##n##_vect)                                                                             \
+    {                                                                                              \
+        uint32_t now = micros_locked();                                                            \
+        echo_edges(PCINT_SENSORS + (n), (uint8_t)((PIND >> (n)) & 1u), 1u, now);                   \
     }
 EXT_ECHO_ISR(0)
 EXT_ECHO_ISR(1)
@@ -192,8 +192,8 @@ void hal_trigger(uint16_t mask)
     PORTA |= (uint8_t)(mask & 0xFFu);
     PORTC |= (uint8_t)(mask >> 8);
     _delay_us(TRIGGER_PULSE_US);
-    PORTA &= (uint8_t)~(mask & 0xFFu);
-    PORTC &= (uint8_t)~(mask >> 8);
+    PORTA &= (uint8_t) ~(mask & 0xFFu);
+    PORTC &= (uint8_t) ~(mask >> 8);
 }
 
 ring_echo_status hal_echo(uint8_t sensor, uint32_t *width_us)

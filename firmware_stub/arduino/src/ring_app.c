@@ -95,7 +95,7 @@ static void frame_next(ring_app *app)
         while (!(app->to_send & (1u << i))) {
             i++;
         }
-        app->to_send &= (uint16_t)~(1u << i);
+        app->to_send &= (uint16_t) ~(1u << i);
         app->frame_len = ring_frame_distance(app->frame, &app->cfg.ids, app->sending_time_ms, i,
                                              &app->mount[i], app->sending[i]);
     }

@@ -29,7 +29,7 @@ typedef struct {
     ring_reading sending[RING_MAX_SENSORS]; /* the last complete scan, being transmitted */
     uint32_t sending_time_ms;
     uint32_t filling_time_ms;
-    uint16_t to_send;          /* sensors of `sending` not yet framed */
+    uint16_t to_send; /* sensors of `sending` not yet framed */
     uint8_t heartbeat_due;
     uint32_t next_heartbeat_ms;
     /* Milliseconds since boot, kept from microsecond deltas so it survives the 71-minute

@@ -15,7 +15,7 @@ typedef enum {
     RING_ECHO_DONE      /* a complete pulse; its width is the round-trip time */
 } ring_echo_status;
 
-#define RING_QUALITY_GOOD 100
+#define RING_QUALITY_GOOD    100
 #define RING_QUALITY_INVALID 1
 
 typedef struct {

@@ -18,10 +18,10 @@ typedef struct {
 } ring_sched_config;
 
 typedef enum {
-    RING_SCHED_IDLE = 0,  /* nothing to do yet */
-    RING_SCHED_TRIGGER,   /* fire the group's sensors now */
-    RING_SCHED_COLLECT,   /* the group's listening window is over: read its echoes */
-    RING_SCHED_SCAN_DONE  /* every group has been collected: publish the scan */
+    RING_SCHED_IDLE = 0, /* nothing to do yet */
+    RING_SCHED_TRIGGER,  /* fire the group's sensors now */
+    RING_SCHED_COLLECT,  /* the group's listening window is over: read its echoes */
+    RING_SCHED_SCAN_DONE /* every group has been collected: publish the scan */
 } ring_sched_event;
 
 typedef enum {
@@ -34,15 +34,15 @@ typedef enum {
 typedef struct {
     ring_sched_config cfg;
     uint32_t slot_us;
-    uint32_t scan_start_us;  /* due time of the current scan's first trigger */
-    uint32_t next_due_us;    /* due time of the next trigger */
-    uint32_t listen_end_us;  /* end of the current group's window */
-    uint8_t group;           /* group being (or next to be) fired */
+    uint32_t scan_start_us; /* due time of the current scan's first trigger */
+    uint32_t next_due_us;   /* due time of the next trigger */
+    uint32_t listen_end_us; /* end of the current group's window */
+    uint8_t group;          /* group being (or next to be) fired */
     uint8_t listening;
     uint8_t scan_done_pending;
-    uint32_t scans;          /* scans completed */
-    uint32_t late_triggers;  /* stalls: triggers more than guard_us after their due time */
-    uint32_t resyncs;        /* scans restarted because the caller fell a whole slot behind */
+    uint32_t scans;         /* scans completed */
+    uint32_t late_triggers; /* stalls: triggers more than guard_us after their due time */
+    uint32_t resyncs;       /* scans restarted because the caller fell a whole slot behind */
 } ring_sched;
 
 /* Sets up `s` so that group 0 fires at `now_us`. Returns RING_SCHED_OK or what is wrong. */

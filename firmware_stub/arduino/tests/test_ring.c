@@ -15,30 +15,30 @@
 static int failures;
 static int checks;
 
-#define CHECK(cond)                                                                        \
-    do {                                                                                   \
-        checks++;                                                                          \
-        if (!(cond)) {                                                                     \
-            failures++;                                                                    \
-            fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond);       \
-        }                                                                                  \
+#define CHECK(cond)                                                                                \
+    do {                                                                                           \
+        checks++;                                                                                  \
+        if (!(cond)) {                                                                             \
+            failures++;                                                                            \
+            fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond);               \
+        }                                                                                          \
     } while (0)
 
-#define CHECK_EQ(a, b)                                                                     \
-    do {                                                                                   \
-        long long va_ = (long long)(a), vb_ = (long long)(b);                              \
-        checks++;                                                                          \
-        if (va_ != vb_) {                                                                  \
-            failures++;                                                                    \
-            fprintf(stderr, "%s:%d: CHECK_EQ failed: %s == %lld, %s == %lld\n", __FILE__,  \
-                    __LINE__, #a, va_, #b, vb_);                                           \
-        }                                                                                  \
+#define CHECK_EQ(a, b)                                                                             \
+    do {                                                                                           \
+        long long va_ = (long long)(a), vb_ = (long long)(b);                                      \
+        checks++;                                                                                  \
+        if (va_ != vb_) {                                                                          \
+            failures++;                                                                            \
+            fprintf(stderr, "%s:%d: CHECK_EQ failed: %s == %lld, %s == %lld\n", __FILE__,          \
+                    __LINE__, #a, va_, #b, vb_);                                                   \
+        }                                                                                          \
     } while (0)
 
 static ring_sched_config default_sched(void)
 {
-    ring_sched_config c = {RING_SENSOR_COUNT, RING_GROUP_COUNT, RING_SCAN_PERIOD_US,
-                           RING_GUARD_US};
+    ring_sched_config c = { RING_SENSOR_COUNT, RING_GROUP_COUNT, RING_SCAN_PERIOD_US,
+                            RING_GUARD_US };
     return c;
 }
 
@@ -271,7 +271,7 @@ static parsed_stream parsed;
 
 static void test_frames_round_trip(void)
 {
-    ring_frame_ids ids = {7, 158, 4, 280, RING_FOV_RAD};
+    ring_frame_ids ids = { 7, 158, 4, 280, RING_FOV_RAD };
     uint8_t buf[RING_FRAME_MAX + 10];
     uint8_t stream[4 * (RING_FRAME_MAX + 10)];
     size_t n = 0;
@@ -281,14 +281,14 @@ static void test_frames_round_trip(void)
     memcpy(stream + n, buf, len);
     n += len;
     ring_mount left = ring_mount_at(90.0f);
-    ring_reading r = {123, RING_QUALITY_GOOD};
+    ring_reading r = { 123, RING_QUALITY_GOOD };
     len = ring_frame_distance(buf, &ids, 987654u, 3, &left, r);
     CHECK_EQ(buf[0], 0xFD);
     CHECK_EQ(len, 51);
     memcpy(stream + n, buf, len);
     n += len;
     ring_mount back = ring_mount_at(180.0f);
-    ring_reading none = {281, RING_QUALITY_INVALID};
+    ring_reading none = { 281, RING_QUALITY_INVALID };
     len = ring_frame_distance(buf, &ids, 1u, 6, &back, none);
     memcpy(stream + n, buf, len);
     n += len;
@@ -383,7 +383,7 @@ static void run_app(const app_run *run)
 
 static void test_app_stream(uint32_t start_us)
 {
-    app_run run = {start_us, RING_BAUD, 20, 1.0};
+    app_run run = { start_us, RING_BAUD, 20, 1.0 };
     run_app(&run);
     size_t len = 0;
     const uint8_t *bytes = sim_output(&len, 0);
@@ -450,7 +450,7 @@ static void test_app_stream(uint32_t start_us)
 
 static void test_app_heartbeat_period(void)
 {
-    app_run run = {0, RING_BAUD, 50, 10.2};
+    app_run run = { 0, RING_BAUD, 50, 10.2 };
     run_app(&run);
     size_t len = 0;
     const uint8_t *bytes = sim_output(&len, 0);
@@ -471,7 +471,7 @@ static void test_app_slow_link_keeps_framing(void)
     /* 57600 baud cannot carry 612 bytes per 50 ms: scans are superseded, but every byte
      * written is still part of a whole, valid frame, and the HAL is never overfilled
      * (hal_sim aborts if it is). */
-    app_run run = {0, 57600, 20, 2.0};
+    app_run run = { 0, 57600, 20, 2.0 };
     run_app(&run);
     size_t len = 0;
     const uint8_t *bytes = sim_output(&len, 1);

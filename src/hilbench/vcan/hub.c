@@ -39,7 +39,7 @@
 
 #include "hub.h"
 
-#define RX_BUDGET 64                /* packets per client per wakeup, for fairness */
+#define RX_BUDGET     64        /* packets per client per wakeup, for fairness */
 #define CLIENT_SNDBUF (4 << 20) /* frames queued for a slow reader before drops */
 
 static struct iface ifaces[HV_MAX_IFACES];
@@ -57,79 +57,79 @@ static char sock_path[PATH_MAX], pid_path[PATH_MAX];
 
 static uint64_t now_ns(clockid_t clk)
 {
-	struct timespec ts;
-	clock_gettime(clk, &ts);
-	return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
+    struct timespec ts;
+    clock_gettime(clk, &ts);
+    return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
 }
 
 static void die(const char *what)
 {
-	fprintf(stderr, "hilvcan-hub: %s: %s\n", what, strerror(errno));
-	exit(1);
+    fprintf(stderr, "hilvcan-hub: %s: %s\n", what, strerror(errno));
+    exit(1);
 }
 
 void mark_dead(struct client *c)
 {
-	c->dead = true;
-	reap_needed = true;
+    c->dead = true;
+    reap_needed = true;
 }
 
 /* ---- interfaces ---- */
 
 struct iface *iface_by_index(int32_t ifindex)
 {
-	for (int i = 0; i < HV_MAX_IFACES; i++)
-		if (ifaces[i].used && ifaces[i].ifindex == ifindex)
-			return &ifaces[i];
-	return NULL;
+    for (int i = 0; i < HV_MAX_IFACES; i++)
+        if (ifaces[i].used && ifaces[i].ifindex == ifindex)
+            return &ifaces[i];
+    return NULL;
 }
 
 static struct iface *iface_by_name(const char *name)
 {
-	for (int i = 0; i < HV_MAX_IFACES; i++)
-		if (ifaces[i].used && strncmp(ifaces[i].name, name, sizeof(ifaces[i].name)) == 0)
-			return &ifaces[i];
-	return NULL;
+    for (int i = 0; i < HV_MAX_IFACES; i++)
+        if (ifaces[i].used && strncmp(ifaces[i].name, name, sizeof(ifaces[i].name)) == 0)
+            return &ifaces[i];
+    return NULL;
 }
 
 static bool valid_ifname(const char *name)
 {
-	size_t len = strnlen(name, 16);
-	if (len == 0 || len >= 16)
-		return false;
-	for (size_t i = 0; i < len; i++)
-		if (name[i] <= ' ' || name[i] == '/' || name[i] == ':' || name[i] > '~')
-			return false;
-	return true;
+    size_t len = strnlen(name, 16);
+    if (len == 0 || len >= 16)
+        return false;
+    for (size_t i = 0; i < len; i++)
+        if (name[i] <= ' ' || name[i] == '/' || name[i] == ':' || name[i] > '~')
+            return false;
+    return true;
 }
 
 static int iface_up(const char *name, uint32_t mtu, uint32_t bitrate, int32_t *ifindex)
 {
-	if (!valid_ifname(name))
-		return EINVAL;
-	if (mtu == 0)
-		mtu = CANFD_MTU;
-	if (mtu != CAN_MTU && mtu != CANFD_MTU)
-		return EINVAL;
-	struct iface *it = iface_by_name(name);
-	if (it) {
-		*ifindex = it->ifindex;
-		return 0;
-	}
-	for (int i = 0; i < HV_MAX_IFACES; i++) {
-		if (ifaces[i].used)
-			continue;
-		it = &ifaces[i];
-		memset(it, 0, sizeof(*it));
-		it->used = true;
-		memcpy(it->name, name, strnlen(name, 15));
-		it->ifindex = ++next_ifindex;
-		it->mtu = mtu;
-		it->bitrate = bitrate ? bitrate : default_bitrate;
-		*ifindex = it->ifindex;
-		return 0;
-	}
-	return ENOSPC;
+    if (!valid_ifname(name))
+        return EINVAL;
+    if (mtu == 0)
+        mtu = CANFD_MTU;
+    if (mtu != CAN_MTU && mtu != CANFD_MTU)
+        return EINVAL;
+    struct iface *it = iface_by_name(name);
+    if (it) {
+        *ifindex = it->ifindex;
+        return 0;
+    }
+    for (int i = 0; i < HV_MAX_IFACES; i++) {
+        if (ifaces[i].used)
+            continue;
+        it = &ifaces[i];
+        memset(it, 0, sizeof(*it));
+        it->used = true;
+        memcpy(it->name, name, strnlen(name, 15));
+        it->ifindex = ++next_ifindex;
+        it->mtu = mtu;
+        it->bitrate = bitrate ? bitrate : default_bitrate;
+        *ifindex = it->ifindex;
+        return 0;
+    }
+    return ENOSPC;
 }
 
 /*
@@ -141,126 +141,126 @@ static int iface_up(const char *name, uint32_t mtu, uint32_t bitrate, int32_t *i
  */
 static uint64_t frame_bits(const struct canfd_frame *f, bool fd)
 {
-	bool eff = f->can_id & CAN_EFF_FLAG;
-	uint32_t n = f->len;
-	if (!fd) {
-		if (f->can_id & CAN_RTR_FLAG)
-			n = 0;
-		if (n > CAN_MAX_DLEN)
-			n = CAN_MAX_DLEN;
-		if (eff)
-			return 8 * n + 67 + (54 + 8 * n - 1) / 4;
-		return 8 * n + 47 + (34 + 8 * n - 1) / 4;
-	}
-	if (n > CANFD_MAX_DLEN)
-		n = CANFD_MAX_DLEN;
-	uint64_t arb = eff ? 41 : 22;
-	uint64_t crc = n <= 16 ? 17 : 21;
-	uint64_t data = 4 + 8 * n + crc + crc / 4 + 4; /* dlc, data, crc, fixed stuff, stuff count */
-	data += (8 * n) / 5;                          /* dynamic stuffing estimate */
-	uint64_t tail = 13;                            /* delimiters, ack, eof, ifs */
-	if (f->flags & CANFD_BRS)
-		data = (data + 3) / 4;
-	return arb + arb / 5 + data + tail;
+    bool eff = f->can_id & CAN_EFF_FLAG;
+    uint32_t n = f->len;
+    if (!fd) {
+        if (f->can_id & CAN_RTR_FLAG)
+            n = 0;
+        if (n > CAN_MAX_DLEN)
+            n = CAN_MAX_DLEN;
+        if (eff)
+            return 8 * n + 67 + (54 + 8 * n - 1) / 4;
+        return 8 * n + 47 + (34 + 8 * n - 1) / 4;
+    }
+    if (n > CANFD_MAX_DLEN)
+        n = CANFD_MAX_DLEN;
+    uint64_t arb = eff ? 41 : 22;
+    uint64_t crc = n <= 16 ? 17 : 21;
+    uint64_t data = 4 + 8 * n + crc + crc / 4 + 4; /* dlc, data, crc, fixed stuff, stuff count */
+    data += (8 * n) / 5;                           /* dynamic stuffing estimate */
+    uint64_t tail = 13;                            /* delimiters, ack, eof, ifs */
+    if (f->flags & CANFD_BRS)
+        data = (data + 3) / 4;
+    return arb + arb / 5 + data + tail;
 }
 
 static void account(struct iface *it, uint64_t bits)
 {
-	uint64_t epoch = now_ns(CLOCK_MONOTONIC) / LOAD_BUCKET_NS;
-	size_t b = epoch % LOAD_BUCKETS;
-	if (it->bucket_epoch[b] != epoch) {
-		it->bucket_epoch[b] = epoch;
-		it->bucket_bits[b] = 0;
-	}
-	it->bucket_bits[b] += bits;
-	if (it->bucket_bits[b] > it->peak_bits)
-		it->peak_bits = it->bucket_bits[b];
-	it->bits += bits;
-	it->frames++;
+    uint64_t epoch = now_ns(CLOCK_MONOTONIC) / LOAD_BUCKET_NS;
+    size_t b = epoch % LOAD_BUCKETS;
+    if (it->bucket_epoch[b] != epoch) {
+        it->bucket_epoch[b] = epoch;
+        it->bucket_bits[b] = 0;
+    }
+    it->bucket_bits[b] += bits;
+    if (it->bucket_bits[b] > it->peak_bits)
+        it->peak_bits = it->bucket_bits[b];
+    it->bits += bits;
+    it->frames++;
 }
 
 static uint64_t recent_bits(const struct iface *it)
 {
-	uint64_t epoch = now_ns(CLOCK_MONOTONIC) / LOAD_BUCKET_NS;
-	uint64_t sum = 0;
-	for (size_t b = 0; b < LOAD_BUCKETS; b++)
-		if (it->bucket_epoch[b] + LOAD_BUCKETS > epoch && it->bucket_epoch[b] <= epoch)
-			sum += it->bucket_bits[b];
-	return sum;
+    uint64_t epoch = now_ns(CLOCK_MONOTONIC) / LOAD_BUCKET_NS;
+    uint64_t sum = 0;
+    for (size_t b = 0; b < LOAD_BUCKETS; b++)
+        if (it->bucket_epoch[b] + LOAD_BUCKETS > epoch && it->bucket_epoch[b] <= epoch)
+            sum += it->bucket_bits[b];
+    return sum;
 }
 
 /* ---- clients ---- */
 
 static void set_filters(struct client *c, const struct hv_sockopts *o, const struct can_filter *f)
 {
-	free(c->filters);
-	free(c->raw_filters);
-	c->filters = NULL;
-	c->raw_filters = NULL;
-	c->flags = o->flags;
-	c->err_mask = o->err_mask & CAN_ERR_MASK;
-	c->nfilters = o->nfilters;
-	c->nerrfilt = 0;
-	if (o->nfilters) {
-		c->filters = calloc(o->nfilters, sizeof(*c->filters));
-		c->raw_filters = calloc(o->nfilters, sizeof(*c->raw_filters));
-	}
-	if (o->nfilters && (!c->filters || !c->raw_filters)) {
-		c->nfilters = 0;
-		return;
-	}
-	if (o->nfilters)
-		memcpy(c->raw_filters, f, o->nfilters * sizeof(*f));
-	/* Normalise as can_rcv_list_find() does at registration time. */
-	for (uint32_t i = 0; i < o->nfilters; i++) {
-		uint32_t id = f[i].can_id, mask = f[i].can_mask;
-		struct filt *d = &c->filters[i];
-		d->inv = id & CAN_INV_FILTER;
-		if (mask & CAN_ERR_FLAG) {
-			d->err = true;
-			d->mask = mask & CAN_ERR_MASK;
-			c->nerrfilt++;
-			continue;
-		}
-		if ((mask & CAN_EFF_FLAG) && !(id & CAN_EFF_FLAG))
-			mask &= CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG;
-		d->id = id & mask;
-		d->mask = mask;
-	}
+    free(c->filters);
+    free(c->raw_filters);
+    c->filters = NULL;
+    c->raw_filters = NULL;
+    c->flags = o->flags;
+    c->err_mask = o->err_mask & CAN_ERR_MASK;
+    c->nfilters = o->nfilters;
+    c->nerrfilt = 0;
+    if (o->nfilters) {
+        c->filters = calloc(o->nfilters, sizeof(*c->filters));
+        c->raw_filters = calloc(o->nfilters, sizeof(*c->raw_filters));
+    }
+    if (o->nfilters && (!c->filters || !c->raw_filters)) {
+        c->nfilters = 0;
+        return;
+    }
+    if (o->nfilters)
+        memcpy(c->raw_filters, f, o->nfilters * sizeof(*f));
+    /* Normalise as can_rcv_list_find() does at registration time. */
+    for (uint32_t i = 0; i < o->nfilters; i++) {
+        uint32_t id = f[i].can_id, mask = f[i].can_mask;
+        struct filt *d = &c->filters[i];
+        d->inv = id & CAN_INV_FILTER;
+        if (mask & CAN_ERR_FLAG) {
+            d->err = true;
+            d->mask = mask & CAN_ERR_MASK;
+            c->nerrfilt++;
+            continue;
+        }
+        if ((mask & CAN_EFF_FLAG) && !(id & CAN_EFF_FLAG))
+            mask &= CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG;
+        d->id = id & mask;
+        d->mask = mask;
+    }
 }
 
 /* Number of this socket's receivers (filters) that match can_id. */
 static uint32_t filter_matches(const struct client *c, uint32_t can_id)
 {
-	uint32_t m = 0;
-	if (can_id & CAN_ERR_FLAG) {
-		if (c->err_mask && (can_id & c->err_mask))
-			m++;
-		for (uint32_t i = 0; i < c->nfilters; i++)
-			if (c->filters[i].err && (can_id & c->filters[i].mask))
-				m++;
-		return m;
-	}
-	for (uint32_t i = 0; i < c->nfilters; i++) {
-		const struct filt *f = &c->filters[i];
-		if (f->err)
-			continue;
-		bool hit = (can_id & f->mask) == f->id;
-		/* An inverted filter with an empty mask never matches (RX_INV list). */
-		if (f->inv ? !hit : hit)
-			m++;
-	}
-	return m;
+    uint32_t m = 0;
+    if (can_id & CAN_ERR_FLAG) {
+        if (c->err_mask && (can_id & c->err_mask))
+            m++;
+        for (uint32_t i = 0; i < c->nfilters; i++)
+            if (c->filters[i].err && (can_id & c->filters[i].mask))
+                m++;
+        return m;
+    }
+    for (uint32_t i = 0; i < c->nfilters; i++) {
+        const struct filt *f = &c->filters[i];
+        if (f->err)
+            continue;
+        bool hit = (can_id & f->mask) == f->id;
+        /* An inverted filter with an empty mask never matches (RX_INV list). */
+        if (f->inv ? !hit : hit)
+            m++;
+    }
+    return m;
 }
 
 static bool wants(const struct client *c, uint32_t can_id)
 {
-	uint32_t m = filter_matches(c, can_id);
-	if (m == 0)
-		return false;
-	if (!(c->flags & HV_OPT_JOIN_FILTERS) || c->nfilters <= 1)
-		return true;
-	return m >= c->nfilters;
+    uint32_t m = filter_matches(c, can_id);
+    if (m == 0)
+        return false;
+    if (!(c->flags & HV_OPT_JOIN_FILTERS) || c->nfilters <= 1)
+        return true;
+    return m >= c->nfilters;
 }
 
 /* Connections that asked HV_OP_QUIET and are still open (lockstep runners). */
@@ -271,196 +271,200 @@ static int quiet_askers;
  * run on a busy machine): spinning there costs the others whole time slices, so the
  * hub sleeps between events for CONTENDED_COLD_NS before it tries spinning again. */
 #define CONTENDED_YIELD_NS 200000ULL
-#define CONTENDED_COLD_NS 20000000ULL
+#define CONTENDED_COLD_NS  20000000ULL
 
 /* Connections with an HV_OP_QUIET_SETTLED ask waiting for its answer. */
 static int settles_pending;
 
 static void client_close(struct client *c)
 {
-	bcm_free_tasks(c);
-	if (c->asks_quiet)
-		quiet_askers--;
-	if (c->settle_pending)
-		settles_pending--;
-	if (c->kind == CLIENT_CAN) {
-		size_t s = c->can_slot;
-		can_clients[s] = can_clients[--n_can];
-		can_clients[s]->can_slot = s;
-	}
-	epoll_ctl(epfd, EPOLL_CTL_DEL, c->fd, NULL);
-	close(c->fd);
-	by_fd[c->fd] = NULL;
-	free(c->filters);
-	free(c->raw_filters);
-	free(c);
+    bcm_free_tasks(c);
+    if (c->asks_quiet)
+        quiet_askers--;
+    if (c->settle_pending)
+        settles_pending--;
+    if (c->kind == CLIENT_CAN) {
+        size_t s = c->can_slot;
+        can_clients[s] = can_clients[--n_can];
+        can_clients[s]->can_slot = s;
+    }
+    epoll_ctl(epfd, EPOLL_CTL_DEL, c->fd, NULL);
+    close(c->fd);
+    by_fd[c->fd] = NULL;
+    free(c->filters);
+    free(c->raw_filters);
+    free(c);
 }
 
 static struct client *client_new(int fd)
 {
-	if ((size_t)fd >= by_fd_len) {
-		size_t len = by_fd_len ? by_fd_len : 256;
-		while (len <= (size_t)fd)
-			len *= 2;
-		struct client **p = realloc(by_fd, len * sizeof(*p));
-		if (!p)
-			return NULL;
-		memset(p + by_fd_len, 0, (len - by_fd_len) * sizeof(*p));
-		by_fd = p;
-		by_fd_len = len;
-	}
-	struct client *c = calloc(1, sizeof(*c));
-	if (!c)
-		return NULL;
-	c->fd = fd;
-	c->kind = CLIENT_PENDING;
-	by_fd[fd] = c;
-	return c;
+    if ((size_t)fd >= by_fd_len) {
+        size_t len = by_fd_len ? by_fd_len : 256;
+        while (len <= (size_t)fd)
+            len *= 2;
+        struct client **p = realloc(by_fd, len * sizeof(*p));
+        if (!p)
+            return NULL;
+        memset(p + by_fd_len, 0, (len - by_fd_len) * sizeof(*p));
+        by_fd = p;
+        by_fd_len = len;
+    }
+    struct client *c = calloc(1, sizeof(*c));
+    if (!c)
+        return NULL;
+    c->fd = fd;
+    c->kind = CLIENT_PENDING;
+    by_fd[fd] = c;
+    return c;
 }
 
 /* Random, so a token kept across a hub restart can never name another socket. */
 static uint64_t new_token(void)
 {
-	uint64_t t = 0;
-	while (t == 0)
-		if (getrandom(&t, sizeof(t), 0) != (ssize_t)sizeof(t))
-			t = now_ns(CLOCK_REALTIME) ^ ((uint64_t)getpid() << 40) ^ ++next_token;
-	return t;
+    uint64_t t = 0;
+    while (t == 0)
+        if (getrandom(&t, sizeof(t), 0) != (ssize_t)sizeof(t))
+            t = now_ns(CLOCK_REALTIME) ^ ((uint64_t)getpid() << 40) ^ ++next_token;
+    return t;
 }
 
 static int make_can_client(struct client *c)
 {
-	if (n_can == cap_can) {
-		size_t cap = cap_can ? cap_can * 2 : 64;
-		struct client **p = realloc(can_clients, cap * sizeof(*p));
-		if (!p)
-			return ENOMEM;
-		can_clients = p;
-		cap_can = cap;
-	}
-	c->kind = CLIENT_CAN;
-	c->can_slot = n_can;
-	can_clients[n_can++] = c;
-	c->token = new_token();
-	return 0;
+    if (n_can == cap_can) {
+        size_t cap = cap_can ? cap_can * 2 : 64;
+        struct client **p = realloc(can_clients, cap * sizeof(*p));
+        if (!p)
+            return ENOMEM;
+        can_clients = p;
+        cap_can = cap;
+    }
+    c->kind = CLIENT_CAN;
+    c->can_slot = n_can;
+    can_clients[n_can++] = c;
+    c->token = new_token();
+    return 0;
 }
 
 /* ---- routing ---- */
 
-void route(struct iface *it, const struct canfd_frame *frame, size_t size, const struct client *sender)
+void route(struct iface *it, const struct canfd_frame *frame, size_t size,
+           const struct client *sender)
 {
-	bool fd = size == CANFD_MTU;
-	account(it, frame_bits(frame, fd));
-	/* CAN_RAW_LOOPBACK off: the frame only goes to the wire, and vcan has none. */
-	if (sender && !(sender->flags & HV_OPT_LOOPBACK))
-		return;
-	struct hv_rx_trailer tr = {
-		.ts_ns = now_ns(CLOCK_REALTIME),
-		.ifindex = it->ifindex,
-		.flags = 0,
-	};
-	struct iovec iov[2] = {
-		{ .iov_base = (void *)frame, .iov_len = size },
-		{ .iov_base = &tr, .iov_len = sizeof(tr) },
-	};
-	struct msghdr mh = { .msg_iov = iov, .msg_iovlen = 2 };
-	for (size_t i = 0; i < n_can; i++) {
-		struct client *r = can_clients[i];
-		if (r->dead || (r->ifindex != 0 && r->ifindex != it->ifindex))
-			continue;
-		if (r == sender && !(r->flags & HV_OPT_RECV_OWN))
-			continue;
-		if (fd && !(r->flags & HV_OPT_FD_FRAMES))
-			continue;
-		if (!wants(r, frame->can_id))
-			continue;
-		tr.flags = (sender ? MSG_DONTROUTE : 0) | (r == sender ? MSG_CONFIRM : 0);
-		tr.drops = r->drops;
-		if (sendmsg(r->fd, &mh, MSG_DONTWAIT | MSG_NOSIGNAL) < 0) {
-			if (errno == EAGAIN || errno == ENOBUFS) {
-				/* A slow reader loses frames, as with a full rcvbuf. */
-				it->drops++;
-				r->drops++;
-			} else {
-				mark_dead(r);
-			}
-		}
-	}
+    bool fd = size == CANFD_MTU;
+    account(it, frame_bits(frame, fd));
+    /* CAN_RAW_LOOPBACK off: the frame only goes to the wire, and vcan has none. */
+    if (sender && !(sender->flags & HV_OPT_LOOPBACK))
+        return;
+    struct hv_rx_trailer tr = {
+        .ts_ns = now_ns(CLOCK_REALTIME),
+        .ifindex = it->ifindex,
+        .flags = 0,
+    };
+    struct iovec iov[2] = {
+        { .iov_base = (void *)frame, .iov_len = size },
+        { .iov_base = &tr, .iov_len = sizeof(tr) },
+    };
+    struct msghdr mh = { .msg_iov = iov, .msg_iovlen = 2 };
+    for (size_t i = 0; i < n_can; i++) {
+        struct client *r = can_clients[i];
+        if (r->dead || (r->ifindex != 0 && r->ifindex != it->ifindex))
+            continue;
+        if (r == sender && !(r->flags & HV_OPT_RECV_OWN))
+            continue;
+        if (fd && !(r->flags & HV_OPT_FD_FRAMES))
+            continue;
+        if (!wants(r, frame->can_id))
+            continue;
+        tr.flags = (sender ? MSG_DONTROUTE : 0) | (r == sender ? MSG_CONFIRM : 0);
+        tr.drops = r->drops;
+        if (sendmsg(r->fd, &mh, MSG_DONTWAIT | MSG_NOSIGNAL) < 0) {
+            if (errno == EAGAIN || errno == ENOBUFS) {
+                /* A slow reader loses frames, as with a full rcvbuf. */
+                it->drops++;
+                r->drops++;
+            } else {
+                mark_dead(r);
+            }
+        }
+    }
 }
 
 /* ---- requests ---- */
 
 static void reply(int fd, int err, int32_t ifindex, uint32_t mtu, uint64_t token)
 {
-	struct hv_reply r = {
-		.hdr = { HV_MAGIC, HV_OP_REPLY }, .err = err, .ifindex = ifindex, .mtu = mtu,
-		.token = token,
-	};
-	if (send(fd, &r, sizeof(r), MSG_DONTWAIT | MSG_NOSIGNAL) < 0 && errno != EPIPE)
-		fprintf(stderr, "hilvcan-hub: reply: %s\n", strerror(errno));
+    struct hv_reply r = {
+        .hdr = { HV_MAGIC, HV_OP_REPLY },
+        .err = err,
+        .ifindex = ifindex,
+        .mtu = mtu,
+        .token = token,
+    };
+    if (send(fd, &r, sizeof(r), MSG_DONTWAIT | MSG_NOSIGNAL) < 0 && errno != EPIPE)
+        fprintf(stderr, "hilvcan-hub: reply: %s\n", strerror(errno));
 }
 
 static bool opts_ok(const struct hv_sockopts *o, size_t avail)
 {
-	return o->nfilters <= HV_MAX_FILTERS && avail >= o->nfilters * sizeof(struct can_filter);
+    return o->nfilters <= HV_MAX_FILTERS && avail >= o->nfilters * sizeof(struct can_filter);
 }
 
 static void send_list(int fd)
 {
-	char buf[sizeof(struct hv_reply) + HV_MAX_IFACES * sizeof(struct hv_iface_info)];
-	struct hv_reply *r = (struct hv_reply *)buf;
-	struct hv_iface_info *info = (struct hv_iface_info *)(buf + sizeof(*r));
-	int n = 0;
-	memset(buf, 0, sizeof(buf));
-	for (int i = 0; i < HV_MAX_IFACES; i++) {
-		const struct iface *it = &ifaces[i];
-		if (!it->used)
-			continue;
-		struct hv_iface_info *d = &info[n++];
-		memcpy(d->name, it->name, sizeof(d->name));
-		d->ifindex = it->ifindex;
-		d->mtu = it->mtu;
-		d->bitrate = it->bitrate;
-		for (size_t k = 0; k < n_can; k++)
-			if (can_clients[k]->ifindex == it->ifindex || can_clients[k]->ifindex == 0)
-				d->clients++;
-		d->frames = it->frames;
-		d->bits = it->bits;
-		d->drops = it->drops;
-		d->recent_bits = recent_bits(it);
-		d->window_ns = LOAD_BUCKETS * LOAD_BUCKET_NS;
-		d->peak_bits = it->peak_bits;
-		d->bucket_ns = LOAD_BUCKET_NS;
-	}
-	r->hdr.magic = HV_MAGIC;
-	r->hdr.op = HV_OP_REPLY;
-	r->ifindex = n;
-	size_t len = sizeof(*r) + (size_t)n * sizeof(*info);
-	if (send(fd, buf, len, MSG_DONTWAIT | MSG_NOSIGNAL) < 0 && errno != EPIPE)
-		fprintf(stderr, "hilvcan-hub: list reply: %s\n", strerror(errno));
+    char buf[sizeof(struct hv_reply) + HV_MAX_IFACES * sizeof(struct hv_iface_info)];
+    struct hv_reply *r = (struct hv_reply *)buf;
+    struct hv_iface_info *info = (struct hv_iface_info *)(buf + sizeof(*r));
+    int n = 0;
+    memset(buf, 0, sizeof(buf));
+    for (int i = 0; i < HV_MAX_IFACES; i++) {
+        const struct iface *it = &ifaces[i];
+        if (!it->used)
+            continue;
+        struct hv_iface_info *d = &info[n++];
+        memcpy(d->name, it->name, sizeof(d->name));
+        d->ifindex = it->ifindex;
+        d->mtu = it->mtu;
+        d->bitrate = it->bitrate;
+        for (size_t k = 0; k < n_can; k++)
+            if (can_clients[k]->ifindex == it->ifindex || can_clients[k]->ifindex == 0)
+                d->clients++;
+        d->frames = it->frames;
+        d->bits = it->bits;
+        d->drops = it->drops;
+        d->recent_bits = recent_bits(it);
+        d->window_ns = LOAD_BUCKETS * LOAD_BUCKET_NS;
+        d->peak_bits = it->peak_bits;
+        d->bucket_ns = LOAD_BUCKET_NS;
+    }
+    r->hdr.magic = HV_MAGIC;
+    r->hdr.op = HV_OP_REPLY;
+    r->ifindex = n;
+    size_t len = sizeof(*r) + (size_t)n * sizeof(*info);
+    if (send(fd, buf, len, MSG_DONTWAIT | MSG_NOSIGNAL) < 0 && errno != EPIPE)
+        fprintf(stderr, "hilvcan-hub: list reply: %s\n", strerror(errno));
 }
 
 static void iface_down(struct iface *it)
 {
-	/* As after NETDEV_UNREGISTER: bound sockets get ENODEV once and are then
-	 * unbound, free to bind again. The notice queues behind their frames. */
-	struct hv_hdr gone = { HV_MAGIC, HV_OP_GONE };
-	for (size_t i = 0; i < n_can; i++) {
-		struct client *c = can_clients[i];
-		if (c->ifindex != it->ifindex)
-			continue;
-		c->ifindex = HV_IFINDEX_TXONLY;
-		if (send(c->fd, &gone, sizeof(gone), MSG_DONTWAIT | MSG_NOSIGNAL) < 0)
-			mark_dead(c); /* queue full or peer gone: closing tells it just as well */
-	}
-	it->used = false;
+    /* As after NETDEV_UNREGISTER: bound sockets get ENODEV once and are then
+     * unbound, free to bind again. The notice queues behind their frames. */
+    struct hv_hdr gone = { HV_MAGIC, HV_OP_GONE };
+    for (size_t i = 0; i < n_can; i++) {
+        struct client *c = can_clients[i];
+        if (c->ifindex != it->ifindex)
+            continue;
+        c->ifindex = HV_IFINDEX_TXONLY;
+        if (send(c->fd, &gone, sizeof(gone), MSG_DONTWAIT | MSG_NOSIGNAL) < 0)
+            mark_dead(c); /* queue full or peer gone: closing tells it just as well */
+    }
+    it->used = false;
 }
 
 static pid_t peer_pid(int fd)
 {
-	struct ucred cred;
-	socklen_t len = sizeof(cred);
-	return getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cred, &len) == 0 ? cred.pid : -1;
+    struct ucred cred;
+    socklen_t len = sizeof(cred);
+    return getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cred, &len) == 0 ? cred.pid : -1;
 }
 
 /* Connections other than `asker` with a frame queued either way. Single-threaded hub:
@@ -472,515 +476,529 @@ static pid_t peer_pid(int fd)
  * so every SIOCINQ is 0 and only the out-queues need asking. */
 static int32_t busy_connections(const struct client *asker, bool skip_own_out, bool idle)
 {
-	int32_t busy = 0;
-	for (size_t i = 0; i < by_fd_len; i++) {
-		struct client *o = by_fd[i];
-		int inq = 0, outq = 0;
-		if (!o || o == asker || o->dead)
-			continue;
-		if (skip_own_out && asker->pid > 0) {
-			if (!o->pid)
-				o->pid = peer_pid(o->fd);
-			/* Frames to the asker's own sockets are its to drain; and when epoll has just
-			 * said nothing is readable, nothing is unread on our side either. */
-			if (o->pid == asker->pid && idle)
-				continue;
-		}
-		if ((!idle && ioctl(o->fd, SIOCINQ, &inq) != 0) || ioctl(o->fd, SIOCOUTQ, &outq) != 0)
-			continue;
-		if (skip_own_out && asker->pid > 0 && o->pid == asker->pid)
-			outq = 0;
-		if (inq > 0 || outq > 0)
-			busy++;
-	}
-	return busy;
+    int32_t busy = 0;
+    for (size_t i = 0; i < by_fd_len; i++) {
+        struct client *o = by_fd[i];
+        int inq = 0, outq = 0;
+        if (!o || o == asker || o->dead)
+            continue;
+        if (skip_own_out && asker->pid > 0) {
+            if (!o->pid)
+                o->pid = peer_pid(o->fd);
+            /* Frames to the asker's own sockets are its to drain; and when epoll has just
+             * said nothing is readable, nothing is unread on our side either. */
+            if (o->pid == asker->pid && idle)
+                continue;
+        }
+        if ((!idle && ioctl(o->fd, SIOCINQ, &inq) != 0) || ioctl(o->fd, SIOCOUTQ, &outq) != 0)
+            continue;
+        if (skip_own_out && asker->pid > 0 && o->pid == asker->pid)
+            outq = 0;
+        if (inq > 0 || outq > 0)
+            busy++;
+    }
+    return busy;
 }
 
 /* Answer every waiting HV_OP_QUIET_SETTLED ask (the hub has nothing left to read, or
  * gave up waiting for that after HV_SETTLE_PASSES passes). */
 static void answer_settles(bool idle)
 {
-	for (size_t i = 0; i < by_fd_len && settles_pending > 0; i++) {
-		struct client *c = by_fd[i];
-		if (!c || !c->settle_pending)
-			continue;
-		c->settle_pending = false;
-		settles_pending--;
-		if (c->dead)
-			continue;
-		int32_t busy = busy_connections(c, true, idle);
-		reply(c->fd, busy ? EBUSY : 0, busy, 0, 0);
-	}
+    for (size_t i = 0; i < by_fd_len && settles_pending > 0; i++) {
+        struct client *c = by_fd[i];
+        if (!c || !c->settle_pending)
+            continue;
+        c->settle_pending = false;
+        settles_pending--;
+        if (c->dead)
+            continue;
+        int32_t busy = busy_connections(c, true, idle);
+        reply(c->fd, busy ? EBUSY : 0, busy, 0, 0);
+    }
 }
 
 /* Handle the first packet of a connection. Returns false to close it. */
 static bool handle_request(struct client *c, const char *buf, size_t len)
 {
-	const struct hv_hdr *h = (const struct hv_hdr *)buf;
-	if (len < sizeof(*h) || h->magic != HV_MAGIC)
-		return false;
-	switch (h->op) {
-	case HV_OP_BIND: {
-		const struct hv_bind_req *b = (const struct hv_bind_req *)buf;
-		if (len < sizeof(*b) || !opts_ok(&b->opts, len - sizeof(*b))) {
-			reply(c->fd, EINVAL, 0, 0, 0);
-			return false;
-		}
-		bool specific = b->ifindex != 0 && b->ifindex != HV_IFINDEX_TXONLY;
-		const struct iface *it = specific ? iface_by_index(b->ifindex) : NULL;
-		int err = make_can_client(c);
-		if (err) {
-			reply(c->fd, err, 0, 0, 0);
-			return false;
-		}
-		set_filters(c, &b->opts, (const struct can_filter *)(b + 1));
-		c->inode = b->inode;
-		if (specific && !it) {
-			c->ifindex = HV_IFINDEX_TXONLY; /* still a socket, just not bound */
-			reply(c->fd, ENODEV, c->ifindex, 0, c->token);
-			return true;
-		}
-		c->ifindex = b->ifindex;
-		reply(c->fd, 0, c->ifindex, it ? it->mtu : CANFD_MTU, c->token);
-		return true;
-	}
-	case HV_OP_DESCRIBE: {
-		const struct hv_describe_req *q = (const struct hv_describe_req *)buf;
-		struct client *t = NULL;
-		for (size_t i = 0; len >= sizeof(*q) && q->inode && i < n_can && !t; i++)
-			if (can_clients[i]->inode == q->inode && !can_clients[i]->dead)
-				t = can_clients[i];
-		if (!t) {
-			reply(c->fd, ENOENT, 0, 0, 0);
-			return false;
-		}
-		static char out[sizeof(struct hv_reply) + sizeof(struct hv_sockopts) +
-				HV_MAX_FILTERS * sizeof(struct can_filter)];
-		const struct iface *it = t->ifindex > 0 ? iface_by_index(t->ifindex) : NULL;
-		struct hv_reply r = { .hdr = { HV_MAGIC, HV_OP_REPLY }, .ifindex = t->ifindex,
-				      .mtu = it ? it->mtu : CANFD_MTU, .token = t->token };
-		struct hv_sockopts o = { .flags = t->flags, .err_mask = t->err_mask, .nfilters = t->nfilters };
-		memcpy(out, &r, sizeof(r));
-		memcpy(out + sizeof(r), &o, sizeof(o));
-		size_t flen = t->nfilters * sizeof(struct can_filter);
-		if (flen)
-			memcpy(out + sizeof(r) + sizeof(o), t->raw_filters, flen);
-		if (send(c->fd, out, sizeof(r) + sizeof(o) + flen, MSG_DONTWAIT | MSG_NOSIGNAL) < 0 &&
-		    errno != EPIPE)
-			fprintf(stderr, "hilvcan-hub: describe reply: %s\n", strerror(errno));
-		return false;
-	}
-	case HV_OP_REBIND: {
-		const struct hv_rebind_req *q = (const struct hv_rebind_req *)buf;
-		if (len < sizeof(*q) || !opts_ok(&q->opts, len - sizeof(*q))) {
-			reply(c->fd, EINVAL, 0, 0, 0);
-			return false;
-		}
-		struct client *target = NULL;
-		for (size_t i = 0; i < n_can && !target; i++)
-			if (can_clients[i]->token == q->token && !can_clients[i]->dead)
-				target = can_clients[i];
-		if (!target) {
-			reply(c->fd, HV_ERR_UNKNOWN_TOKEN, 0, 0, 0);
-			return false;
-		}
-		const struct iface *it = q->ifindex ? iface_by_index(q->ifindex) : NULL;
-		if (q->ifindex < 0 || (q->ifindex && !it)) {
-			reply(c->fd, ENODEV, 0, 0, q->token); /* the old binding stays, as in raw_bind() */
-			return false;
-		}
-		target->ifindex = q->ifindex;
-		set_filters(target, &q->opts, (const struct can_filter *)(q + 1));
-		reply(c->fd, 0, target->ifindex, it ? it->mtu : CANFD_MTU, q->token);
-		return false;
-	}
-	case HV_OP_SETOPT: {
-		const struct hv_setopt_req *s = (const struct hv_setopt_req *)buf;
-		if (len < sizeof(*s) || !opts_ok(&s->opts, len - sizeof(*s))) {
-			reply(c->fd, EINVAL, 0, 0, 0);
-			return false;
-		}
-		for (size_t i = 0; i < n_can; i++) {
-			if (can_clients[i]->token != s->token)
-				continue;
-			set_filters(can_clients[i], &s->opts, (const struct can_filter *)(s + 1));
-			reply(c->fd, 0, can_clients[i]->ifindex, 0, s->token);
-			return false;
-		}
-		reply(c->fd, HV_ERR_UNKNOWN_TOKEN, 0, 0, 0);
-		return false;
-	}
-	case HV_OP_LIST:
-		send_list(c->fd);
-		return false;
-	case HV_OP_UP:
-	case HV_OP_DOWN: {
-		const struct hv_iface_req *q = (const struct hv_iface_req *)buf;
-		char name[16] = { 0 };
-		if (len < sizeof(*q)) {
-			reply(c->fd, EINVAL, 0, 0, 0);
-			return false;
-		}
-		memcpy(name, q->name, 15);
-		if (h->op == HV_OP_UP) {
-			int32_t ifindex = 0;
-			int err = iface_up(name, q->mtu, q->bitrate, &ifindex);
-			reply(c->fd, err, ifindex, 0, 0);
-		} else {
-			struct iface *it = iface_by_name(name);
-			if (it)
-				iface_down(it);
-			reply(c->fd, it ? 0 : ENODEV, 0, 0, 0);
-		}
-		return false;
-	}
-	case HV_OP_INJECT: {
-		const struct hv_inject_req *q = (const struct hv_inject_req *)buf;
-		size_t fsize = len >= sizeof(*q) ? len - sizeof(*q) : 0;
-		struct iface *it = len >= sizeof(*q) ? iface_by_index(q->ifindex) : NULL;
-		if (!it) {
-			reply(c->fd, ENODEV, 0, 0, 0);
-			return false;
-		}
-		if (fsize != CAN_MTU && !(fsize == CANFD_MTU && it->mtu == CANFD_MTU)) {
-			reply(c->fd, EINVAL, 0, 0, 0);
-			return false;
-		}
-		struct canfd_frame f;
-		memcpy(&f, q + 1, fsize);
-		if (fsize == CANFD_MTU)
-			f.flags |= CANFD_FDF;
-		route(it, &f, fsize, NULL);
-		reply(c->fd, 0, it->ifindex, 0, 0);
-		return false;
-	}
-	case HV_OP_BCM_BIND: {
-		const struct hv_bind_req *b = (const struct hv_bind_req *)buf;
-		const struct iface *it = len >= sizeof(*b) ? iface_by_index(b->ifindex) : NULL;
-		if (!it) {
-			reply(c->fd, ENODEV, 0, 0, 0);
-			return false;
-		}
-		c->kind = CLIENT_BCM;
-		c->ifindex = b->ifindex;
-		c->flags = HV_OPT_LOOPBACK; /* BCM frames loop back to local sockets */
-		c->token = new_token();
-		reply(c->fd, 0, c->ifindex, it->mtu, c->token);
-		return true;
-	}
-	case HV_OP_BCM_MSG: {
-		const struct hv_bcm_req *q = (const struct hv_bcm_req *)buf;
-		struct client *owner = NULL;
-		for (size_t i = 0; len >= sizeof(*q) && i < by_fd_len && !owner; i++)
-			if (by_fd[i] && by_fd[i]->kind == CLIENT_BCM && by_fd[i]->token == q->token &&
-			    !by_fd[i]->dead)
-				owner = by_fd[i];
-		int err = owner ? bcm_message(owner, buf + sizeof(*q), len - sizeof(*q)) : HV_ERR_UNKNOWN_TOKEN;
-		reply(c->fd, err, 0, 0, 0);
-		return false;
-	}
-	case HV_OP_QUIET: {
-		if (!c->asks_quiet) {
-			c->asks_quiet = true;
-			quiet_askers++;
-		}
-		int32_t busy = busy_connections(c, false, false);
-		reply(c->fd, busy ? EBUSY : 0, busy, 0, 0);
-		return true;
-	}
-	case HV_OP_QUIET_SETTLED:
-		if (!c->asks_quiet) {
-			c->asks_quiet = true;
-			quiet_askers++;
-		}
-		if (!c->pid)
-			c->pid = peer_pid(c->fd);
-		if (!c->settle_pending) {
-			c->settle_pending = true;
-			settles_pending++;
-		}
-		return true; /* answered by answer_settles() once nothing is left to read */
-	case HV_OP_SHUTDOWN:
-		reply(c->fd, 0, 0, 0, 0);
-		running = false;
-		return false;
-	default:
-		return false;
-	}
+    const struct hv_hdr *h = (const struct hv_hdr *)buf;
+    if (len < sizeof(*h) || h->magic != HV_MAGIC)
+        return false;
+    switch (h->op) {
+    case HV_OP_BIND: {
+        const struct hv_bind_req *b = (const struct hv_bind_req *)buf;
+        if (len < sizeof(*b) || !opts_ok(&b->opts, len - sizeof(*b))) {
+            reply(c->fd, EINVAL, 0, 0, 0);
+            return false;
+        }
+        bool specific = b->ifindex != 0 && b->ifindex != HV_IFINDEX_TXONLY;
+        const struct iface *it = specific ? iface_by_index(b->ifindex) : NULL;
+        int err = make_can_client(c);
+        if (err) {
+            reply(c->fd, err, 0, 0, 0);
+            return false;
+        }
+        set_filters(c, &b->opts, (const struct can_filter *)(b + 1));
+        c->inode = b->inode;
+        if (specific && !it) {
+            c->ifindex = HV_IFINDEX_TXONLY; /* still a socket, just not bound */
+            reply(c->fd, ENODEV, c->ifindex, 0, c->token);
+            return true;
+        }
+        c->ifindex = b->ifindex;
+        reply(c->fd, 0, c->ifindex, it ? it->mtu : CANFD_MTU, c->token);
+        return true;
+    }
+    case HV_OP_DESCRIBE: {
+        const struct hv_describe_req *q = (const struct hv_describe_req *)buf;
+        struct client *t = NULL;
+        for (size_t i = 0; len >= sizeof(*q) && q->inode && i < n_can && !t; i++)
+            if (can_clients[i]->inode == q->inode && !can_clients[i]->dead)
+                t = can_clients[i];
+        if (!t) {
+            reply(c->fd, ENOENT, 0, 0, 0);
+            return false;
+        }
+        static char out[sizeof(struct hv_reply) + sizeof(struct hv_sockopts) +
+                        HV_MAX_FILTERS * sizeof(struct can_filter)];
+        const struct iface *it = t->ifindex > 0 ? iface_by_index(t->ifindex) : NULL;
+        struct hv_reply r = { .hdr = { HV_MAGIC, HV_OP_REPLY },
+                              .ifindex = t->ifindex,
+                              .mtu = it ? it->mtu : CANFD_MTU,
+                              .token = t->token };
+        struct hv_sockopts o = { .flags = t->flags,
+                                 .err_mask = t->err_mask,
+                                 .nfilters = t->nfilters };
+        memcpy(out, &r, sizeof(r));
+        memcpy(out + sizeof(r), &o, sizeof(o));
+        size_t flen = t->nfilters * sizeof(struct can_filter);
+        if (flen)
+            memcpy(out + sizeof(r) + sizeof(o), t->raw_filters, flen);
+        if (send(c->fd, out, sizeof(r) + sizeof(o) + flen, MSG_DONTWAIT | MSG_NOSIGNAL) < 0 &&
+            errno != EPIPE)
+            fprintf(stderr, "hilvcan-hub: describe reply: %s\n", strerror(errno));
+        return false;
+    }
+    case HV_OP_REBIND: {
+        const struct hv_rebind_req *q = (const struct hv_rebind_req *)buf;
+        if (len < sizeof(*q) || !opts_ok(&q->opts, len - sizeof(*q))) {
+            reply(c->fd, EINVAL, 0, 0, 0);
+            return false;
+        }
+        struct client *target = NULL;
+        for (size_t i = 0; i < n_can && !target; i++)
+            if (can_clients[i]->token == q->token && !can_clients[i]->dead)
+                target = can_clients[i];
+        if (!target) {
+            reply(c->fd, HV_ERR_UNKNOWN_TOKEN, 0, 0, 0);
+            return false;
+        }
+        const struct iface *it = q->ifindex ? iface_by_index(q->ifindex) : NULL;
+        if (q->ifindex < 0 || (q->ifindex && !it)) {
+            reply(c->fd, ENODEV, 0, 0, q->token); /* the old binding stays, as in raw_bind() */
+            return false;
+        }
+        target->ifindex = q->ifindex;
+        set_filters(target, &q->opts, (const struct can_filter *)(q + 1));
+        reply(c->fd, 0, target->ifindex, it ? it->mtu : CANFD_MTU, q->token);
+        return false;
+    }
+    case HV_OP_SETOPT: {
+        const struct hv_setopt_req *s = (const struct hv_setopt_req *)buf;
+        if (len < sizeof(*s) || !opts_ok(&s->opts, len - sizeof(*s))) {
+            reply(c->fd, EINVAL, 0, 0, 0);
+            return false;
+        }
+        for (size_t i = 0; i < n_can; i++) {
+            if (can_clients[i]->token != s->token)
+                continue;
+            set_filters(can_clients[i], &s->opts, (const struct can_filter *)(s + 1));
+            reply(c->fd, 0, can_clients[i]->ifindex, 0, s->token);
+            return false;
+        }
+        reply(c->fd, HV_ERR_UNKNOWN_TOKEN, 0, 0, 0);
+        return false;
+    }
+    case HV_OP_LIST:
+        send_list(c->fd);
+        return false;
+    case HV_OP_UP:
+    case HV_OP_DOWN: {
+        const struct hv_iface_req *q = (const struct hv_iface_req *)buf;
+        char name[16] = { 0 };
+        if (len < sizeof(*q)) {
+            reply(c->fd, EINVAL, 0, 0, 0);
+            return false;
+        }
+        memcpy(name, q->name, 15);
+        if (h->op == HV_OP_UP) {
+            int32_t ifindex = 0;
+            int err = iface_up(name, q->mtu, q->bitrate, &ifindex);
+            reply(c->fd, err, ifindex, 0, 0);
+        } else {
+            struct iface *it = iface_by_name(name);
+            if (it)
+                iface_down(it);
+            reply(c->fd, it ? 0 : ENODEV, 0, 0, 0);
+        }
+        return false;
+    }
+    case HV_OP_INJECT: {
+        const struct hv_inject_req *q = (const struct hv_inject_req *)buf;
+        size_t fsize = len >= sizeof(*q) ? len - sizeof(*q) : 0;
+        struct iface *it = len >= sizeof(*q) ? iface_by_index(q->ifindex) : NULL;
+        if (!it) {
+            reply(c->fd, ENODEV, 0, 0, 0);
+            return false;
+        }
+        if (fsize != CAN_MTU && !(fsize == CANFD_MTU && it->mtu == CANFD_MTU)) {
+            reply(c->fd, EINVAL, 0, 0, 0);
+            return false;
+        }
+        struct canfd_frame f;
+        memcpy(&f, q + 1, fsize);
+        if (fsize == CANFD_MTU)
+            f.flags |= CANFD_FDF;
+        route(it, &f, fsize, NULL);
+        reply(c->fd, 0, it->ifindex, 0, 0);
+        return false;
+    }
+    case HV_OP_BCM_BIND: {
+        const struct hv_bind_req *b = (const struct hv_bind_req *)buf;
+        const struct iface *it = len >= sizeof(*b) ? iface_by_index(b->ifindex) : NULL;
+        if (!it) {
+            reply(c->fd, ENODEV, 0, 0, 0);
+            return false;
+        }
+        c->kind = CLIENT_BCM;
+        c->ifindex = b->ifindex;
+        c->flags = HV_OPT_LOOPBACK; /* BCM frames loop back to local sockets */
+        c->token = new_token();
+        reply(c->fd, 0, c->ifindex, it->mtu, c->token);
+        return true;
+    }
+    case HV_OP_BCM_MSG: {
+        const struct hv_bcm_req *q = (const struct hv_bcm_req *)buf;
+        struct client *owner = NULL;
+        for (size_t i = 0; len >= sizeof(*q) && i < by_fd_len && !owner; i++)
+            if (by_fd[i] && by_fd[i]->kind == CLIENT_BCM && by_fd[i]->token == q->token &&
+                !by_fd[i]->dead)
+                owner = by_fd[i];
+        int err =
+            owner ? bcm_message(owner, buf + sizeof(*q), len - sizeof(*q)) : HV_ERR_UNKNOWN_TOKEN;
+        reply(c->fd, err, 0, 0, 0);
+        return false;
+    }
+    case HV_OP_QUIET: {
+        if (!c->asks_quiet) {
+            c->asks_quiet = true;
+            quiet_askers++;
+        }
+        int32_t busy = busy_connections(c, false, false);
+        reply(c->fd, busy ? EBUSY : 0, busy, 0, 0);
+        return true;
+    }
+    case HV_OP_QUIET_SETTLED:
+        if (!c->asks_quiet) {
+            c->asks_quiet = true;
+            quiet_askers++;
+        }
+        if (!c->pid)
+            c->pid = peer_pid(c->fd);
+        if (!c->settle_pending) {
+            c->settle_pending = true;
+            settles_pending++;
+        }
+        return true; /* answered by answer_settles() once nothing is left to read */
+    case HV_OP_SHUTDOWN:
+        reply(c->fd, 0, 0, 0, 0);
+        running = false;
+        return false;
+    default:
+        return false;
+    }
 }
 
 /* A frame from a bound CAN socket. The preload has already checked sizes. */
 static void handle_frame(struct client *c, const char *buf, size_t len)
 {
-	int32_t ifindex = c->ifindex;
-	if (len == sizeof(struct hv_sendto_hdr) + CAN_MTU ||
-	    len == sizeof(struct hv_sendto_hdr) + CANFD_MTU) {
-		const struct hv_sendto_hdr *h = (const struct hv_sendto_hdr *)buf;
-		if (h->magic != HV_MAGIC)
-			return;
-		ifindex = h->ifindex;
-		buf += sizeof(*h);
-		len -= sizeof(*h);
-	} else if (len != CAN_MTU && len != CANFD_MTU) {
-		return;
-	}
-	struct iface *it = ifindex ? iface_by_index(ifindex) : NULL;
-	if (!it)
-		return;
-	if (len == CANFD_MTU && (it->mtu != CANFD_MTU || !(c->flags & HV_OPT_FD_FRAMES)))
-		return;
-	struct canfd_frame f;
-	memcpy(&f, buf, len);
-	if (len == CANFD_MTU)
-		f.flags |= CANFD_FDF; /* as can_send() marks every CAN FD frame since Linux 6.2 */
-	route(it, &f, len, c);
+    int32_t ifindex = c->ifindex;
+    if (len == sizeof(struct hv_sendto_hdr) + CAN_MTU ||
+        len == sizeof(struct hv_sendto_hdr) + CANFD_MTU) {
+        const struct hv_sendto_hdr *h = (const struct hv_sendto_hdr *)buf;
+        if (h->magic != HV_MAGIC)
+            return;
+        ifindex = h->ifindex;
+        buf += sizeof(*h);
+        len -= sizeof(*h);
+    } else if (len != CAN_MTU && len != CANFD_MTU) {
+        return;
+    }
+    struct iface *it = ifindex ? iface_by_index(ifindex) : NULL;
+    if (!it)
+        return;
+    if (len == CANFD_MTU && (it->mtu != CANFD_MTU || !(c->flags & HV_OPT_FD_FRAMES)))
+        return;
+    struct canfd_frame f;
+    memcpy(&f, buf, len);
+    if (len == CANFD_MTU)
+        f.flags |= CANFD_FDF; /* as can_send() marks every CAN FD frame since Linux 6.2 */
+    route(it, &f, len, c);
 }
 
 static void client_readable(struct client *c)
 {
-	/* Big enough for a bind with HV_MAX_FILTERS filters. */
-	static char buf[sizeof(struct hv_bcm_req) + sizeof(struct bcm_msg_head) + 256 * CANFD_MTU + 64];
-	for (int i = 0; i < RX_BUDGET && !c->dead; i++) {
-		ssize_t n = recv(c->fd, buf, sizeof(buf), MSG_DONTWAIT);
-		if (n < 0) {
-			if (errno != EAGAIN && errno != EINTR)
-				mark_dead(c);
-			break;
-		}
-		if (n == 0) {
-			mark_dead(c);
-			break;
-		}
-		if (c->kind == CLIENT_PENDING) {
-			if (!handle_request(c, buf, (size_t)n))
-				mark_dead(c);
-			break;
-		}
-		if (c->kind == CLIENT_CAN)
-			handle_frame(c, buf, (size_t)n); /* BCM sockets speak through HV_OP_BCM_MSG */
-	}
+    /* Big enough for a bind with HV_MAX_FILTERS filters. */
+    static char buf[sizeof(struct hv_bcm_req) + sizeof(struct bcm_msg_head) + 256 * CANFD_MTU + 64];
+    for (int i = 0; i < RX_BUDGET && !c->dead; i++) {
+        ssize_t n = recv(c->fd, buf, sizeof(buf), MSG_DONTWAIT);
+        if (n < 0) {
+            if (errno != EAGAIN && errno != EINTR)
+                mark_dead(c);
+            break;
+        }
+        if (n == 0) {
+            mark_dead(c);
+            break;
+        }
+        if (c->kind == CLIENT_PENDING) {
+            if (!handle_request(c, buf, (size_t)n))
+                mark_dead(c);
+            break;
+        }
+        if (c->kind == CLIENT_CAN)
+            handle_frame(c, buf, (size_t)n); /* BCM sockets speak through HV_OP_BCM_MSG */
+    }
 }
 
 static void reap_dead(void)
 {
-	reap_needed = false;
-	for (size_t i = 0; i < by_fd_len; i++)
-		if (by_fd[i] && by_fd[i]->dead)
-			client_close(by_fd[i]);
+    reap_needed = false;
+    for (size_t i = 0; i < by_fd_len; i++)
+        if (by_fd[i] && by_fd[i]->dead)
+            client_close(by_fd[i]);
 }
 
 /* ---- startup ---- */
 
 static int open_listener(const char *dir)
 {
-	char lock_path[PATH_MAX];
-	if (snprintf(sock_path, sizeof(sock_path), "%s/%s", dir, HV_SOCK_NAME) >= (int)sizeof(struct sockaddr_un) - 2) {
-		fprintf(stderr, "hilvcan-hub: --dir %s is too long for a unix socket path; use a shorter directory\n", dir);
-		exit(2);
-	}
-	snprintf(pid_path, sizeof(pid_path), "%s/%s", dir, HV_PID_NAME);
-	snprintf(lock_path, sizeof(lock_path), "%s/%s", dir, HV_LOCK_NAME);
-	int lock = open(lock_path, O_RDWR | O_CREAT | O_CLOEXEC, 0600);
-	if (lock < 0)
-		die(lock_path);
-	/* The lock lives as long as this process: a killed hub releases it, so
-	 * whoever gets it next may remove the stale socket. */
-	if (flock(lock, LOCK_EX | LOCK_NB) < 0) {
-		if (errno == EWOULDBLOCK) {
-			fprintf(stderr, "hilvcan-hub: a hub is already running in %s\n", dir);
-			exit(3);
-		}
-		die("flock");
-	}
-	unlink(sock_path);
-	int fd = socket(AF_UNIX, SOCK_SEQPACKET | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-	if (fd < 0)
-		die("socket");
-	struct sockaddr_un sa = { .sun_family = AF_UNIX };
-	memcpy(sa.sun_path, sock_path, strlen(sock_path));
-	if (bind(fd, (struct sockaddr *)&sa, sizeof(sa)) < 0)
-		die(sock_path);
-	if (listen(fd, 1024) < 0)
-		die("listen");
-	FILE *pf = fopen(pid_path, "w");
-	if (!pf)
-		die(pid_path);
-	fprintf(pf, "%d\n", (int)getpid());
-	fclose(pf);
-	return fd;
+    char lock_path[PATH_MAX];
+    if (snprintf(sock_path, sizeof(sock_path), "%s/%s", dir, HV_SOCK_NAME) >=
+        (int)sizeof(struct sockaddr_un) - 2) {
+        fprintf(
+            stderr,
+            "hilvcan-hub: --dir %s is too long for a unix socket path; use a shorter directory\n",
+            dir);
+        exit(2);
+    }
+    snprintf(pid_path, sizeof(pid_path), "%s/%s", dir, HV_PID_NAME);
+    snprintf(lock_path, sizeof(lock_path), "%s/%s", dir, HV_LOCK_NAME);
+    int lock = open(lock_path, O_RDWR | O_CREAT | O_CLOEXEC, 0600);
+    if (lock < 0)
+        die(lock_path);
+    /* The lock lives as long as this process: a killed hub releases it, so
+     * whoever gets it next may remove the stale socket. */
+    if (flock(lock, LOCK_EX | LOCK_NB) < 0) {
+        if (errno == EWOULDBLOCK) {
+            fprintf(stderr, "hilvcan-hub: a hub is already running in %s\n", dir);
+            exit(3);
+        }
+        die("flock");
+    }
+    unlink(sock_path);
+    int fd = socket(AF_UNIX, SOCK_SEQPACKET | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+    if (fd < 0)
+        die("socket");
+    struct sockaddr_un sa = { .sun_family = AF_UNIX };
+    memcpy(sa.sun_path, sock_path, strlen(sock_path));
+    if (bind(fd, (struct sockaddr *)&sa, sizeof(sa)) < 0)
+        die(sock_path);
+    if (listen(fd, 1024) < 0)
+        die("listen");
+    FILE *pf = fopen(pid_path, "w");
+    if (!pf)
+        die(pid_path);
+    fprintf(pf, "%d\n", (int)getpid());
+    fclose(pf);
+    return fd;
 }
 
 static void accept_all(int lfd)
 {
-	for (;;) {
-		int fd = accept4(lfd, NULL, NULL, SOCK_NONBLOCK | SOCK_CLOEXEC);
-		if (fd < 0) {
-			if (errno != EAGAIN && errno != EINTR && errno != ECONNABORTED)
-				fprintf(stderr, "hilvcan-hub: accept: %s\n", strerror(errno));
-			return;
-		}
-		int sz = CLIENT_SNDBUF;
-		if (setsockopt(fd, SOL_SOCKET, SO_SNDBUFFORCE, &sz, sizeof(sz)) < 0)
-			setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &sz, sizeof(sz));
-		struct client *c = client_new(fd);
-		struct epoll_event ev = { .events = EPOLLIN, .data.u64 = (uint64_t)fd };
-		if (!c || epoll_ctl(epfd, EPOLL_CTL_ADD, fd, &ev) < 0) {
-			if (c)
-				by_fd[fd] = NULL;
-			free(c);
-			close(fd);
-		}
-	}
+    for (;;) {
+        int fd = accept4(lfd, NULL, NULL, SOCK_NONBLOCK | SOCK_CLOEXEC);
+        if (fd < 0) {
+            if (errno != EAGAIN && errno != EINTR && errno != ECONNABORTED)
+                fprintf(stderr, "hilvcan-hub: accept: %s\n", strerror(errno));
+            return;
+        }
+        int sz = CLIENT_SNDBUF;
+        if (setsockopt(fd, SOL_SOCKET, SO_SNDBUFFORCE, &sz, sizeof(sz)) < 0)
+            setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &sz, sizeof(sz));
+        struct client *c = client_new(fd);
+        struct epoll_event ev = { .events = EPOLLIN, .data.u64 = (uint64_t)fd };
+        if (!c || epoll_ctl(epfd, EPOLL_CTL_ADD, fd, &ev) < 0) {
+            if (c)
+                by_fd[fd] = NULL;
+            free(c);
+            close(fd);
+        }
+    }
 }
 
 static void usage(void)
 {
-	fprintf(stderr, "usage: hilvcan-hub --dir DIR [--bitrate BPS] [--ready-fd N] [--watch-pid PID] [IFACE...]\n");
-	exit(2);
+    fprintf(stderr, "usage: hilvcan-hub --dir DIR [--bitrate BPS] [--ready-fd N] [--watch-pid PID] "
+                    "[IFACE...]\n");
+    exit(2);
 }
 
 int main(int argc, char **argv)
 {
-	const char *dir = NULL;
-	int ready_fd = -1;
-	long watch_pid = 0;
-	int first_iface = argc;
-	for (int i = 1; i < argc; i++) {
-		if (strcmp(argv[i], "--dir") == 0 && i + 1 < argc) {
-			dir = argv[++i];
-		} else if (strcmp(argv[i], "--bitrate") == 0 && i + 1 < argc) {
-			char *end;
-			unsigned long v = strtoul(argv[++i], &end, 10);
-			if (*end || v == 0 || v > 20000000) {
-				fprintf(stderr, "hilvcan-hub: --bitrate must be 1..20000000 bit/s, got %s\n", argv[i]);
-				return 2;
-			}
-			default_bitrate = (uint32_t)v;
-		} else if (strcmp(argv[i], "--ready-fd") == 0 && i + 1 < argc) {
-			ready_fd = atoi(argv[++i]);
-		} else if (strcmp(argv[i], "--watch-pid") == 0 && i + 1 < argc) {
-			watch_pid = strtol(argv[++i], NULL, 10);
-		} else if (argv[i][0] == '-') {
-			usage();
-		} else {
-			first_iface = i;
-			break;
-		}
-	}
-	if (!dir)
-		usage();
-	if (mkdir(dir, 0700) < 0 && errno != EEXIST)
-		die(dir);
-	/* Frames wait for this process where the kernel would route them at
-	 * once; a little priority keeps that wait short on a busy machine. It
-	 * is mostly asleep, and without the privilege this is a no-op. */
-	if (setpriority(PRIO_PROCESS, 0, -5) < 0 && errno != EACCES && errno != EPERM)
-		fprintf(stderr, "hilvcan-hub: setpriority: %s\n", strerror(errno));
-	signal(SIGPIPE, SIG_IGN);
-	sigset_t mask;
-	sigemptyset(&mask);
-	sigaddset(&mask, SIGTERM);
-	sigaddset(&mask, SIGINT);
-	sigaddset(&mask, SIGHUP);
-	sigprocmask(SIG_BLOCK, &mask, NULL);
-	int sfd = signalfd(-1, &mask, SFD_NONBLOCK | SFD_CLOEXEC);
-	if (sfd < 0)
-		die("signalfd");
+    const char *dir = NULL;
+    int ready_fd = -1;
+    long watch_pid = 0;
+    int first_iface = argc;
+    for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--dir") == 0 && i + 1 < argc) {
+            dir = argv[++i];
+        } else if (strcmp(argv[i], "--bitrate") == 0 && i + 1 < argc) {
+            char *end;
+            unsigned long v = strtoul(argv[++i], &end, 10);
+            if (*end || v == 0 || v > 20000000) {
+                fprintf(stderr, "hilvcan-hub: --bitrate must be 1..20000000 bit/s, got %s\n",
+                        argv[i]);
+                return 2;
+            }
+            default_bitrate = (uint32_t)v;
+        } else if (strcmp(argv[i], "--ready-fd") == 0 && i + 1 < argc) {
+            ready_fd = atoi(argv[++i]);
+        } else if (strcmp(argv[i], "--watch-pid") == 0 && i + 1 < argc) {
+            watch_pid = strtol(argv[++i], NULL, 10);
+        } else if (argv[i][0] == '-') {
+            usage();
+        } else {
+            first_iface = i;
+            break;
+        }
+    }
+    if (!dir)
+        usage();
+    if (mkdir(dir, 0700) < 0 && errno != EEXIST)
+        die(dir);
+    /* Frames wait for this process where the kernel would route them at
+     * once; a little priority keeps that wait short on a busy machine. It
+     * is mostly asleep, and without the privilege this is a no-op. */
+    if (setpriority(PRIO_PROCESS, 0, -5) < 0 && errno != EACCES && errno != EPERM)
+        fprintf(stderr, "hilvcan-hub: setpriority: %s\n", strerror(errno));
+    signal(SIGPIPE, SIG_IGN);
+    sigset_t mask;
+    sigemptyset(&mask);
+    sigaddset(&mask, SIGTERM);
+    sigaddset(&mask, SIGINT);
+    sigaddset(&mask, SIGHUP);
+    sigprocmask(SIG_BLOCK, &mask, NULL);
+    int sfd = signalfd(-1, &mask, SFD_NONBLOCK | SFD_CLOEXEC);
+    if (sfd < 0)
+        die("signalfd");
 
-	for (int i = first_iface; i < argc; i++) {
-		int32_t ifindex;
-		if (iface_up(argv[i], 0, 0, &ifindex)) {
-			fprintf(stderr, "hilvcan-hub: bad interface name '%s' (1-15 printable characters, no '/' or ':')\n", argv[i]);
-			return 2;
-		}
-	}
-	int lfd = open_listener(dir);
-	epfd = epoll_create1(EPOLL_CLOEXEC);
-	if (epfd < 0)
-		die("epoll_create1");
-	struct epoll_event ev = { .events = EPOLLIN, .data.u64 = (uint64_t)lfd };
-	epoll_ctl(epfd, EPOLL_CTL_ADD, lfd, &ev);
-	ev.data.u64 = (uint64_t)sfd;
-	epoll_ctl(epfd, EPOLL_CTL_ADD, sfd, &ev);
-	int owner_fd = -1;
-	if (watch_pid > 0) {
-		/* A pidfd becomes readable when the process exits. */
-		owner_fd = (int)syscall(SYS_pidfd_open, (pid_t)watch_pid, 0);
-		if (owner_fd < 0) {
-			if (errno == ESRCH)
-				return 0; /* the owner is already gone */
-			fprintf(stderr, "hilvcan-hub: pidfd_open(%ld): %s; not watching it\n", watch_pid,
-				strerror(errno));
-		} else {
-			ev.data.u64 = (uint64_t)owner_fd;
-			epoll_ctl(epfd, EPOLL_CTL_ADD, owner_fd, &ev);
-		}
-	}
-	if (ready_fd >= 0) {
-		dprintf(ready_fd, "ready %d\n", (int)getpid());
-		close(ready_fd);
-	}
+    for (int i = first_iface; i < argc; i++) {
+        int32_t ifindex;
+        if (iface_up(argv[i], 0, 0, &ifindex)) {
+            fprintf(
+                stderr,
+                "hilvcan-hub: bad interface name '%s' (1-15 printable characters, no '/' or ':')\n",
+                argv[i]);
+            return 2;
+        }
+    }
+    int lfd = open_listener(dir);
+    epfd = epoll_create1(EPOLL_CLOEXEC);
+    if (epfd < 0)
+        die("epoll_create1");
+    struct epoll_event ev = { .events = EPOLLIN, .data.u64 = (uint64_t)lfd };
+    epoll_ctl(epfd, EPOLL_CTL_ADD, lfd, &ev);
+    ev.data.u64 = (uint64_t)sfd;
+    epoll_ctl(epfd, EPOLL_CTL_ADD, sfd, &ev);
+    int owner_fd = -1;
+    if (watch_pid > 0) {
+        /* A pidfd becomes readable when the process exits. */
+        owner_fd = (int)syscall(SYS_pidfd_open, (pid_t)watch_pid, 0);
+        if (owner_fd < 0) {
+            if (errno == ESRCH)
+                return 0; /* the owner is already gone */
+            fprintf(stderr, "hilvcan-hub: pidfd_open(%ld): %s; not watching it\n", watch_pid,
+                    strerror(errno));
+        } else {
+            ev.data.u64 = (uint64_t)owner_fd;
+            epoll_ctl(epfd, EPOLL_CTL_ADD, owner_fd, &ev);
+        }
+    }
+    if (ready_fd >= 0) {
+        dprintf(ready_fd, "ready %d\n", (int)getpid());
+        close(ready_fd);
+    }
 
-	struct epoll_event events[64];
-	uint64_t last_event_ns = now_ns(CLOCK_MONOTONIC);
-	uint64_t cold_until_ns = 0; /* no hot spinning before this (a contended machine) */
-	int settle_passes = 0;
-	while (running) {
-		int n = epoll_wait(epfd, events, 64, quiet_askers > 0 || settles_pending ? 0 : -1);
-		if (n == 0 && settles_pending) {
-			answer_settles(true); /* everything readable has been routed */
-			settle_passes = 0;
-			last_event_ns = now_ns(CLOCK_MONOTONIC);
-			continue;
-		}
-		if (n > 0 && settles_pending && ++settle_passes >= HV_SETTLE_PASSES) {
-			answer_settles(false); /* a client that never stops sending: "busy" */
-			settle_passes = 0;
-		}
-		if (n == 0) {
-			/* Hot while a lockstep runner is attached: its bench, this hub and the DUT
-			 * hand work to each other every few microseconds, and waking a sleeping
-			 * vCPU costs ~40 us here (most of a lockstep tick). Spin, yielding the core
-			 * to anyone runnable, until HOT_SPIN_NS pass without an event -- unless the
-			 * machine is contended: a core nobody else wants is the only one worth it. */
-			uint64_t before = now_ns(CLOCK_MONOTONIC);
-			if (before - last_event_ns < HOT_SPIN_NS && before >= cold_until_ns) {
-				sched_yield();
-				uint64_t after = now_ns(CLOCK_MONOTONIC);
-				if (after - before < CONTENDED_YIELD_NS)
-					continue;
-				cold_until_ns = after + CONTENDED_COLD_NS;
-			}
-			n = epoll_wait(epfd, events, 64, -1);
-		}
-		last_event_ns = now_ns(CLOCK_MONOTONIC);
-		if (n < 0) {
-			if (errno == EINTR)
-				continue;
-			die("epoll_wait");
-		}
-		for (int i = 0; i < n; i++) {
-			if (events[i].data.u64 & BCM_TIMER_TAG) {
-				bcm_timer_fired((int)(uint32_t)events[i].data.u64);
-				continue;
-			}
-			int fd = events[i].data.fd;
-			if (fd == lfd) {
-				accept_all(lfd);
-			} else if (fd == sfd || fd == owner_fd) {
-				running = false;
-			} else if ((size_t)fd < by_fd_len && by_fd[fd]) {
-				struct client *c = by_fd[fd];
-				if (events[i].events & EPOLLIN)
-					client_readable(c);
-				else if (events[i].events & (EPOLLHUP | EPOLLERR))
-					mark_dead(c);
-			}
-		}
-		if (reap_needed)
-			reap_dead();
-	}
-	unlink(sock_path);
-	unlink(pid_path);
-	return 0;
+    struct epoll_event events[64];
+    uint64_t last_event_ns = now_ns(CLOCK_MONOTONIC);
+    uint64_t cold_until_ns = 0; /* no hot spinning before this (a contended machine) */
+    int settle_passes = 0;
+    while (running) {
+        int n = epoll_wait(epfd, events, 64, quiet_askers > 0 || settles_pending ? 0 : -1);
+        if (n == 0 && settles_pending) {
+            answer_settles(true); /* everything readable has been routed */
+            settle_passes = 0;
+            last_event_ns = now_ns(CLOCK_MONOTONIC);
+            continue;
+        }
+        if (n > 0 && settles_pending && ++settle_passes >= HV_SETTLE_PASSES) {
+            answer_settles(false); /* a client that never stops sending: "busy" */
+            settle_passes = 0;
+        }
+        if (n == 0) {
+            /* Hot while a lockstep runner is attached: its bench, this hub and the DUT
+             * hand work to each other every few microseconds, and waking a sleeping
+             * vCPU costs ~40 us here (most of a lockstep tick). Spin, yielding the core
+             * to anyone runnable, until HOT_SPIN_NS pass without an event -- unless the
+             * machine is contended: a core nobody else wants is the only one worth it. */
+            uint64_t before = now_ns(CLOCK_MONOTONIC);
+            if (before - last_event_ns < HOT_SPIN_NS && before >= cold_until_ns) {
+                sched_yield();
+                uint64_t after = now_ns(CLOCK_MONOTONIC);
+                if (after - before < CONTENDED_YIELD_NS)
+                    continue;
+                cold_until_ns = after + CONTENDED_COLD_NS;
+            }
+            n = epoll_wait(epfd, events, 64, -1);
+        }
+        last_event_ns = now_ns(CLOCK_MONOTONIC);
+        if (n < 0) {
+            if (errno == EINTR)
+                continue;
+            die("epoll_wait");
+        }
+        for (int i = 0; i < n; i++) {
+            if (events[i].data.u64 & BCM_TIMER_TAG) {
+                bcm_timer_fired((int)(uint32_t)events[i].data.u64);
+                continue;
+            }
+            int fd = events[i].data.fd;
+            if (fd == lfd) {
+                accept_all(lfd);
+            } else if (fd == sfd || fd == owner_fd) {
+                running = false;
+            } else if ((size_t)fd < by_fd_len && by_fd[fd]) {
+                struct client *c = by_fd[fd];
+                if (events[i].events & EPOLLIN)
+                    client_readable(c);
+                else if (events[i].events & (EPOLLHUP | EPOLLERR))
+                    mark_dead(c);
+            }
+        }
+        if (reap_needed)
+            reap_dead();
+    }
+    unlink(sock_path);
+    unlink(pid_path);
+    return 0;
 }

@@ -110,8 +110,7 @@ static void vertices_against_outline(const struct hw_world *w, const struct outl
 }
 
 /* Outline corners against the obstacles' edges, and proper crossings (-1). */
-static void corners_against_edges(const struct hw_world *w, const struct outline *o,
-                                  double *rows)
+static void corners_against_edges(const struct hw_world *w, const struct outline *o, double *rows)
 {
     const int64_t n = o->n;
     for (int64_t e = 0; e < w->ne; e++) {
@@ -134,8 +133,8 @@ static void corners_against_edges(const struct hw_world *w, const struct outline
         for (int64_t i = 0; i < n && !crossed; i++) {
             const int64_t j = (i + 1) % n;
             const double s_start = o->adx[i] * (e0y - o->oy[i]) - o->ady[i] * (e0x - o->ox[i]);
-            const double s_end = o->adx[i] * (w->e_endy[e] - o->oy[i]) -
-                                 o->ady[i] * (w->e_endx[e] - o->ox[i]);
+            const double s_end =
+                o->adx[i] * (w->e_endy[e] - o->oy[i]) - o->ady[i] * (w->e_endx[e] - o->ox[i]);
             crossed = (side[i] * side[j]) < 0 && (s_start * s_end) < 0;
         }
         const double d = crossed ? -1.0 : sqrt(best_d2);
@@ -170,8 +169,8 @@ static void mark_enclosing_polygons(const struct hw_world *w, const struct outli
     }
 }
 
-int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corners,
-                 double *rows, int8_t *overlap, int64_t *best, double *contact)
+int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corners, double *rows,
+                 int8_t *overlap, int64_t *best, double *contact)
 {
     const int64_t count = w->n_obst;
     struct outline o;

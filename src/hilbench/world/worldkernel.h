@@ -7,19 +7,19 @@
 /* Longest outline hw_clearance takes (the chair is a rectangle: 4). */
 #define HW_MAX_CORNERS 64
 #define HW_ERR_CORNERS (-1)
-#define HW_ERR_CONVEX (-2)
-#define HW_ERR_FINITE (-3)
+#define HW_ERR_CONVEX  (-2)
+#define HW_ERR_FINITE  (-3)
 
 /* Per-obstacle row of hw_clearance's output: the signed distance (core minus radius;
  * -inf where the core overlaps the outline), the winning candidate's kind (0: an
  * obstacle vertex against outline edge SUB, 1: outline corner SUB against obstacle
  * edge INDEX), its vertex or edge INDEX, and the clamped parameter T along the edge. */
-#define HW_ROW 5
+#define HW_ROW    5
 #define HW_SIGNED 0
-#define HW_KIND 1
-#define HW_INDEX 2
-#define HW_SUB 3
-#define HW_T 4
+#define HW_KIND   1
+#define HW_INDEX  2
+#define HW_SUB    3
+#define HW_T      4
 
 /* PackedWorld's arrays, each contiguous (float64 / int64). */
 struct hw_world {
@@ -53,15 +53,15 @@ struct hw_ring {
 };
 
 /* hw_contact's output: point_chair, point_obstacle, normal, then whether it is valid. */
-#define HW_CONTACT 7
+#define HW_CONTACT    7
 #define HW_CONTACT_OK 6
 
 /* Screens every obstacle against the outline (n_corners x 2, row-major). Fills
  * rows (n_obst x HW_ROW) and overlap (n_obst), sets *best to the first least
  * signed distance; returns how many obstacles overlap, or HW_ERR_*. When none
  * overlaps, contact (HW_CONTACT) is hw_contact's for *best. */
-int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corners,
-                 double *rows, int8_t *overlap, int64_t *best, double *contact);
+int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corners, double *rows,
+                 int8_t *overlap, int64_t *best, double *contact);
 
 /* Obstacle k's closest pair from its row: out = point_chair, point_obstacle, normal.
  * Returns 0 when the cores touch (no direction: the caller takes the exact path). */
