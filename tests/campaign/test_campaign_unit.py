@@ -233,6 +233,20 @@ def test_a_run_over_its_timeout_is_killed_and_crashed(tmp_path: Path, launcher: 
     assert out.returncode is not None  # the run process was reaped, not left behind
 
 
+def test_an_external_controller_is_refused_for_a_campaign(tmp_path: Path, capsys) -> None:
+    from hilbench.cli import main
+
+    good = write(tmp_path, BASE % ("lhs", 5))
+    assert main(["campaign", str(good), "--plan"]) == 0
+    capsys.readouterr()
+    assert main(["campaign", str(good), "--controller", "external", "--plan"]) == 2
+    assert "--controller external" in capsys.readouterr().err
+    in_file = tmp_path / "external.toml"
+    in_file.write_text(good.read_text().replace("[run]", '[run]\ncontroller = "external"'))
+    assert main(["campaign", str(in_file), "--plan"]) == 2
+    assert "run.controller" in capsys.readouterr().err
+
+
 def test_cli_bad_file_exits_2_naming_the_field(tmp_path: Path, capsys) -> None:
     from hilbench.cli import main
 

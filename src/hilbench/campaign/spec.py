@@ -416,6 +416,10 @@ def load_campaign(path: Path | str) -> Campaign:
     if controller is not None and not isinstance(controller, str):
         raise _fail(path, "run.controller", f"must be a command template string "
                                             f"(got {controller!r})")
+    if controller == "external":
+        raise _fail(path, "run.controller", "\"external\" (a controller you start yourself) "
+                    "fits `hilbench run` only: a campaign starts the controller for each run; "
+                    "give a command template, or leave it out for the reference controller")
     if controller is not None:
         from hilbench.nodes.dut import DutCommandError, render_command, resolve_against
 

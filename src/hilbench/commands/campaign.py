@@ -69,6 +69,11 @@ def _load(args: argparse.Namespace):
         plan(campaign)  # a design that cannot be planned (grid over budget) is bad input too
     except CampaignError as exc:
         raise BadInput(str(exc)) from None
+    if args.controller == "external":
+        raise BadInput("--controller external: a campaign starts the controller for each of "
+                       "its runs; a controller you start yourself fits `hilbench run` only "
+                       "(give the campaign a command template, or leave it out for the "
+                       "reference controller)")
     if args.controller:  # the command line's build wins over the file's [run] controller
         from dataclasses import replace
 
