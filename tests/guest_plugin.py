@@ -34,6 +34,9 @@ USB_MARK = "guest_usb"
 #: so that the board on the host reaches it.
 USB_TTY_ENV = "HILBENCH_GUEST_USB_TTY"
 ZENOH_ENV = "HILBENCH_GUEST_ZENOH"
+#: Set to 1 (on the host) for tests/test_guest_usb.py to run the whole safety suite over
+#: the adapter, not one scenario of it; passed on to the guest.
+SUITE_ENV = "HILBENCH_GUEST_USB_SUITE"
 #: Where the pytest in the guest writes its serialised reports (inside the results share).
 REPORTS_ENV = "HILBENCH_GUEST_REPORTS"
 #: The guest run as a whole may take this long before its cases fail as timed out.
@@ -123,6 +126,8 @@ class GuestKernelPlugin:
             usb, net = guestvm.UsbSerial(out / "board.sock"), guestvm.UserNet(_free_port())
             env[USB_TTY_ENV] = guestvm.GUEST_USB_TTY
             env[ZENOH_ENV] = f"tcp/{guestvm.GUEST_IP}:{guestvm.GUEST_ZENOH_PORT}"
+            if os.environ.get(SUITE_ENV):
+                env[SUITE_ENV] = os.environ[SUITE_ENV]
             board = self._start_board(out, usb, net)
         try:
             self.result = guestvm.boot(command, out, timeout=GUEST_TIMEOUT_S, env=env,
