@@ -172,12 +172,14 @@ def test_every_verdict_is_described_in_the_design() -> None:
 
 def test_every_bus_key_is_in_the_key_schema() -> None:
     from hilbench import bus
+    from hilbench.board.follow import SONAR_BOARD
     from hilbench.faults.oracles import FAULT_EVENT
     from hilbench.nodes.serial_proxy import SONAR_REAL
 
     schema = (DOCS / "contracts" / "zenoh-keys.md").read_text(encoding="utf-8")
     suffixes = {v for k, v in vars(bus).items() if k.isupper() and isinstance(v, str)
-                and k != "KEY_ROOT"} | {FAULT_EVENT, SONAR_REAL, "plant/parameter"}
+                and k != "KEY_ROOT"} | {FAULT_EVENT, SONAR_REAL, SONAR_BOARD,
+                                                     "plant/parameter"}
     documented = {s.replace("{name}", "<MESSAGE>") for s in suffixes}
     missing = sorted(s for s in documented if f"| `{s}` |" not in schema)
     assert not missing, f"docs/contracts/zenoh-keys.md has no row for: {', '.join(missing)}"
