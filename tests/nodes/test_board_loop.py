@@ -197,4 +197,6 @@ def test_board_serves_a_suite_run_after_run(tmp_path: Path) -> None:
         if degraded(r):
             continue  # a loaded machine: no evidence either way
         assert r["passed"], (r["scenario"], r["verdicts"], run.stderr)
-        assert r["timing"]["nodes"]["ultrasonic"]["mavlink_frames"] > 400, r["scenario"]
+        proxy = r["timing"]["nodes"]["ultrasonic"]
+        # The board keeps its cable in until the last run has let go of the port.
+        assert proxy["mavlink_frames"] > 400 and proxy["unplugs"] == 0, (r["scenario"], proxy)

@@ -24,6 +24,9 @@ DEFAULT_OUT = Path("out/board")
 #: One attempt to reach the run: short, so that a stop signal is taken between attempts
 #: (zenoh.open does not return to Python while it tries).
 ATTEMPT_S = 2.0
+#: After its last run the board keeps its cable in until that run's runner has closed its
+#: session (its serial proxy has let go of the port), at most this long.
+LINGER_S = 15.0
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -86,6 +89,7 @@ def cmd_board(args: argparse.Namespace) -> int:
                     raise BadInput(f"run {args.run_id!r} did not start within "
                                    f"{args.timeout:.0f} s (served {len(follower.served)} of "
                                    f"{runs})")
+            _wait_run_gone(session)
             follower.close()
     finally:
         done.set()
@@ -107,3 +111,12 @@ def _reach_run(connect: list[str], timeout: float) -> zenoh.Session:
                 raise BadInput(f"--connect {' '.join(connect)}: no run reached within "
                                f"{timeout:.0f} s ({str(exc).split(' at ')[0]}); is "
                                f"`hilbench run --zenoh-listen` up?") from None
+
+
+def _wait_run_gone(session: zenoh.Session, timeout: float = LINGER_S) -> None:
+    """Until the runner's session is gone: pulling the cable sooner would be an unplug in
+    the run's last moments (its proxy still reading the port)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and (list(session.info.peers_zid())
+                                           or list(session.info.routers_zid())):
+        time.sleep(0.05)
