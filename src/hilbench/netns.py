@@ -79,3 +79,46 @@ def linked_hosts(tag: str, subnet: int, a_netns: bool = True) -> Iterator[tuple[
             subprocess.run(["ip", "link", "del", veth[0]], capture_output=True)
         for ns in made:
             subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+
+
+@contextlib.contextmanager
+def star_hosts(tag: str, subnet: int, count: int) -> Iterator[tuple[Host, list[Host]]]:
+    """A hub host and `count` hosts on one switch: 10.231.<subnet>.0/24, the hub `.1`,
+    the others `.2`, `.3`, ... Each is its own namespace (`hb-<tag>-s`, `hb-<tag>-w<i>`);
+    the switch is a bridge inside the hub's namespace, so nothing is added to this one.
+    Everything made is removed on exit.
+    """
+    if shutil.which("ip") is None:
+        raise NetnsUnavailable("the `ip` tool (iproute2) is not installed")
+    if os.geteuid() != 0:
+        raise NetnsUnavailable("network namespaces need root")
+    if not 0 <= subnet <= 255 or not 1 <= count <= 200:
+        raise ValueError(f"subnet {subnet}: 0..255; count {count}: 1..200")
+    hub = f"hb-{tag}-s"
+    made: list[str] = []
+    try:
+        _ip("netns", "add", hub)
+        made.append(hub)
+        _in(hub, "link", "set", "lo", "up")
+        _in(hub, "link", "add", "br0", "type", "bridge")
+        _in(hub, "addr", "add", f"10.231.{subnet}.1/24", "dev", "br0")
+        _in(hub, "link", "set", "br0", "up")
+        hosts = []
+        for i in range(count):
+            ns = f"hb-{tag}-w{i}"
+            _ip("netns", "add", ns)
+            made.append(ns)
+            _in(ns, "link", "set", "lo", "up")
+            port, end = f"hb{tag}s{i}"[:15], f"hb{tag}w{i}"[:15]
+            _ip("link", "add", port, "type", "veth", "peer", "name", end)
+            _ip("link", "set", port, "netns", hub)
+            _ip("link", "set", end, "netns", ns)
+            _in(hub, "link", "set", port, "master", "br0")
+            _in(hub, "link", "set", port, "up")
+            _in(ns, "addr", "add", f"10.231.{subnet}.{i + 2}/24", "dev", end)
+            _in(ns, "link", "set", end, "up")
+            hosts.append(Host(ns, f"10.231.{subnet}.{i + 2}"))
+        yield Host(hub, f"10.231.{subnet}.1"), hosts
+    finally:
+        for ns in reversed(made):  # a namespace's veth ends go with it
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True)

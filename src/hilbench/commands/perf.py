@@ -13,6 +13,7 @@ TARGETS: dict[str, str] = {
     "world": "hilbench.perf.world:main",
     "vcan": "hilbench.perf.vcan:main",
     "campaign": "hilbench.perf.campaign:main",
+    "campaign-hosts": "hilbench.perf.campaign_hosts:main",
     "lockstep": "hilbench.perf.lockstep:main",
     "simavr": "hilbench.perf.simavr:main",
     "remote": "hilbench.perf.remote:main",
