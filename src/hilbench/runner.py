@@ -30,6 +30,7 @@ from hilbench.containment import DEFAULT_LIMITS, DutLimits
 from hilbench.drivers.base import Limits
 from hilbench.emulation import emulated_cpu
 from hilbench.faults.base import Channels
+from hilbench.hardware_side import HARDWARE, HARDWARE_NODES, HardwareReport
 from hilbench.interrupt import deferred
 from hilbench.live.pace import Pace, paced
 from hilbench.nodes.base import Node, RunContext
@@ -216,7 +217,15 @@ def run_scenario(
                       opts.can_backend)
     clock: Clock = RealTimeClock()
     fault_specs = [*scenario.faults, *opts.faults]
-    names = [n for n in NODE_ORDER if n not in opts.remote_nodes
+    # The hardware side (`hilbench node hardware`) runs the DUT and the nodes on its CAN
+    # and serial port on its own host: this process then has neither (hardware_side.py).
+    hardware = HARDWARE in opts.remote_nodes
+    if hardware:
+        from hilbench.hardware_side import check_faults
+
+        check_faults(fault_specs)
+    elsewhere = {*opts.remote_nodes, *(HARDWARE_NODES if hardware else ())}
+    names = [n for n in NODE_ORDER if n not in elsewhere
              and (n != "faults" or fault_specs) and (n != "live" or opts.live is not None)]
     nodes = make_nodes(names, opts.controller, opts.ultrasonic, opts.limits)
     nice = raise_priority()
@@ -228,11 +237,11 @@ def run_scenario(
     with contextlib.ExitStack() as stack:
         # The run's own CAN world: a hub, or a network namespace on the kernel. Only
         # existing interfaces named with --can (or an external DUT's) are shared.
-        can_setup = stack.enter_context(open_can(
+        can_setup = None if hardware else stack.enter_context(open_can(
             "userspace" if lockstep and opts.can_backend == "auto" else opts.can_backend,
             [channel], existing=opts.can_channel is not None or opts.controller is None))
-        can_info = {"kind": can_setup.kind, "reason": can_setup.reason,
-                    "isolated": can_setup.isolated}
+        can_info = {"kind": "on the hardware side"} if can_setup is None else {
+            "kind": can_setup.kind, "reason": can_setup.reason, "isolated": can_setup.isolated}
         # A run that unplugs the board gets a port that hangs up like a pulled USB board,
         # its path a link that goes and comes back. Lockstep counts the bytes of one pty.
         hotplug = not lockstep and any(f.get("kind") == "sonar_unplug" for f in fault_specs)
@@ -248,6 +257,7 @@ def run_scenario(
         else:
             bus = RunBus(session, run_prefix(run_id))
         stack.callback(bus.close)
+        hardware_report = HardwareReport(bus) if hardware else None
         ctx = RunContext(bus=bus, run_dir=run_dir, scenario=scenario, seed=seed,
                          faults=fault_channels(fault_specs, seed),
                          can_channel=channel, can=can_setup, pty_master=master, baud=opts.baud,
@@ -284,6 +294,8 @@ def run_scenario(
                 gc.enable()
             remote.run_ended()
             bus.put(keys.RUN_EVENT, {"t": round(sim_end, 6), "event": "end"})
+            if hardware_report is not None:  # its last CAN frames come before it
+                hardware_report.wait()
             # Let the last samples of remote nodes reach the recorder.
             time.sleep(0.05 if opts.remote_nodes else 0.0)
             for node in nodes:
@@ -310,11 +322,18 @@ def run_scenario(
     for node in started:  # the DUT's limits and shutdown, a babbling DUT on CAN
         verdicts += node.verdicts() if hasattr(node, "verdicts") else []
     verdicts += remote.verdicts()  # a remote node whose Zenoh session went away
+    if hardware_report is not None:  # the DUT's limits and shutdown, its CAN, over there
+        verdicts += hardware_report.verdicts()
     if lockstep_figures and lockstep_figures["escapes"]:
         verdicts.append(Verdict("lockstep", False,
                                 f"LOCKSTEP_ESCAPE: the DUT left virtual time "
                                 f"({lockstep_figures['escape_note']})", lockstep_figures))
     timing = {node: asdict(stats) for node, stats in clock.lateness().items()}
+    if hardware_report is not None:
+        timing.update(hardware_report.lateness())
+        dut_report = hardware_report.value or {}
+        node_figures[HARDWARE] = dut_report.get("figures", {})
+        can_info = dut_report.get("can_backend", can_info)
     degraded = [n for n, s in timing.items()
                 if s["p99_ms"] > DEGRADED_P99_MS or s["max_ms"] > DEGRADED_MAX_MS]
     # On an emulated CPU lateness is the emulator's, not the bench's or the DUT's: timing
@@ -332,7 +351,8 @@ def run_scenario(
                           all(v.passed for v in verdicts), sim_end)
     return RunResult(
         scenario=scenario.name, scenario_path=str(scenario.path), seed=seed,
-        dut=opts.controller or "external",
+        dut=(opts.controller or "external") if hardware_report is None
+        else (hardware_report.value or {}).get("dut", "on the hardware side"),
         run_id=run_id, run_dir=str(run_dir), verdicts=verdicts, metrics=metrics(series),
         timing={"clock": clock.mode, "lateness_ms": timing, "degraded": bool(degraded),
                 "judged": not not_judged, **({"not_judged": not_judged} if not_judged else {}),
@@ -342,7 +362,8 @@ def run_scenario(
                 **({"pace": opts.pace} if opts.pace is not None else {})},
         wall_s=round(time.monotonic() - wall0, 3), sim_s=round(sim_end, 3), ended=ended,
         faults=[dict(f) for f in fault_specs], cli_faults=list(opts.fault_args),
-        containment=dut.containment if dut is not None else {},
+        containment=dut.containment if dut is not None else (
+            (hardware_report.value or {}).get("containment", {}) if hardware_report else {}),
     )
 
 

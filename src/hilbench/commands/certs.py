@@ -9,14 +9,14 @@ from hilbench.errors import EXIT_OK, BadInput
 from hilbench.security import certs
 
 #: Nodes `hilbench node` can run elsewhere; each gets a certificate by default.
-DEFAULT_NODES = ("plant", "driver", "world")
+DEFAULT_NODES = ("plant", "driver", "world", "hardware")
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("certs", help="make the lab CA and per-node certificates")
     p.add_argument("dir", type=Path, metavar="DIR", help="where ca.pem and the pairs go")
     p.add_argument("--node", action="append", default=None, metavar="NAME",
-                   help="issue hilbench-node-NAME (default: plant, driver, world)")
+                   help="issue hilbench-node-NAME (default: plant, driver, world, hardware)")
     p.add_argument("--observer", action="store_true",
                    help="also issue hilbench-observer (may watch a run, publishes nothing)")
     p.add_argument("--dask", action="store_true",
@@ -35,12 +35,12 @@ def cmd_certs(args: argparse.Namespace) -> int:
     if args.days < 1:
         raise BadInput(f"--days {args.days}: give 1 or more")
     nodes = args.node or list(DEFAULT_NODES)
-    from hilbench.commands.node import REMOTE_CAPABLE
+    from hilbench.commands.node import NODE_NAMES
 
     for n in nodes:
-        if n not in REMOTE_CAPABLE:
+        if n not in NODE_NAMES:
             raise BadInput(f"--node {n}: not a node `hilbench node` runs "
-                           f"({', '.join(REMOTE_CAPABLE)})")
+                           f"({', '.join(NODE_NAMES)})")
     ca_key = args.dir / certs.CA_KEY
     if ca_key.exists() and not args.force:
         authority = certs.load_authority(args.dir)

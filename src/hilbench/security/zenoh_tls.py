@@ -21,6 +21,7 @@ from typing import Any
 
 import zenoh
 
+from hilbench.hardware_side import HARDWARE, PUBLISHED_KEYS
 from hilbench.security.certs import (
     CA_CERT,
     OBSERVER_ROLE,
@@ -36,6 +37,7 @@ NODE_KEYS: Mapping[str, tuple[str, ...]] = {
     "plant": ("plant/state",),
     "driver": ("driver/demand",),
     "world": ("world/contact",),
+    HARDWARE: PUBLISHED_KEYS,  # the DUT's side: its commands, sonar, CAN frames, report
 }
 
 
