@@ -162,25 +162,35 @@ def _follow_clock(args: argparse.Namespace, bus: RunBus, nodes: Sequence[Node],
                   at_zero: Callable[[], None] | None = None) -> int:
     """Say ready until the run starts, then step `nodes` on the runner's clock samples
     (each on its period, in order) until the run's end event; returns the exit code."""
-    ticks: queue.SimpleQueue[tuple[str, dict]] = bus.queue(keys.CLOCK)
-    events = bus.queue(keys.RUN_EVENT)
+    # One inbox for the clock and the run's events, in the order they were sent: the end
+    # is seen at once, not after the next tick's wait (the DUT's inputs stop with the ticks,
+    # and its 100 ms timeouts would be on record if this side stayed on the bus).
+    inbox: queue.SimpleQueue[tuple[str, dict]] = queue.SimpleQueue()
+    for suffix in (keys.CLOCK, keys.RUN_EVENT):
+        bus.subscribe(suffix, lambda key, p: inbox.put((key, p)))
     plan = [(n.name, n.step, max(1, round(n.period / TICK_S))) for n in nodes]
     ready = f"node/{args.name}/ready"
     deadline = time.monotonic() + args.timeout
     started = False
     while True:
         try:
-            _key, tick = ticks.get(timeout=READY_EVERY_S)
+            key, sample = inbox.get(timeout=READY_EVERY_S)
         except queue.Empty:
+            if time.monotonic() > deadline:
+                if started:
+                    raise BadInput(f"run {args.run_id!r}: no clock from the runner for "
+                                   f"{args.timeout:.0f} s (its process or host gone?)") from None
+                raise BadInput(f"run {args.run_id!r} did not start within "
+                               f"{args.timeout:.0f} s (check --connect)") from None
             if not started:
-                if time.monotonic() > deadline:
-                    raise BadInput(f"run {args.run_id!r} did not start within "
-                                   f"{args.timeout:.0f} s (check --connect)") from None
                 bus.put(ready, {"t": 0.0, "node": args.name})
-            if _ended(events):
+            continue
+        deadline = time.monotonic() + args.timeout
+        if key != keys.CLOCK:
+            if sample.get("event") == "end":
                 return 0
             continue
-        t = tick["t"]
+        t = sample["t"]
         if not started and at_zero is not None:
             at_zero()  # this host's clock: t = 0 is when the runner's t = 0 arrived
         started = True
@@ -190,13 +200,3 @@ def _follow_clock(args: argparse.Namespace, bus: RunBus, nodes: Sequence[Node],
                 if note_step is not None:
                     note_step(name, t)
                 step(t)
-        if _ended(events):
-            return 0
-
-
-def _ended(events: queue.SimpleQueue) -> bool:
-    while not events.empty():
-        _k, e = events.get()
-        if e.get("event") == "end":
-            return True
-    return False
