@@ -16,10 +16,17 @@ At the end it sends what only it knows (its nodes' verdicts: the DUT's limits an
 shutdown, a babbling DUT, a lost CAN bus; its lateness; the DUT's containment) on
 `node/hardware/report`, and the runner judges the run with it.
 
-Faults that act on the hardware side's CAN bus or serial line, and world faults (the
-sonar emulator on the hardware side ray-casts its own copy of the scenario's world, which
-would not see a pop-up), are refused in a hardware split: the fault injector runs in the
-runner only.
+Faults: both sides build the run's fault injector from the same fault list (the
+scenario's and `--fault`, given to both) and seed, and each applies the faults of its own
+channels: the runner the driver and plant faults, the hardware side the CAN faults (in the
+joystick's and power module's senders, and error frames, bus off and a babbling node from
+its own fault sender) and the serial faults (readings, bytes, the board unplugged). Each
+fault's randomness is its own stream (seed, index), so it draws what it would in one
+process. The hardware side's counts of what its faults changed come back in its report
+and are merged into the fault timeline the oracles read. A report whose fault list is not
+the runner's is a failing `bench_remote` verdict. World faults are refused (exit 2): the
+sonar on the hardware side ray-casts its own copy of the scenario's world, which would not
+see a pop-up or a walker.
 """
 
 from __future__ import annotations
@@ -28,7 +35,7 @@ import contextlib
 import queue
 import threading
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +43,9 @@ from hilbench.bus import RunBus
 from hilbench.clock import RealTimeClock
 from hilbench.containment import DEFAULT_LIMITS, DutLimits
 from hilbench.errors import BadInput
+from hilbench.faults.base import Channels
 from hilbench.nodes.base import Node, RunContext
+from hilbench.nodes.fault_node import FaultNode
 from hilbench.oracles import Verdict
 from hilbench.scenario import Scenario
 
@@ -47,15 +56,13 @@ HARDWARE_NODES = ("dut", "joystick", "power_module", "ultrasonic", "can_monitor"
 #: What the hardware side publishes (suffixes under `hil/<run_id>/`).
 REPORT_KEY = f"node/{HARDWARE}/report"
 PUBLISHED_KEYS = ("plant/cmd", "sonar/scan", "can/**", "dut/event", REPORT_KEY)
-#: Fault channels that act on the hardware side (the refusal's reason per channel).
+#: Fault channels a hardware split cannot inject (the refusal's reason per channel).
 REFUSED_CHANNELS: Mapping[str, str] = {
-    "can": "it acts on the CAN bus of the DUT's host, and the fault injector runs in the "
-           "runner",
-    "ultrasonic": "it acts on the serial line of the DUT's host, and the fault injector "
-                  "runs in the runner",
     "world": "the sonar on the DUT's host ray-casts its own copy of the scenario's world, "
              "which would not see it",
 }
+#: Fault channels that act on the hardware side (the others act in the runner).
+HARDWARE_CHANNELS = ("can", "ultrasonic")
 #: How long the runner waits for the report once the run has ended (the DUT's shutdown
 #: grace and the last CAN frames come first).
 REPORT_WAIT_S = 15.0
@@ -73,17 +80,47 @@ def check_faults(specs: Sequence[Mapping[str, Any]]) -> None:
                            f"run it in one process, or use driver_* and plant_* faults")
 
 
+def fault_tables(specs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The fault list as both sides compare it (validated, defaults filled in)."""
+    from hilbench.faults.spec import validate_specs
+
+    return [s.as_table() for s in validate_specs(list(specs), "faults")]
+
+
+@dataclass
+class HardwareSide:
+    """The started hardware side: its nodes in stepping order, the clock they stamp on,
+    the CAN backend they got and the fault hooks they route through."""
+
+    nodes: list[Node]
+    clock: RealTimeClock
+    can_info: dict[str, Any]
+    faults: Channels
+    fault_list: list[dict[str, Any]]
+
+
+class HardwareFaultNode(FaultNode):
+    """The fault node's CAN part on the DUT's host: error frames, bus off, a babbling
+    node. The timeline's events are the runner's fault node's to publish."""
+
+    def step(self, t: float) -> None:
+        for out in self.ctx.faults.can_extra(t):
+            self._send(out.frame_id, out.data, out.is_error_frame)
+
+
 @contextlib.contextmanager
 def hardware_nodes(bus: RunBus, out: Path, scenario: Scenario, seed: int,
                    controller: str | None, can_backend: str = "auto",
                    can_channel: str | None = None, ultrasonic: str = "emulated",
                    baud: int = 230400, limits: DutLimits = DEFAULT_LIMITS,
-                   ) -> Iterator[tuple[list[Node], RealTimeClock, dict[str, Any]]]:
+                   faults: Sequence[Mapping[str, Any]] = (),
+                   ) -> Iterator[HardwareSide]:
     """The hardware side's nodes started on their own CAN interface and pty (the DUT
     listening), with the clock they stamp on and what CAN backend they got; stopped (the
-    DUT ended) on exit."""
+    DUT ended) on exit. `faults`: the run's whole fault list (this side applies the CAN
+    and serial ones)."""
     from hilbench.nodes.pty_port import PtyPort
-    from hilbench.runner import chair_limits, make_nodes
+    from hilbench.runner import HOTPLUG_LINK, chair_limits, fault_channels, make_nodes
     from hilbench.vcan.backend import open_can
     from hilbench.world.geometry import World
 
@@ -91,34 +128,46 @@ def hardware_nodes(bus: RunBus, out: Path, scenario: Scenario, seed: int,
     channel = can_channel or "vcan0"
     clock = RealTimeClock()
     nodes = make_nodes(HARDWARE_NODES, controller, ultrasonic, limits)
+    from hilbench.faults.spec import KINDS
+
+    if any(KINDS[t["kind"]].channel == "can" for t in fault_tables(faults)):
+        nodes.insert(1, HardwareFaultNode())  # after the DUT, as in the runner's order
     started: list[Node] = []
     with contextlib.ExitStack() as stack:
         can_setup = stack.enter_context(open_can(
             can_backend, [channel], existing=can_channel is not None or controller is None))
-        port = PtyPort()
+        # A run that unplugs the board gets a port that hangs up, as the runner's does.
+        hotplug = any(f.get("kind") == "sonar_unplug" for f in faults)
+        port = PtyPort(out / HOTPLUG_LINK if hotplug else None)
         stack.callback(port.close)
+        channels = fault_channels(faults, seed)
+        chair_limit = chair_limits(scenario)
+        channels.configure(chair_length=scenario.chair.length,
+                           chair_width=scenario.chair.width, v_max=chair_limit.v_max,
+                           w_max=chair_limit.w_max, baud=baud)
         ctx = RunContext(bus=bus, run_dir=out, scenario=scenario, seed=seed,
                          can_channel=channel, can=can_setup, pty_master=port.master,
                          pty_path=port.path, port=port, baud=baud, clock=clock,
-                         limits=chair_limits(scenario), world=World(scenario.obstacles))
+                         limits=chair_limit, world=World(scenario.obstacles),
+                         faults=channels)
         can_info = {"kind": can_setup.kind, "reason": can_setup.reason,
                     "isolated": can_setup.isolated}
         try:
             for node in nodes:  # the DUT first: it is listening by t = 0
                 started.append(node)
                 node.start(ctx)
-            yield nodes, clock, can_info
+            yield HardwareSide(nodes, clock, can_info, channels, fault_tables(faults))
         finally:
             for node in reversed(started):
                 with contextlib.suppress(Exception):
                     node.stop()
 
 
-def report(nodes: Sequence[Node], clock: RealTimeClock,
-           can_info: Mapping[str, Any]) -> dict[str, Any]:
+def report(side: HardwareSide) -> dict[str, Any]:
     """What the runner needs of the stopped hardware side to judge the run."""
     from hilbench.nodes.dut import DutNode
 
+    nodes, clock = side.nodes, side.clock
     dut = next((n for n in nodes if isinstance(n, DutNode)), None)
     verdicts = [v.as_dict() for n in nodes if hasattr(n, "verdicts") for v in n.verdicts()]
     return {"t": 0.0, "verdicts": verdicts,
@@ -126,7 +175,8 @@ def report(nodes: Sequence[Node], clock: RealTimeClock,
             "figures": {n.name: f for n in nodes if (f := n.figures())},
             "containment": dut.containment if dut is not None else {},
             "dut": dut.template if dut is not None and dut.template else "external",
-            "can_backend": dict(can_info)}
+            "can_backend": dict(side.can_info), "faults": side.fault_list,
+            "fault_effects": [d.get("effects", 0) for d in side.faults.describe()]}
 
 
 class HardwareReport:
@@ -143,15 +193,40 @@ class HardwareReport:
             self.value = self._reports.get(timeout=timeout)[1]
         return self.value
 
-    def verdicts(self) -> list[Verdict]:
-        """The hardware side's own verdicts, or a failing one if its report never came."""
+    def verdicts(self, faults: Sequence[Mapping[str, Any]] = ()) -> list[Verdict]:
+        """The hardware side's own verdicts, or a failing one if its report never came or
+        it ran other faults than the runner's `faults`."""
         if self.value is None:
             return [Verdict("bench_remote", False,
                             "BENCH_FAULT: the hardware side sent no report at the end of the "
                             "run (its DUT's limits, shutdown and CAN health are unknown)",
                             {"node": HARDWARE})]
-        return [Verdict(v["name"], bool(v["passed"]), str(v["detail"]), dict(v["data"]))
-                for v in self.value.get("verdicts", [])]
+        out = [Verdict(v["name"], bool(v["passed"]), str(v["detail"]), dict(v["data"]))
+               for v in self.value.get("verdicts", [])]
+        theirs, ours = self.value.get("faults", []), fault_tables(faults)
+        if theirs != ours:
+            out.append(Verdict("bench_remote", False,
+                               f"BENCH_FAULT: the hardware side ran the faults {theirs}, the "
+                               f"runner {ours}: give `hilbench node hardware` the scenario "
+                               f"file and the --fault options of the run",
+                               {"node": HARDWARE, "hardware": theirs, "runner": ours}))
+        return out
+
+    def merge_effects(self, series: dict[str, list[dict[str, Any]]], t: float) -> None:
+        """Add the hardware side's counts of what its faults changed to the fault timeline
+        the oracles read (each fault acts on one side only, so the larger count is it)."""
+        from hilbench.nodes.fault_node import FAULT_EVENT
+
+        theirs = (self.value or {}).get("fault_effects") or []
+        if not theirs:
+            return
+        ours: list[int] = [0] * len(theirs)
+        for e in series.get(FAULT_EVENT, ()):
+            if e.get("event") == "effects" and len(e.get("counts", ())) == len(theirs):
+                ours = [max(a, int(b)) for a, b in zip(ours, e["counts"], strict=True)]
+        series.setdefault(FAULT_EVENT, []).append(
+            {"t": round(t, 6), "event": "effects", "source": HARDWARE,
+             "counts": [max(a, int(b)) for a, b in zip(ours, theirs, strict=True)]})
 
     def lateness(self) -> dict[str, dict[str, Any]]:
         """The hardware side's step lateness, its nodes named `hardware/NODE`."""

@@ -313,6 +313,8 @@ def run_scenario(
         live_feed = next((n.feed for n in nodes if n.name == "live" and n in started), None)
     # Judge the run as it was: the scenario's faults and the command line's together.
     judged = dataclasses.replace(scenario, faults=tuple(fault_specs))
+    if hardware_report is not None:  # what its CAN and serial faults changed, over there
+        hardware_report.merge_effects(series, sim_end)
     verdicts = judge(series, judged)
     if fault_specs:
         from hilbench.faults.oracles import fault_verdicts
@@ -323,7 +325,7 @@ def run_scenario(
         verdicts += node.verdicts() if hasattr(node, "verdicts") else []
     verdicts += remote.verdicts()  # a remote node whose Zenoh session went away
     if hardware_report is not None:  # the DUT's limits and shutdown, its CAN, over there
-        verdicts += hardware_report.verdicts()
+        verdicts += hardware_report.verdicts(fault_specs)
     if lockstep_figures and lockstep_figures["escapes"]:
         verdicts.append(Verdict("lockstep", False,
                                 f"LOCKSTEP_ESCAPE: the DUT left virtual time "

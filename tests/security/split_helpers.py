@@ -51,11 +51,12 @@ class SplitRun:
 
     def __init__(self, scenario: Path, out: Path, tls: Path, run_id: str, port: int,
                  runner: Host = LOCAL, nodes_host: Host = LOCAL,
-                 nodes: Sequence[str] = REMOTE_NODES) -> None:
+                 nodes: Sequence[str] = REMOTE_NODES, runner_args: Sequence[str] = (),
+                 node_args: Sequence[str] = ()) -> None:
         self.out = out
         self.endpoint = f"tls/{runner.address}:{port}"
         argv = [*HILBENCH, "run", str(scenario), "--out", str(out), "--run-id", run_id,
-                "--zenoh-listen", self.endpoint, "--tls", str(tls)]
+                "--zenoh-listen", self.endpoint, "--tls", str(tls), *runner_args]
         for n in nodes:
             argv += ["--remote-node", n]
         self.runner = subprocess.Popen(runner.command(argv), cwd=REPO_ROOT, text=True,
@@ -63,7 +64,8 @@ class SplitRun:
         time.sleep(1.0)
         self.nodes = [subprocess.Popen(nodes_host.command(
             [*HILBENCH, "node", n, "--scenario", str(scenario), "--run-id", run_id,
-             "--connect", self.endpoint, "--tls", str(tls), "--out", str(out / f"node-{n}")]),
+             "--connect", self.endpoint, "--tls", str(tls), "--out", str(out / f"node-{n}"),
+             *node_args]),
             cwd=REPO_ROOT, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
             for n in nodes]
 

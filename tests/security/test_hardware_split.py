@@ -1,8 +1,9 @@
 """The hardware-side split across simulated hosts: `hilbench node hardware` (the DUT, its
 CAN interface and pty, the joystick, power module, CAN monitor and sonar emulator) in one
 network namespace, the runner (driver, plant, world, recorder, oracles) in another, over
-Zenoh mutual TLS. The verdicts are those of the one-process run; faults that would have
-to act on the hardware side are refused (exit 2) with the reason."""
+Zenoh mutual TLS. The verdicts are those of the one-process run, with CAN and serial
+faults acting on the hardware side; world faults and lockstep are refused (exit 2) with
+the reason."""
 
 from __future__ import annotations
 
@@ -17,14 +18,17 @@ from hilbench.netns import NetnsUnavailable, linked_hosts
 from hilbench.scenario import BUILTIN_DIR
 
 AHEAD = BUILTIN_DIR / "safety" / "ahead.toml"
+FAULTS = BUILTIN_DIR / "faults"
 pytestmark = pytest.mark.slow
 
 
-def _split_across(lab, out, subnet: int) -> tuple[dict, str]:
+def _split_across(lab, out, subnet: int, scenario=AHEAD, runner_args=(),
+                  node_args=()) -> tuple[dict, str]:
     try:
         with linked_hosts(f"h{os.getpid() % 10000}", subnet) as (runner, dut_host):
-            split = SplitRun(AHEAD, out, lab, f"hw-{out.name}", 7447, runner, dut_host,
-                             nodes=("hardware",))
+            split = SplitRun(scenario, out, lab, f"hw-{out.name}", 7447, runner, dut_host,
+                             nodes=("hardware",), runner_args=runner_args,
+                             node_args=node_args)
             return split.finish()
     except NetnsUnavailable as exc:
         pytest.skip(f"network namespaces cannot be made here: {exc}")
@@ -52,11 +56,37 @@ def test_hardware_side_on_another_host_gives_the_one_process_verdicts(bench_buil
     assert verdicts(run) == verdicts(single), err
 
 
-@pytest.mark.parametrize("fault", ["can_drop:joystick@1+1", "sonar_off:all@1+1",
-                                   "world_popup:world@1"])
-def test_a_fault_that_acts_on_the_hardware_side_is_refused(tmp_path, fault) -> None:
+# A CAN sender fault (the joystick's sender), the hardware side's own fault sender (a
+# babbling node) and a serial fault that unplugs the board (the hot-plug port).
+@pytest.mark.parametrize("scenario", ["can_silent_joystick.toml", "can_babble.toml",
+                                      "sonar_unplug.toml"])
+def test_can_and_serial_faults_act_on_the_hardware_side(bench_built, tmp_path,
+                                                        scenario) -> None:
+    lab = make_certs(tmp_path / "lab")
+    single = one_process_run(FAULTS / scenario, tmp_path / "single")
+    run, err = _split_across(lab, tmp_path / "split", 46, FAULTS / scenario)
+    if degraded(run) or verdicts(run) != verdicts(single):  # load: once more
+        run, err = _split_across(lab, tmp_path / "split-again", 47, FAULTS / scenario)
+    # The fault acted over there: its oracle saw it exercised (effects counted on that side).
+    assert any(v["data"].get("exercised") and v["data"].get("effects") for v in
+               run["verdicts"]), run["verdicts"]
+    if degraded(run):
+        pytest.skip("the hardware split fell behind real time twice (a loaded machine)")
+    assert verdicts(run) == verdicts(single), err
+
+
+def test_a_hardware_side_without_the_runs_faults_is_a_bench_fault(bench_built,
+                                                                   tmp_path) -> None:
+    lab = make_certs(tmp_path / "lab")
+    run, _err = _split_across(lab, tmp_path / "split", 48, FAULTS / "can_silent_joystick.toml",
+                              runner_args=["--fault", "can_drop:power_module@2+1"])
+    bad = [v for v in run["verdicts"] if v["name"] == "bench_remote" and not v["passed"]]
+    assert bad and "can_drop" in bad[0]["detail"], run["verdicts"]
+
+
+def test_a_world_fault_is_refused_in_a_hardware_split(tmp_path) -> None:
     proc = hilbench("run", str(AHEAD), "--out", str(tmp_path), "--remote-node", "hardware",
-                    "--zenoh-listen", "tcp/127.0.0.1:0", "--fault", fault)
+                    "--zenoh-listen", "tcp/127.0.0.1:0", "--fault", "world_popup:world@1")
     assert proc.returncode == 2, proc.stderr
     assert re.search(r"not supported with --remote-node hardware \(.+\)", proc.stderr), \
         proc.stderr

@@ -64,6 +64,9 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                     help="the ring board: the Python emulator (default), simavr, or a real "
                          "board on a serial port")
     hw.add_argument("--baud", type=int, default=230400)
+    hw.add_argument("--fault", action="append", default=[], metavar="KIND:TARGET@START+DUR,k=v",
+                    help="the run's --fault options, as given to `hilbench run` (this side "
+                         "applies the CAN and serial ones)")
     p.set_defaults(func=cmd_node)
 
 
@@ -126,11 +129,19 @@ def _check_hardware(args: argparse.Namespace, scenario: Scenario) -> None:
     options.check_baud(args.baud)
     options.check_can_name(args.can)
     _check_ultrasonic(args.ultrasonic)
+    from hilbench.faults.spec import parse_fault_arg
+
     try:
         validate_specs(list(scenario.faults), "faults")
     except FaultSpecError as exc:
         raise BadInput(f"{scenario.path}: {exc}") from None
-    check_faults(scenario.faults)
+    try:
+        extra = [parse_fault_arg(text) for text in args.fault]
+        validate_specs(extra, "--fault")
+    except FaultSpecError as exc:
+        raise BadInput(str(exc)) from None
+    args.faults = [*scenario.faults, *extra]
+    check_faults(args.faults)
     if args.controller != "external":
         try:
             render_command(args.controller, "vcan0", "/dev/null", args.baud)
@@ -149,10 +160,10 @@ def _run_hardware(args: argparse.Namespace, bus: RunBus, scenario: Scenario,
     raise_priority()  # as the runner does: the DUT and the CAN hub inherit it
     controller = None if args.controller == "external" else args.controller
     with hardware_nodes(bus, args.out, scenario, seed, controller, args.can_backend,
-                        args.can, args.ultrasonic, args.baud, args.limits) as (
-            nodes, clock, can_info):
-        code = _follow_clock(args, bus, nodes, clock.note_step, clock.start)
-    bus.put(REPORT_KEY, report(nodes, clock, can_info))
+                        args.can, args.ultrasonic, args.baud, args.limits,
+                        args.faults) as side:
+        code = _follow_clock(args, bus, side.nodes, side.clock.note_step, side.clock.start)
+    bus.put(REPORT_KEY, report(side))
     time.sleep(0.2)  # let the report leave before the session closes
     return code
 

@@ -51,8 +51,9 @@ class FaultNode(CanNode):
         world = self.ctx.world
         if world is not None:
             self.ctx.faults.world_step(t, world)
-        for out in self.ctx.faults.can_extra(t):
-            self._send(out.frame_id, out.data, out.is_error_frame)
+        if self.can_bus is not None:  # no bus here (the DUT's on another host): no frames
+            for out in self.ctx.faults.can_extra(t):
+                self._send(out.frame_id, out.data, out.is_error_frame)
         for event in self.ctx.faults.poll_events(t):
             self.ctx.bus.put(FAULT_EVENT, event)
             self.events += 1

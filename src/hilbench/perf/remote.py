@@ -111,8 +111,8 @@ def _one_process_hardware(ticks: int, out: Path) -> list[float]:
         bus = RunBus(session, run_prefix("perf-hw"))
         loop = _Loop(bus, keys.PLANT_CMD, ahead=0)
         with hardware_nodes(bus, out / "hardware", scenario, scenario.seed,
-                            REFERENCE_DUT) as (nodes, clock, _can):
-            plan = [(n.step, max(1, round(n.period / TICK_S))) for n in nodes]
+                            REFERENCE_DUT) as side:
+            plan = [(n.step, max(1, round(n.period / TICK_S))) for n in side.nodes]
             k_now = [0]
 
             def step(t: float) -> None:
@@ -122,7 +122,7 @@ def _one_process_hardware(ticks: int, out: Path) -> list[float]:
                         node_step(t)
                 k_now[0] += 1
 
-            clock.start()
+            side.clock.start()
             _run_ticks(bus, loop, ticks, step)
         bus.close()
     return loop.delays
