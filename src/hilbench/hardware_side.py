@@ -80,6 +80,16 @@ def check_faults(specs: Sequence[Mapping[str, Any]]) -> None:
                            f"run it in one process, or use driver_* and plant_* faults")
 
 
+def check_runner_options(ultrasonic: str, can_channel: str | None) -> None:
+    """BadInput for runner options that belong to the hardware side in a hardware split."""
+    given = [f for f, v in (("--ultrasonic", ultrasonic != "emulated"),
+                            ("--can", can_channel is not None)) if v]
+    if given:
+        raise BadInput(f"{', '.join(given)}: with --remote-node {HARDWARE} the DUT's serial "
+                       f"port and CAN interface are on the hardware side; give them to "
+                       f"`hilbench node {HARDWARE}` there")
+
+
 def fault_tables(specs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """The fault list as both sides compare it (validated, defaults filled in)."""
     from hilbench.faults.spec import validate_specs
@@ -177,6 +187,21 @@ def report(side: HardwareSide) -> dict[str, Any]:
             "dut": dut.template if dut is not None and dut.template else "external",
             "can_backend": dict(side.can_info), "faults": side.fault_list,
             "fault_effects": [d.get("effects", 0) for d in side.faults.describe()]}
+
+
+class RemoteDutExit:
+    """The DUT's exit as the hardware side reports it on `dut/event`, for the runner's
+    step loop (which ends the run 0.2 s after the exit, as in one process)."""
+
+    def __init__(self, bus: RunBus) -> None:
+        from hilbench import bus as keys
+
+        self._event = bus.latest(keys.DUT_EVENT)
+
+    @property
+    def exited_at(self) -> float | None:
+        e = self._event.get()
+        return float(e["t"]) if e is not None and e.get("event") == "exited" else None
 
 
 class HardwareReport:

@@ -30,7 +30,7 @@ from hilbench.containment import DEFAULT_LIMITS, DutLimits
 from hilbench.drivers.base import Limits
 from hilbench.emulation import emulated_cpu
 from hilbench.faults.base import Channels
-from hilbench.hardware_side import HARDWARE, HARDWARE_NODES, HardwareReport
+from hilbench.hardware_side import HARDWARE, HARDWARE_NODES, HardwareReport, RemoteDutExit
 from hilbench.interrupt import deferred
 from hilbench.live.pace import Pace, paced
 from hilbench.nodes.base import Node, RunContext
@@ -221,8 +221,9 @@ def run_scenario(
     # and serial port on its own host: this process then has neither (hardware_side.py).
     hardware = HARDWARE in opts.remote_nodes
     if hardware:
-        from hilbench.hardware_side import check_faults
+        from hilbench.hardware_side import check_faults, check_runner_options
 
+        check_runner_options(opts.ultrasonic, opts.can_channel)
         check_faults(fault_specs)
     elsewhere = {*opts.remote_nodes, *(HARDWARE_NODES if hardware else ())}
     names = [n for n in NODE_ORDER if n not in elsewhere
@@ -265,6 +266,8 @@ def run_scenario(
                          limits=chair_limits(scenario), world=World(scenario.obstacles),
                          live=opts.live)
         dut = next((n for n in nodes if isinstance(n, DutNode)), None)
+        # The step loop ends the run after the DUT's exit, here or on the hardware side.
+        dut_exit: Any = RemoteDutExit(bus) if hardware else dut
         started: list[Node] = []
         # In real time the DUT starts first: its exec and start-up overlap the bench's (the
         # FMU's loading), so it is listening by t = 0. In lockstep it starts last, once every
@@ -288,8 +291,8 @@ def run_scenario(
             # stalls the tick for tens of ms. Reference counting frees nearly all of it.
             gc.disable()
             try:
-                sim_end, ended = _step_loop(nodes, clock, scenario, fault_specs, dut, bus,
-                                            progress, opts.pace)
+                sim_end, ended = _step_loop(nodes, clock, scenario, fault_specs, dut_exit,
+                                            bus, progress, opts.pace)
             finally:
                 gc.enable()
             remote.run_ended()

@@ -84,6 +84,17 @@ def test_a_hardware_side_without_the_runs_faults_is_a_bench_fault(bench_built,
     assert bad and "can_drop" in bad[0]["detail"], run["verdicts"]
 
 
+def test_a_dut_that_exits_on_the_hardware_side_ends_the_split_run(bench_built,
+                                                                  tmp_path) -> None:
+    lab = make_certs(tmp_path / "lab")
+    run, err = _split_across(lab, tmp_path / "split", 49, BUILTIN_DIR / "basic" /
+                             "open_space.toml",
+                             node_args=["--controller", "sh -c 'sleep 2; exit 3'"])
+    assert run["ended"].startswith("the DUT exited at t="), (run["ended"], err)
+    assert run["sim_s"] < 10 and verdicts(run)["DUT_EXITED"] is False, run["verdicts"]
+    assert run["dut"] == "sh -c 'sleep 2; exit 3'"
+
+
 def test_a_world_fault_is_refused_in_a_hardware_split(tmp_path) -> None:
     proc = hilbench("run", str(AHEAD), "--out", str(tmp_path), "--remote-node", "hardware",
                     "--zenoh-listen", "tcp/127.0.0.1:0", "--fault", "world_popup:world@1")
