@@ -109,3 +109,35 @@ def test_lockstep_with_the_hardware_side_elsewhere_is_refused(tmp_path) -> None:
                     "--clock", "lockstep")
     assert proc.returncode == 2 and "--remote-node is not supported" in proc.stderr, \
         proc.stderr
+
+
+def test_a_hardware_certificate_publishes_only_the_hardware_sides_keys(tmp_path) -> None:
+    """The runner's access control, over real mTLS sessions: a peer presenting the
+    hardware certificate (and no access control of its own) gets its commands, sonar and
+    CAN keys through, and nothing of the simulation's."""
+    import time
+
+    import zenoh
+    from split_helpers import free_port
+
+    from hilbench.security import certs
+    from hilbench.security.zenoh_tls import runner_session_config, session_config
+
+    lab = make_certs(tmp_path / "lab")
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    heard: list[str] = []
+    allowed = ["plant/cmd", "sonar/scan", "can/MOTOR_COMMAND", "dut/event",
+               "node/hardware/report", "node/hardware/ready"]
+    refused = ["plant/state", "driver/demand", "world/contact", "faults/event",
+               "plant/parameter", "clock", "run/event"]
+    with zenoh.open(runner_session_config([endpoint], [], lab, "acl", ["hardware"])) as runner:
+        runner.declare_subscriber("hil/acl/**", lambda s: heard.append(str(s.key_expr)))
+        conf = session_config([], [endpoint], lab, certs.node_role("hardware"), None)
+        with zenoh.open(conf) as peer:
+            time.sleep(1.0)
+            for _ in range(3):
+                for key in allowed + refused:
+                    peer.put(f"hil/acl/{key}", '{"t": 0.0}')
+                time.sleep(0.3)
+    got = {k.removeprefix("hil/acl/") for k in heard}
+    assert got == set(allowed), got
