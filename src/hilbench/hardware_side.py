@@ -75,9 +75,10 @@ def check_faults(specs: Sequence[Mapping[str, Any]]) -> None:
     for spec in specs:
         kind = KINDS.get(str(spec.get("kind")))
         if kind is not None and kind.channel in REFUSED_CHANNELS:
-            raise BadInput(f"fault {spec.get('kind')}:{spec.get('target')}: not supported with "
-                           f"--remote-node {HARDWARE} ({REFUSED_CHANNELS[kind.channel]}); "
-                           f"run it in one process, or use driver_* and plant_* faults")
+            raise BadInput(f"fault {spec.get('kind')}:{spec.get('target')}: not supported in a "
+                           f"hardware split (--remote-node {HARDWARE}: "
+                           f"{REFUSED_CHANNELS[kind.channel]}); run it in one process, or "
+                           f"use driver, plant, CAN and serial faults")
 
 
 def check_runner_options(ultrasonic: str, can_channel: str | None) -> None:

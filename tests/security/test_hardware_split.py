@@ -99,8 +99,8 @@ def test_a_world_fault_is_refused_in_a_hardware_split(tmp_path) -> None:
     proc = hilbench("run", str(AHEAD), "--out", str(tmp_path), "--remote-node", "hardware",
                     "--zenoh-listen", "tcp/127.0.0.1:0", "--fault", "world_popup:world@1")
     assert proc.returncode == 2, proc.stderr
-    assert re.search(r"not supported with --remote-node hardware \(.+\)", proc.stderr), \
-        proc.stderr
+    why = r"not supported in a hardware split \(--remote-node hardware: .+\)"
+    assert re.search(why, proc.stderr), proc.stderr
     assert "Traceback" not in proc.stderr
 
 
