@@ -61,8 +61,6 @@ REFUSED_CHANNELS: Mapping[str, str] = {
     "world": "the sonar on the DUT's host ray-casts its own copy of the scenario's world, "
              "which would not see it",
 }
-#: Fault channels that act on the hardware side (the others act in the runner).
-HARDWARE_CHANNELS = ("can", "ultrasonic")
 #: How long the runner waits for the report once the run has ended (the DUT's shutdown
 #: grace and the last CAN frames come first).
 REPORT_WAIT_S = 15.0
