@@ -174,6 +174,7 @@ def hardware_nodes(bus: RunBus, out: Path, scenario: Scenario, seed: int,
 
 def report(side: HardwareSide) -> dict[str, Any]:
     """What the runner needs of the stopped hardware side to judge the run."""
+    from hilbench.history.build import binary_sha256
     from hilbench.nodes.dut import DutNode
 
     nodes, clock = side.nodes, side.clock
@@ -184,6 +185,8 @@ def report(side: HardwareSide) -> dict[str, Any]:
             "figures": {n.name: f for n in nodes if (f := n.figures())},
             "containment": dut.containment if dut is not None else {},
             "dut": dut.template if dut is not None and dut.template else "external",
+            # The binary is on this host: its identity for `hilbench history` and `compare`.
+            "dut_sha256": binary_sha256(dut.template if dut is not None else None),
             "can_backend": dict(side.can_info), "faults": side.fault_list,
             "fault_effects": [d.get("effects", 0) for d in side.faults.describe()]}
 

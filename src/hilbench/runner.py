@@ -337,7 +337,8 @@ def run_scenario(
     if hardware_report is not None:
         timing.update(hardware_report.lateness())
         dut_report = hardware_report.value or {}
-        node_figures[HARDWARE] = dut_report.get("figures", {})
+        node_figures[HARDWARE] = {**dut_report.get("figures", {}),
+                                  "dut_sha256": dut_report.get("dut_sha256")}
         can_info = dut_report.get("can_backend", can_info)
     degraded = [n for n, s in timing.items()
                 if s["p99_ms"] > DEGRADED_P99_MS or s["max_ms"] > DEGRADED_MAX_MS]

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
+from pathlib import Path
 
 import pytest
 from split_helpers import SplitRun, bus_keys, make_certs, one_process_run
 from support import degraded, hilbench, verdicts
 
+from hilbench.history.build import file_sha256
 from hilbench.netns import NetnsUnavailable, linked_hosts
 from hilbench.scenario import BUILTIN_DIR
 
@@ -93,6 +96,7 @@ def test_a_dut_that_exits_on_the_hardware_side_ends_the_split_run(bench_built,
     assert run["ended"].startswith("the DUT exited at t="), (run["ended"], err)
     assert run["sim_s"] < 10 and verdicts(run)["DUT_EXITED"] is False, run["verdicts"]
     assert run["dut"] == "sh -c 'sleep 2; exit 3'"
+    assert run["dut_sha256"] == file_sha256(Path(shutil.which("sh")))  # the DUT's host's
 
 
 def test_a_world_fault_is_refused_in_a_hardware_split(tmp_path) -> None:

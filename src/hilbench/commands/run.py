@@ -318,6 +318,10 @@ def _record(args: argparse.Namespace, result: RunResult, records: list[dict[str,
     record = result.as_record()
     record["network"] = network_record(args, args.zenoh_listen, args.zenoh_connect)
     record[DUT_SHA256_FIELD] = dut_digest
+    from hilbench.hardware_side import HARDWARE
+
+    if HARDWARE in args.remote_node:  # the DUT's binary is on the hardware side's host
+        record[DUT_SHA256_FIELD] = result.timing["nodes"].get(HARDWARE, {}).get("dut_sha256")
     if discarded:
         record["degraded_attempts"] = discarded
     records.append(record)
