@@ -411,7 +411,12 @@ def _wait_for_remote_nodes(bus: RunBus, names: Sequence[str], timeout: float = 6
     while missing:
         remaining = deadline - time.monotonic()
         if remaining <= 0:
-            raise RuntimeError(f"remote nodes never joined the run: {', '.join(sorted(missing))}")
+            from hilbench.errors import BadInput
+
+            raise BadInput(f"--remote-node: {', '.join(sorted(missing))} never joined the run in "
+                           f"{timeout:g} s; start each with `hilbench node NAME` and the same "
+                           "--run-id, reaching this run's --zenoh-listen endpoint (with --tls: "
+                           "certificates of the same lab CA)")
         try:
             _key, p = ready.get(timeout=min(remaining, 0.5))
         except queue.Empty:
