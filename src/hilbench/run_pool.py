@@ -21,6 +21,7 @@ import os
 import pickle
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING
 
@@ -59,18 +60,41 @@ def why_one_at_a_time(clock: str, controller: str | None, live: bool, remote_nod
     return None
 
 
-def idle_cores() -> int:
-    """Cores not taken by other work: the cores less the 1-minute load average, at least 1.
+#: How long idle_cores() watches the machine before a command picks its number of jobs.
+IDLE_SAMPLE_S = 0.1
+
+
+def _cpu_times() -> tuple[int, int] | None:
+    """(idle, total) jiffies of all CPUs from /proc/stat, or None where there is none."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(v) for v in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return fields[3] + (fields[4] if len(fields) > 4 else 0), sum(fields)
+
+
+def idle_cores(sample_s: float = IDLE_SAMPLE_S) -> int:
+    """Cores nobody is using now (at least 1), seen over `sample_s`.
 
     Side by side, lockstep runs hand work to each other's processes thousands of times a
     second; a core that someone else keeps busy turns each hand-over into a wait for a time
     slice. On this 2-core VM with an emulated guest holding one core, two maze trials side
-    by side took 11.4 s each against 4.0 s one at a time; on the idle machine, 5.0 s each."""
-    try:
-        busy = int(os.getloadavg()[0] + 0.5)
-    except OSError:
-        busy = 0
-    return max(1, cores() - busy)
+    by side took 11.4 s each against 4.0 s one at a time; on the idle machine, 5.0 s each.
+    The load average would say the same a minute late (a suite's previous command still
+    counts in it); a tenth of a second of /proc/stat says it now."""
+    before = _cpu_times()
+    if before is None:
+        try:
+            return max(1, cores() - int(os.getloadavg()[0] + 0.5))
+        except OSError:
+            return cores()
+    time.sleep(sample_s)
+    after = _cpu_times()
+    idle, total = after[0] - before[0], after[1] - before[1]  # type: ignore[index]
+    if total <= 0:
+        return cores()
+    return max(1, min(cores(), int(cores() * idle / total + 0.5)))
 
 
 def choose_jobs(requested: int | None, scenarios: int, why_not: str | None) -> int:

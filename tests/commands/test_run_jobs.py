@@ -92,3 +92,17 @@ def test_sigterm_stops_every_worker_run_cleanly(bench_built, tmp_path) -> None:
     assert doc["runs"] == [] and doc["interrupted"]["signal"] == "SIGTERM"
     assert not (out / "runs" / "c_never-seed1").exists()  # never started
     assert tagged_processes(tag) == []
+
+
+def test_idle_cores_sees_cores_that_others_keep_busy() -> None:
+    from hilbench.run_pool import cores, idle_cores
+
+    assert 1 <= idle_cores() <= cores()
+    hogs = [subprocess.Popen(["sh", "-c", "while :; do :; done"]) for _ in range(cores())]
+    try:
+        time.sleep(0.3)
+        assert idle_cores(0.5) == 1  # every core busy: one run at a time
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()

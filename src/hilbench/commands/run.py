@@ -36,9 +36,9 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                         "on demand by `hilbench report DIR`")
     p.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
-                   help="runs at once (default: in lockstep, one per idle core, i.e. the "
-                        "cores less the 1-minute load average; in real time, one): lockstep "
-                        "runs side by side give the recordings they give one at a time")
+                   help="runs at once (default: in lockstep, one per core idle when the "
+                        "command starts; in real time, one): lockstep runs side by side give "
+                        "the recordings they give one at a time")
     options.add_can_backend(p)
     options.add_clock(p)
     options.add_live(p)

@@ -193,7 +193,7 @@ def main(args: argparse.Namespace) -> int:
         from hilbench.run_pool import idle_cores
 
         for suite, longest in (("maze", 270), ("safety", 140)):
-            jobs = idle_cores()  # what the command's default will choose
+            jobs = idle_cores()  # what the command's default will choose, as it starts
             wall, sim = whole_command(suite, Path(tmp) / f"{suite}-command")
             wall1, _ = whole_command(suite, Path(tmp) / f"{suite}-command-1", "--jobs", "1")
             print(f"hilbench run {suite} --clock lockstep, end to end ({jobs} run(s) at "
