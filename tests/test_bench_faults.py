@@ -30,10 +30,17 @@ def scenario(folder: Path, name: str, duration: float) -> Path:
     return path
 
 
+def _sigint_heard() -> None:
+    # A background job (`nohup make test &`) starts with SIGINT ignored, and the bench
+    # rightly keeps a signal ignored that it was started with; the command under test here
+    # is one a user started in the foreground.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(*args: str, tag: str) -> subprocess.Popen[str]:
     return subprocess.Popen([*HILBENCH, *args], cwd=REPO_ROOT, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            env={**os.environ, TAG: tag})
+                            env={**os.environ, TAG: tag}, preexec_fn=_sigint_heard)
 
 
 def wait_for(condition, timeout: float, what: str) -> None:
