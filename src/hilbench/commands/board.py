@@ -18,7 +18,6 @@ import zenoh
 
 from hilbench.commands import options
 from hilbench.errors import BadInput
-from hilbench.scenario import ScenarioError, discover, load_scenario
 
 DEFAULT_OUT = Path("out/board")
 #: One attempt to reach the run: short, so that a stop signal is taken between attempts
@@ -63,12 +62,7 @@ def cmd_board(args: argparse.Namespace) -> int:
         raise BadInput(f"--timeout {args.timeout}: give a positive number of seconds")
     if args.runs is not None and args.runs < 1:
         raise BadInput(f"--runs {args.runs}: give 1 or more")
-    try:
-        scenarios = [load_scenario(p) for p in discover(args.paths)]
-    except ScenarioError as exc:
-        raise BadInput(str(exc)) from None
-    if not scenarios:
-        raise BadInput(f"{' '.join(args.paths)}: no scenario files (*.toml) found")
+    scenarios = options.load_scenarios(args.paths)
     runs = args.runs if args.runs is not None else len(scenarios)
     options.check_out_dir(args.out)
     line = UsbLine(parse_line_spec(args.line))

@@ -221,3 +221,18 @@ def check_path(path, option: str) -> None:
     except (OSError, ValueError) as exc:
         raise BadInput(f"{option} {path}: cannot be used "
                        f"({getattr(exc, 'strerror', None) or exc})") from None
+
+
+def load_scenarios(paths: list[str]) -> list[Any]:
+    """The scenarios of PATH arguments (files, folders, built-in names); none, or a bad
+    file, is bad input naming it."""
+    from hilbench.errors import BadInput
+    from hilbench.scenario import ScenarioError, discover, load_scenario
+
+    try:
+        scenarios = [load_scenario(p) for p in discover(paths)]
+    except ScenarioError as exc:
+        raise BadInput(str(exc)) from None
+    if not scenarios:
+        raise BadInput(f"{' '.join(paths)}: no scenario files (*.toml) found")
+    return scenarios

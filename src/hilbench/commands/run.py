@@ -13,7 +13,6 @@ from rich.markup import escape
 
 from hilbench.commands import options
 from hilbench.errors import EXIT_FAILED, EXIT_OK, BadInput
-from hilbench.scenario import ScenarioError, discover, load_scenario
 from hilbench.security.certs import RUNNER_ROLE
 from hilbench.security.options import add_network_security, check_network, network_record
 
@@ -139,12 +138,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from hilbench.reports.junit import write_junit
 
     _check_options(args)
-    try:
-        scenarios = [load_scenario(p) for p in discover(args.paths)]
-    except ScenarioError as exc:
-        raise BadInput(str(exc)) from None
-    if not scenarios:
-        raise BadInput(f"{' '.join(args.paths)}: no scenario files (*.toml) found")
+    scenarios = options.load_scenarios(args.paths)
     _check_distinct_names(scenarios)
     if args.repeat_degraded < 0:
         raise BadInput(f"--repeat-degraded {args.repeat_degraded}: give 0 (never) or more")
