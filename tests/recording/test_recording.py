@@ -14,7 +14,7 @@ from pymavlink import mavutil
 
 from hilbench.protocol.ultrasonic import NOTHING_IN_RANGE_CM, UltrasonicEncoder, distance_to_cm
 from hilbench.recording import TlogWriter, export_mcap, export_tlog
-from hilbench.recording.bus_log import iter_samples, load_series
+from hilbench.recording.bus_log import BusLogWriter, iter_samples, load_series
 from hilbench.recording.mcap_export import schema_for
 
 
@@ -156,6 +156,57 @@ def test_bus_log_skips_only_a_torn_last_line(tmp_path: Path) -> None:
     (tmp_path / "bus.jsonl").write_text('{"key":"clock"\n{"key":"clock","p":{"t":0}}\n')
     with pytest.raises(ValueError, match=r"bus.jsonl:1"):
         list(iter_samples(tmp_path))
+
+
+def _recording(tmp_path: Path, rows: list[tuple[str, object]]) -> list[str]:
+    """tmp_path/bus.jsonl written by the recorder's own writer; its lines."""
+    writer = BusLogWriter(tmp_path / "bus.jsonl")
+    writer.write(rows)
+    writer.close()
+    return (tmp_path / "bus.jsonl").read_text().splitlines(keepends=True)
+
+
+_ROWS = [("clock", {"t": 0.0}), ("plant/state", {"t": 0.0, "v": 0.0}),
+         ("sonar/scan", {"t": 0.0, "d": [None, 1.5]}), ("plant/state", {"t": 0.01, "v": 0.1}),
+         ("driver/demand", {"t": 0.01, "v_d": 0.4}), ("plant/state", {"t": 0.02, "v": 0.2}),
+         ('odd "key"\\', {"t": 0.02}), ("plant/state", {"t": 0.03, "v": float("nan")})]
+
+
+def test_bus_log_with_keys_reads_just_those_keys_in_order(tmp_path: Path) -> None:
+    _recording(tmp_path, _ROWS)
+    everything = load_series(tmp_path)
+    keys = ("plant/state", "driver/demand", 'odd "key"\\')
+    assert load_series(tmp_path, keys) == {k: everything[k] for k in keys}
+    assert list(iter_samples(tmp_path, ["plant/state"])) == [
+        (k, p) for k, p in iter_samples(tmp_path) if k == "plant/state"]
+    assert load_series(tmp_path, ["plant/state"])["plant/state"][-1]["v"] is None  # NaN
+
+
+def test_bus_log_with_keys_skips_other_keys_lines_unparsed(tmp_path: Path) -> None:
+    lines = _recording(tmp_path, _ROWS)
+    junk = lines[:3] + ['{"key":"sonar/scan","p":{"t":0.0,"d":[1.0,\n'] + lines[3:]
+    (tmp_path / "bus.jsonl").write_text("".join(junk))
+    assert len(load_series(tmp_path, ["plant/state"])["plant/state"]) == 4
+    with pytest.raises(ValueError, match=r"bus.jsonl:4: not a recorder line"):
+        load_series(tmp_path)  # without keys every line is read, as before
+    junk[3] = '{"key":"plant/state","p":{"t":0.0,"v":\n'
+    (tmp_path / "bus.jsonl").write_text("".join(junk))
+    with pytest.raises(ValueError, match=r"bus.jsonl:4: not a recorder line"):
+        load_series(tmp_path, ["plant/state"])
+    assert load_series(tmp_path, ["driver/demand"])["driver/demand"] == [{"t": 0.01, "v_d": 0.4}]
+
+
+def test_bus_log_with_keys_reads_lines_in_other_forms_and_skips_a_torn_last_one(
+        tmp_path: Path) -> None:
+    lines = _recording(tmp_path, _ROWS[:2])
+    other = ['{"p": {"t": 0.5, "v": Infinity}, "key": "plant/state"}\n',  # another writer's
+             '\n', '{"key":"plant\\/state","p":{"t":0.6}}\n']  # an escaped key
+    (tmp_path / "bus.jsonl").write_text("".join(lines + other) + '{"key":"plant/state","p":{"t"')
+    assert load_series(tmp_path, ["plant/state"])["plant/state"] == [
+        {"t": 0.0, "v": 0.0}, {"t": 0.5, "v": float("inf")}, {"t": 0.6}]
+    (tmp_path / "bus.jsonl").write_text("".join(lines) + "not json at all\n")
+    with pytest.raises(ValueError, match=r"bus.jsonl:3: not a recorder line"):
+        load_series(tmp_path, ["clock"])  # a line in no known form is always parsed
 
 
 @pytest.mark.slow

@@ -13,8 +13,9 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from collections import defaultdict
-from collections.abc import Iterator, Sequence
+from collections.abc import Collection, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -100,27 +101,71 @@ class BusLogWriter:
             os.close(fd)
 
 
-def iter_samples(run_dir: Path) -> Iterator[tuple[str, dict[str, Any]]]:
-    """Every (key, payload) of run_dir/bus.jsonl in recorded order.
+def iter_samples(run_dir: Path, keys: Collection[str] | None = None
+                 ) -> Iterator[tuple[str, dict[str, Any]]]:
+    """Every (key, payload) of run_dir/bus.jsonl in recorded order; with `keys`, only the
+    samples of those keys.
 
     A torn last line (the run crashed mid-write) is skipped; any other bad line is an error
-    naming the file and line, since it means the file is not a recorder's.
+    naming the file and line, since it means the file is not a recorder's. With `keys`, a
+    line the recorder wrote under another key is skipped unparsed (most of a recording is
+    samples a reader does not want, and parsing them was most of its time), so only the
+    lines that are read are checked.
     """
+    path, lines = _read_lines(run_dir)
+    if keys is None:
+        yield from _parse(path, lines, range(len(lines)))
+    else:
+        yield from _samples_of(path, lines, frozenset(keys))
+
+
+def _read_lines(run_dir: Path) -> tuple[Path, list[str]]:
     path = Path(run_dir) / BUS_LOG
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no bus recording (expected the recorder's {BUS_LOG})")
     with open(path, encoding="utf-8") as f:
-        lines = f.readlines()
-    for n, line in enumerate(lines, 1):
+        return path, f.readlines()
+
+
+#: How each line LineEncoder writes starts: {"key":"<key>","p":, its key read without parsing
+#: the line. A key with a backslash has escapes (its text is not the key): not matched, so
+#: that line is parsed, as is every line in another form.
+_RECORDER_HEAD = re.compile(r'\{"key":"([^"\\]*)","p":')
+
+
+def _samples_of(path: Path, lines: list[str], wanted: frozenset[str]
+                ) -> list[tuple[str, Any]]:
+    """The (key, payload) samples of `wanted` keys in `lines`, the other keys' lines in
+    LineEncoder's form skipped unparsed."""
+    head = _RECORDER_HEAD.match
+    try:  # every line at once; if one needs more care, line by line below
+        loads = orjson.loads
+        rows = [loads(line) for line in lines if (h := head(line)) is None or h[1] in wanted]
+        samples = [(row["key"], row["p"]) for row in rows]
+        if all(type(key) is str and key in wanted for key, _ in samples):
+            return samples
+    except (ValueError, KeyError, TypeError):
+        pass
+    picked = [i for i, line in enumerate(lines) if (h := head(line)) is None or h[1] in wanted]
+    return [(key, p) for key, p in _parse(path, lines, picked) if key in wanted]
+
+
+def _parse(path: Path, lines: list[str], indices: Iterable[int]
+           ) -> Iterator[tuple[str, dict[str, Any]]]:
+    """(key, payload) of lines[i] for each of `indices`, in order: a blank line skipped, a
+    torn last line skipped, any other bad line a ValueError naming the file and line."""
+    for i in indices:
+        line = lines[i]
         if not line.strip():
             continue
         try:
             row = _load_line(line)
             key, payload = row["key"], row["p"]
         except (ValueError, KeyError, TypeError) as exc:
-            if n == len(lines) and not line.endswith("\n"):
+            if i == len(lines) - 1 and not line.endswith("\n"):
                 return
-            raise ValueError(f"{path}:{n}: not a recorder line {{key, p}} ({exc})") from None
+            raise ValueError(f"{path}:{i + 1}: not a recorder line {{key, p}} ({exc})"
+                             ) from None
         yield str(key), payload
 
 
@@ -131,9 +176,11 @@ def _load_line(line: str) -> Any:
         return json.loads(line)  # older recordings wrote NaN and Infinity, which orjson refuses
 
 
-def load_series(run_dir: Path) -> dict[str, list[dict[str, Any]]]:
-    """The run's samples grouped by key suffix, each list in recorded order."""
+def load_series(run_dir: Path, keys: Collection[str] | None = None
+                ) -> dict[str, list[dict[str, Any]]]:
+    """The run's samples grouped by key suffix, each list in recorded order; with `keys`,
+    only those keys' (the other lines are skipped unparsed, see iter_samples)."""
     series: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    for key, payload in iter_samples(run_dir):
+    for key, payload in iter_samples(run_dir, keys):
         series[key].append(payload)
     return dict(series)

@@ -12,17 +12,26 @@ attached to a CI job or opened on an air-gapped bench PC. Sections:
 
 from __future__ import annotations
 
+import concurrent.futures
 import itertools
 import math
+import multiprocessing
+import signal
+import sys
+from collections.abc import Callable, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from html import escape
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from hilbench.recording.bus_log import BUS_LOG
 from hilbench.recording.mcap_export import MCAP_NAME
 from hilbench.reports import maze
 from hilbench.reports.results import reproduce_command
 from hilbench.reports.run_data import RunView, load_results, load_run
-from hilbench.reports.svg import Series, colour, colour_bar, line_chart, star
+from hilbench.reports.svg import Series, colour_bar, colours, line_chart, star
 from hilbench.world.geometry import Circle, Polygon, Segment
 
 REPORT_NAME = "report.html"
@@ -53,12 +62,18 @@ svg .goal{fill:none;stroke:#2e9d3a;stroke-dasharray:4 3}
 """
 
 
-def write_report(out_dir: Path) -> Path:
-    """Read out_dir/results.json and the run recordings; write out_dir/report.html."""
+def write_report(out_dir: Path, jobs: int | None = None) -> Path:
+    """Read out_dir/results.json and the run recordings; write out_dir/report.html.
+
+    Each run's recording is read and its section drawn in a worker process of its own, at
+    most `jobs` at once (default: one per core, never more than the runs; 1: all in this
+    process). The page is the same, byte for byte, however many there are.
+    """
     out_dir = Path(out_dir)
     records = load_results(out_dir)
-    views = [load_run(r, out_dir) for r in records]
-    html = render(views, title=f"hilbench report: {out_dir.resolve().name}")
+    runs = _build_runs(records, out_dir, jobs)
+    html = render([view for view, _ in runs], title=f"hilbench report: {out_dir.resolve().name}",
+                  sections=[section for _, section in runs])
     path = out_dir / REPORT_NAME
     tmp = path.with_suffix(".html.tmp")
     tmp.write_text(html, encoding="utf-8")
@@ -66,14 +81,65 @@ def write_report(out_dir: Path) -> Path:
     return path
 
 
-def _ordered(views: list[RunView]) -> list[RunView]:
+def _build_runs(records: list[dict[str, Any]], out_dir: Path, jobs: int | None
+                ) -> list[tuple[RunView, str]]:
+    """(view, section HTML) of each run record, in order, by `jobs` worker processes (see
+    write_report), forked so that they start at once with this process's imports. The views
+    come without their time series, which only their sections draw (and which were most of
+    what a worker sent back)."""
+    from hilbench.run_pool import cores
+
+    jobs = min(len(records), cores() if jobs is None else jobs)
+    if jobs <= 1:
+        return [_build_run(r, out_dir) for r in records]
+    import hilbench.scenario  # noqa: F401  (load_run's import, done once before the fork)
+
+    pool = concurrent.futures.ProcessPoolExecutor(
+        jobs, mp_context=multiprocessing.get_context("fork"), initializer=_worker_init)
+    try:
+        return list(pool.map(_build_run_in_worker, records, itertools.repeat(out_dir)))
+    except BrokenProcessPool as exc:
+        # A worker died (killed, out of memory): one run at a time here still writes the page.
+        print(f"hilbench: a report worker process died ({exc}); building the report in "
+              "this process", file=sys.stderr)
+        return [_build_run(r, out_dir) for r in records]
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _build_run(record: dict[str, Any], out_dir: Path) -> tuple[RunView, str]:
+    view = load_run(record, out_dir)
+    section = _run_section(view)
+    view.series = {}
+    return view, section
+
+
+def _worker_init() -> None:
+    # A terminal's Ctrl-C reaches the whole process group: the command stops, the workers
+    # finish their run and are shut down with it (no traceback of theirs on the terminal).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _build_run_in_worker(record: dict[str, Any], out_dir: Path) -> tuple[RunView, str]:
+    from hilbench.run_pool import _portable
+
+    try:
+        return _build_run(record, out_dir)
+    except BaseException as exc:
+        raise _portable(exc) from None
+
+
+def _ordered(views: list[RunView]) -> list[int]:
     # Failures first; otherwise the order they ran in.
-    return sorted(views, key=lambda v: bool(v.record.get("passed")))
+    return sorted(range(len(views)), key=lambda i: bool(views[i].record.get("passed")))
 
 
-def render(views: list[RunView], title: str) -> str:
-    """The whole page for these runs."""
-    ordered = _ordered(views)
+def render(views: list[RunView], title: str, sections: Sequence[str] | None = None) -> str:
+    """The whole page for these runs; `sections`, if given, are the runs' sections already
+    drawn (write_report's workers), in the order of `views`."""
+    order = _ordered(views)
+    ordered = [views[i] for i in order]
     failed = sum(1 for v in views if not v.record.get("passed"))
     body = [f"<h1>{escape(title)}</h1>",
             f'<p><span class="{"fail" if failed else "pass"}">{len(views) - failed} passed, '
@@ -82,7 +148,7 @@ def render(views: list[RunView], title: str) -> str:
     mazes = [v for v in views if maze.is_maze(v.record)]
     if mazes:
         body.append(_maze_section(mazes))
-    body.extend(_run_section(v) for v in ordered)
+    body.extend(sections[i] if sections is not None else _run_section(views[i]) for i in order)
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>{escape(title)}</title><style>{_CSS}</style></head><body>"
             + "\n".join(body) + "</body></html>\n")
@@ -335,23 +401,25 @@ def _thin_outlines(contacts: list[tuple[float, list[list[float]]]]
     return sorted(chosen.values(), key=lambda c: c[0])
 
 
-def _speed_path(pose: list[tuple[float, float, float, float]], px, py) -> str:
-    """The centre's path as short segments coloured by speed, merged while colour holds."""
+def _speed_path(pose: list[tuple[float, float, float, float]],
+                px: Callable[[np.ndarray], np.ndarray],
+                py: Callable[[np.ndarray], np.ndarray]) -> str:
+    """The centre's path as short segments coloured by speed, merged while colour holds;
+    px and py map arrays of metres to pixels."""
     if len(pose) < 2:
         return ""
+    xs = px(np.array([p[1] for p in pose], dtype=float)).tolist()
+    ys = py(np.array([p[2] for p in pose], dtype=float)).tolist()
+    pts = [f"{x:.1f},{y:.1f}" for x, y in zip(xs, ys, strict=True)]
+    # Segment k, from point k to k + 1, takes the colour of the speed at its start.
+    strokes = colours(np.abs(np.array([p[3] for p in pose[:-1]], dtype=float)) / V_MAX)
     out = ['<g class="path" stroke-width="3" stroke-linecap="round" fill="none">']
-    run_colour = None
-    pts: list[str] = []
-    for (_, xa, ya, va), (_, xb, yb, _vb) in itertools.pairwise(pose):
-        c = colour(abs(va) / V_MAX)
-        if c != run_colour:
-            if pts:
-                out.append(f'<polyline points="{" ".join(pts)}" stroke="{run_colour}"/>')
-            run_colour = c
-            pts = [f"{px(xa):.1f},{py(ya):.1f}"]
-        pts.append(f"{px(xb):.1f},{py(yb):.1f}")
-    if pts:
-        out.append(f'<polyline points="{" ".join(pts)}" stroke="{run_colour}"/>')
+    first = 0  # the first segment of the run of one colour being drawn
+    for k in range(1, len(strokes) + 1):
+        if k == len(strokes) or strokes[k] != strokes[first]:
+            out.append(f'<polyline points="{" ".join(pts[first:k + 1])}" '
+                       f'stroke="{strokes[first]}"/>')
+            first = k
     out.append("</g>")
     return "".join(out)
 

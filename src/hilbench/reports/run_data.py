@@ -15,6 +15,10 @@ NEAREST_NONE_M = 0xFFFF / 1000.0
 
 Points = list[tuple[float, float | None]]
 
+#: The bus keys a report draws; load_run skips the others' lines unparsed.
+REPORT_KEYS = ("plant/state", "world/contact", "driver/demand", "can/MOTOR_COMMAND",
+               "can/CONTROLLER_STATUS")
+
 
 @dataclass
 class RunView:
@@ -84,7 +88,7 @@ def load_run(record: dict[str, Any], out_dir: Path) -> RunView:
                                f"(expected {out_dir / 'runs'}/<run>/bus.jsonl)")
         return view
     try:
-        s = load_series(view.run_dir)
+        s = load_series(view.run_dir, REPORT_KEYS)
     except (OSError, ValueError) as exc:
         view.recording_note = f"recording unreadable: {exc}"
         return view

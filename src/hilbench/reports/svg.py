@@ -9,24 +9,38 @@ artefact viewer and in a headless test, and it cannot fail to load. The charts a
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from html import escape
+from operator import itemgetter
+
+import numpy as np
 
 #: Viridis at 9 stops: perceptually even and readable when printed grey.
 _VIRIDIS = ((68, 1, 84), (71, 44, 122), (59, 81, 139), (44, 113, 142), (33, 144, 141),
             (39, 173, 129), (92, 200, 99), (170, 220, 50), (253, 231, 37))
+_VIRIDIS_RGB = np.array(_VIRIDIS, dtype=np.int64)
 
 
 def colour(u: float) -> str:
     """The viridis colour at u in [0, 1] (clamped) as #rrggbb."""
-    u = 0.0 if not math.isfinite(u) else min(1.0, max(0.0, u))
+    return colours([u])[0]
+
+
+def colours(us: Sequence[float]) -> list[str]:
+    """colour(u) of each of `us`, all at once (a trajectory colours every sample)."""
+    u = np.asarray(us, dtype=float)
+    u = np.where(np.isfinite(u), np.clip(u, 0.0, 1.0), 0.0)
     pos = u * (len(_VIRIDIS) - 1)
-    i = min(int(pos), len(_VIRIDIS) - 2)
+    i = np.minimum(pos.astype(np.int64), len(_VIRIDIS) - 2)
     f = pos - i
-    a, b = _VIRIDIS[i], _VIRIDIS[i + 1]
-    r, g, bl = (round(a[k] + f * (b[k] - a[k])) for k in range(3))
-    return f"#{r:02x}{g:02x}{bl:02x}"
+    a, b = _VIRIDIS_RGB[i], _VIRIDIS_RGB[i + 1]
+    # The same arithmetic, term by term, as the scalar formula a + f * (b - a), rounded
+    # half to even as Python's round() is: the same colours to the bit.
+    rgb = np.rint(a + f[:, None] * (b - a)).astype(np.int64)
+    codes = (rgb[:, 0] << 16) | (rgb[:, 1] << 8) | rgb[:, 2]
+    names: dict[int, str] = {}
+    return [names.get(c) or names.setdefault(c, f"#{c:06x}") for c in codes.tolist()]
 
 
 def nice_ticks(lo: float, hi: float, count: int = 6) -> list[float]:
@@ -65,7 +79,65 @@ class Series:
 
 def decimate(points: Sequence[tuple[float, float | None]],
              max_points: int = 1500) -> list[tuple[float, float | None]]:
-    """At most about `max_points` points, keeping each bucket's extremes so spikes survive."""
+    """At most about `max_points` points, keeping each bucket's extremes so spikes survive.
+
+    The buckets' extremes are found with numpy; the points kept are the same (the same
+    objects, in the same order) as decimate_loop keeps, which says what they are.
+    """
+    n = len(points)
+    if n <= max_points:
+        return list(points)
+    buckets = max_points // 2
+    size = n / buckets
+    # Bucket b is points[int(b * size):int((b + 1) * size)], computed as decimate_loop does.
+    starts = [int(b * size) for b in range(buckets)]
+    end = int(buckets * size)
+    values = list(map(itemgetter(1), points[:end]))
+    v = np.array(values, dtype=float)  # None becomes NaN
+    gap = np.isnan(v)
+    if int(gap.sum()) != values.count(None):
+        # A NaN value: min() and max() keep whichever came first; the loop does the same.
+        return decimate_loop(points, max_points)
+    lo = _first_extreme(np.where(gap, np.inf, v), gap, starts, np.minimum)
+    hi = _first_extreme(np.where(gap, -np.inf, v), gap, starts, np.maximum)
+    gaps = np.logical_or.reduceat(gap, starts).tolist()
+    empty = np.logical_and.reduceat(gap, starts).tolist()  # no value in the bucket
+    out: list[tuple[float, float | None]] = []
+    for b, start in enumerate(starts):
+        if gaps[b]:  # a gap inside: keep it as a gap
+            out.append((points[start][0], None))
+        if empty[b]:
+            continue
+        least, most = points[lo[b]], points[hi[b]]
+        if least == most:
+            out.append(least)
+        elif least[0] < most[0]:
+            out += (least, most)
+        elif most[0] < least[0]:
+            out += (most, least)
+        else:  # at the same time: in the order decimate_loop's set gives them
+            out.extend(sorted({least, most}, key=_time))
+    return out
+
+
+def _time(p: tuple[float, float | None]) -> float:
+    return p[0]
+
+
+def _first_extreme(v: np.ndarray, gap: np.ndarray, starts: list[int], ufunc: np.ufunc
+                   ) -> list[int]:
+    """Per bucket (from each of `starts` to the next), the index of the first value that is
+    the bucket's least (ufunc np.minimum) or greatest (np.maximum), as min() and max() pick."""
+    extreme = ufunc.reduceat(v, starts)
+    lengths = np.diff(np.append(starts, len(v)))
+    hit = (v == np.repeat(extreme, lengths)) & ~gap
+    index = np.where(hit, np.arange(len(v)), len(v))
+    return np.minimum.reduceat(index, starts).tolist()
+
+
+def decimate_loop(points: Sequence[tuple[float, float | None]],
+                  max_points: int = 1500) -> list[tuple[float, float | None]]:
+    """decimate() one bucket at a time in plain Python: what it keeps, said simply."""
     n = len(points)
     if n <= max_points:
         return list(points)
@@ -96,14 +168,17 @@ def line_chart(title: str, series: Sequence[Series], *, y_label: str, x_label: s
     """
     left, right, top, bottom = 60, 150, 24, 36
     pw, ph = width - left - right, height - top - bottom
-    xs = [p[0] for s in series for p in s.points]
-    ys = [p[1] for s in series for p in s.points if p[1] is not None]
-    x0, x1 = x_range or ((min(xs), max(xs)) if xs else (0.0, 1.0))
+    if x_range is not None:
+        x0, x1 = x_range
+    else:
+        xs = [p[0] for s in series for p in s.points]
+        x0, x1 = (min(xs), max(xs)) if xs else (0.0, 1.0)
     if x1 <= x0:
         x1 = x0 + 1.0
     if y_range is not None:
         y0, y1 = y_range
     else:
+        ys = [p[1] for s in series for p in s.points if p[1] is not None]
         y0, y1 = (min(ys), max(ys)) if ys else (0.0, 1.0)
         pad = 0.05 * (y1 - y0) if y1 > y0 else 0.5
         y0, y1 = y0 - pad, y1 + pad
@@ -113,6 +188,9 @@ def line_chart(title: str, series: Sequence[Series], *, y_label: str, x_label: s
 
     def py(v: float) -> float:
         return top + (y1 - min(max(v, y0), y1)) / (y1 - y0) * ph
+
+    def py_each(v: np.ndarray) -> np.ndarray:  # py of every value, the same to the bit
+        return top + (y1 - np.minimum(np.maximum(v, y0), y1)) / (y1 - y0) * ph
 
     parts = [f'<svg class="chart" id="{escape(chart_id)}" xmlns="http://www.w3.org/2000/svg" '
              f'width="{width}" height="{height}" viewBox="0 0 {width} {height}" role="img" '
@@ -134,7 +212,7 @@ def line_chart(title: str, series: Sequence[Series], *, y_label: str, x_label: s
     parts.append(f'<text transform="translate(14 {top + ph / 2}) rotate(-90)" '
                  f'class="ylabel">{escape(y_label)}</text>')
     for k, s in enumerate(series):
-        d = _path(decimate(s.points), px, py, s.step)
+        d = _path(decimate(s.points), px, py_each, s.step)
         dash = f' stroke-dasharray="{s.dash}"' if s.dash else ""
         if d:
             parts.append(f'<path d="{d}" fill="none" stroke="{s.colour}" '
@@ -149,23 +227,28 @@ def line_chart(title: str, series: Sequence[Series], *, y_label: str, x_label: s
     return "".join(parts)
 
 
-def _path(points: Sequence[tuple[float, float | None]], px, py, step: bool) -> str:
+def _path(points: Sequence[tuple[float, float | None]],
+          px: Callable[[np.ndarray], np.ndarray], py: Callable[[np.ndarray], np.ndarray],
+          step: bool) -> str:
+    """SVG path data through `points` (a None value lifts the pen); px and py map arrays
+    of times and values to pixels."""
+    if not points:
+        return ""
+    values = [p[1] for p in points]
+    xs = px(np.array([p[0] for p in points], dtype=float)).tolist()
+    ys = py(np.array(values, dtype=float)).tolist()  # (None: NaN, not drawn)
     cmds: list[str] = []
     pen_up = True
-    last_y: float | None = None
-    for t, v in points:
+    for x, y, v in zip(xs, ys, values, strict=True):
         if v is None:
             pen_up = True
-            continue
-        x, y = px(t), py(v)
-        if pen_up:
+        elif pen_up:
             cmds.append(f"M{x:.1f},{y:.1f}")
             pen_up = False
+        elif step:
+            cmds.append(f"H{x:.1f}V{y:.1f}")
         else:
-            if step and last_y is not None:
-                cmds.append(f"H{x:.1f}")
-            cmds.append(f"L{x:.1f},{y:.1f}" if not step else f"V{y:.1f}")
-        last_y = y
+            cmds.append(f"L{x:.1f},{y:.1f}")
     return "".join(cmds)
 
 
