@@ -4,18 +4,24 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
+import os
 import re
 import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from recorded_runs import records
 from support import HILBENCH, REPO_ROOT
 
+from hilbench.reports import html as html_module
 from hilbench.reports import maze, svg
 from hilbench.reports.headless import check_page, find_chromium
 from hilbench.reports.html import render, write_report
+from hilbench.reports.outdir import finish_out_dir
 from hilbench.reports.results import reproduce_command
 from hilbench.reports.run_data import RunView
 
@@ -88,6 +94,97 @@ def test_the_page_needs_nothing_from_outside(report: Path) -> None:
     assert "@import" not in html and "url(http" not in html
     urls = set(re.findall(r"https?://[^\s\"'<>]+", html))
     assert urls <= {"http://www.w3.org/2000/svg"}  # the SVG namespace name, never fetched
+
+
+# --- built by worker processes, read sparingly ---------------------------------------------
+
+@pytest.mark.slow
+def test_a_report_built_by_worker_processes_is_the_serial_one_byte_for_byte(
+        runs_out: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "out"
+    shutil.copytree(runs_out, out)
+    serial = write_report(out, jobs=1).read_bytes()
+    builders = tmp_path / "builders"
+    build = html_module._build_run
+
+    def noting_the_process(record: dict, out_dir: Path) -> tuple:
+        with builders.open("a") as f:
+            f.write(f"{os.getpid()}\n")
+        return build(record, out_dir)
+
+    monkeypatch.setattr(html_module, "_build_run", noting_the_process)
+    assert write_report(out, jobs=2).read_bytes() == serial
+    pids = builders.read_text().split()
+    assert len(pids) == len(records(out)) == 2 and str(os.getpid()) not in pids
+
+
+def _insert_line(run: Path, line: str) -> int:
+    """Put `line` into the middle of run/bus.jsonl; its line number."""
+    lines = (run / "bus.jsonl").read_text().splitlines(keepends=True)
+    at = len(lines) // 2
+    (run / "bus.jsonl").write_text("".join([*lines[:at], line, *lines[at:]]))
+    return at + 1
+
+
+@pytest.mark.slow
+def test_the_report_skips_unused_keys_unparsed_and_names_a_bad_line_of_a_used_one(
+        runs_out: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    shutil.copytree(runs_out, out)
+    page = write_report(out, jobs=1).read_bytes()
+    run = out / "runs" / Path(records(out)["slalom"]["run_dir"]).name
+    original = (run / "bus.jsonl").read_text()
+    _insert_line(run, '{"key":"sonar/scan","p":{"t":1.0,"d":[0.5,\n')  # never drawn
+    assert write_report(out, jobs=1).read_bytes() == page
+    (run / "bus.jsonl").write_text(original)
+    n = _insert_line(run, '{"key":"plant/state","p":{"t":1.0,"x":\n')
+    html = write_report(out, jobs=1).read_text()
+    assert f"recording unreadable: {run / 'bus.jsonl'}:{n}: not a recorder line" in html
+
+
+def _two_runs_without_recordings(tmp_path: Path) -> Path:
+    runs = [_maze_record(f"lost{k}", None, 0.5) for k in (1, 2)]
+    (tmp_path / "results.json").write_text(json.dumps({"version": 1, "runs": runs}))
+    return tmp_path
+
+
+def test_an_error_in_a_report_worker_is_the_one_line_report_not_written(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    out = _two_runs_without_recordings(tmp_path)
+    parent = os.getpid()
+    build = html_module._build_run
+
+    def failing_in_a_worker(record: dict, out_dir: Path) -> tuple:
+        if os.getpid() != parent:
+            raise OSError(f"{out_dir}/runs: cannot read it (a disk error)")
+        return build(record, out_dir)
+
+    monkeypatch.setattr(html_module, "_build_run", failing_in_a_worker)
+    monkeypatch.setattr("hilbench.run_pool.cores", lambda: 2)
+    assert finish_out_dir(out) is None
+    err = capsys.readouterr().err
+    assert err.startswith("hilbench: report not written: ") and "a disk error" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not (out / "report.html").exists()
+
+
+def test_a_report_worker_that_dies_leaves_the_report_to_this_process(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    out = _two_runs_without_recordings(tmp_path)
+    serial = write_report(out, jobs=1).read_bytes()
+    parent = os.getpid()
+    build = html_module._build_run
+
+    def dying_in_a_worker(record: dict, out_dir: Path) -> tuple:
+        if os.getpid() != parent:
+            os._exit(9)  # as if killed
+        return build(record, out_dir)
+
+    monkeypatch.setattr(html_module, "_build_run", dying_in_a_worker)
+    assert write_report(out, jobs=2).read_bytes() == serial
+    assert "a report worker process died" in capsys.readouterr().err
 
 
 # --- in a browser -------------------------------------------------------------------------
@@ -225,6 +322,45 @@ def test_decimate_keeps_spikes_and_gaps() -> None:
     assert len(out) <= 600
     assert (50.0, 9.0) in out
     assert any(v is None for _, v in out)
+
+
+def _colour_one_at_a_time(u: float) -> str:
+    # The scale as first written, one sample at a time: what svg.colours must give.
+    u = 0.0 if not math.isfinite(u) else min(1.0, max(0.0, u))
+    pos = u * 8
+    i = min(int(pos), 7)
+    a, b = svg._VIRIDIS[i], svg._VIRIDIS[i + 1]
+    return "#" + "".join(f"{round(a[k] + (pos - i) * (b[k] - a[k])):02x}" for k in range(3))
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(st.lists(st.floats(min_value=-1.0, max_value=2.0) | st.floats(), max_size=300))
+def test_colours_of_many_are_each_ones_colour(us: list[float]) -> None:
+    # Every boundary between two rounded channel values too: k/2048 of the scale.
+    us = us + [k / 2048 for k in range(2049)]
+    assert svg.colours(us) == [_colour_one_at_a_time(u) for u in us]
+
+
+_value = st.none() | st.sampled_from([0.0, -0.0, 1.0, math.inf, -math.inf]) | st.floats(
+    min_value=-5, max_value=5)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(st.integers(0, 3), _value), min_size=1, max_size=4000),
+       st.sampled_from([2, 3, 10, 500, 1500]))
+def test_decimate_keeps_the_points_the_loop_keeps(steps: list, max_points: int) -> None:
+    times = list(itertools.accumulate(0.01 * dt for dt, _ in steps))  # repeated times too
+    points = [(t, v) for t, (_, v) in zip(times, steps, strict=True)]
+    fast, loop = svg.decimate(points, max_points), svg.decimate_loop(points, max_points)
+    assert len(fast) == len(loop)
+    for a, b in zip(fast, loop, strict=True):
+        assert a is b or (a[1] is None and a == b)  # the same samples, not just equal ones
+
+
+def test_decimate_with_a_nan_keeps_what_min_and_max_keep() -> None:
+    points = [(k * 0.01, math.nan if k % 7 == 0 else math.sin(k)) for k in range(5000)]
+    fast, loop = svg.decimate(points, 500), svg.decimate_loop(points, 500)
+    assert len(fast) == len(loop) and all(a is b for a, b in zip(fast, loop, strict=True))
 
 
 def test_a_run_without_recording_or_scenario_still_reports_why(tmp_path: Path) -> None:

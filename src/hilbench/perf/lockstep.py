@@ -14,8 +14,9 @@ side, as a campaign's two workers run them: each one's wall time and the runs
 per second against one run at a time; the whole `hilbench run maze --clock lockstep`
 command as a user types it (start-up, three trials, report) against the 270 s its trials
 last at most, and the safety suite's against its 140 s, each with its runs side by side
-(the default, one per core) and with `--jobs 1`; and a lockstep campaign on one worker
-and on two.
+(the default, one per core) and with `--jobs 1`; how long the maze command's report.html
+takes to write, with its runs read and drawn side by side as the command does and with all
+of them in one process; and a lockstep campaign on one worker and on two.
 Zenoh costs nothing in lockstep with a private session: local delivery is
 synchronous (src/hilbench/lockstep/bus.py) and nothing is published.
 """
@@ -142,6 +143,23 @@ def whole_command(suite: str, out: Path, *extra: str) -> tuple[float, float]:
     return wall, sum(float(r["sim_s"]) for r in runs)
 
 
+def report_time(out: Path, repeat: int = 3) -> tuple[float, float, int]:
+    """Wall seconds to write out/report.html as `hilbench run` does (the runs read and drawn
+    by worker processes, one per core) and with every run in this process, each the fastest
+    of `repeat` (taken in turns); and how many workers the first had."""
+    from hilbench.reports.html import write_report
+    from hilbench.run_pool import cores
+
+    walls: dict[int | None, list[float]] = {None: [], 1: []}
+    for _ in range(repeat):
+        for jobs, times in walls.items():
+            t0 = time.perf_counter()
+            write_report(out, jobs=jobs)
+            times.append(time.perf_counter() - t0)
+    runs = len(json.loads((out / "results.json").read_text())["runs"])
+    return min(walls[None]), min(walls[1]), min(runs, cores())
+
+
 def campaign_scaling(tmp: Path) -> dict[int, float]:
     """Wall seconds of one lockstep campaign on 1 and on 2 workers."""
     scenario = BUILTIN_DIR.parent / "campaigns" / "scenarios" / "cylinder_near.toml"
@@ -201,6 +219,11 @@ def main(args: argparse.Namespace) -> int:
                   f"{longest / wall:.1f}x real time (target >= 100x); {sim:.0f} s simulated "
                   f"(runs end when decided) = {sim / wall:.1f}x; with --jobs 1 {wall1:.2f} s "
                   f"= {longest / wall1:.1f}x ({wall1 / wall:.2f}x slower)", flush=True)
+            if suite == "maze":
+                side, alone, workers = report_time(Path(tmp) / f"{suite}-command")
+                print(f"{'':<19}its report.html: {side:.2f} s to write with {workers} worker "
+                      f"process(es) ({100 * side / wall:.0f}% of the command's wall time), "
+                      f"{alone:.2f} s in one process = {alone / side:.2f}x", flush=True)
         scaling = campaign_scaling(Path(tmp))
         print(f"lockstep campaign of 12 runs: 1 worker {scaling[1]:.2f} s, 2 workers "
               f"{scaling[2]:.2f} s = {scaling[1] / scaling[2]:.2f}x (target >= 1.8x on 2 cores)",

@@ -15,7 +15,7 @@ import math
 import os
 import re
 from collections import defaultdict
-from collections.abc import Collection, Iterable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -127,26 +127,29 @@ def _read_lines(run_dir: Path) -> tuple[Path, list[str]]:
         return path, f.readlines()
 
 
-#: How each line LineEncoder writes starts: {"key":"<key>","p":, its key read without parsing
-#: the line. A key with a backslash has escapes (its text is not the key): not matched, so
-#: that line is parsed, as is every line in another form.
-_RECORDER_HEAD = re.compile(r'\{"key":"([^"\\]*)","p":')
+def _other_keys_line(wanted: frozenset[str]) -> Callable[[str], Any]:
+    """A test of a line: true if it is in LineEncoder's form, {"key":"<key>","p":..., with a
+    key (read without parsing the line) not in `wanted`. A key with a backslash has escapes,
+    so its text is not the key: that line, as every line in another form, is not matched (it
+    is parsed)."""
+    keys = "|".join(re.escape(k) for k in sorted(wanted))
+    return re.compile(r'\{"key":"(?!(?:' + keys + r')")[^"\\]*","p":').match
 
 
 def _samples_of(path: Path, lines: list[str], wanted: frozenset[str]
                 ) -> list[tuple[str, Any]]:
     """The (key, payload) samples of `wanted` keys in `lines`, the other keys' lines in
     LineEncoder's form skipped unparsed."""
-    head = _RECORDER_HEAD.match
+    skipped = _other_keys_line(wanted)
     try:  # every line at once; if one needs more care, line by line below
         loads = orjson.loads
-        rows = [loads(line) for line in lines if (h := head(line)) is None or h[1] in wanted]
+        rows = [loads(line) for line in lines if not skipped(line)]
         samples = [(row["key"], row["p"]) for row in rows]
         if all(type(key) is str and key in wanted for key, _ in samples):
             return samples
     except (ValueError, KeyError, TypeError):
         pass
-    picked = [i for i, line in enumerate(lines) if (h := head(line)) is None or h[1] in wanted]
+    picked = [i for i, line in enumerate(lines) if not skipped(line)]
     return [(key, p) for key, p in _parse(path, lines, picked) if key in wanted]
 
 

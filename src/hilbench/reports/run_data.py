@@ -43,9 +43,12 @@ class RunView:
                                 f"{self.record['scenario']}-seed{self.record['seed']}")
 
 
-def _signal(frames: list[dict[str, Any]], name: str, scale: float = 1.0) -> Points:
-    return [(f["t"], float(f["signals"][name]) * scale) for f in frames
-            if "signals" in f and name in f["signals"]]
+def _signals(frames: list[dict[str, Any]], names: tuple[str, ...], scale: float = 1.0
+             ) -> dict[str, Points]:
+    """Each of `names` as (t, value) from the frames' decoded signals."""
+    timed = [(f["t"], f["signals"]) for f in frames if "signals" in f]
+    return {name: [(t, float(s[name]) * scale) for t, s in timed if name in s]
+            for name in names}
 
 
 def _run_dir(record: dict[str, Any], out_dir: Path) -> Path | None:
@@ -99,19 +102,21 @@ def load_run(record: dict[str, Any], out_dir: Path) -> RunView:
     demand = s.get("driver/demand", [])
     cmd = s.get("can/MOTOR_COMMAND", [])
     status = s.get("can/CONTROLLER_STATUS", [])
+    commanded = _signals(cmd, ("v_cmd", "w_cmd", "longitudinal_assist", "lateral_assist",
+                               "safe_stop"))
     view.series = {
         "v_d": [(p["t"], p["v_d"]) for p in demand],
         "w_d": [(p["t"], p["w_d"]) for p in demand],
-        "v_cmd": _signal(cmd, "v_cmd"),
-        "w_cmd": _signal(cmd, "w_cmd"),
+        "v_cmd": commanded["v_cmd"],
+        "w_cmd": commanded["w_cmd"],
         "v": [(p["t"], p["v"]) for p in states],
         "w": [(p["t"], p["w"]) for p in states],
         "nearest_d": [(t, None if v is None or v >= NEAREST_NONE_M - 1e-9 else v)
-                      for t, v in _signal(status, "nearest_d", 1e-3)],
+                      for t, v in _signals(status, ("nearest_d",), 1e-3)["nearest_d"]],
         "clearance": [(c["t"], c["clearance"]) for c in s.get("world/contact", [])],
-        "longitudinal_assist": _signal(cmd, "longitudinal_assist"),
-        "lateral_assist": _signal(cmd, "lateral_assist"),
-        "safe_stop": _signal(cmd, "safe_stop"),
+        "longitudinal_assist": commanded["longitudinal_assist"],
+        "lateral_assist": commanded["lateral_assist"],
+        "safe_stop": commanded["safe_stop"],
     }
     return view
 
