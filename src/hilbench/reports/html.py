@@ -13,12 +13,14 @@ attached to a CI job or opened on an air-gapped bench PC. Sections:
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
+import gc
 import itertools
 import math
 import multiprocessing
 import signal
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from html import escape
 from pathlib import Path
@@ -71,9 +73,11 @@ def write_report(out_dir: Path, jobs: int | None = None) -> Path:
     """
     out_dir = Path(out_dir)
     records = load_results(out_dir)
-    runs = _build_runs(records, out_dir, jobs)
-    html = render([view for view, _ in runs], title=f"hilbench report: {out_dir.resolve().name}",
-                  sections=[section for _, section in runs])
+    with _no_cyclic_gc():
+        runs = _build_runs(records, out_dir, jobs)
+        html = render([view for view, _ in runs],
+                      title=f"hilbench report: {out_dir.resolve().name}",
+                      sections=[section for _, section in runs])
     path = out_dir / REPORT_NAME
     tmp = path.with_suffix(".html.tmp")
     tmp.write_text(html, encoding="utf-8")
@@ -107,6 +111,20 @@ def _build_runs(records: list[dict[str, Any]], out_dir: Path, jobs: int | None
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+@contextlib.contextmanager
+def _no_cyclic_gc() -> Iterator[None]:
+    """The cyclic garbage collector off for the block: a recording's samples are acyclic
+    dicts and lists, and the collector scanning them again and again as they were read
+    cost ~15% of the report's time."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def _build_run(record: dict[str, Any], out_dir: Path) -> tuple[RunView, str]:
     view = load_run(record, out_dir)
     section = _run_section(view)
@@ -119,6 +137,7 @@ def _worker_init() -> None:
     # finish their run and are shut down with it (no traceback of theirs on the terminal).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    gc.disable()  # as in the main process; and a worker lives for one report
 
 
 def _build_run_in_worker(record: dict[str, Any], out_dir: Path) -> tuple[RunView, str]:
