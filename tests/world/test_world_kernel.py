@@ -188,3 +188,41 @@ def test_a_world_still_copies_and_pickles() -> None:
         assert other.clearance(outline) == want
         assert np.array_equal(SonarRing().scan(other, 0.0, 0.0, 0.2),
                               SonarRing().scan(world, 0.0, 0.0, 0.2))
+
+
+def _exact_fma(a: float, b: float, c: float) -> float:
+    """a * b + c rounded once (Fraction arithmetic is exact; float() rounds to nearest)."""
+    from fractions import Fraction
+
+    return float(Fraction(a) * Fraction(b) + Fraction(c))
+
+
+def test_chair_outline_is_its_documented_formula_bit_for_bit() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        x, y = rng.uniform(-30, 30, 2)
+        heading = rng.uniform(-10, 10)
+        length, width = rng.uniform(0.2, 3.0, 2)
+        c, s = math.cos(heading), math.sin(heading)
+        hl, hw = 0.5 * length, 0.5 * width
+        want = [(_exact_fma(py, -s, px * c) + x, _exact_fma(py, c, px * s) + y)
+                for px, py in ((hl, -hw), (hl, hw), (-hl, hw), (-hl, -hw))]
+        got = [tuple(p) for p in chair_outline(x, y, heading, length, width).tolist()]
+        assert got == want
+
+
+def test_chair_clearance_is_clearance_of_the_outline() -> None:
+    rng = np.random.default_rng(12)
+    for trial in range(300):
+        world = random_world(rng, int(rng.integers(1, 9)), spread=2.0)
+        x, y = rng.uniform(-2.5, 2.5, 2)
+        heading = rng.uniform(-math.pi, math.pi)
+        outline, contact = world.chair_clearance(x, y, heading, 1.1, 0.66)
+        assert outline.tolist() == chair_outline(x, y, heading, 1.1, 0.66).tolist()
+        assert contact == world.clearance(chair_outline(x, y, heading, 1.1, 0.66)), trial
+    outline, contact = World([]).chair_clearance(0.0, 0.0, 0.0)
+    assert contact is None and outline.shape == (4, 2)
+    with pytest.raises(ValueError, match="non-finite"):
+        World([Circle(1.0, 0.0, 0.1)]).chair_clearance(math.nan, 0.0, 0.0)
+    with pytest.raises(ValueError, match="> 0 m"):
+        World([Circle(1.0, 0.0, 0.1)]).chair_clearance(0.0, 0.0, 0.0, 0.0, 0.5)

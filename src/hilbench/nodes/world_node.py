@@ -10,7 +10,7 @@ from typing import Any
 
 from hilbench import bus as keys
 from hilbench.nodes.base import Node, RunContext
-from hilbench.world.geometry import Contact, World, chair_outline
+from hilbench.world.geometry import Contact, World
 
 
 class WorldNode(Node):
@@ -45,8 +45,8 @@ class WorldNode(Node):
         if last is not None and last[0] == key and last[1] is pack:
             outline, contact = last[2], last[3]
         else:
-            outline = chair_outline(pose[0], pose[1], pose[2], self.length, self.width)
-            contact = self.world.clearance(outline)
+            outline, contact = self.world.chair_clearance(pose[0], pose[1], pose[2],
+                                                          self.length, self.width)
             self._last = (key, pack, outline, contact)
         self.last_state = s
         if contact is None:

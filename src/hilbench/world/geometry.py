@@ -13,7 +13,6 @@ that overlap the chair. This module re-exports the names the bench uses.
 from __future__ import annotations
 
 import ctypes
-import functools
 import math
 from collections.abc import Sequence
 
@@ -48,23 +47,20 @@ def chair_outline(
 ) -> np.ndarray:
     """The chair's rectangular outline: (4, 2) corners counter-clockwise, centred at (x, y).
 
-    Order: front-right, front-left, rear-left, rear-right.
+    Order: front-right, front-left, rear-left, rear-right. Each corner is the body corner
+    (px, py) rotated by the heading, ``fma(py, -sin, px * cos) + x`` and
+    ``fma(py, cos, px * sin) + y`` (the C kernel's ``hw_chair_outline``: one rounding for
+    the second product and the sum, as numpy's matmul gives on this machine).
     """
+    _check_chair(length, width)
+    corners = kernel.CHAIR_OUTLINE()
+    kernel.library().hw_chair_outline(x, y, heading, length, width, ctypes.addressof(corners))
+    return np.frombuffer(corners).reshape(4, 2)
+
+
+def _check_chair(length: float, width: float) -> None:
     if not (length > 0.0 and width > 0.0):
         raise ValueError(f"chair length and width must be > 0 m, got {length} x {width}")
-    body = _chair_body(float(length), float(width))
-    c, s = math.cos(heading), math.sin(heading)
-    rot = np.array([[c, s], [-s, c]])  # row vectors: p @ rot == R p
-    return body @ rot + np.array([x, y])
-
-
-@functools.lru_cache(maxsize=64)
-def _chair_body(length: float, width: float) -> np.ndarray:
-    """The outline's corners in the chair's frame (read-only: shared between calls)."""
-    half_l, half_w = 0.5 * length, 0.5 * width
-    body = np.array([[half_l, -half_w], [half_l, half_w], [-half_l, half_w], [-half_l, -half_w]])
-    body.flags.writeable = False
-    return body
 
 
 class World:
@@ -251,7 +247,37 @@ class World:
             return None
         if len(outline) > kernel.HW_MAX_CORNERS:
             return self.reference_clearance(outline)  # checks finiteness itself
-        screen = self._kernel_screen(outline, pack)
+        return self._screened_contact(self._kernel_screen(outline, pack), pack)
+
+    def chair_clearance(
+        self, x: float, y: float, heading: float, length: float = CHAIR_LENGTH_M,
+        width: float = CHAIR_WIDTH_M,
+    ) -> tuple[np.ndarray, Contact | None]:
+        """``(outline, clearance(outline))`` of the chair at this pose, in one kernel call
+        (the world node's check every tick: no numpy on the way unless something overlaps)."""
+        _check_chair(length, width)
+        pack = self.packed()
+        corners = kernel.CHAIR_OUTLINE()
+        if not pack.source:
+            kernel.library().hw_chair_outline(x, y, heading, length, width,
+                                              ctypes.addressof(corners))
+            return np.frombuffer(corners).reshape(4, 2), None
+        view = kernel.world_view(pack)
+        rows, flags = view.rows_type(), view.flags_type()
+        best, contact = ctypes.c_int64(), view.contact_type()
+        got = kernel.library().hw_chair_clearance(
+            view.address, x, y, heading, length, width, ctypes.addressof(corners),
+            ctypes.addressof(rows), ctypes.addressof(flags), ctypes.addressof(best),
+            ctypes.addressof(contact),
+        )
+        outline = np.frombuffer(corners).reshape(4, 2)
+        if got < 0:
+            _kernel_error(got)
+        return outline, self._screened_contact((got, rows, flags, best.value, contact, outline),
+                                               pack)
+
+    def _screened_contact(self, screen: tuple, pack: PackedWorld) -> Contact:
+        """The nearest obstacle's Contact from a kernel screen (``_kernel_screen``'s tuple)."""
         got, rows, _, k, contact, outline = screen
         if got:
             # Overlaps: their depths take the exact (slower) path, then the least wins.

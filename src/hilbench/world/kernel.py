@@ -86,6 +86,11 @@ def library() -> ctypes.CDLL:
             vp = ctypes.c_void_p
             lib.hw_clearance.argtypes = [vp, vp, _N, vp, vp, vp, vp]
             lib.hw_clearance.restype = ctypes.c_int
+            d = ctypes.c_double
+            lib.hw_chair_outline.argtypes = [d, d, d, d, d, vp]
+            lib.hw_chair_outline.restype = None
+            lib.hw_chair_clearance.argtypes = [vp, d, d, d, d, d, vp, vp, vp, vp, vp]
+            lib.hw_chair_clearance.restype = ctypes.c_int
             lib.hw_contact.argtypes = [vp, vp, _N, vp, _N, vp]
             lib.hw_contact.restype = ctypes.c_int
             lib.hw_scan.argtypes = [vp, vp, ctypes.c_double, ctypes.c_double, ctypes.c_double,
@@ -198,6 +203,8 @@ class WorldView:
 
 _PAD = np.zeros(1)
 _CONTACT = ctypes.c_double * HW_CONTACT
+#: A rectangular outline's corners, as hw_chair_outline writes them.
+CHAIR_OUTLINE = ctypes.c_double * 8
 
 
 def world_view(pack: Any) -> WorldView:

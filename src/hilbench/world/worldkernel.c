@@ -169,6 +169,29 @@ static void mark_enclosing_polygons(const struct hw_world *w, const struct outli
     }
 }
 
+void hw_chair_outline(double x, double y, double heading, double length, double width,
+                      double *out)
+{
+    const double half_l = 0.5 * length, half_w = 0.5 * width;
+    const double body[4][2] = {{half_l, -half_w}, {half_l, half_w}, {-half_l, half_w},
+                               {-half_l, -half_w}};
+    const double c = cos(heading), s = sin(heading);
+    for (int i = 0; i < 4; i++) {
+        /* body @ [[c, s], [-s, c]] + (x, y), each dot product rounded as numpy's matmul
+         * (OpenBLAS) rounds it: the second product fused onto the first. */
+        out[2 * i] = fma(body[i][1], -s, body[i][0] * c) + x;
+        out[2 * i + 1] = fma(body[i][1], c, body[i][0] * s) + y;
+    }
+}
+
+int hw_chair_clearance(const struct hw_world *w, double x, double y, double heading,
+                       double length, double width, double *outline, double *rows,
+                       int8_t *overlap, int64_t *best, double *contact)
+{
+    hw_chair_outline(x, y, heading, length, width, outline);
+    return hw_clearance(w, outline, 4, rows, overlap, best, contact);
+}
+
 int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corners, double *rows,
                  int8_t *overlap, int64_t *best, double *contact)
 {
