@@ -13,7 +13,6 @@ that overlap the chair. This module re-exports the names the bench uses.
 from __future__ import annotations
 
 import ctypes
-import math
 from collections.abc import Sequence
 
 import numpy as np
