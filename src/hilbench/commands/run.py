@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -20,6 +21,8 @@ if TYPE_CHECKING:
     from hilbench.runner import RunResult
 
 DEFAULT_OUT = Path("out")
+#: Wall seconds between two updates of a run's progress line.
+PROGRESS_EVERY_S = 0.1
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -257,8 +260,8 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
         discarded: list[dict] = []
         while True:
             with console.status(f"[{i}/{n}] {scenario.name}") as status:
-                def progress(t: float, s=scenario, st=status, i=i) -> None:
-                    st.update(f"[{i}/{n}] {s.name}: t = {t:5.1f} / {s.duration:.0f} s")
+                progress = _RunProgress(status, f"[{i}/{n}] {scenario.name}",
+                                        scenario.duration)
 
                 result = _attempt(args, scenario, records,
                                   lambda s=scenario, p=progress: run_scenario(s, opts, p))
@@ -271,6 +274,22 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
                           f"real time (max {discarded[-1]['max_ms']:.0f} ms late); repeating "
                           f"({len(discarded)}/{repeats})")
         _record(args, result, records, dut_digest, discarded, console, scenario)
+
+
+class _RunProgress:
+    """The console's status line of the run in progress: its sim time, at most every
+    PROGRESS_EVERY_S of wall time (a lockstep run reports far more often than the line
+    redraws, and every update parses its markup)."""
+
+    def __init__(self, status: Any, label: str, duration: float) -> None:
+        self.status, self.label, self.duration = status, label, duration
+        self._shown = -PROGRESS_EVERY_S
+
+    def __call__(self, t: float) -> None:
+        now = time.monotonic()
+        if now - self._shown >= PROGRESS_EVERY_S:
+            self._shown = now
+            self.status.update(f"{self.label}: t = {t:5.1f} / {self.duration:.0f} s")
 
 
 def _attempt(args: argparse.Namespace, scenario: Any, records: list[dict[str, Any]],
