@@ -184,7 +184,7 @@ def test_bus_log_with_keys_reads_just_those_keys_in_order(tmp_path: Path) -> Non
 
 def test_bus_log_with_keys_skips_other_keys_lines_unparsed(tmp_path: Path) -> None:
     lines = _recording(tmp_path, _ROWS)
-    junk = lines[:3] + ['{"key":"sonar/scan","p":{"t":0.0,"d":[1.0,\n'] + lines[3:]
+    junk = [*lines[:3], '{"key":"sonar/scan","p":{"t":0.0,"d":[1.0,\n', *lines[3:]]
     (tmp_path / "bus.jsonl").write_text("".join(junk))
     assert len(load_series(tmp_path, ["plant/state"])["plant/state"]) == 4
     with pytest.raises(ValueError, match=r"bus.jsonl:4: not a recorder line"):
