@@ -67,9 +67,9 @@ svg .goal{fill:none;stroke:#2e9d3a;stroke-dasharray:4 3}
 def write_report(out_dir: Path, jobs: int | None = None) -> Path:
     """Read out_dir/results.json and the run recordings; write out_dir/report.html.
 
-    Each run's recording is read and its section drawn in a worker process of its own, at
-    most `jobs` at once (default: one per core, never more than the runs; 1: all in this
-    process). The page is the same, byte for byte, however many there are.
+    The runs' recordings are read and their sections drawn by `jobs` worker processes, one
+    run at a time each (default: one per core, never more than the runs; 1, or a single
+    run: all in this process). The page is the same, byte for byte, however many there are.
     """
     out_dir = Path(out_dir)
     records = load_results(out_dir)
