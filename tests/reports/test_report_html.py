@@ -275,6 +275,29 @@ def test_maze_table_sets_our_figures_beside_the_papers() -> None:
     assert "0.600 (lowest)" in table
 
 
+def _drawn_trials() -> list[RunView]:
+    from hilbench.world.geometry import Circle
+
+    views = []
+    for k in range(3):
+        # Trials of different lengths: the overlay's scale is the longest one's, so only
+        # that trial's own path may stand in for its overlay path.
+        pose = [(i * 0.01, 0.02 * i * (1 + k), math.sin(i / 50 + k),
+                 0.5 * abs(math.sin(i / 30))) for i in range(800)]
+        views.append(RunView(record=_maze_record(f"maze-trial{k + 1}", 60.0, 0.5),
+                             run_dir=None, pose=pose, obstacles=(Circle(8.0, 0.0, 0.5),)))
+    return views
+
+
+def test_the_maze_overlay_reuses_a_trials_own_path_only_where_it_is_the_same_picture() -> None:
+    fresh = render(_drawn_trials(), "t")
+    drawn = _drawn_trials()
+    sections = [html_module._run_section(v) for v in drawn]  # each trial's own path
+    assert render(drawn, "t", sections) == fresh
+    assert [len(v.speed_paths) for v in drawn] == [2, 2, 1]  # the longest: one mapping
+    assert fresh.count('<g class="path"') == 6  # 3 in the overlay, 1 in each section
+
+
 def test_maze_mean_is_withheld_when_a_trial_never_finished() -> None:
     views = [RunView(record=_maze_record("maze-trial1", 60.0, 0.7), run_dir=None),
              RunView(record=_maze_record("maze-trial2", None, 0.7), run_dir=None)]

@@ -381,7 +381,12 @@ def trajectory_svg(v: RunView, width: int = 900, overlay: list[RunView] | None =
         pts = " ".join(f"{px(a):.1f},{py(b):.1f}" for a, b in outline)
         parts.append(f'<polygon points="{pts}" class="outline"><title>contact at '
                      f't={_t:.2f} s</title></polygon>')
-    parts.extend(_speed_path(pose, px, py) for pose in poses)
+    drawn_with = (left, top, x0, y1, scale)
+    for r in runs:  # (the overlay draws each run as its own section did: drawn once)
+        path = r.speed_paths.get(drawn_with)
+        if path is None:
+            path = r.speed_paths[drawn_with] = _speed_path(r.pose, px, py)
+        parts.append(path)
     if v.start:
         parts.append(star(px(v.start[0]), py(v.start[1]), 9, "#f4c20d", "start"))
     for t in _ticks_m(x0, x1):

@@ -35,6 +35,9 @@ class RunView:
     pose: list[tuple[float, float, float, float]] = field(default_factory=list)  # t, x, y, v
     contacts: list[tuple[float, list[list[float]]]] = field(default_factory=list)  # touching
     series: dict[str, Points] = field(default_factory=dict)
+    #: The trajectory's SVG path as drawn, by the pixel mapping it was drawn with (the
+    #: maze's overlay of all trials reuses each trial's own, drawn in its worker process).
+    speed_paths: dict[tuple[float, ...], str] = field(default_factory=dict)
 
     @property
     def anchor(self) -> str:
