@@ -44,13 +44,12 @@ from hilbench.clock import RealTimeClock
 from hilbench.containment import DEFAULT_LIMITS, DutLimits
 from hilbench.errors import BadInput
 from hilbench.faults.base import Channels
+from hilbench.nodes import HARDWARE
 from hilbench.nodes.base import Node, RunContext
 from hilbench.nodes.fault_node import FaultNode
 from hilbench.oracles import Verdict
 from hilbench.scenario import Scenario
 
-#: The name `hilbench node` and `--remote-node` know the hardware side by.
-HARDWARE = "hardware"
 #: The runner's nodes the hardware side runs instead (stepping order as in the runner).
 HARDWARE_NODES = ("dut", "joystick", "power_module", "ultrasonic", "can_monitor")
 #: What the hardware side publishes (suffixes under `hil/<run_id>/`).

@@ -13,11 +13,13 @@ import json
 import threading
 import time
 from pathlib import Path
-
-import zenoh
+from typing import TYPE_CHECKING
 
 from hilbench.commands import options
 from hilbench.errors import BadInput
+
+if TYPE_CHECKING:
+    import zenoh
 
 DEFAULT_OUT = Path("out/board")
 #: One attempt to reach the run: short, so that a stop signal is taken between attempts
@@ -94,6 +96,8 @@ def cmd_board(args: argparse.Namespace) -> int:
 
 def _reach_run(connect: list[str], timeout: float) -> zenoh.Session:
     """A Zenoh session with the run's runner, tried until `timeout` s have passed."""
+    import zenoh
+
     from hilbench.board.follow import client_config
 
     deadline = time.monotonic() + timeout

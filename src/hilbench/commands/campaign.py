@@ -4,23 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
-from concurrent.futures import Executor
 from pathlib import Path
-
-from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
-from rich.table import Table
+from typing import TYPE_CHECKING
 
 from hilbench.commands import options
 from hilbench.errors import EXIT_FAILED, EXIT_OK, BadInput
 from hilbench.security.options import add_network_security, check_scheduler, dask_security
+
+if TYPE_CHECKING:
+    from concurrent.futures import Executor
+
+    from rich.console import Console
 
 SUMMARY_FILE = "summary.json"
 
@@ -140,6 +134,15 @@ def _progress_start(campaign, out: Path) -> tuple[int, int]:
 
 
 def _run(campaign, args: argparse.Namespace, out: Path, console: Console) -> None:
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
     from hilbench.campaign.engine import run_campaign
     from hilbench.campaign.execute import CRASHED
     from hilbench.campaign.store import StoreMismatch
@@ -201,6 +204,8 @@ def _minimise(campaign, summary, out: Path, count: int, budget: int, console: Co
 
 
 def _print_summary(summary, console: Console) -> None:
+    from rich.table import Table
+
     t = Table(title="failure rate per factor (timing-degraded runs kept apart)")
     for col in ("factor", "level", "runs", "fail", "timing", "crashed", "rate", "95% CI"):
         # Fold, not truncate: "<fault>.<field>" factor names are long.
@@ -220,6 +225,8 @@ def _print_summary(summary, console: Console) -> None:
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
     from hilbench.campaign.engine import store_path
     from hilbench.campaign.page import write_page
     from hilbench.campaign.store import CampaignStore

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from hilbench.errors import EXIT_OK, BadInput
-from hilbench.security import certs
+from hilbench.security import DEFAULT_DAYS
 
 #: Nodes `hilbench node` can run elsewhere; each gets a certificate by default.
 DEFAULT_NODES = ("plant", "driver", "world", "hardware")
@@ -25,13 +25,15 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--host", action="append", default=[], metavar="NAME|IP",
                    help="subject alternative names for every certificate (optional: peers "
                         "check the role, not the host name)")
-    p.add_argument("--days", type=int, default=certs.DEFAULT_DAYS,
-                   help=f"validity of the role certificates (default {certs.DEFAULT_DAYS})")
+    p.add_argument("--days", type=int, default=DEFAULT_DAYS,
+                   help=f"validity of the role certificates (default {DEFAULT_DAYS})")
     p.add_argument("--force", action="store_true", help="replace an existing CA in DIR")
     p.set_defaults(func=cmd_certs)
 
 
 def cmd_certs(args: argparse.Namespace) -> int:
+    from hilbench.security import certs
+
     if args.days < 1:
         raise BadInput(f"--days {args.days}: give 1 or more")
     nodes = args.node or list(DEFAULT_NODES)

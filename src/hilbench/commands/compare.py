@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-
-from rich.console import Console
-from rich.markup import escape
+from typing import TYPE_CHECKING
 
 from hilbench.errors import EXIT_FAILED, EXIT_OK, BadInput
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 DEFAULT_OUT = Path("out") / "compare"
 COMPARE_JSON = "compare.json"
@@ -63,6 +64,8 @@ def _history(path: Path | None, base, cand):
 
 
 def _print(c, console: Console, out: Path) -> None:
+    from rich.markup import escape
+
     from hilbench.compare.engine import FIXED, FLAKY, INCONCLUSIVE, ONLY_BASE, ONLY_CAND, REGRESSED
 
     for b, label in ((c.base, "BASE"), (c.cand, "CAND")):
@@ -99,6 +102,8 @@ def _print(c, console: Console, out: Path) -> None:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
     from hilbench.compare.engine import PlanMismatch, compare
     from hilbench.compare.junit import JUNIT_FILE, write_junit
     from hilbench.compare.metrics import SettingsError, load_settings

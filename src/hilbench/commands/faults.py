@@ -6,7 +6,6 @@ import argparse
 from pathlib import Path
 
 from hilbench.commands import options
-from hilbench.faults.spec import kinds_table
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -27,6 +26,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 def cmd_list(args: argparse.Namespace) -> int:
     """Print the kinds as a table."""
+    from hilbench.faults.spec import kinds_table
+
     for row in kinds_table():
         print(f"{row['kind']:22s} {row['channel']:10s} {row['px4']:12s} "
               f"targets: {row['targets']}")

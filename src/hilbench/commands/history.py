@@ -5,10 +5,12 @@ from __future__ import annotations
 import argparse
 from datetime import datetime
 from pathlib import Path
-
-from rich.console import Console
+from typing import TYPE_CHECKING
 
 from hilbench.errors import EXIT_FAILED, EXIT_OK, BadInput
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 DEFAULT_PAGE_DIR = Path("out") / "history"
 
@@ -139,6 +141,8 @@ def _last_good(args: argparse.Namespace) -> int:
 
 
 def cmd_history(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
     console = Console(stderr=True)
     if args.verb == "add":
         return _add(args, console)

@@ -6,7 +6,6 @@ import argparse
 import sys
 
 from hilbench.errors import EXIT_BAD_INPUT, EXIT_OK
-from hilbench.scenario import BUILTIN_DIR, ScenarioError, builtin_scenarios, load_scenario
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -16,6 +15,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
+    from hilbench.scenario import BUILTIN_DIR, ScenarioError, builtin_scenarios, load_scenario
+
     for path in builtin_scenarios():
         try:
             s = load_scenario(path)

@@ -14,20 +14,17 @@ import queue
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import zenoh
-
-from hilbench import bus as keys
-from hilbench.bus import RunBus, run_prefix
 from hilbench.commands import options
 from hilbench.errors import BadInput
-from hilbench.hardware_side import HARDWARE, REPORT_KEY
-from hilbench.nodes.base import Node, RunContext
-from hilbench.remote_watch import declare_alive
-from hilbench.scenario import Scenario, ScenarioError, load_scenario
-from hilbench.security.certs import node_role
+from hilbench.nodes import HARDWARE
 from hilbench.security.options import add_network_security, check_network
-from hilbench.security.zenoh_tls import node_session_config
+
+if TYPE_CHECKING:
+    from hilbench.bus import RunBus
+    from hilbench.nodes.base import Node, RunContext
+    from hilbench.scenario import Scenario
 
 #: Nodes that need neither the run's CAN interface nor its pty, so they can live anywhere.
 REMOTE_CAPABLE = ("driver", "plant", "world")
@@ -72,6 +69,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 def node_context(bus: RunBus, out: Path, scenario: Scenario, seed: int) -> RunContext:
     """What a node away from the runner gets: the bus and the scenario, no CAN, no pty."""
+    from hilbench.nodes.base import RunContext
     from hilbench.runner import chair_limits
     from hilbench.world.geometry import World
 
@@ -80,6 +78,14 @@ def node_context(bus: RunBus, out: Path, scenario: Scenario, seed: int) -> RunCo
 
 
 def cmd_node(args: argparse.Namespace) -> int:
+    import zenoh
+
+    from hilbench.bus import RunBus, run_prefix
+    from hilbench.remote_watch import declare_alive
+    from hilbench.scenario import ScenarioError, load_scenario
+    from hilbench.security.certs import node_role
+    from hilbench.security.zenoh_tls import node_session_config
+
     try:
         scenario = load_scenario(args.scenario)
     except ScenarioError as exc:
@@ -154,7 +160,7 @@ def _run_hardware(args: argparse.Namespace, bus: RunBus, scenario: Scenario,
                   seed: int) -> int:
     """The DUT's side: its nodes on their own CAN and pty, stepped on the runner's clock;
     once they are stopped, their verdicts and figures go to the runner."""
-    from hilbench.hardware_side import hardware_nodes, report
+    from hilbench.hardware_side import REPORT_KEY, hardware_nodes, report
     from hilbench.runner import raise_priority
 
     raise_priority()  # as the runner does: the DUT and the CAN hub inherit it
@@ -173,6 +179,8 @@ def _follow_clock(args: argparse.Namespace, bus: RunBus, nodes: Sequence[Node],
                   at_zero: Callable[[], None] | None = None) -> int:
     """Say ready until the run starts, then step `nodes` on the runner's clock samples
     (each on its period, in order) until the run's end event; returns the exit code."""
+    from hilbench import bus as keys
+
     # One inbox for the clock and the run's events, in the order they were sent: the end
     # is seen at once, not after the next tick's wait (the DUT's inputs stop with the ticks,
     # and its 100 ms timeouts would be on record if this side stayed on the bus).

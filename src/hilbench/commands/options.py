@@ -1,4 +1,8 @@
-"""Options that several commands share, defined once."""
+"""Options that several commands share, defined once.
+
+The `add_*` functions run whenever the parser is built (every `hilbench` start, `--help`
+too), so they import only light modules; what checks or opens things imports its own.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +16,7 @@ CLOCKS = ("realtime", "lockstep")
 
 def add_controller(parser: argparse.ArgumentParser, *, default: str | None = None) -> None:
     """`--controller CMD|external`: the DUT command template (default: the reference)."""
-    from hilbench.nodes.dut import REFERENCE_DUT
+    from hilbench.nodes import REFERENCE_DUT
 
     parser.add_argument("--controller", default=REFERENCE_DUT if default is None else default,
                         metavar="CMD|external",
@@ -38,7 +42,7 @@ def add_clock(parser: argparse.ArgumentParser) -> None:
 
 def add_live(parser: argparse.ArgumentParser) -> None:
     """`--live [PORT]` and `--pace X`: watch the run in Foxglove as it goes."""
-    from hilbench.live.server import DEFAULT_PORT
+    from hilbench.live import DEFAULT_PORT
 
     parser.add_argument("--live", nargs="?", const=DEFAULT_PORT, default=None, type=_port,
                         metavar="PORT",

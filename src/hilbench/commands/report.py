@@ -6,7 +6,6 @@ import argparse
 from pathlib import Path
 
 from hilbench.errors import EXIT_OK, BadInput
-from hilbench.reports.outdir import export_recordings
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -21,6 +20,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 def cmd_report(args: argparse.Namespace) -> int:
     from hilbench.reports.html import write_report
+    from hilbench.reports.outdir import export_recordings
 
     if not (args.dir / "results.json").is_file():
         raise BadInput(f"{args.dir}: no results.json here; pass the --out folder of a "

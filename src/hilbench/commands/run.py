@@ -8,15 +8,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from rich.console import Console
-from rich.markup import escape
-
 from hilbench.commands import options
 from hilbench.errors import EXIT_FAILED, EXIT_OK, BadInput
-from hilbench.security.certs import RUNNER_ROLE
 from hilbench.security.options import add_network_security, check_network, network_record
 
 if TYPE_CHECKING:
+    from rich.console import Console
+
     from hilbench.runner import RunResult
 
 DEFAULT_OUT = Path("out")
@@ -133,9 +131,12 @@ def _check_options(args: argparse.Namespace) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
     from hilbench.interrupt import Interrupted
     from hilbench.nodes.dut import DutCommandError, render_command
     from hilbench.reports.junit import write_junit
+    from hilbench.security.certs import RUNNER_ROLE
 
     _check_options(args)
     scenarios = options.load_scenarios(args.paths)
@@ -307,6 +308,8 @@ def _attempt(args: argparse.Namespace, scenario: Any, records: list[dict[str, An
 def _record(args: argparse.Namespace, result: RunResult, records: list[dict[str, Any]],
             dut_digest: Any, discarded: list[dict], console: Console, scenario: Any) -> None:
     """Keep a finished run: results.json rewritten at once (nothing lost), and one line."""
+    from rich.markup import escape
+
     from hilbench.history.build import DUT_SHA256_FIELD
     from hilbench.reports.results import reproduce_command
 

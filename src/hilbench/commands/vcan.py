@@ -9,8 +9,7 @@ import sys
 from pathlib import Path
 
 from hilbench.errors import BadInput
-from hilbench.vcan import hubproc, protocol
-from hilbench.vcan.namespace import VcanNamespace
+from hilbench.vcan import protocol
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -66,6 +65,8 @@ def _check_names(names: list[str]) -> None:
 
 
 def _up(args: argparse.Namespace) -> int:
+    from hilbench.vcan.namespace import VcanNamespace
+
     _check_names(args.names)
     if not 0 < args.bitrate <= 20_000_000:
         raise _bad_input(f"vcan up: --bitrate must be 1..20000000 bit/s, got {args.bitrate}")
@@ -78,6 +79,9 @@ def _up(args: argparse.Namespace) -> int:
 
 
 def _down(args: argparse.Namespace) -> int:
+    from hilbench.vcan import hubproc
+    from hilbench.vcan.namespace import VcanNamespace
+
     _check_names(args.names)
     directory = _directory(args)
     ns = VcanNamespace(directory)
@@ -103,6 +107,8 @@ def _status(args: argparse.Namespace) -> int:
 
 
 def _exec(args: argparse.Namespace) -> int:
+    from hilbench.vcan.namespace import VcanNamespace
+
     rest = list(args.rest)
     if "--" not in rest:
         raise _bad_input("vcan exec: expected NAME... -- CMD ARGS (no `--` before the command)")

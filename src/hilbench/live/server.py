@@ -41,12 +41,11 @@ from foxglove.websocket import Capability
 
 from hilbench import bus as keys
 from hilbench.errors import BadInput
-from hilbench.live import scene
+from hilbench.live import DEFAULT_PORT, scene
 from hilbench.live import topics as tp
 from hilbench.recording.mcap_export import schema_for
 from hilbench.world.ring import SensorSpec
 
-DEFAULT_PORT = 8765
 LOOPBACK = "127.0.0.1"
 #: The converter publishes the drawn topics at most this often (wall seconds): a display
 #: needs no more, and in an unpaced lockstep run samples come ~65x faster than real time.

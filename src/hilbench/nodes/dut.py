@@ -21,14 +21,10 @@ from typing import Any
 
 from hilbench import bus as keys
 from hilbench.containment import DEFAULT_LIMITS, GRACE_S, DutLimits, ProcessUnit
+from hilbench.nodes import REFERENCE_DUT as REFERENCE_DUT  # defined there, for --help
 from hilbench.nodes.base import Node, RunContext
 from hilbench.oracles import Verdict
-from hilbench.resources import REFERENCE_CONTROLLER_PATH
 
-REFERENCE_DUT = (
-    f"{REFERENCE_CONTROLLER_PATH}"
-    " --can {can} --ultrasonic {ultrasonic} --baud {baud}"
-)
 EXTERNAL = "external"
 
 

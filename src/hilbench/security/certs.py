@@ -18,13 +18,14 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
+from hilbench.security import DEFAULT_DAYS
+
 CA_CERT = "ca.pem"
 CA_KEY = "ca.key"
 ROLE_PREFIX = "hilbench-"
 RUNNER_ROLE = "hilbench-runner"
 #: May subscribe to a run's keys and publish nothing (dashboards, loggers).
 OBSERVER_ROLE = "hilbench-observer"
-DEFAULT_DAYS = 365
 CA_DAYS = 3650
 
 

@@ -1,4 +1,8 @@
-"""`--tls DIR` and `--insecure-network`, shared by `run`, `node` and `campaign`."""
+"""`--tls DIR` and `--insecure-network`, shared by `run`, `node` and `campaign`.
+
+Building the parser imports nothing heavy: the TLS identities (Zenoh, cryptography) are
+imported by the checks that use them, when a command runs.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +13,6 @@ from typing import Any
 
 from hilbench.errors import BadInput
 from hilbench.security.endpoints import check_endpoints
-from hilbench.security.zenoh_tls import TlsIdentity
 
 
 def add_network_security(parser: argparse.ArgumentParser) -> None:
@@ -28,6 +31,8 @@ def check_network(args: argparse.Namespace, listen: Iterable[str], connect: Iter
                                insecure_network=args.insecure_network,
                                listen_flag=listen_flag, connect_flag=connect_flag)
     if args.tls is not None:
+        from hilbench.security.zenoh_tls import TlsIdentity
+
         missing = TlsIdentity(args.tls, role).missing()
         if missing:
             problems.append(f"--tls {args.tls}: {', '.join(p.name for p in missing)} missing "
@@ -57,6 +62,8 @@ def check_scheduler(args: argparse.Namespace, address: str) -> None:
     from hilbench.security.endpoints import is_loopback
 
     if args.tls is not None:
+        from hilbench.security.zenoh_tls import TlsIdentity
+
         if proto != "tls":
             raise BadInput(f"--scheduler {address}: with --tls the scheduler is "
                            f"tls://HOST:PORT (start it with `dask scheduler --tls-ca-file "
@@ -78,6 +85,8 @@ def dask_security(tls: Path | None):  # -> distributed.Security | None
     if tls is None:
         return None
     from distributed import Security
+
+    from hilbench.security.zenoh_tls import TlsIdentity
 
     ident = TlsIdentity(tls, CAMPAIGN_ROLE)
     return Security(tls_ca_file=str(ident.ca), tls_client_cert=str(ident.cert),
