@@ -47,10 +47,12 @@ DONE, CRASHED = "done", "crashed"
 EXIT_ORPHANED = 75
 EXEC, FORK = "exec", "fork"
 LAUNCHERS = (EXEC, FORK)
-#: What the fork server imports before forking runs (the whole of `hilbench run`).
+#: What the fork server imports before forking runs (the whole of `hilbench run`: its
+#: command module imports what it runs with only when it runs, so that is listed too).
 FORK_PRELOAD = ("hilbench.cli", "hilbench.commands.run", "hilbench.runner",
                 "hilbench.faults.injector", "hilbench.faults.oracles", "hilbench.reports.junit",
-                "hilbench.reports.outdir")
+                "hilbench.reports.outdir", "hilbench.security.certs", "rich.console",
+                "rich.markup")
 
 _PR_SET_PDEATHSIG = 1
 try:
