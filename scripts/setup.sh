@@ -58,4 +58,9 @@ if [ ! -d /proc/sys/net/can ] && ! grep -qw can /proc/modules 2>/dev/null; then
 fi
 
 python3 -m pip install -q -e '.[test]'
+# The package's bytecode, written once: the editable install runs src/ as it is, and where
+# PYTHONDONTWRITEBYTECODE is set every `hilbench` start would compile all of it again
+# (Python still reads a .pyc then; it only writes none). A source edited later is compiled
+# again in memory when imported (its .pyc records the source's size and time), never run stale.
+python3 -m compileall -q src
 make all
