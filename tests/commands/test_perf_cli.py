@@ -1,5 +1,5 @@
 """`hilbench perf`: bad options are refused with the option named (exit 2); perf vcan
-measures both CAN backends where the kernel has CAN."""
+measures both CAN backends where the kernel has CAN; perf startup prints its figures."""
 
 from __future__ import annotations
 
@@ -51,3 +51,23 @@ def test_soak_minutes_must_be_sensible(value: str) -> None:
     proc = subprocess.run([sys.executable, "-m", "hilbench", "perf", "soak", "--minutes", value],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and f"--minutes {float(value):g}" in proc.stderr, proc.stderr
+
+
+def test_perf_startup_prints_the_start_figures() -> None:
+    proc = hilbench("perf", "startup", timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    for label in ("python -c pass", "hilbench --help ", "hilbench run --help",
+                  "hilbench --help from source"):
+        row = next(line for line in lines if line.startswith(label))
+        assert float(row.split("best")[1].split()[0]) > 0, row
+    assert any(line.startswith("bytecode up to date for ") for line in lines), proc.stdout
+    parser = next(line for line in lines if line.startswith("building the parser imports"))
+    assert int(parser.split()[4]) > 0 and "slowest: " in parser, parser
+
+
+def test_startup_figure_of_perf_lockstep() -> None:
+    from hilbench.perf.startup import help_s
+
+    walls = help_s(2)
+    assert len(walls) == 2 and all(0 < w < 60 for w in walls), walls

@@ -20,6 +20,7 @@ TARGETS: dict[str, str] = {
     "soak": "hilbench.perf.soak:main",
     "compare": "hilbench.perf.compare:main",
     "live": "hilbench.perf.live:main",
+    "startup": "hilbench.perf.startup:main",
 }
 
 

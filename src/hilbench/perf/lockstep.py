@@ -11,11 +11,11 @@ DUT's and the hub's CPU time, and what the bench's own work alone costs: the
 run's wall time less its waits for the DUT and the hub, the ceiling of the
 speed-up while the bench's nodes stay as they are. Last, two maze runs side by
 side, as a campaign's two workers run them: each one's wall time and the runs
-per second against one run at a time; the whole `hilbench run maze --clock lockstep`
-command as a user types it (start-up, three trials, report) against the 270 s its trials
-last at most, and the safety suite's against its 140 s, each with its runs side by side
-(the default, one per core) and with `--jobs 1`; and a lockstep campaign on one worker
-and on two.
+per second against one run at a time; the start-up every command pays (`hilbench
+--help`, best of five); the whole `hilbench run maze --clock lockstep` command as a user
+types it (start-up, three trials, report) against the 270 s its trials last at most, and
+the safety suite's against its 140 s, each with its runs side by side (the default, one
+per core) and with `--jobs 1`; and a lockstep campaign on one worker and on two.
 Zenoh costs nothing in lockstep with a private session: local delivery is
 synchronous (src/hilbench/lockstep/bus.py) and nothing is published.
 """
@@ -190,8 +190,11 @@ def main(args: argparse.Namespace) -> int:
               f"{' and '.join(f'{w:.2f}' for w in walls)} s wall, "
               f"{len(walls) / max(walls):.2f} runs/s; one at a time {1 / alone:.2f} runs/s "
               f"(median {alone:.2f} s)", flush=True)
+        from hilbench.perf.startup import RUNS, help_s
         from hilbench.run_pool import idle_cores
 
+        print(f"start-up, in each command below (hilbench --help, best of {RUNS}): "
+              f"{min(help_s()):.3f} s (`hilbench perf startup` for where it goes)", flush=True)
         for suite, longest in (("maze", 270), ("safety", 140)):
             jobs = idle_cores()  # what the command's default will choose, as it starts
             wall, sim = whole_command(suite, Path(tmp) / f"{suite}-command")
