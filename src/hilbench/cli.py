@@ -3,6 +3,10 @@
 Each subcommand is one module of `hilbench.commands` with an
 `add_subparser(subparsers)` that adds its parser and sets `func`. Exit codes:
 0 all passed, 1 a verdict failed, 2 bad input (`hilbench.errors`).
+
+Every start builds the whole parser, so a command module imports at its top only what
+argparse needs (the standard library and hilbench's light modules); the function that
+runs the command imports what it runs with (tests/commands/test_cli_startup.py).
 """
 
 from __future__ import annotations
