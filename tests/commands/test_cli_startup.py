@@ -61,3 +61,12 @@ def test_building_the_parser_imports_nothing_heavy(code: str) -> None:
     # library and hilbench itself, or it says which package came in.
     outside = sorted(packages - set(sys.stdlib_module_names) - {"hilbench"})
     assert not outside, f"the parser's imports pull in {', '.join(outside)}"
+
+
+def test_a_run_imports_no_cryptography() -> None:
+    """Only `hilbench certs` makes certificates: a run (with --tls too) needs the roles'
+    names and files, not the library (80 ms of every run's start)."""
+    modules = _imported_by("import hilbench.commands.run, hilbench.runner\n"
+                           "import hilbench.security.options, hilbench.security.zenoh_tls")
+    assert "hilbench.runner" in modules
+    assert not [m for m in modules if m.split(".")[0] == "cryptography"]

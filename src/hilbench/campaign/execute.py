@@ -51,8 +51,7 @@ LAUNCHERS = (EXEC, FORK)
 #: command module imports what it runs with only when it runs, so that is listed too).
 FORK_PRELOAD = ("hilbench.cli", "hilbench.commands.run", "hilbench.runner",
                 "hilbench.faults.injector", "hilbench.faults.oracles", "hilbench.reports.junit",
-                "hilbench.reports.outdir", "hilbench.security.certs", "rich.console",
-                "rich.markup")
+                "hilbench.reports.outdir", "rich.console", "rich.markup")
 
 _PR_SET_PDEATHSIG = 1
 try:

@@ -83,7 +83,7 @@ def cmd_node(args: argparse.Namespace) -> int:
     from hilbench.bus import RunBus, run_prefix
     from hilbench.remote_watch import declare_alive
     from hilbench.scenario import ScenarioError, load_scenario
-    from hilbench.security.certs import node_role
+    from hilbench.security.roles import node_role
     from hilbench.security.zenoh_tls import node_session_config
 
     try:

@@ -136,7 +136,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from hilbench.interrupt import Interrupted
     from hilbench.nodes.dut import DutCommandError, render_command
     from hilbench.reports.junit import write_junit
-    from hilbench.security.certs import RUNNER_ROLE
+    from hilbench.security.roles import RUNNER_ROLE
 
     _check_options(args)
     scenarios = options.load_scenarios(args.paths)

@@ -20,26 +20,18 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from hilbench.security import DEFAULT_DAYS
 
-CA_CERT = "ca.pem"
-CA_KEY = "ca.key"
-ROLE_PREFIX = "hilbench-"
-RUNNER_ROLE = "hilbench-runner"
-#: May subscribe to a run's keys and publish nothing (dashboards, loggers).
-OBSERVER_ROLE = "hilbench-observer"
+# The names live in roles.py (a run without --tls needs them, not cryptography); kept
+# importable from here.
+from hilbench.security.roles import CA_CERT as CA_CERT
+from hilbench.security.roles import CA_KEY as CA_KEY
+from hilbench.security.roles import OBSERVER_ROLE as OBSERVER_ROLE
+from hilbench.security.roles import ROLE_PREFIX as ROLE_PREFIX
+from hilbench.security.roles import RUNNER_ROLE as RUNNER_ROLE
+from hilbench.security.roles import cert_file as cert_file
+from hilbench.security.roles import key_file as key_file
+from hilbench.security.roles import node_role as node_role
+
 CA_DAYS = 3650
-
-
-def node_role(node: str) -> str:
-    """The common name of the certificate a `hilbench node NAME` process presents."""
-    return f"{ROLE_PREFIX}node-{node}"
-
-
-def cert_file(directory: Path, role: str) -> Path:
-    return directory / f"{role}.pem"
-
-
-def key_file(directory: Path, role: str) -> Path:
-    return directory / f"{role}.key"
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from typing import Any
 import zenoh
 
 from hilbench.hardware_side import HARDWARE, PUBLISHED_KEYS
-from hilbench.security.certs import (
+from hilbench.security.roles import (
     CA_CERT,
     OBSERVER_ROLE,
     RUNNER_ROLE,
