@@ -9,6 +9,7 @@ import os
 import re
 import shutil
 import subprocess
+from html import escape as html_escape
 from pathlib import Path
 
 import pytest
@@ -140,6 +141,11 @@ def test_the_report_skips_unused_keys_unparsed_and_names_a_bad_line_of_a_used_on
     n = _insert_line(run, '{"key":"plant/state","p":{"t":1.0,"x":\n')
     html = write_report(out, jobs=1).read_text()
     assert f"recording unreadable: {run / 'bus.jsonl'}:{n}: not a recorder line" in html
+    (run / "bus.jsonl").write_text(original)
+    _insert_line(run, '{"key":"plant/state","p":{"t":1.0}}\n')  # well formed, lacks x
+    html = write_report(out, jobs=2).read_text()
+    assert html_escape(f"recording unreadable: {run / 'bus.jsonl'}: a sample lacks the field 'x' "
+                  "the report draws") in html
 
 
 def _two_runs_without_recordings(tmp_path: Path) -> Path:

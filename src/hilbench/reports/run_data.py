@@ -98,29 +98,36 @@ def load_run(record: dict[str, Any], out_dir: Path) -> RunView:
     except (OSError, ValueError) as exc:
         view.recording_note = f"recording unreadable: {exc}"
         return view
-    states = s.get("plant/state", [])
-    view.pose = [(p["t"], p["x"], p["y"], p["v"]) for p in states]
-    view.contacts = [(c["t"], c["outline"]) for c in s.get("world/contact", [])
-                     if c.get("collided") and c.get("outline")]
-    demand = s.get("driver/demand", [])
-    cmd = s.get("can/MOTOR_COMMAND", [])
-    status = s.get("can/CONTROLLER_STATUS", [])
-    commanded = _signals(cmd, ("v_cmd", "w_cmd", "longitudinal_assist", "lateral_assist",
-                               "safe_stop"))
-    view.series = {
-        "v_d": [(p["t"], p["v_d"]) for p in demand],
-        "w_d": [(p["t"], p["w_d"]) for p in demand],
-        "v_cmd": commanded["v_cmd"],
-        "w_cmd": commanded["w_cmd"],
-        "v": [(p["t"], p["v"]) for p in states],
-        "w": [(p["t"], p["w"]) for p in states],
-        "nearest_d": [(t, None if v is None or v >= NEAREST_NONE_M - 1e-9 else v)
-                      for t, v in _signals(status, ("nearest_d",), 1e-3)["nearest_d"]],
-        "clearance": [(c["t"], c["clearance"]) for c in s.get("world/contact", [])],
-        "longitudinal_assist": commanded["longitudinal_assist"],
-        "lateral_assist": commanded["lateral_assist"],
-        "safe_stop": commanded["safe_stop"],
-    }
+    try:
+        states = s.get("plant/state", [])
+        view.pose = [(p["t"], p["x"], p["y"], p["v"]) for p in states]
+        view.contacts = [(c["t"], c["outline"]) for c in s.get("world/contact", [])
+                         if c.get("collided") and c.get("outline")]
+        demand = s.get("driver/demand", [])
+        cmd = s.get("can/MOTOR_COMMAND", [])
+        status = s.get("can/CONTROLLER_STATUS", [])
+        commanded = _signals(cmd, ("v_cmd", "w_cmd", "longitudinal_assist", "lateral_assist",
+                                   "safe_stop"))
+        view.series = {
+            "v_d": [(p["t"], p["v_d"]) for p in demand],
+            "w_d": [(p["t"], p["w_d"]) for p in demand],
+            "v_cmd": commanded["v_cmd"],
+            "w_cmd": commanded["w_cmd"],
+            "v": [(p["t"], p["v"]) for p in states],
+            "w": [(p["t"], p["w"]) for p in states],
+            "nearest_d": [(t, None if v is None or v >= NEAREST_NONE_M - 1e-9 else v)
+                          for t, v in _signals(status, ("nearest_d",), 1e-3)["nearest_d"]],
+            "clearance": [(c["t"], c["clearance"]) for c in s.get("world/contact", [])],
+            "longitudinal_assist": commanded["longitudinal_assist"],
+            "lateral_assist": commanded["lateral_assist"],
+            "safe_stop": commanded["safe_stop"],
+        }
+    except (KeyError, TypeError, AttributeError) as exc:
+        # A recorder line of the right shape whose payload lacks a field the report
+        # draws (another tool's sample on our key): say so, draw nothing of it.
+        view.pose, view.contacts, view.series = [], [], {}
+        view.recording_note = (f"recording unreadable: {view.run_dir / 'bus.jsonl'}: a "
+                               f"sample lacks the field {exc} the report draws")
     return view
 
 
