@@ -107,8 +107,8 @@ def choose_jobs(requested: int | None, scenarios: int, why_not: str | None) -> i
             raise BadInput(f"--jobs {requested}: these runs go one at a time ({why_not}); "
                            "drop --jobs or use --clock lockstep without it")
         return min(requested, max(1, scenarios))
-    if why_not is not None:
-        return 1
+    if why_not is not None or scenarios <= 1:
+        return 1  # one run needs no look at the machine (idle_cores takes 0.1 s)
     return max(1, min(idle_cores(), scenarios))
 
 

@@ -23,7 +23,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -92,8 +92,11 @@ class RunOutcome:
     host: str
     error: str = ""
 
-    def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+    def as_dict(self, record: bool = True) -> dict[str, Any]:
+        """The fields as a dict (shallow: the record is shared, not copied), without the
+        record when `record` is False."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if record or f.name != "record"}
 
 
 def scenario_text(run: PlannedRun, campaign: Campaign) -> str:

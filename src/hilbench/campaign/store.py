@@ -132,7 +132,7 @@ class CampaignStore:
         """Commit one attempt; True when that made the run final (no retry due)."""
         final = outcome.status == DONE or outcome.attempt >= MAX_ATTEMPTS
         now = time.time()
-        payload = json.dumps({k: v for k, v in outcome.as_dict().items() if k != "record"})
+        payload = json.dumps(outcome.as_dict(record=False))
         with self._tx():
             self.db.execute("INSERT INTO attempts (key, attempt, status, outcome, finished_at) "
                             "VALUES (?, ?, ?, ?, ?)",
