@@ -278,6 +278,15 @@ def _fork_context() -> multiprocessing.context.ForkServerContext:
         return _fork_ctx
 
 
+def warm_fork_server() -> None:
+    """Start the fork server now, so that it imports FORK_PRELOAD on another core while
+    the campaign plans its runs, rather than holding up the first runs of every worker."""
+    from multiprocessing import forkserver
+
+    _fork_context()
+    forkserver.ensure_running()
+
+
 def _launch_forked(args: list[str], log_path: Path, timeout_s: float) -> tuple[int | None, bool]:
     """A run forked from a warm fork server: the same isolation, a much cheaper start."""
     from hilbench.campaign.child import run_forked

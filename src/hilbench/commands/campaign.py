@@ -237,6 +237,11 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     campaign = _load(args)
     if args.plan:
         return _print_plan(campaign)
+    if not args.summary_only:
+        from hilbench.campaign.execute import FORK, warm_fork_server
+
+        if _launcher(args) == FORK:
+            warm_fork_server()  # its imports then overlap the campaign's own set-up
     out = args.out or Path("out") / f"campaign-{campaign.name}"
     from hilbench.commands.options import check_out_dir, check_path
 
