@@ -20,6 +20,7 @@ import math
 import multiprocessing
 import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from html import escape
@@ -94,7 +95,9 @@ def _build_runs(records: list[dict[str, Any]], out_dir: Path, jobs: int | None
     from hilbench.run_pool import cores
 
     jobs = min(len(records), cores() if jobs is None else jobs)
-    if jobs <= 1:
+    if jobs <= 1 or threading.active_count() > 1:
+        # Forking a process whose other threads may hold a lock leaves the child that lock
+        # held for ever (as in run_pool): then the runs are drawn here, one at a time.
         return [_build_run(r, out_dir) for r in records]
     import hilbench.scenario  # noqa: F401  (load_run's import, done once before the fork)
 
