@@ -169,12 +169,12 @@ static void mark_enclosing_polygons(const struct hw_world *w, const struct outli
     }
 }
 
-void hw_chair_outline(double x, double y, double heading, double length, double width,
-                      double *out)
+void hw_chair_outline(double x, double y, double heading, double length, double width, double *out)
 {
     const double half_l = 0.5 * length, half_w = 0.5 * width;
-    const double body[4][2] = {{half_l, -half_w}, {half_l, half_w}, {-half_l, half_w},
-                               {-half_l, -half_w}};
+    const double body[4][2] = {
+        { half_l, -half_w }, { half_l, half_w }, { -half_l, half_w }, { -half_l, -half_w }
+    };
     const double c = cos(heading), s = sin(heading);
     for (int i = 0; i < 4; i++) {
         /* body @ [[c, s], [-s, c]] + (x, y), each dot product rounded as numpy's matmul
@@ -184,9 +184,9 @@ void hw_chair_outline(double x, double y, double heading, double length, double 
     }
 }
 
-int hw_chair_clearance(const struct hw_world *w, double x, double y, double heading,
-                       double length, double width, double *outline, double *rows,
-                       int8_t *overlap, int64_t *best, double *contact)
+int hw_chair_clearance(const struct hw_world *w, double x, double y, double heading, double length,
+                       double width, double *outline, double *rows, int8_t *overlap, int64_t *best,
+                       double *contact)
 {
     hw_chair_outline(x, y, heading, length, width, outline);
     return hw_clearance(w, outline, 4, rows, overlap, best, contact);

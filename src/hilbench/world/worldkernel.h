@@ -65,14 +65,13 @@ int hw_clearance(const struct hw_world *w, const double *outline, int64_t n_corn
 
 /* The chair's rectangular outline (4 x 2, row-major): front-right, front-left, rear-left,
  * rear-right, centred at (x, y), bit for bit what geometry.chair_outline gives. */
-void hw_chair_outline(double x, double y, double heading, double length, double width,
-                      double *out);
+void hw_chair_outline(double x, double y, double heading, double length, double width, double *out);
 
 /* hw_chair_outline into `outline`, then hw_clearance of it: the world node's whole
  * per-tick check in one call. */
-int hw_chair_clearance(const struct hw_world *w, double x, double y, double heading,
-                       double length, double width, double *outline, double *rows,
-                       int8_t *overlap, int64_t *best, double *contact);
+int hw_chair_clearance(const struct hw_world *w, double x, double y, double heading, double length,
+                       double width, double *outline, double *rows, int8_t *overlap, int64_t *best,
+                       double *contact);
 
 /* Obstacle k's closest pair from its row: out = point_chair, point_obstacle, normal.
  * Returns 0 when the cores touch (no direction: the caller takes the exact path). */
