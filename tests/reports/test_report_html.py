@@ -9,6 +9,7 @@ import os
 import re
 import shutil
 import subprocess
+import threading
 from html import escape as html_escape
 from pathlib import Path
 
@@ -99,9 +100,15 @@ def test_the_page_needs_nothing_from_outside(report: Path) -> None:
 
 # --- built by worker processes, read sparingly ---------------------------------------------
 
+@pytest.fixture
+def may_fork(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Workers even in this test process, which earlier tests may have left threads in."""
+    monkeypatch.setattr(html_module, "_may_fork", lambda: True)
+
+
 @pytest.mark.slow
 def test_a_report_built_by_worker_processes_is_the_serial_one_byte_for_byte(
-        runs_out: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+        runs_out: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, may_fork: None) -> None:
     out = tmp_path / "out"
     shutil.copytree(runs_out, out)
     serial = write_report(out, jobs=1).read_bytes()
@@ -117,6 +124,29 @@ def test_a_report_built_by_worker_processes_is_the_serial_one_byte_for_byte(
     assert write_report(out, jobs=2).read_bytes() == serial
     pids = builders.read_text().split()
     assert len(pids) == len(records(out)) == 2 and str(os.getpid()) not in pids
+
+
+def test_a_process_with_other_threads_builds_the_report_itself(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    out = _two_runs_without_recordings(tmp_path)
+    serial = write_report(out, jobs=1).read_bytes()
+    builders: list[int] = []
+    build = html_module._build_run
+
+    def noting_the_process(record: dict, out_dir: Path) -> tuple:
+        builders.append(os.getpid())  # a worker's list would stay in the worker
+        return build(record, out_dir)
+
+    monkeypatch.setattr(html_module, "_build_run", noting_the_process)
+    release = threading.Event()
+    other = threading.Thread(target=release.wait, daemon=True)
+    other.start()
+    try:
+        assert write_report(out, jobs=2).read_bytes() == serial
+    finally:
+        release.set()
+        other.join()
+    assert builders == [os.getpid()] * 2
 
 
 def _insert_line(run: Path, line: str) -> int:
@@ -156,7 +186,7 @@ def _two_runs_without_recordings(tmp_path: Path) -> Path:
 
 def test_an_error_in_a_report_worker_is_the_one_line_report_not_written(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        capsys: pytest.CaptureFixture[str]) -> None:
+        capsys: pytest.CaptureFixture[str], may_fork: None) -> None:
     out = _two_runs_without_recordings(tmp_path)
     parent = os.getpid()
     build = html_module._build_run
@@ -177,7 +207,7 @@ def test_an_error_in_a_report_worker_is_the_one_line_report_not_written(
 
 def test_a_report_worker_that_dies_leaves_the_report_to_this_process(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        capsys: pytest.CaptureFixture[str]) -> None:
+        capsys: pytest.CaptureFixture[str], may_fork: None) -> None:
     out = _two_runs_without_recordings(tmp_path)
     serial = write_report(out, jobs=1).read_bytes()
     parent = os.getpid()

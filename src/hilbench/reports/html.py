@@ -95,9 +95,7 @@ def _build_runs(records: list[dict[str, Any]], out_dir: Path, jobs: int | None
     from hilbench.run_pool import cores
 
     jobs = min(len(records), cores() if jobs is None else jobs)
-    if jobs <= 1 or threading.active_count() > 1:
-        # Forking a process whose other threads may hold a lock leaves the child that lock
-        # held for ever (as in run_pool): then the runs are drawn here, one at a time.
+    if jobs <= 1 or not _may_fork():
         return [_build_run(r, out_dir) for r in records]
     import hilbench.scenario  # noqa: F401  (load_run's import, done once before the fork)
 
@@ -112,6 +110,12 @@ def _build_runs(records: list[dict[str, Any]], out_dir: Path, jobs: int | None
         return [_build_run(r, out_dir) for r in records]
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _may_fork() -> bool:
+    """Whether this process may fork workers: only while it has one thread. A fork copies
+    a lock another thread holds as held for ever in the child (run_pool decides the same)."""
+    return threading.active_count() == 1
 
 
 @contextlib.contextmanager
