@@ -254,13 +254,11 @@ class World:
     ) -> tuple[np.ndarray, Contact | None]:
         """``(outline, clearance(outline))`` of the chair at this pose, in one kernel call
         (the world node's check every tick: no numpy on the way unless something overlaps)."""
-        _check_chair(length, width)
         pack = self.packed()
-        corners = kernel.CHAIR_OUTLINE()
         if not pack.source:
-            kernel.library().hw_chair_outline(x, y, heading, length, width,
-                                              ctypes.addressof(corners))
-            return np.frombuffer(corners).reshape(4, 2), None
+            return chair_outline(x, y, heading, length, width), None
+        _check_chair(length, width)
+        corners = kernel.CHAIR_OUTLINE()
         view = kernel.world_view(pack)
         rows, flags = view.rows_type(), view.flags_type()
         best, contact = ctypes.c_int64(), view.contact_type()
