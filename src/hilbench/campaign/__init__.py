@@ -11,14 +11,30 @@ Public API::
     write_page(summary, out_dir, minimised=()) -> Path   # campaign.html
 """
 
-from hilbench.campaign.design import PlannedRun, fault_arg, plan
-from hilbench.campaign.engine import CampaignRun, run_campaign, store_path
-from hilbench.campaign.execute import RunOutcome, RunTask, execute_run, make_task
-from hilbench.campaign.minimise import Minimised, minimise
-from hilbench.campaign.page import write_page
-from hilbench.campaign.spec import Campaign, CampaignError, load_campaign
-from hilbench.campaign.store import STORE_FILE, CampaignStore, StoreMismatch
-from hilbench.campaign.summary import Summary, classify, summarise, wilson
+import importlib
+from typing import Any
+
+#: Where each public name lives. Imported on first use (PEP 562), so that a light submodule
+#: (fork_server) can be imported without the rest: the campaign command starts its fork
+#: server before anything else.
+_HOMES = {
+    "PlannedRun": "design", "fault_arg": "design", "plan": "design",
+    "CampaignRun": "engine", "run_campaign": "engine", "store_path": "engine",
+    "RunOutcome": "execute", "RunTask": "execute", "execute_run": "execute",
+    "make_task": "execute", "Minimised": "minimise", "minimise": "minimise",
+    "write_page": "page", "Campaign": "spec", "CampaignError": "spec",
+    "load_campaign": "spec", "STORE_FILE": "store", "CampaignStore": "store",
+    "StoreMismatch": "store", "Summary": "summary", "classify": "summary",
+    "summarise": "summary", "wilson": "summary",
+}
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'hilbench.campaign' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"hilbench.campaign.{home}"), name)
+
 
 __all__ = [
     "STORE_FILE", "Campaign", "CampaignError", "CampaignRun", "CampaignStore", "Minimised",

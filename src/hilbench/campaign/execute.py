@@ -13,8 +13,6 @@ import ctypes
 import fcntl
 import functools
 import json
-import multiprocessing
-import multiprocessing.context
 import os
 import shutil
 import signal
@@ -30,6 +28,7 @@ from typing import Any
 import tomli_w
 
 from hilbench.campaign.design import PlannedRun, fault_arg
+from hilbench.campaign.fork_server import EXEC, FORK, fork_context
 from hilbench.campaign.spec import Campaign
 from hilbench.containment.limits import limit_args
 
@@ -45,14 +44,6 @@ JUDGED_EXITS = (0, 1)
 DONE, CRASHED = "done", "crashed"
 #: Exit status of a run process that found its campaign gone before it started.
 EXIT_ORPHANED = 75
-EXEC, FORK = "exec", "fork"
-LAUNCHERS = (EXEC, FORK)
-#: What the fork server imports before forking runs (the whole of `hilbench run`: its
-#: command module imports what it runs with only when it runs, so that is listed too).
-FORK_PRELOAD = ("hilbench.cli", "hilbench.commands.run", "hilbench.runner",
-                "hilbench.faults.injector", "hilbench.faults.oracles", "hilbench.reports.junit",
-                "hilbench.reports.outdir", "rich.console", "rich.markup")
-
 _PR_SET_PDEATHSIG = 1
 try:
     # Resolved now, not in the forked child: loading libc there could deadlock on a lock
@@ -262,36 +253,11 @@ def _wait_exec(proc: subprocess.Popen, timeout_s: float) -> tuple[int | None, bo
         raise
 
 
-_fork_lock = threading.Lock()
-_fork_ctx: multiprocessing.context.ForkServerContext | None = None
-
-
-def _fork_context() -> multiprocessing.context.ForkServerContext:
-    global _fork_ctx
-    with _fork_lock:
-        if _fork_ctx is None:
-            ctx = multiprocessing.get_context("forkserver")
-            # Imported once by the fork server; each run forks from it instead of paying
-            # for an interpreter and these imports (about 0.6 CPU-s a run).
-            ctx.set_forkserver_preload(list(FORK_PRELOAD))
-            _fork_ctx = ctx
-        return _fork_ctx
-
-
-def warm_fork_server() -> None:
-    """Start the fork server now, so that it imports FORK_PRELOAD on another core while
-    the campaign plans its runs, rather than holding up the first runs of every worker."""
-    from multiprocessing import forkserver
-
-    _fork_context()
-    forkserver.ensure_running()
-
-
 def _launch_forked(args: list[str], log_path: Path, timeout_s: float) -> tuple[int | None, bool]:
     """A run forked from a warm fork server: the same isolation, a much cheaper start."""
     from hilbench.campaign.child import run_forked
 
-    proc = _fork_context().Process(target=run_forked, args=(args, str(log_path), os.getpid()),
+    proc = fork_context().Process(target=run_forked, args=(args, str(log_path), os.getpid()),
                                    name="hilbench-run")
     proc.start()
     with _tracked(proc):

@@ -100,7 +100,7 @@ def _executor(address: str | None, args: argparse.Namespace) -> Executor | None:
 
 
 def _launcher(args: argparse.Namespace) -> str:
-    from hilbench.campaign.execute import EXEC, FORK
+    from hilbench.campaign.fork_server import EXEC, FORK
 
     if args.scheduler is not None:
         if args.launcher == FORK:
@@ -225,6 +225,12 @@ def _print_summary(summary, console: Console) -> None:
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
+    if not (args.plan or args.summary_only):
+        from hilbench.campaign.fork_server import FORK, warm_fork_server
+
+        if _launcher(args) == FORK:
+            # First of all: its preload then overlaps the imports and planning below.
+            warm_fork_server()
     from rich.console import Console
 
     from hilbench.campaign.engine import store_path
@@ -237,11 +243,6 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     campaign = _load(args)
     if args.plan:
         return _print_plan(campaign)
-    if not args.summary_only:
-        from hilbench.campaign.execute import FORK, warm_fork_server
-
-        if _launcher(args) == FORK:
-            warm_fork_server()  # its imports then overlap the campaign's own set-up
     out = args.out or Path("out") / f"campaign-{campaign.name}"
     from hilbench.commands.options import check_out_dir, check_path
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import contextlib
 import json
 import multiprocessing
 import os
@@ -35,6 +36,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -161,15 +163,34 @@ def report_time(out: Path, repeat: int = 3) -> tuple[float, float, int]:
     return min(walls[None]), min(walls[1]), min(runs, cores())
 
 
-def campaign_scaling(tmp: Path) -> dict[int, float]:
-    """Wall seconds of one lockstep campaign on 1 and on 2 workers."""
+@dataclass(frozen=True)
+class CampaignFigures:
+    """One campaign command, as its user waits for it."""
+
+    wall_s: float  # the whole command
+    first_s: float  # from the start to the first run finished
+    pace_s: float  # then: wall seconds per finished run
+
+
+def campaign_scaling(tmp: Path) -> dict[int, CampaignFigures]:
+    """One lockstep campaign on 1 and on 2 workers: the whole command, and its steady pace
+    from the finishing times its store records."""
+    import sqlite3
+
     scenario = BUILTIN_DIR.parent / "campaigns" / "scenarios" / "cylinder_near.toml"
     spec = tmp / "scaling.toml"
     spec.write_text(SCALING_CAMPAIGN.format(scenario=scenario))
-    return {workers: _hilbench("campaign", str(spec), "--workers", str(workers),
-                               "--minimise", "0", "--no-progress",
-                               "--out", str(tmp / f"scaling-{workers}"))
-            for workers in (1, 2)}
+    out: dict[int, CampaignFigures] = {}
+    for workers in (1, 2):
+        started = time.time()
+        wall = _hilbench("campaign", str(spec), "--workers", str(workers), "--minimise", "0",
+                         "--no-progress", "--out", str(tmp / f"scaling-{workers}"))
+        with contextlib.closing(sqlite3.connect(tmp / f"scaling-{workers}" / "campaign.sqlite")
+                                ) as db:
+            done = sorted(r[0] for r in db.execute("SELECT finished_at FROM runs"))
+        out[workers] = CampaignFigures(wall, done[0] - started,
+                                       (done[-1] - done[0]) / max(1, len(done) - 1))
+    return out
 
 
 def main(args: argparse.Namespace) -> int:
@@ -229,8 +250,13 @@ def main(args: argparse.Namespace) -> int:
                       f"process(es) ({100 * side / wall:.0f}% of the command's wall time), "
                       f"{alone:.2f} s in one process = {alone / side:.2f}x", flush=True)
         scaling = campaign_scaling(Path(tmp))
-        print(f"lockstep campaign of 12 runs: 1 worker {scaling[1]:.2f} s, 2 workers "
-              f"{scaling[2]:.2f} s = {scaling[1] / scaling[2]:.2f}x (target >= 1.8x on 2 cores)",
+        one, two = scaling[1], scaling[2]
+        print(f"lockstep campaign of 12 runs: 1 worker {one.wall_s:.2f} s, 2 workers "
+              f"{two.wall_s:.2f} s = {one.wall_s / two.wall_s:.2f}x (target >= 1.8x on 2 "
+              "cores)", flush=True)
+        print(f"{'':<19}the first run finished after {one.first_s:.2f} s / {two.first_s:.2f} s "
+              f"(start-up, the fork server's warm-up, one run); then a run every "
+              f"{one.pace_s:.3f} s / {two.pace_s:.3f} s = {one.pace_s / two.pace_s:.2f}x",
               flush=True)
     for label, group in (("safety suite", [r for r in rows if r not in maze]), ("maze", maze)):
         if group:

@@ -1,0 +1,44 @@
+"""What the campaign's fork server does once so that every run forked from it starts warm.
+
+multiprocessing's fork server can only be told to import modules before it forks, so
+importing this module is the warm-up: it imports everything `hilbench run` runs with
+(the command modules the parser is built from, the lockstep clock, the report) and
+fills the per-process caches a run would otherwise fill for itself each time: the
+CAN database parsed (`protocol.can_codec`) and the chair FMU extracted and its model
+description read and validated (`plant.fmu`). A run forked afterwards inherits all of
+it; each run still instantiates its own FMU, so runs share nothing that changes.
+
+Nothing here may fail the campaign: a part that cannot be warmed (the FMU not built)
+is left for the run, which then reports it as it always does.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+
+#: What a run imports. To check the list: import this module, run `hilbench.cli.main(["run",
+#: ...])` in the same process and compare sys.modules before and after (nothing new).
+RUN_MODULES = (
+    "can.interfaces.socketcan", "hilbench.cli", "hilbench.commands.run",
+    "hilbench.drivers.factory", "hilbench.faults.injector", "hilbench.faults.oracles",
+    "hilbench.hardware_side", "hilbench.history.build", "hilbench.lockstep.clock",
+    "hilbench.lockstep.seam", "hilbench.nodes.simavr_ring", "hilbench.reports.html",
+    "hilbench.reports.junit", "hilbench.reports.outdir", "hilbench.run_pool", "hilbench.runner",
+    "hilbench.vcan.backend", "hilbench.vcan.pycan", "rich._emoji_codes", "rich.console",
+    "rich.live", "rich.markup", "rich.status", "rich.table",
+)
+
+for _name in RUN_MODULES:
+    importlib.import_module(_name)
+
+from hilbench.cli import build_parser  # noqa: E402 (imported by the loop above)
+from hilbench.plant.fmu import ChairModel  # noqa: E402
+from hilbench.protocol.can_codec import WheelchairCan  # noqa: E402
+
+# Every command module (building the parser imports them all).
+build_parser()
+with contextlib.suppress(Exception):
+    WheelchairCan()
+with contextlib.suppress(Exception):
+    ChairModel.default_parameters()
