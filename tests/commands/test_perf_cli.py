@@ -71,3 +71,16 @@ def test_startup_figure_of_perf_lockstep() -> None:
 
     walls = help_s(2)
     assert len(walls) == 2 and all(0 < w < 60 for w in walls), walls
+
+
+def test_campaign_scaling_figures_come_from_the_campaigns_own_store(bench_built,
+                                                                    tmp_path) -> None:
+    from hilbench.perf.lockstep import campaign_scaling
+
+    subprocess.run(["make", "-s", "-C", str(REPO_ROOT / "src/hilbench/lockstep")], check=True)
+    figures = campaign_scaling(tmp_path, seeds=1)
+    assert set(figures) == {1, 2}
+    for f in figures.values():
+        # The first run finishes inside the command; two runs give one interval between them.
+        assert 0 < f.first_s < f.wall_s and 0 < f.pace_s < f.wall_s, f
+    assert len(list((tmp_path / "scaling-1-2" / "runs").glob("*/results.json"))) == 2

@@ -104,19 +104,20 @@ def side_by_side(path: Path, out: Path, runs: int = 2) -> list[float]:
             return [f.result() for f in futures]
 
 
-#: A lockstep campaign of 12 short runs: what the worker-scaling figure runs.
+#: A lockstep campaign of short runs, each seed with and without a fault: what the
+#: worker-scaling figures run (6 seeds: 12 runs; 24 seeds: 48).
 SCALING_CAMPAIGN = """
 name = "perf-scaling"
 seed = 3
 scenarios = ["{scenario}"]
-seeds = [1, 2, 3, 4, 5, 6]
+seeds = {seeds}
 drivers = ["scenario"]
 [run]
 clock = "lockstep"
 duration = 4
 [design]
 type = "grid"
-budget = 12
+budget = {budget}
 baseline = true
 [[faults]]
 name = "sonar_off"
@@ -172,21 +173,22 @@ class CampaignFigures:
     pace_s: float  # then: wall seconds per finished run
 
 
-def campaign_scaling(tmp: Path) -> dict[int, CampaignFigures]:
-    """One lockstep campaign on 1 and on 2 workers: the whole command, and its steady pace
-    from the finishing times its store records."""
+def campaign_scaling(tmp: Path, seeds: int = 6) -> dict[int, CampaignFigures]:
+    """One lockstep campaign of 2 x `seeds` runs on 1 and on 2 workers: the whole command,
+    and its steady pace from the finishing times its store records."""
     import sqlite3
 
     scenario = BUILTIN_DIR.parent / "campaigns" / "scenarios" / "cylinder_near.toml"
-    spec = tmp / "scaling.toml"
-    spec.write_text(SCALING_CAMPAIGN.format(scenario=scenario))
+    spec = tmp / f"scaling-{seeds}.toml"
+    spec.write_text(SCALING_CAMPAIGN.format(scenario=scenario, seeds=list(range(1, seeds + 1)),
+                                            budget=2 * seeds))
     out: dict[int, CampaignFigures] = {}
     for workers in (1, 2):
         started = time.time()
         wall = _hilbench("campaign", str(spec), "--workers", str(workers), "--minimise", "0",
-                         "--no-progress", "--out", str(tmp / f"scaling-{workers}"))
-        with contextlib.closing(sqlite3.connect(tmp / f"scaling-{workers}" / "campaign.sqlite")
-                                ) as db:
+                         "--no-progress", "--out", str(tmp / f"scaling-{seeds}-{workers}"))
+        store = tmp / f"scaling-{seeds}-{workers}" / "campaign.sqlite"
+        with contextlib.closing(sqlite3.connect(store)) as db:
             done = sorted(r[0] for r in db.execute("SELECT finished_at FROM runs"))
         out[workers] = CampaignFigures(wall, done[0] - started,
                                        (done[-1] - done[0]) / max(1, len(done) - 1))
@@ -249,15 +251,15 @@ def main(args: argparse.Namespace) -> int:
                 print(f"{'':<19}its report.html: {side:.2f} s to write with {workers} worker "
                       f"process(es) ({100 * side / wall:.0f}% of the command's wall time), "
                       f"{alone:.2f} s in one process = {alone / side:.2f}x", flush=True)
-        scaling = campaign_scaling(Path(tmp))
-        one, two = scaling[1], scaling[2]
-        print(f"lockstep campaign of 12 runs: 1 worker {one.wall_s:.2f} s, 2 workers "
-              f"{two.wall_s:.2f} s = {one.wall_s / two.wall_s:.2f}x (target >= 1.8x on 2 "
-              "cores)", flush=True)
-        print(f"{'':<19}the first run finished after {one.first_s:.2f} s / {two.first_s:.2f} s "
-              f"(start-up, the fork server's warm-up, one run); then a run every "
-              f"{one.pace_s:.3f} s / {two.pace_s:.3f} s = {one.pace_s / two.pace_s:.2f}x",
-              flush=True)
+        for seeds in (6, 24):
+            one, two = (scaling := campaign_scaling(Path(tmp), seeds))[1], scaling[2]
+            print(f"lockstep campaign of {2 * seeds} runs: 1 worker {one.wall_s:.2f} s, 2 "
+                  f"workers {two.wall_s:.2f} s = {one.wall_s / two.wall_s:.2f}x (target >= "
+                  "1.8x on 2 cores)", flush=True)
+            print(f"{'':<19}the first run finished after {one.first_s:.2f} s / "
+                  f"{two.first_s:.2f} s (start-up, the fork server's warm-up, one run); then "
+                  f"a run every {one.pace_s:.3f} s / {two.pace_s:.3f} s = "
+                  f"{one.pace_s / two.pace_s:.2f}x", flush=True)
     for label, group in (("safety suite", [r for r in rows if r not in maze]), ("maze", maze)):
         if group:
             sim = sum(float(r["sim_s"]) for r in group)
