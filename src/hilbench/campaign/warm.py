@@ -17,10 +17,10 @@ from __future__ import annotations
 import contextlib
 import importlib
 
-#: What a run imports. To check the list: import this module, run `hilbench.cli.main(["run",
-#: ...])` in the same process and compare sys.modules before and after (nothing new).
+#: What a forked run imports (tests/campaign/test_fork_server_warm.py lists what is missing).
 RUN_MODULES = (
-    "can.interfaces.socketcan", "hilbench.cli", "hilbench.commands.run",
+    "can.interfaces.socketcan", "hilbench.campaign.child", "hilbench.campaign.execute",
+    "hilbench.cli", "hilbench.commands.run",
     "hilbench.drivers.factory", "hilbench.faults.injector", "hilbench.faults.oracles",
     "hilbench.hardware_side", "hilbench.history.build", "hilbench.lockstep.clock",
     "hilbench.lockstep.seam", "hilbench.nodes.simavr_ring", "hilbench.reports.html",
