@@ -4,6 +4,7 @@ reads neither the CAN database nor the FMU's description again (hilbench.campaig
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -59,3 +60,25 @@ def test_a_run_after_the_warm_up_loads_nothing_of_its_own(bench_built: Path,
     # A module listed here is imported by every forked run: add it to warm.RUN_MODULES.
     assert seen["new"] == []
     assert seen["fmu"] == 1 and seen["dbc_parsed"] == 0
+
+
+def test_a_forked_campaign_leaves_nothing_in_the_temporary_folder(bench_built: Path,
+                                                                  tmp_path: Path) -> None:
+    """Forked runs end with os._exit, so a temporary folder a run made itself was never
+    removed: each one used to leave its extracted FMU behind. The warm-up extracts it once,
+    in the fork server, which removes it when the campaign ends."""
+    from hilbench.perf.lockstep import SCALING_CAMPAIGN
+
+    subprocess.run(["make", "-s", "-C", str(REPO_ROOT / "src/hilbench/lockstep")], check=True)
+    spec = tmp_path / "two.toml"
+    spec.write_text(SCALING_CAMPAIGN.format(scenario=SCENARIO, seeds=[1], budget=2))
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    done = subprocess.run([sys.executable, "-m", "hilbench", "campaign", str(spec),
+                           "--workers", "2", "--minimise", "0", "--no-progress",
+                           "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=300, cwd=REPO_ROOT,
+                          env={**os.environ, "TMPDIR": str(temp)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert len(list((tmp_path / "out" / "runs").glob("*/results.json"))) == 2
+    assert sorted(p.name for p in temp.iterdir()) == []
