@@ -190,3 +190,47 @@ def test_every_frame_the_dut_sends_is_recorded_from_its_first(lockstep_built, tm
     # ... and the first, sent during its start-up, is dated t = 0.
     motor = codec.frame_id("MOTOR_COMMAND")
     assert next(m for m in logged if m.arbitration_id == motor).timestamp == VIRTUAL_EPOCH_S
+
+
+def _frames(run_dir: Path) -> list[tuple[str, str]]:
+    """can.log as (time, ID#DATA) pairs."""
+    return [(line.split()[0], line.split()[2])
+            for line in (run_dir / "can.log").read_text().splitlines()]
+
+
+def test_the_dut_takes_each_frame_before_the_next_one_goes_out(lockstep_built,
+                                                               tmp_path) -> None:
+    # Every joystick frame sent twice in one step: the DUT must have answered the first
+    # copy (a MOTOR_COMMAND) before the second went out, on every run and under any load.
+    # The second copy used to race the DUT's answer, so can.log differed from run to run.
+    codec = WheelchairCan()
+    joystick = f"{codec.frame_id('JOYSTICK_DEMAND'):03X}#"
+    command = f"{codec.frame_id('MOTOR_COMMAND'):03X}#"
+    recordings = []
+    for loaded in (False, True):
+        hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+                for _ in range(2 if loaded else 0)]
+        try:
+            out = tmp_path / f"loaded{loaded}"
+            proc = hilbench("run", str(FAULT_SCENARIOS / "can_duplicate.toml"), "--clock",
+                            "lockstep", "--out", str(out))
+        finally:
+            for h in hogs:
+                h.kill()
+                h.wait()
+        assert proc.returncode == 0, proc.stderr
+        (run,) = results(out)
+        run_dir = Path(run["run_dir"])
+        frames = _frames(run_dir)
+        pairs = 0
+        for i, (t, frame) in enumerate(frames):
+            if not frame.startswith(joystick):
+                continue
+            later = [k for k in range(i + 1, min(i + 8, len(frames))) if frames[k] == (t, frame)]
+            if later:
+                pairs += 1
+                between = [f for _, f in frames[i + 1:later[0]]]
+                assert any(f.startswith(command) for f in between), (t, frame, between)
+        assert pairs > 100  # the fault is active from t = 3 s of 10
+        recordings.append([(run_dir / n).read_bytes() for n in ("bus.jsonl", "can.log")])
+    assert recordings[0] == recordings[1]

@@ -98,6 +98,8 @@ class LockstepClock(Clock):
         # What the last quiescent point saw; equal again means nothing can be in flight.
         self._quiet_mark: tuple[int, int, int] | None = None
         self.sent = 0  # CAN frames the bench sent (counted by count_sends)
+        self._started = False  # t = 0 has been reached (start() returned)
+        self._settling = False  # inside settle(): a frame a drain's handler sends goes at once
         self._steps: dict[str, int] = defaultdict(int)
         self.figures: dict[str, float] = defaultdict(float)
         #: wall seconds spent in each node's steps (a step ends where the next thing starts)
@@ -161,14 +163,39 @@ class LockstepClock(Clock):
         self._serial = (slave_fd, written)
 
     def count_sends(self, can_bus: Any) -> None:
-        """Count the frames sent on this bench bus, so a settle with nothing new is free."""
+        """Count the frames sent on this bench bus, so a settle with nothing new is free;
+        and let the DUT take each frame before the next one goes out (`_one_frame_at_a_time`)."""
         send = can_bus.send
 
         def counted(msg: Any, timeout: float | None = None) -> None:
+            if self._started:
+                self._one_frame_at_a_time()
             self.sent += 1
             send(msg, timeout)
 
         can_bus.send = counted
+
+    def _one_frame_at_a_time(self) -> None:
+        # A step that sends two frames (a duplicated or a held-back frame and the new one,
+        # a babbling node's burst) raced the DUT: the hub routes the first at once, and
+        # whether the DUT's answer to it went on the bus before or after the second frame
+        # depended on how fast each process ran (can.log differed from run to run). So a
+        # bench frame waits until the DUT has taken the one before it, as each sender's
+        # input already does (SETTLE_AFTER). A step sending one frame pays nothing.
+        mark = self._quiet_mark
+        if self._settling or (mark is not None and mark[1] == self.sent):
+            return  # nothing sent since the last quiescent point (or a drain's handler)
+        span = self._span
+        # Straight to the hub's answer: a frame the DUT's filters drop never wakes it, and
+        # waiting for it to (WAKE_WAIT_S) made a babbling node's burst 3x slower.
+        self._settling = True
+        try:
+            self._settle(await_wake=False)
+        finally:
+            self._settling = False
+        self.figures["frame_settles"] += 1
+        if span is not None:  # the rest of the step is still the node's
+            self._span = (span[0], time.perf_counter())
 
     def add_drain(self, drain: Callable[[], int], fileno: int | None = None) -> None:
         """A bench-side receive hook (returns how much it took), run in order at each settle;
@@ -205,6 +232,7 @@ class LockstepClock(Clock):
                         "lockstep (use --clock realtime)")
                 self._wait_notify(0.01)
         self.settle()
+        self._started = True
 
     def now(self) -> float:
         """Virtual sim time in seconds."""
@@ -276,6 +304,13 @@ class LockstepClock(Clock):
 
     def settle(self) -> None:
         """Return once nothing is in flight and the DUT is blocked (or gone)."""
+        self._settling = True
+        try:
+            self._settle(await_wake=True)
+        finally:
+            self._settling = False
+
+    def _settle(self, await_wake: bool) -> None:
         self._end_span()
         if self.stuck is not None:
             return
@@ -285,7 +320,7 @@ class LockstepClock(Clock):
             return
         t0 = time.perf_counter()
         self.figures["settles"] += 1
-        if self._quiet_mark is not None and self._quiet_mark[0] == mark[0]:
+        if await_wake and self._quiet_mark is not None and self._quiet_mark[0] == mark[0]:
             # Input went out to a blocked DUT: it is about to wake. Asking the hub now would
             # only hear "in flight"; a moment's yield usually sees the DUT running instead.
             self._await_wake(mark[0])
