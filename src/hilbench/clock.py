@@ -119,6 +119,11 @@ class Clock(ABC):
     def settle(self) -> None:  # noqa: B027 (a hook)
         """Wait until what the last step sent has been taken (real time: nothing)."""
 
+    def before_input(self) -> None:  # noqa: B027 (a hook)
+        """A node is about to put more input on its way to the DUT in the same step: wait
+        until the DUT has taken what went before (real time: nothing; CAN sends do it
+        themselves)."""
+
     def describe(self) -> dict[str, Any] | None:
         """This clock's own figures for results.json (real time: none)."""
         return None

@@ -164,26 +164,29 @@ class LockstepClock(Clock):
 
     def count_sends(self, can_bus: Any) -> None:
         """Count the frames sent on this bench bus, so a settle with nothing new is free;
-        and let the DUT take each frame before the next one goes out (`_one_frame_at_a_time`)."""
+        and let the DUT take each frame before the next one goes out (`before_input`)."""
         send = can_bus.send
 
         def counted(msg: Any, timeout: float | None = None) -> None:
-            if self._started:
-                self._one_frame_at_a_time()
+            self.before_input()
             self.sent += 1
             send(msg, timeout)
 
         can_bus.send = counted
 
-    def _one_frame_at_a_time(self) -> None:
+    def before_input(self) -> None:
+        """One input at a time: settle if a frame or a serial byte went out since the last
+        quiescent point (free otherwise)."""
         # A step that sends two frames (a duplicated or a held-back frame and the new one,
         # a babbling node's burst) raced the DUT: the hub routes the first at once, and
         # whether the DUT's answer to it went on the bus before or after the second frame
         # depended on how fast each process ran (can.log differed from run to run). So a
-        # bench frame waits until the DUT has taken the one before it, as each sender's
-        # input already does (SETTLE_AFTER). A step sending one frame pays nothing.
+        # bench frame (or serial write) waits until the DUT has taken the one before it,
+        # as each sender's input already does (SETTLE_AFTER).
         mark = self._quiet_mark
-        if self._settling or (mark is not None and mark[1] == self.sent):
+        if not self._started or self._settling or (
+                mark is not None and mark[1] == self.sent
+                and (self._serial is None or mark[2] == self._serial[1]())):
             return  # nothing sent since the last quiescent point (or a drain's handler)
         span = self._span
         # Straight to the hub's answer: a frame the DUT's filters drop never wakes it, and

@@ -64,6 +64,8 @@ class UltrasonicNode(Node):
             return
         # Untouched by faults: the .tlog can take the frames without parsing them again.
         self._tlog_pending.append((t, data, frames if data is packed else None))
+        if self.clock is not None:  # the DUT takes this step's earlier write (a heartbeat) first
+            self.clock.before_input()
         try:
             self.bytes_written += os.write(fd, data)
         except BlockingIOError:
