@@ -150,8 +150,15 @@ def test_dut_that_stops_blocking_mid_run_fails_with_lockstep_escape(lockstep_bui
 def test_recordings_do_not_depend_on_machine_load(lockstep_built, tmp_path) -> None:
     # The same fault scenario (delayed CAN frames) on an idle machine and with both cores
     # kept busy by two spinning processes: bit-identical recordings.
-    path = FAULT_SCENARIOS / "can_delay.toml"
-    digests = []
+    runs = _idle_and_loaded(FAULT_SCENARIOS / "can_delay.toml", tmp_path)
+    digests = [[(d / n).read_bytes() for n in ("bus.jsonl", "can.log")] for d in runs]
+    assert digests[0] == digests[1]
+
+
+def _idle_and_loaded(path: Path, tmp_path: Path) -> list[Path]:
+    """The run folders of `path` in lockstep on an idle machine and with both cores kept
+    busy by two spinning processes."""
+    run_dirs = []
     for loaded in (False, True):
         hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
                 for _ in range(2 if loaded else 0)]
@@ -164,9 +171,8 @@ def test_recordings_do_not_depend_on_machine_load(lockstep_built, tmp_path) -> N
                 h.wait()
         assert proc.returncode == 0, proc.stderr
         (run,) = results(out)
-        run_dir = Path(run["run_dir"])
-        digests.append([(run_dir / n).read_bytes() for n in ("bus.jsonl", "can.log")])
-    assert digests[0] == digests[1]
+        run_dirs.append(Path(run["run_dir"]))
+    return run_dirs
 
 
 def test_every_frame_the_dut_sends_is_recorded_from_its_first(lockstep_built, tmp_path) -> None:
@@ -207,20 +213,7 @@ def test_the_dut_takes_each_frame_before_the_next_one_goes_out(lockstep_built,
     joystick = f"{codec.frame_id('JOYSTICK_DEMAND'):03X}#"
     command = f"{codec.frame_id('MOTOR_COMMAND'):03X}#"
     recordings = []
-    for loaded in (False, True):
-        hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
-                for _ in range(2 if loaded else 0)]
-        try:
-            out = tmp_path / f"loaded{loaded}"
-            proc = hilbench("run", str(FAULT_SCENARIOS / "can_duplicate.toml"), "--clock",
-                            "lockstep", "--out", str(out))
-        finally:
-            for h in hogs:
-                h.kill()
-                h.wait()
-        assert proc.returncode == 0, proc.stderr
-        (run,) = results(out)
-        run_dir = Path(run["run_dir"])
+    for run_dir in _idle_and_loaded(FAULT_SCENARIOS / "can_duplicate.toml", tmp_path):
         frames = _frames(run_dir)
         pairs = 0
         for i, (t, frame) in enumerate(frames):
