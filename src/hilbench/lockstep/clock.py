@@ -189,13 +189,7 @@ class LockstepClock(Clock):
                 and (self._serial is None or mark[2] == self._serial[1]())):
             return  # nothing sent since the last quiescent point (or a drain's handler)
         span = self._span
-        # Straight to the hub's answer: a frame the DUT's filters drop never wakes it, and
-        # waiting for it to (WAKE_WAIT_S) made a babbling node's burst 3x slower.
-        self._settling = True
-        try:
-            self._settle(await_wake=False)
-        finally:
-            self._settling = False
+        self.settle()
         self.figures["frame_settles"] += 1
         if span is not None:  # the rest of the step is still the node's
             self._span = (span[0], time.perf_counter())
@@ -309,11 +303,11 @@ class LockstepClock(Clock):
         """Return once nothing is in flight and the DUT is blocked (or gone)."""
         self._settling = True
         try:
-            self._settle(await_wake=True)
+            self._settle()
         finally:
             self._settling = False
 
-    def _settle(self, await_wake: bool) -> None:
+    def _settle(self) -> None:
         self._end_span()
         if self.stuck is not None:
             return
@@ -323,7 +317,7 @@ class LockstepClock(Clock):
             return
         t0 = time.perf_counter()
         self.figures["settles"] += 1
-        if await_wake and self._quiet_mark is not None and self._quiet_mark[0] == mark[0]:
+        if self._quiet_mark is not None and self._quiet_mark[0] == mark[0]:
             # Input went out to a blocked DUT: it is about to wake. Asking the hub now would
             # only hear "in flight"; a moment's yield usually sees the DUT running instead.
             self._await_wake(mark[0])
