@@ -240,7 +240,8 @@ def run_scenario(
         # existing interfaces named with --can (or an external DUT's) are shared.
         can_setup = None if hardware else stack.enter_context(open_can(
             "userspace" if lockstep and opts.can_backend == "auto" else opts.can_backend,
-            [channel], existing=opts.can_channel is not None or opts.controller is None))
+            [channel], existing=opts.can_channel is not None or opts.controller is None,
+            in_process_hub=lockstep))
         can_info = {"kind": "on the hardware side"} if can_setup is None else {
             "kind": can_setup.kind, "reason": can_setup.reason, "isolated": can_setup.isolated}
         # A run that unplugs the board gets a port that hangs up like a pulled USB board,

@@ -227,3 +227,39 @@ def test_the_dut_takes_each_frame_before_the_next_one_goes_out(lockstep_built,
         assert pairs > 100  # the fault is active from t = 3 s of 10
         recordings.append([(run_dir / n).read_bytes() for n in ("bus.jsonl", "can.log")])
     assert recordings[0] == recordings[1]
+
+
+def test_a_lockstep_run_turns_its_hub_in_its_own_process(lockstep_built, tmp_path,
+                                                          monkeypatch) -> None:
+    # No hub process (it had to spin a core to answer in time): the runner turns the hub
+    # itself, and records what a run on a hub process records.
+    import dataclasses
+
+    from hilbench.nodes.dut import REFERENCE_DUT
+    from hilbench.runner import RunOptions, run_scenario
+    from hilbench.vcan import backend, hubproc
+
+    scenario = dataclasses.replace(load_scenario(SAFETY / "ahead.toml"), duration=4.0)
+    in_process = backend.open_can
+
+    def on_a_hub_process(*args, **kwargs):
+        return in_process(*args, **{**kwargs, "in_process_hub": False})
+
+    def no_hub_process(*args, **kwargs):
+        raise AssertionError("a lockstep run started a hub process")
+
+    runs = {}
+    for name, open_can, start_hub in (("process", on_a_hub_process, hubproc.start_hub),
+                                      ("local", in_process, no_hub_process)):
+        monkeypatch.setattr("hilbench.runner.open_can", open_can)
+        monkeypatch.setattr(hubproc, "start_hub", start_hub)
+        runs[name] = run_scenario(scenario, RunOptions(
+            controller=REFERENCE_DUT, out_dir=tmp_path / name, clock="lockstep"))
+        assert runs[name].timing["lockstep"]["escapes"] == 0
+    assert "in this process" in runs["local"].timing["can_backend"]["reason"]
+    assert "in this process" not in runs["process"].timing["can_backend"]["reason"]
+    assert [v.as_dict() for v in runs["local"].verdicts] == \
+        [v.as_dict() for v in runs["process"].verdicts]
+    for name in ("bus.jsonl", "can.log", "ultrasonic.tlog"):
+        assert (Path(runs["local"].run_dir) / name).read_bytes() == \
+            (Path(runs["process"].run_dir) / name).read_bytes(), name

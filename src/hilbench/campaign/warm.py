@@ -4,9 +4,10 @@ multiprocessing's fork server can only be told to import modules before it forks
 importing this module is the warm-up: it imports everything `hilbench run` runs with
 (the command modules the parser is built from, the lockstep clock, the report) and
 fills the per-process caches a run would otherwise fill for itself each time: the
-CAN database parsed (`protocol.can_codec`) and the chair FMU extracted and its model
-description read and validated (`plant.fmu`). A run forked afterwards inherits all of
-it; each run still instantiates its own FMU, so runs share nothing that changes.
+CAN database parsed (`protocol.can_codec`), the chair FMU extracted and its model
+description read and validated (`plant.fmu`), the in-process hub's library loaded.
+A run forked afterwards inherits all of it; each run still instantiates its own FMU,
+so runs share nothing that changes.
 
 Nothing here may fail the campaign: a part that cannot be warmed (the FMU not built)
 is left for the run, which then reports it as it always does.
@@ -25,8 +26,8 @@ RUN_MODULES = (
     "hilbench.hardware_side", "hilbench.history.build", "hilbench.lockstep.clock",
     "hilbench.lockstep.seam", "hilbench.nodes.simavr_ring", "hilbench.reports.html",
     "hilbench.reports.junit", "hilbench.reports.outdir", "hilbench.run_pool", "hilbench.runner",
-    "hilbench.vcan.backend", "hilbench.vcan.pycan", "rich._emoji_codes", "rich.console",
-    "rich.live", "rich.markup", "rich.status", "rich.table",
+    "hilbench.vcan.backend", "hilbench.vcan.inproc", "hilbench.vcan.pycan", "rich._emoji_codes",
+    "rich.console", "rich.live", "rich.markup", "rich.status", "rich.table",
 )
 
 for _name in RUN_MODULES:
@@ -35,6 +36,7 @@ for _name in RUN_MODULES:
 from hilbench.cli import build_parser  # noqa: E402 (imported by the loop above)
 from hilbench.plant.fmu import ChairModel  # noqa: E402
 from hilbench.protocol.can_codec import WheelchairCan  # noqa: E402
+from hilbench.vcan.inproc import load_library  # noqa: E402
 
 # Every command module (building the parser imports them all).
 build_parser()
@@ -42,3 +44,5 @@ with contextlib.suppress(Exception):
     WheelchairCan()
 with contextlib.suppress(Exception):
     ChairModel.default_parameters()
+with contextlib.suppress(Exception):
+    load_library()  # the in-process hub a lockstep run turns

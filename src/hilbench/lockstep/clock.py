@@ -86,7 +86,11 @@ class LockstepClock(Clock):
         self.escape_timeout_s = escape_timeout_s
         self.handshake_timeout_s = handshake_timeout_s
         self._vnow = 0
-        self._hub: HubQuiet | None = None
+        self._hub: Any = None  # HubQuiet, or the InProcessHub itself (settled_busy())
+        #: The hub's pump when it runs in this process (hilbench.vcan.inproc): the clock
+        #: turns it wherever it waits on the hub.
+        self._pump: Callable[[], int] | None = None
+        self._waits_on: list[Any] = []  # what _wait_notify sleeps on (the FIFO, the hub)
         self.spin = Spin()  # spin-waits, or sleeps while the machine is contended
         self._drains: list[tuple[Callable[[], int], int | None]] = []
         self._listened: set[int] = set()  # ids of the buses `listen` drains
@@ -154,9 +158,14 @@ class LockstepClock(Clock):
         """Watch this process: time waits for it until it blocks or exits."""
         self._dut = proc
 
-    def attach_hub(self, directory: Path) -> None:
-        """Count the userspace CAN hub of `directory` in quiescence."""
-        self._hub = HubQuiet(directory, self.spin)
+    def attach_hub(self, directory: Path, local: Any = None) -> None:
+        """Count the userspace CAN hub of `directory` in quiescence. `local`: that hub runs
+        in this process (an InProcessHub), and the clock turns it."""
+        if local is None:
+            self._hub = HubQuiet(directory, self.spin)
+            return
+        self._hub, self._pump = local, local.pump
+        self._waits_on = [self._notify, local]
 
     def attach_serial(self, slave_fd: int, written: Callable[[], int]) -> None:
         """Count the DUT's serial port in quiescence: `written()` bytes sent to the pty so far."""
@@ -171,6 +180,8 @@ class LockstepClock(Clock):
             self.before_input()
             self.sent += 1
             send(msg, timeout)
+            if self._pump is not None:
+                self._pump()  # route it now: the DUT wakes to it while the step goes on
 
         can_bus.send = counted
 
@@ -366,6 +377,8 @@ class LockstepClock(Clock):
 
     def _busy(self) -> str | None:
         """What keeps the run from being quiescent right now, or None."""
+        if self._pump is not None:
+            self._pump()  # first: a DUT waiting for the hub's reply runs on once it is sent
         page = self.page
         seq = page.seq()
         view = page.dut()
@@ -404,8 +417,10 @@ class LockstepClock(Clock):
     def _wait_notify(self, timeout: float) -> None:
         """Sleep until the preload says it blocked (or `timeout`), then drain its notes."""
         t0 = time.perf_counter()
-        ready, _, _ = select.select([self._notify], [], [], timeout)
-        if ready:
+        ready, _, _ = select.select(self._waits_on or [self._notify], [], [], timeout)
+        if self._pump is not None:
+            self._pump()  # the DUT may be waiting for the hub (its start-up binds)
+        if self._notify in ready:
             with contextlib.suppress(BlockingIOError):
                 os.read(self._notify, 4096)
         self.figures["dut_wait_s"] += time.perf_counter() - t0
@@ -455,9 +470,10 @@ class LockstepClock(Clock):
         if self._final is not None:
             return
         self._final = self.describe()
-        if self._hub is not None:
+        if self._hub is not None and self._pump is None:  # a local hub is the namespace's
             self._hub.close()
-            self._hub = None
+        self._hub = self._pump = None
+        self._waits_on = []
         for fd in (self._wake, self._notify):
             with contextlib.suppress(OSError):
                 os.close(fd)

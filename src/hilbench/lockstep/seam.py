@@ -55,7 +55,7 @@ def open_lockstep(stack: contextlib.ExitStack, can_setup: Any, session: zenoh.Se
                        "userspace)")
     clock = LockstepClock(namespace.directory / "lockstep")
     stack.callback(clock.close)
-    clock.attach_hub(namespace.directory)
+    clock.attach_hub(namespace.directory, namespace.local_hub)
     bus = LockstepBus(session, prefix, publish=publish)
     return clock, bus
 

@@ -8,17 +8,22 @@ BUILD := build
 
 HUB := $(BUILD)/hilvcan-hub
 LIB := $(BUILD)/libhilvcan.so
+INPROC := $(BUILD)/libhilvcanhub.so
 PERF := $(BUILD)/hilvcan-perf
 
 .PHONY: all clean
 
-all: $(HUB) $(LIB) $(PERF)
+all: $(HUB) $(LIB) $(INPROC) $(PERF)
 
 $(BUILD):
 	mkdir -p $@
 
 $(HUB): hub.c bcm.c hub.h hilvcan_proto.h | $(BUILD)
 	$(CC) $(WARN) $(CFLAGS) -o $@ hub.c bcm.c
+
+# The same hub as a library a lockstep runner turns in its own process (hub.c, HV_INPROC).
+$(INPROC): hub.c bcm.c hub.h hilvcan_proto.h | $(BUILD)
+	$(CC) $(WARN) $(CFLAGS) -DHV_INPROC -fPIC -shared -fvisibility=hidden -o $@ hub.c bcm.c
 
 # Benchmark probe: plain SocketCAN, no hilvcan headers.
 $(PERF): perf.c | $(BUILD)

@@ -203,6 +203,7 @@ def open_can(
     directory: Path | None = None,
     *,
     existing: bool = False,
+    in_process_hub: bool = False,
 ) -> CanSetup:
     """Bring up CAN interfaces `names` on `backend` ("auto" | "kernel" | "userspace").
 
@@ -210,7 +211,8 @@ def open_can(
     `names` in it. `existing=True` (the user named the interfaces) uses
     interfaces that already exist on the machine as they are, unisolated.
     "auto" takes the kernel where it can be used so and the userspace hub
-    otherwise; `.kind` and `.reason` say which and why.
+    otherwise; `.kind` and `.reason` say which and why. `in_process_hub`: a userspace
+    hub runs inside this process, turned by hand (lockstep: hilbench.vcan.inproc).
     """
     if backend not in BACKENDS:
         raise ValueError(f"--can-backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
@@ -233,13 +235,14 @@ def open_can(
             raise BadInput(
                 f"--can-backend kernel: {why_not_kernel}; use --can-backend userspace, "
                 "run as root, or name interfaces that exist with --can")
-    namespace = VcanNamespace(directory)
+    namespace = VcanNamespace(directory, in_process=in_process_hub)
     try:
         namespace.up(*names)
     except BaseException:
         namespace.shutdown()
         raise
     reason = "requested" if backend == "userspace" else why_not_kernel
-    where = f"userspace hub in {namespace.directory} ({reason})"
+    hub = "userspace hub in this process" if in_process_hub else "userspace hub"
+    where = f"{hub} in {namespace.directory} ({reason})"
     log.info("CAN backend: userspace for %s: %s", ", ".join(names), where)
     return CanSetup("userspace", names, where, namespace)

@@ -54,6 +54,9 @@ int epfd = -1;
 static bool running = true;
 static bool reap_needed; /* some client is marked dead */
 static char sock_path[PATH_MAX], pid_path[PATH_MAX];
+/* The listening socket, the namespace lock, and (the hub process only) its signals and
+ * the pidfd of the process it exits with. */
+static int listen_fd = -1, lock_fd = -1, signal_fd = -1, owner_fd = -1;
 
 static uint64_t now_ns(clockid_t clk)
 {
@@ -62,11 +65,13 @@ static uint64_t now_ns(clockid_t clk)
     return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
 }
 
+#ifndef HV_INPROC
 static void die(const char *what)
 {
     fprintf(stderr, "hilvcan-hub: %s: %s\n", what, strerror(errno));
     exit(1);
 }
+#endif
 
 void mark_dead(struct client *c)
 {
@@ -471,10 +476,10 @@ static pid_t peer_pid(int fd)
  * no frame is half-routed while this runs, so a frame is in flight iff it sits unread
  * in some socket queue. SIOCINQ on our end: the client sent it, we have not read it;
  * SIOCOUTQ on our end: we sent it, the client has not read it (AF_UNIX charges queued
- * skbs to the sender). With `skip_own_out`, frames queued to the asker's own process
- * do not count: it drains them itself. `idle`: epoll has just found nothing readable,
- * so every SIOCINQ is 0 and only the out-queues need asking. */
-static int32_t busy_connections(const struct client *asker, bool skip_own_out, bool idle)
+ * skbs to the sender). With `own` > 0, frames queued to that process's sockets (the
+ * asker's) do not count: it drains them itself. `idle`: epoll has just found nothing
+ * readable, so every SIOCINQ is 0 and only the out-queues need asking. */
+static int32_t busy_connections(const struct client *asker, pid_t own, bool idle)
 {
     int32_t busy = 0;
     for (size_t i = 0; i < by_fd_len; i++) {
@@ -482,17 +487,17 @@ static int32_t busy_connections(const struct client *asker, bool skip_own_out, b
         int inq = 0, outq = 0;
         if (!o || o == asker || o->dead)
             continue;
-        if (skip_own_out && asker->pid > 0) {
+        if (own > 0) {
             if (!o->pid)
                 o->pid = peer_pid(o->fd);
             /* Frames to the asker's own sockets are its to drain; and when epoll has just
              * said nothing is readable, nothing is unread on our side either. */
-            if (o->pid == asker->pid && idle)
+            if (o->pid == own && idle)
                 continue;
         }
         if ((!idle && ioctl(o->fd, SIOCINQ, &inq) != 0) || ioctl(o->fd, SIOCOUTQ, &outq) != 0)
             continue;
-        if (skip_own_out && asker->pid > 0 && o->pid == asker->pid)
+        if (own > 0 && o->pid == own)
             outq = 0;
         if (inq > 0 || outq > 0)
             busy++;
@@ -512,7 +517,7 @@ static void answer_settles(bool idle)
         settles_pending--;
         if (c->dead)
             continue;
-        int32_t busy = busy_connections(c, true, idle);
+        int32_t busy = busy_connections(c, c->pid, idle);
         reply(c->fd, busy ? EBUSY : 0, busy, 0, 0);
     }
 }
@@ -693,7 +698,7 @@ static bool handle_request(struct client *c, const char *buf, size_t len)
             c->asks_quiet = true;
             quiet_askers++;
         }
-        int32_t busy = busy_connections(c, false, false);
+        int32_t busy = busy_connections(c, 0, false);
         reply(c->fd, busy ? EBUSY : 0, busy, 0, 0);
         return true;
     }
@@ -780,44 +785,47 @@ static void reap_dead(void)
 
 /* ---- startup ---- */
 
-static int open_listener(const char *dir)
+/* The listening socket in `dir`, holding the namespace lock (lock_fd). -1 on failure, with
+ * errno set (EWOULDBLOCK: another hub holds the lock) and `why` naming what failed. */
+static int open_listener(const char *dir, const char **why)
 {
     char lock_path[PATH_MAX];
+    *why = dir;
     if (snprintf(sock_path, sizeof(sock_path), "%s/%s", dir, HV_SOCK_NAME) >=
         (int)sizeof(struct sockaddr_un) - 2) {
-        fprintf(
-            stderr,
-            "hilvcan-hub: --dir %s is too long for a unix socket path; use a shorter directory\n",
-            dir);
-        exit(2);
+        errno = ENAMETOOLONG;
+        return -1;
     }
     snprintf(pid_path, sizeof(pid_path), "%s/%s", dir, HV_PID_NAME);
     snprintf(lock_path, sizeof(lock_path), "%s/%s", dir, HV_LOCK_NAME);
     int lock = open(lock_path, O_RDWR | O_CREAT | O_CLOEXEC, 0600);
     if (lock < 0)
-        die(lock_path);
-    /* The lock lives as long as this process: a killed hub releases it, so
-     * whoever gets it next may remove the stale socket. */
+        return -1;
+    /* The lock lives as long as the hub: a killed hub releases it, so whoever gets it
+     * next may remove the stale socket. */
     if (flock(lock, LOCK_EX | LOCK_NB) < 0) {
-        if (errno == EWOULDBLOCK) {
-            fprintf(stderr, "hilvcan-hub: a hub is already running in %s\n", dir);
-            exit(3);
-        }
-        die("flock");
+        int err = errno;
+        close(lock);
+        errno = err;
+        *why = "flock";
+        return -1;
     }
+    lock_fd = lock;
     unlink(sock_path);
     int fd = socket(AF_UNIX, SOCK_SEQPACKET | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+    *why = sock_path;
     if (fd < 0)
-        die("socket");
+        return -1;
     struct sockaddr_un sa = { .sun_family = AF_UNIX };
     memcpy(sa.sun_path, sock_path, strlen(sock_path));
-    if (bind(fd, (struct sockaddr *)&sa, sizeof(sa)) < 0)
-        die(sock_path);
-    if (listen(fd, 1024) < 0)
-        die("listen");
-    FILE *pf = fopen(pid_path, "w");
-    if (!pf)
-        die(pid_path);
+    FILE *pf = NULL;
+    if (bind(fd, (struct sockaddr *)&sa, sizeof(sa)) < 0 || listen(fd, 1024) < 0 ||
+        !(pf = fopen(pid_path, "w"))) {
+        int err = errno;
+        close(fd);
+        errno = err;
+        return -1;
+    }
     fprintf(pf, "%d\n", (int)getpid());
     fclose(pf);
     return fd;
@@ -846,6 +854,32 @@ static void accept_all(int lfd)
     }
 }
 
+/* Handle what one epoll_wait returned. */
+static void dispatch(const struct epoll_event *events, int n)
+{
+    for (int i = 0; i < n; i++) {
+        if (events[i].data.u64 & BCM_TIMER_TAG) {
+            bcm_timer_fired((int)(uint32_t)events[i].data.u64);
+            continue;
+        }
+        int fd = events[i].data.fd;
+        if (fd == listen_fd) {
+            accept_all(listen_fd);
+        } else if (fd == signal_fd || fd == owner_fd) {
+            running = false;
+        } else if ((size_t)fd < by_fd_len && by_fd[fd]) {
+            struct client *c = by_fd[fd];
+            if (events[i].events & EPOLLIN)
+                client_readable(c);
+            else if (events[i].events & (EPOLLHUP | EPOLLERR))
+                mark_dead(c);
+        }
+    }
+    if (reap_needed)
+        reap_dead();
+}
+
+#ifndef HV_INPROC
 static void usage(void)
 {
     fprintf(stderr, "usage: hilvcan-hub --dir DIR [--bitrate BPS] [--ready-fd N] [--watch-pid PID] "
@@ -912,15 +946,30 @@ int main(int argc, char **argv)
             return 2;
         }
     }
-    int lfd = open_listener(dir);
+    const char *why;
+    listen_fd = open_listener(dir, &why);
+    if (listen_fd < 0) {
+        if (errno == ENAMETOOLONG) {
+            fprintf(stderr,
+                    "hilvcan-hub: --dir %s is too long for a unix socket path; use a shorter "
+                    "directory\n",
+                    dir);
+            return 2;
+        }
+        if (errno == EWOULDBLOCK) {
+            fprintf(stderr, "hilvcan-hub: a hub is already running in %s\n", dir);
+            return 3;
+        }
+        die(why);
+    }
     epfd = epoll_create1(EPOLL_CLOEXEC);
     if (epfd < 0)
         die("epoll_create1");
-    struct epoll_event ev = { .events = EPOLLIN, .data.u64 = (uint64_t)lfd };
-    epoll_ctl(epfd, EPOLL_CTL_ADD, lfd, &ev);
+    struct epoll_event ev = { .events = EPOLLIN, .data.u64 = (uint64_t)listen_fd };
+    epoll_ctl(epfd, EPOLL_CTL_ADD, listen_fd, &ev);
+    signal_fd = sfd;
     ev.data.u64 = (uint64_t)sfd;
     epoll_ctl(epfd, EPOLL_CTL_ADD, sfd, &ev);
-    int owner_fd = -1;
     if (watch_pid > 0) {
         /* A pidfd becomes readable when the process exits. */
         owner_fd = (int)syscall(SYS_pidfd_open, (pid_t)watch_pid, 0);
@@ -977,28 +1026,133 @@ int main(int argc, char **argv)
                 continue;
             die("epoll_wait");
         }
-        for (int i = 0; i < n; i++) {
-            if (events[i].data.u64 & BCM_TIMER_TAG) {
-                bcm_timer_fired((int)(uint32_t)events[i].data.u64);
-                continue;
-            }
-            int fd = events[i].data.fd;
-            if (fd == lfd) {
-                accept_all(lfd);
-            } else if (fd == sfd || fd == owner_fd) {
-                running = false;
-            } else if ((size_t)fd < by_fd_len && by_fd[fd]) {
-                struct client *c = by_fd[fd];
-                if (events[i].events & EPOLLIN)
-                    client_readable(c);
-                else if (events[i].events & (EPOLLHUP | EPOLLERR))
-                    mark_dead(c);
-            }
-        }
-        if (reap_needed)
-            reap_dead();
+        dispatch(events, n);
     }
     unlink(sock_path);
     unlink(pid_path);
     return 0;
 }
+#endif /* !HV_INPROC */
+
+#ifdef HV_INPROC
+/*
+ * libhilvcanhub.so: the hub inside a lockstep runner's process. It has no thread of its
+ * own: the runner turns it (hv_inproc_pump) wherever it waits for the hub -- after each
+ * frame it sends, in each settle, while it waits for a reply -- so no process of its own
+ * spins a core to answer within microseconds, and a settle asks no other process.
+ * One per process (the hub's state is this file's).
+ */
+#define HV_EXPORT __attribute__((visibility("default")))
+
+/* The last pump found nothing left to read (every SIOCINQ is 0). */
+static bool pumped_idle;
+
+/* Open a hub in `dir` (made if missing) with `bitrate`. 0, or an errno value with `err`
+ * saying what failed. */
+HV_EXPORT int hv_inproc_open(const char *dir, uint32_t bitrate, char *err, size_t errlen)
+{
+    if (epfd >= 0) {
+        snprintf(err, errlen, "a hub already runs in this process");
+        return EBUSY;
+    }
+    if (mkdir(dir, 0700) < 0 && errno != EEXIST) {
+        snprintf(err, errlen, "%s", dir);
+        return errno;
+    }
+    default_bitrate = bitrate ? bitrate : HV_DEFAULT_BITRATE;
+    const char *why;
+    listen_fd = open_listener(dir, &why);
+    if (listen_fd < 0) {
+        int e = errno;
+        snprintf(err, errlen, "%s", why);
+        return e;
+    }
+    epfd = epoll_create1(EPOLL_CLOEXEC);
+    if (epfd < 0) {
+        int e = errno;
+        snprintf(err, errlen, "epoll_create1");
+        close(listen_fd);
+        listen_fd = -1;
+        return e;
+    }
+    struct epoll_event ev = { .events = EPOLLIN, .data.u64 = (uint64_t)listen_fd };
+    epoll_ctl(epfd, EPOLL_CTL_ADD, listen_fd, &ev);
+    running = true;
+    return 0;
+}
+
+/* Readable when the hub has something to do (an epoll descriptor): wait on it, then pump. */
+HV_EXPORT int hv_inproc_fd(void)
+{
+    return epfd;
+}
+
+/* Route everything readable now, pass after pass, until nothing is left (or
+ * HV_SETTLE_PASSES passes: a client that never stops sending). Returns the events taken. */
+HV_EXPORT int hv_inproc_pump(void)
+{
+    struct epoll_event events[64];
+    int taken = 0;
+    pumped_idle = false;
+    for (int pass = 0; pass < HV_SETTLE_PASSES; pass++) {
+        int n = epoll_wait(epfd, events, 64, 0);
+        if (n < 0) {
+            if (errno == EINTR)
+                continue;
+            return -errno;
+        }
+        if (n == 0) {
+            pumped_idle = true;
+            break;
+        }
+        dispatch(events, n);
+        taken += n;
+    }
+    if (settles_pending) /* a runner in another process asking this one's hub */
+        answer_settles(pumped_idle);
+    return taken;
+}
+
+/* As HV_OP_QUIET_SETTLED for this process: pump, then the connections with a frame in
+ * flight, not counting frames queued to this process's own sockets (it drains them). */
+HV_EXPORT int32_t hv_inproc_settled_busy(void)
+{
+    int taken = hv_inproc_pump();
+    if (taken < 0)
+        return taken;
+    return busy_connections(NULL, getpid(), pumped_idle);
+}
+
+/* As HV_OP_QUIET: connections with a frame queued either way, without pumping. */
+HV_EXPORT int32_t hv_inproc_busy(void)
+{
+    return busy_connections(NULL, 0, false);
+}
+
+/* Close every connection and the listener, remove the socket, release the lock; the
+ * process may open a hub again afterwards. */
+HV_EXPORT void hv_inproc_close(void)
+{
+    if (epfd < 0)
+        return;
+    for (size_t i = 0; i < by_fd_len; i++)
+        if (by_fd[i])
+            client_close(by_fd[i]);
+    free(by_fd);
+    by_fd = NULL;
+    by_fd_len = 0;
+    free(can_clients);
+    can_clients = NULL;
+    n_can = cap_can = 0;
+    memset(ifaces, 0, sizeof(ifaces));
+    next_ifindex = HV_IFINDEX_BASE;
+    quiet_askers = settles_pending = 0;
+    reap_needed = false;
+    unlink(sock_path);
+    unlink(pid_path);
+    close(listen_fd);
+    close(epfd);
+    close(lock_fd);
+    listen_fd = lock_fd = epfd = -1;
+}
+#endif /* HV_INPROC */

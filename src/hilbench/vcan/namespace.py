@@ -23,6 +23,8 @@ class VcanNamespace(ShutsDownOnExit):
     ``directory=None`` makes a fresh private directory that shutdown()
     removes. A hub this namespace starts exits with this process, unless
     ``detach`` (for `hilbench vcan up`, whose hub outlives the command).
+    ``in_process`` runs the hub inside this process instead, turned by hand
+    (hilbench.vcan.inproc: lockstep runs).
     shutdown() stops the hub only if this namespace started it, so one opened
     on a directory where `hilbench vcan up` already runs a hub leaves it alone.
     """
@@ -33,6 +35,7 @@ class VcanNamespace(ShutsDownOnExit):
         bitrate: int = protocol.DEFAULT_BITRATE,
         *,
         detach: bool = False,
+        in_process: bool = False,
     ) -> None:
         if not isinstance(bitrate, int) or not 0 < bitrate <= 20_000_000:
             raise ValueError(f"bitrate must be 1..20000000 bit/s, got {bitrate!r}")
@@ -45,12 +48,21 @@ class VcanNamespace(ShutsDownOnExit):
         self.bitrate = bitrate
         self._detach = detach
         self._hub: subprocess.Popen | None = None
+        self._in_process = in_process
+        #: The hub this process runs itself (in_process), once up() has opened it.
+        self.local_hub: Any = None
         self._closed = False
 
 
     def _ensure_hub(self) -> None:
         if self._closed:
             raise hubproc.VcanError(f"namespace {self.directory} is shut down")
+        if self._in_process:
+            if self.local_hub is None:
+                from hilbench.vcan.inproc import InProcessHub
+
+                self.local_hub = InProcessHub(self.directory, self.bitrate)
+            return
         if self._hub is not None and self._hub.poll() is None:
             return
         proc = hubproc.start_hub(self.directory, self.bitrate, detach=self._detach)
@@ -122,7 +134,10 @@ class VcanNamespace(ShutsDownOnExit):
         if self._closed:
             return
         self._closed = True
-        if self._hub is not None or self._owns_directory:
+        if self.local_hub is not None:
+            self.local_hub.close()
+            self.local_hub = None
+        elif self._hub is not None or self._owns_directory:
             hubproc.stop_hub(self.directory, self._hub)
             self._hub = None
         if self._owns_directory:

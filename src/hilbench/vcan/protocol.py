@@ -12,8 +12,10 @@ import os
 import select
 import socket
 import struct
+import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 MAGIC = 0x33435648  # "HVC3", as HV_MAGIC in hilvcan_proto.h
 SOCK_NAME = "hub.sock"
@@ -56,6 +58,10 @@ CAN_FILTER = struct.Struct("<II")
 
 # Hub requests never legitimately take this long; a hub that does is treated as gone.
 REQUEST_TIMEOUT_S = 3.0
+
+#: Hubs this process runs itself (hilbench.vcan.inproc): they answer only when turned, so
+#: every wait for a reply turns them.
+LOCAL_HUBS: list[Any] = []
 
 
 class HubError(OSError):
@@ -142,13 +148,30 @@ def grow_send_buffer(sock: socket.socket, size: int = 4 << 20) -> None:
 
 def recv_reply(sock: socket.socket, size: int = 65536, timeout: float = REQUEST_TIMEOUT_S) -> bytes:
     """Read one reply packet, failing rather than hanging on a stuck hub."""
-    ready, _, _ = select.select([sock], [], [], timeout)
-    if not ready:
-        raise HubError(errno.ETIMEDOUT, "hilvcan hub did not answer")
+    if LOCAL_HUBS:
+        _turn_local_hubs(sock, timeout)
+    else:
+        ready, _, _ = select.select([sock], [], [], timeout)
+        if not ready:
+            raise HubError(errno.ETIMEDOUT, "hilvcan hub did not answer")
     data = sock.recv(size)
     if not data:
         raise HubError(errno.ENODEV, "hilvcan hub closed the connection")
     return data
+
+
+def _turn_local_hubs(sock: socket.socket, timeout: float) -> None:
+    """Turn this process's own hubs until `sock` has its reply (or `timeout` passes)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        for hub in LOCAL_HUBS:
+            hub.pump()
+        left = deadline - time.monotonic()
+        ready, _, _ = select.select([sock, *LOCAL_HUBS], [], [], max(0.0, left))
+        if sock in ready:
+            return
+        if left <= 0:
+            raise HubError(errno.ETIMEDOUT, "hilvcan hub did not answer")
 
 
 def request(directory: Path, payload: bytes) -> bytes:

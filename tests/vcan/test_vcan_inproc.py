@@ -1,0 +1,127 @@
+"""The hub inside the calling process (hilbench.vcan.inproc), as lockstep runs use it: the
+same CAN_RAW semantics as the hub process, replies while the caller waits, the quiet count,
+and a clean reopen."""
+
+from __future__ import annotations
+
+import select
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import can
+import pytest
+from test_vcan_c_semantics import CASES
+
+from hilbench.vcan import protocol
+from hilbench.vcan.hubproc import VcanError
+from hilbench.vcan.inproc import InProcessHub
+from hilbench.vcan.namespace import VcanNamespace
+
+
+@pytest.fixture
+def local() -> Iterator[VcanNamespace]:
+    """vcan0, vcan1 (CAN FD) and vcan2 (classic) on a hub this test process turns."""
+    ns = VcanNamespace(in_process=True)
+    ns.up("vcan0", "vcan1")
+    ns.up("vcan2", fd=False)
+    try:
+        yield ns
+    finally:
+        ns.shutdown()
+    assert not ns.directory.exists()
+
+
+def _turn_until_exit(hub: InProcessHub, proc: subprocess.Popen, timeout: float) -> None:
+    """Turn the hub (as a lockstep clock does while it waits) until `proc` exits."""
+    deadline = time.monotonic() + timeout
+    while proc.poll() is None:
+        assert time.monotonic() < deadline, "the client never finished: the hub was not turned?"
+        select.select([hub], [], [], 0.01)
+        hub.pump()
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_c_case_on_the_hub_in_this_process(case: str, local: VcanNamespace,
+                                           semantics_binary: Path) -> None:
+    # The C suite the hub process passes (test_vcan_c_semantics.py), from another process,
+    # under the preload, with this process turning the hub.
+    proc = subprocess.Popen([str(semantics_binary), case, "vcan0", "vcan1", "vcan2"],
+                            env=local.child_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    _turn_until_exit(local.local_hub, proc, 30)
+    out, err = proc.communicate()
+    assert proc.returncode == 0, err + out
+
+
+def test_no_hub_process_and_replies_come_while_waiting(local: VcanNamespace) -> None:
+    # Nothing listens but this process: the bind, the list and the filters below each wait
+    # for a reply that only comes because recv_reply turns the local hub.
+    assert not (local.directory / "hub.log").exists()  # no hub process was started
+    with local.bus("vcan0") as tx, local.bus("vcan0") as rx:
+        rx.set_filters([{"can_id": 0x50, "can_mask": 0x7FF, "extended": False}])
+        assert {i.name for i in local.interfaces()} == {"vcan0", "vcan1", "vcan2"}
+        tx.send(can.Message(arbitration_id=0x51, is_extended_id=False))
+        tx.send(can.Message(arbitration_id=0x50, is_extended_id=False))
+        assert rx.recv(0.05) is None  # not routed: nobody turned the hub
+        local.local_hub.pump()
+        got = rx.recv(1.0)
+        assert got is not None and got.arbitration_id == 0x50
+        assert rx.recv(0.05) is None
+
+
+CHILD_READER = """
+import sys, time, can
+bus = can.Bus(interface="hilvcan", channel="vcan0", namespace=sys.argv[1])
+print("bound", flush=True)
+sys.stdin.readline()  # frames stay queued to this socket until told to read
+while bus.recv(0.2) is not None:
+    pass
+print("read", flush=True)
+sys.stdin.readline()
+"""
+
+
+def test_settled_busy_counts_frames_another_process_has_not_read(local: VcanNamespace) -> None:
+    hub = local.local_hub
+    child = subprocess.Popen([sys.executable, "-c", CHILD_READER, str(local.directory)],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdin is not None and child.stdout is not None
+        while not select.select([child.stdout], [], [], 0.01)[0]:
+            hub.pump()  # its bind waits for the hub's reply
+        assert child.stdout.readline().strip() == "bound"
+        with local.bus("vcan0") as tx, local.bus("vcan0") as own:
+            assert hub.settled_busy() == 0
+            tx.send(can.Message(arbitration_id=0x123, is_extended_id=False))
+            # Queued to the child's socket: in flight. Queued to `own`: ours to drain.
+            assert hub.settled_busy() == 1
+            child.stdin.write("\n")
+            child.stdin.flush()
+            assert child.stdout.readline().strip() == "read"
+            assert hub.settled_busy() == 0
+            assert own.recv(0) is not None
+    finally:
+        child.kill()
+        child.wait()
+
+
+def test_one_hub_per_process_and_a_clean_reopen(tmp_path: Path) -> None:
+    directory = tmp_path / "ns"
+    first = VcanNamespace(directory, in_process=True)
+    first.up("vcan0")
+    with pytest.raises(VcanError, match="already runs in this process"):
+        InProcessHub(tmp_path / "other")
+    first.shutdown()
+    first.shutdown()  # idempotent
+    assert not (directory / protocol.SOCK_NAME).exists()
+    assert not protocol.LOCAL_HUBS
+    with VcanNamespace(directory, in_process=True) as again:
+        again.up("vcan0")
+        with again.bus("vcan0") as a, again.bus("vcan0") as b:
+            a.send(can.Message(arbitration_id=0x7, is_extended_id=False))
+            again.local_hub.pump()
+            got = b.recv(1.0)
+            assert got is not None and got.arbitration_id == 0x7
