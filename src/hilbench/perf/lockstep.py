@@ -6,9 +6,9 @@ Runs the six safety scenarios and the maze's first trial (all three with
 prints, per scenario: simulated seconds, wall seconds of the whole run and of
 its stepping loop, the speed-up (simulated seconds per wall second), and the
 stepping wall time split into the bench nodes' steps, waits for quiescence (of
-which: hub asks, waiting for the DUT, draining the bench's CAN sockets), plus the
-DUT's and the hub's CPU time, and what the bench's own work alone costs: the
-run's wall time less its waits for the DUT and the hub, the ceiling of the
+which: turning the CAN hub, which runs in the runner's process, waiting for the DUT,
+draining the bench's CAN sockets), plus the DUT's CPU time, and what the bench's own
+work alone costs: the run's wall time less its waits for the DUT, the ceiling of the
 speed-up while the bench's nodes stay as they are. Last, two maze runs side by
 side, as a campaign's two workers run them: each one's wall time and the runs
 per second against one run at a time; the start-up every command pays (`hilbench
@@ -30,7 +30,6 @@ import contextlib
 import json
 import multiprocessing
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -45,15 +44,9 @@ from hilbench.runner import RunOptions, run_scenario
 from hilbench.scenario import BUILTIN_DIR, load_scenario
 
 
-def _children_cpu() -> float:
-    r = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return r.ru_utime + r.ru_stime
-
-
 def measure(path: Path, out: Path) -> dict[str, float | str]:
     """One lockstep run of `path`: the figures of one table row."""
     scenario = load_scenario(path)
-    children0 = _children_cpu()
     wall0 = time.perf_counter()
     result = run_scenario(scenario, RunOptions(controller=REFERENCE_DUT, out_dir=out,
                                                clock="lockstep"))
@@ -70,8 +63,6 @@ def measure(path: Path, out: Path) -> dict[str, float | str]:
         # Waiting for the DUT to take its input and block again (spinning, then sleeping).
         "dut_wait_s": ls.get("wake_wait_s", 0.0) + ls.get("dut_wait_s", 0.0),
         "dut_cpu_s": dut_cpu,
-        # Children reaped during the run: the DUT and the hub (the DUT's share is known).
-        "hub_cpu_s": max(0.0, _children_cpu() - children0 - dut_cpu),
         "settles": ls.get("settles", 0), "hub_asks": ls.get("hub_asks", 0),
         "slowest": ", ".join(f"{n} {s:.2f}" for n, s in
                              sorted(ls["node_s"].items(), key=lambda kv: -kv[1])[:3]),
@@ -79,10 +70,9 @@ def measure(path: Path, out: Path) -> dict[str, float | str]:
 
 
 def _bench_own_s(row: dict[str, float | str]) -> float:
-    """The run's wall time less its waits for the DUT and the hub: what the bench's own work
-    (nodes, CAN drains, checks, start and end) costs, whatever the DUT and the hub did."""
-    waits = float(row["hub_s"]) + float(row["dut_wait_s"])
-    return max(float(row["wall_s"]) - waits, 1e-9)
+    """The run's wall time less its waits for the DUT: what the bench's own work (nodes, the
+    hub it turns, CAN drains, checks, start and end) costs, whatever the DUT did."""
+    return max(float(row["wall_s"]) - float(row["dut_wait_s"]), 1e-9)
 
 
 def _measure_in_step(path: str, out: str, barrier: Any) -> float:
@@ -219,12 +209,12 @@ def main(args: argparse.Namespace) -> int:
                   f"({r['sim_s'] / max(r['stepping_s'], 1e-9):6.1f}x stepping only){best}",
                   flush=True)
             print(f"{'':<19}nodes {r['nodes_s']:5.2f} s [{r['slowest']}]  quiescence "
-                  f"{r['settle_s']:5.2f} s (hub asks {r['hub_s']:4.2f} s x{r['hub_asks']:.0f}, "
+                  f"{r['settle_s']:5.2f} s (hub turns {r['hub_s']:4.2f} s x{r['hub_asks']:.0f}, "
                   f"DUT waits {r['dut_wait_s']:4.2f} s, bench CAN drains {r['drain_s']:4.2f} s)"
-                  f"  CPU: DUT {r['dut_cpu_s']:4.2f} s, hub {r['hub_cpu_s']:4.2f} s", flush=True)
+                  f"  DUT CPU {r['dut_cpu_s']:4.2f} s", flush=True)
             own = _bench_own_s(r)
             print(f"{'':<19}the bench's own work {own:5.2f} s: {r['sim_s'] / own:6.1f}x real "
-                  "time at most, were the DUT and the hub free", flush=True)
+                  "time at most, were the DUT free", flush=True)
         maze = [r for r in rows if str(r["scenario"]).startswith("maze")]
         alone = medians[str(maze[0]["scenario"])]  # the first trial is always measured
         walls = side_by_side(mazes[0], Path(tmp))
