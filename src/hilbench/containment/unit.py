@@ -214,25 +214,29 @@ class ProcessUnit:
 
     def members(self, fresh: bool = True) -> list[int]:
         """Every live process of the unit (main first); zombies are not counted."""
+        return list(self._live(fresh))
+
+    def _live(self, fresh: bool, children: list[int] | None = None) -> dict[int, ProcInfo]:
+        """`members()` with each one's /proc stat (`children`: the bench's, if just read)."""
         if self.main_pid is None:
-            return []
+            return {}
         if self.group is not None:
             pids = set(self.group.pids())
             if self.pids_group is not None and self.pids_group is not self.group:
                 pids |= set(self.pids_group.pids())
-            pids |= set(self._adopted())
+            pids |= set(self._adopted(children))
         elif fresh or time.monotonic() - self._last_scan > SCAN_EVERY_S:
             pids = set(self._scan())
             self._scanned, self._last_scan = sorted(pids), time.monotonic()
         else:
             pids = set(self._scanned)
-        live = [p for p in pids if (i := read_stat(p)) is not None and i.state not in "ZX"]
-        return sorted(live, key=lambda p: (p != self.main_pid, p))
+        live = {p: i for p in pids if (i := read_stat(p)) is not None and i.state not in "ZX"}
+        return {p: live[p] for p in sorted(live, key=lambda p: (p != self.main_pid, p))}
 
-    def _adopted(self) -> list[int]:
+    def _adopted(self, children: list[int] | None = None) -> list[int]:
         """Children of the bench that the DUT left behind (re-parented: we are a subreaper)."""
         out = []
-        for pid in _children_of(self.me):
+        for pid in _children_of(self.me) if children is None else children:
             if pid == self.main_pid or pid in self._before:
                 continue
             info = read_stat(pid)
@@ -258,11 +262,12 @@ class ProcessUnit:
                     todo.append(c)
         return sorted(found)
 
-    def reap(self) -> int:
+    def reap(self, children: list[int] | None = None) -> int:
         """Collect the exit status of adopted orphans, so none stays a zombie; returns how
-        many adopted processes are still there (alive or not yet reaped)."""
+        many adopted processes are still there (alive or not yet reaped). `children`: the
+        bench's, if just read."""
         left = 0
-        for pid in _children_of(self.me):
+        for pid in _children_of(self.me) if children is None else children:
             if pid == self.main_pid or pid in self._before:
                 continue
             info = read_stat(pid)
@@ -283,19 +288,22 @@ class ProcessUnit:
         hit, if any."""
         if self.main_pid is None or self.report is not None:
             return None
-        self.reap()
-        members = self.members(fresh=False)
+        # Every 0.1 s of sim time, which in lockstep comes every few ms of wall time: each
+        # file is read once (the bench's children, each member's stat, the main's status).
+        children = _children_of(self.me)
+        self.reap(children)
+        members = self._live(False, children)
         lim, peaks = self.limits, self.peaks
         peaks.processes = max(peaks.processes, len(members))
-        rss = sum(_rss_bytes(p) for p in members) / MIB
-        peaks.memory_mb = max(peaks.memory_mb, rss)
         main = self.main_pid
+        main_rss, main_peak = _rss_and_peak_kib(main) if main in members else (0, 0)
+        rss = (main_rss * 1024 + sum(_rss_bytes(p) for p in members if p != main)) / MIB
+        peaks.memory_mb = max(peaks.memory_mb, rss)
         if main in members:
-            peaks.address_space_mb = max(peaks.address_space_mb, _vm_peak_kib(main) / 1024)
+            peaks.address_space_mb = max(peaks.address_space_mb, main_peak / 1024)
             with contextlib.suppress(OSError):
                 peaks.open_files = max(peaks.open_files, len(os.listdir(f"/proc/{main}/fd")))
-            if (info := read_stat(main)) is not None:
-                peaks.cpu_s = max(peaks.cpu_s, info.cpu_s)
+            peaks.cpu_s = max(peaks.cpu_s, members[main].cpu_s)
         new = None
         if lim.memory_mb is not None and rss > lim.memory_mb:
             new = self._hit("memory_mb", f"the DUT's processes held {rss:.0f} MiB of resident "
@@ -490,15 +498,18 @@ def _rss_bytes(pid: int) -> int:
 
 
 _VM_PEAK = re.compile(r"^VmPeak:\s*(\d+)", re.MULTILINE)
+_VM_RSS = re.compile(r"^VmRSS:\s*(\d+)", re.MULTILINE)
 
 
-def _vm_peak_kib(pid: int) -> int:
-    """The process's VmPeak (KiB) from /proc/PID/status, 0 if unknown."""
-    with contextlib.suppress(OSError):
-        m = _VM_PEAK.search(read_small(f"/proc/{pid}/status"))
-        if m:
-            return int(m.group(1))
-    return 0
+def _rss_and_peak_kib(pid: int) -> tuple[int, int]:
+    """(VmRSS, VmPeak) in KiB from one read of /proc/PID/status ((0, 0) if unknown).
+    VmRSS is statm's resident pages, in KiB (the same mm counters)."""
+    try:
+        text = read_small(f"/proc/{pid}/status")
+    except OSError:
+        return 0, 0
+    rss, peak = _VM_RSS.search(text), _VM_PEAK.search(text)
+    return (int(rss.group(1)) if rss else 0), (int(peak.group(1)) if peak else 0)
 
 
 def _uid_of(pid: int) -> int | None:
