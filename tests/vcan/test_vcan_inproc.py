@@ -125,3 +125,18 @@ def test_one_hub_per_process_and_a_clean_reopen(tmp_path: Path) -> None:
             again.local_hub.pump()
             got = b.recv(1.0)
             assert got is not None and got.arbitration_id == 0x7
+
+
+def test_a_failed_open_releases_the_directory(tmp_path: Path) -> None:
+    directory = tmp_path / "ns"
+    directory.mkdir()
+    (directory / "hub.pid").mkdir()  # the hub cannot write its pid file: the open fails
+    with pytest.raises(VcanError, match="did not open"):
+        InProcessHub(directory)
+    assert not (directory / protocol.SOCK_NAME).exists()
+    (directory / "hub.pid").rmdir()
+    hub = InProcessHub(directory)  # neither the lock nor the hub's state was left behind
+    try:
+        assert (directory / protocol.SOCK_NAME).exists()
+    finally:
+        hub.close()

@@ -785,8 +785,17 @@ static void reap_dead(void)
 
 /* ---- startup ---- */
 
+/* Give up the namespace lock (after a failed open, or when the hub closes). */
+static void release_lock(void)
+{
+    if (lock_fd >= 0)
+        close(lock_fd);
+    lock_fd = -1;
+}
+
 /* The listening socket in `dir`, holding the namespace lock (lock_fd). -1 on failure, with
- * errno set (EWOULDBLOCK: another hub holds the lock) and `why` naming what failed. */
+ * errno set (EWOULDBLOCK: another hub holds the lock), `why` naming what failed and the
+ * lock released, so that the process may try again. */
 static int open_listener(const char *dir, const char **why)
 {
     char lock_path[PATH_MAX];
@@ -814,8 +823,12 @@ static int open_listener(const char *dir, const char **why)
     unlink(sock_path);
     int fd = socket(AF_UNIX, SOCK_SEQPACKET | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
     *why = sock_path;
-    if (fd < 0)
+    if (fd < 0) {
+        int err = errno;
+        release_lock();
+        errno = err;
         return -1;
+    }
     struct sockaddr_un sa = { .sun_family = AF_UNIX };
     memcpy(sa.sun_path, sock_path, strlen(sock_path));
     FILE *pf = NULL;
@@ -823,6 +836,8 @@ static int open_listener(const char *dir, const char **why)
         !(pf = fopen(pid_path, "w"))) {
         int err = errno;
         close(fd);
+        unlink(sock_path);
+        release_lock();
         errno = err;
         return -1;
     }
@@ -1073,6 +1088,9 @@ HV_EXPORT int hv_inproc_open(const char *dir, uint32_t bitrate, char *err, size_
         snprintf(err, errlen, "epoll_create1");
         close(listen_fd);
         listen_fd = -1;
+        unlink(sock_path);
+        unlink(pid_path);
+        release_lock();
         return e;
     }
     struct epoll_event ev = { .events = EPOLLIN, .data.u64 = (uint64_t)listen_fd };
@@ -1123,12 +1141,6 @@ HV_EXPORT int32_t hv_inproc_settled_busy(void)
     return busy_connections(NULL, getpid(), pumped_idle);
 }
 
-/* As HV_OP_QUIET: connections with a frame queued either way, without pumping. */
-HV_EXPORT int32_t hv_inproc_busy(void)
-{
-    return busy_connections(NULL, 0, false);
-}
-
 /* Close every connection and the listener, remove the socket, release the lock; the
  * process may open a hub again afterwards. */
 HV_EXPORT void hv_inproc_close(void)
@@ -1152,7 +1164,7 @@ HV_EXPORT void hv_inproc_close(void)
     unlink(pid_path);
     close(listen_fd);
     close(epfd);
-    close(lock_fd);
-    listen_fd = lock_fd = epfd = -1;
+    release_lock();
+    listen_fd = epfd = -1;
 }
 #endif /* HV_INPROC */

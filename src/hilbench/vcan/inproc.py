@@ -12,7 +12,6 @@ reach it through its socket exactly as they reach a hub process.
 from __future__ import annotations
 
 import ctypes
-import errno
 import os
 from pathlib import Path
 
@@ -41,7 +40,7 @@ def _library() -> ctypes.CDLL:
     lib = ctypes.CDLL(str(LIBRARY))
     lib.hv_inproc_open.argtypes = [ctypes.c_char_p, ctypes.c_uint32, ctypes.c_char_p,
                                    ctypes.c_size_t]
-    for name in ("hv_inproc_fd", "hv_inproc_pump", "hv_inproc_settled_busy", "hv_inproc_busy"):
+    for name in ("hv_inproc_fd", "hv_inproc_pump", "hv_inproc_settled_busy"):
         getattr(lib, name).argtypes = []
         getattr(lib, name).restype = ctypes.c_int32
     lib.hv_inproc_close.restype = None
@@ -78,12 +77,6 @@ class InProcessHub:
         if busy < 0:
             raise protocol.HubError(-busy, f"in-process hub: {os.strerror(-busy)}")
         return busy
-
-    def busy(self) -> int:
-        """Connections with a frame queued either way, without routing (as HV_OP_QUIET)."""
-        if not self._open:
-            raise protocol.HubError(errno.ENODEV, "in-process hub is closed")
-        return self._lib.hv_inproc_busy()
 
     def close(self) -> None:
         """Close every connection (the DUT's see the hub go) and remove the socket."""
