@@ -82,3 +82,36 @@ def test_frame_bytes_are_python_cans_on_random_messages() -> None:
         if not fd and rng.random() < 0.2:
             msg.dlc = rng.randint(0, 15)
         assert frame_bytes(msg) == build_can_frame(msg), msg
+
+
+def test_classic_receive_path_is_the_general_one_on_random_datagrams() -> None:
+    # Lockstep drains take classic frames by a short path: every field of the Message it
+    # builds must be what the general path (dissect_can_frame, Message()) builds.
+    import random
+    import struct
+
+    from hilbench.vcan.pycan import HilVcanBus
+
+    bus = HilVcanBus.__new__(HilVcanBus)  # only its interface names are needed
+    bus._names = {3: "vcan0", 4: "vcan1"}
+    rng = random.Random(11)
+    fields = [s for s in can_message_slots() if s != "__weakref__"]
+    for _ in range(5000):
+        can_id = rng.getrandbits(32)
+        length = rng.randint(0, 8)
+        header = struct.pack("=IBBBB", can_id, length, rng.getrandbits(8), rng.getrandbits(8),
+                             rng.randint(0, 15))
+        payload = bytes(rng.getrandbits(8) for _ in range(8))
+        trailer = protocol.RX_TRAILER.pack(rng.getrandbits(63), rng.choice([3, 4]),
+                                           rng.choice([0, 0x800, 0x4]), rng.getrandbits(8), 0)
+        data = header + payload + trailer
+        fast, general = bus._classic_message(data), bus._to_message(data)
+        for name in fields:
+            assert getattr(fast, name) == getattr(general, name), (name, data.hex())
+            assert type(getattr(fast, name)) is type(getattr(general, name)), (name, data.hex())
+
+
+def can_message_slots() -> tuple[str, ...]:
+    import can
+
+    return can.Message.__slots__

@@ -498,8 +498,9 @@ def drain_on_virtual_time(can_bus: Any, clock: LockstepClock, handlers: Sequence
     recv = getattr(can_bus, "recv_nowait", None) or (lambda: can_bus.recv(timeout=0))
     calls = [getattr(h, "on_message_received", h) for h in handlers]
     n = 0
+    stamp = clock.stamp()  # handlers never move time: one instant for the whole drain
     while n < DRAIN_MAX and (msg := recv()) is not None:
-        msg.timestamp = clock.stamp()
+        msg.timestamp = stamp
         for call in calls:
             call(msg)
         n += 1

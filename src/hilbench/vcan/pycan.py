@@ -35,6 +35,13 @@ MSG_CONFIRM = 0x800
 CANFD_BRS = 0x01
 CANFD_ESI = 0x02
 ANY_CHANNELS = ("", "any")
+#: The largest datagram the hub delivers: a CAN FD frame and the receive trailer.
+_RX_SIZE = protocol.CANFD_MTU + protocol.RX_TRAILER.size
+#: A classic frame as the hub delivers it (can_id, len, len8_dlc; the trailer's timestamp,
+#: ifindex and flags): CAN_MTU bytes, then RX_TRAILER.
+_CLASSIC_RX = struct.Struct("=IB2xB8xQiI8x")
+assert _CLASSIC_RX.size == protocol.CAN_MTU + protocol.RX_TRAILER.size
+_new_message = can.Message.__new__
 CAN_ERR_MASK = 0x1FFFFFFF
 
 
@@ -158,7 +165,7 @@ class HilVcanBus(can.BusABC):
         sock = self._sock
         if sock is None:
             raise can.CanOperationError("hilvcan bus is shut down")
-        size = protocol.CANFD_MTU + protocol.RX_TRAILER.size
+        size = _RX_SIZE
         try:
             # A frame already waiting needs no select() (the common case in a busy run).
             data = sock.recv(size, socket.MSG_DONTWAIT)
@@ -183,6 +190,10 @@ class HilVcanBus(can.BusABC):
                 raise can.CanOperationError(
                     f"hilvcan: receive failed: {exc.strerror}", exc.errno
                 ) from exc
+        return self._message_or_raise(data), self._is_filtered
+
+    def _message_or_raise(self, data: bytes) -> can.Message:
+        """The frame in `data`, or the error its end-of-stream or gone notice means."""
         if not data:
             raise can.CanOperationError(
                 f"hilvcan: interface {self.channel!r} is gone (the hub stopped)", errno.ENODEV
@@ -193,16 +204,57 @@ class HilVcanBus(can.BusABC):
             raise can.CanOperationError(
                 f"hilvcan: interface {self.channel!r} is gone (it was removed)", errno.ENODEV
             )
-        return self._to_message(data), self._is_filtered
+        return self._to_message(data)
 
     def recv_nowait(self) -> can.Message | None:
         """`recv(timeout=0)` without BusABC's timing loop: the next frame waiting, or None.
 
-        Lockstep drains its sockets with this many times a tick (src/hilbench/lockstep)."""
-        msg, already_filtered = self._recv_internal(0)
-        if msg is not None and (already_filtered or self._matches_filters(msg)):
+        Lockstep drains its sockets with this many times a tick (src/hilbench/lockstep), so
+        a classic frame takes a short path: one unpack, and the Message's fields set
+        directly (what Message.__init__ would set, a quarter of its cost)."""
+        sock = self._sock
+        if sock is None:
+            raise can.CanOperationError("hilvcan bus is shut down")
+        try:
+            data = sock.recv(_RX_SIZE, socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            return None
+        except OSError as exc:
+            raise can.CanOperationError(
+                f"hilvcan: receive failed: {exc.strerror}", exc.errno
+            ) from exc
+        if len(data) == _CLASSIC_RX.size:
+            msg = self._classic_message(data)
+        else:  # CAN FD, a removed interface, the hub gone: the general path says which
+            msg = self._message_or_raise(data)
+        if msg is not None and (self._is_filtered or self._matches_filters(msg)):
             return msg
         return None
+
+    def _classic_message(self, data: bytes) -> can.Message:
+        """`_to_message(data)` for a classic frame (CAN_MTU bytes and the trailer)."""
+        can_id, length, len8_dlc, ts_ns, ifindex, flags = _CLASSIC_RX.unpack(data)
+        if length > 8:  # not a valid classic frame: dissect_can_frame's rounding decides
+            return self._to_message(data)
+        name = self._names.get(ifindex)
+        if name is None:
+            self._refresh_names()
+            name = self._names.get(ifindex, str(ifindex))
+        extended = bool(can_id & CAN_EFF_FLAG)
+        remote = bool(can_id & 0x40000000)
+        msg = _new_message(can.Message)
+        msg.timestamp = ts_ns / 1e9
+        msg.channel = name
+        msg.arbitration_id = can_id & (0x1FFFFFFF if extended else 0x7FF)
+        msg.is_extended_id = extended
+        msg.is_remote_frame = remote
+        msg.is_error_frame = bool(can_id & CAN_ERR_FLAG)
+        msg.is_fd = msg.bitrate_switch = msg.error_state_indicator = False
+        msg.is_rx = not flags & MSG_CONFIRM
+        # dissect_can_frame: an 8-byte frame may carry a raw DLC of 9-15 in len8_dlc.
+        msg.dlc = len8_dlc if length == 8 and 8 < len8_dlc <= 15 else length
+        msg.data = bytearray() if remote else bytearray(data[8:8 + length])
+        return msg
 
     def _to_message(self, data: bytes) -> can.Message:
         frame = data[: -protocol.RX_TRAILER.size]
