@@ -97,9 +97,27 @@ def idle_cores(sample_s: float = IDLE_SAMPLE_S) -> int:
     return max(1, min(cores(), int(cores() * idle / total + 0.5)))
 
 
+def spread(runs: int, idle: int) -> int:
+    """Runs at once for `runs` lockstep runs on `idle` free cores: one per core, or the
+    fewest more (at most twice as many) with which no round of runs leaves a core idle.
+
+    Runs of one command take about as long each. Three on two cores, one per core, take
+    two rounds of one run's wall time, the second on one core; all three at once take 1.5
+    rounds' worth, because a lockstep run is exact however its process is scheduled and
+    its settles give way when the cores are shared (lockstep/spin.py)."""
+    idle = max(1, idle)
+    if runs <= idle:
+        return max(1, runs)
+    for jobs in range(idle, 2 * idle + 1):
+        if runs % jobs == 0 or runs % jobs >= idle:
+            return jobs
+    return idle
+
+
 def choose_jobs(requested: int | None, scenarios: int, why_not: str | None) -> int:
-    """How many runs go at once: `requested` (--jobs), or by default one per idle core when
-    the runs may share the machine. A --jobs above 1 that cannot be honoured is bad input."""
+    """How many runs go at once: `requested` (--jobs), or by default `spread` over the idle
+    cores when the runs may share the machine. A --jobs above 1 that cannot be honoured is
+    bad input."""
     if requested is not None:
         if requested < 1:
             raise BadInput(f"--jobs {requested}: give 1 or more")
@@ -109,7 +127,7 @@ def choose_jobs(requested: int | None, scenarios: int, why_not: str | None) -> i
         return min(requested, max(1, scenarios))
     if why_not is not None or scenarios <= 1:
         return 1  # one run needs no look at the machine (idle_cores takes 0.1 s)
-    return max(1, min(idle_cores(), scenarios))
+    return spread(scenarios, idle_cores())
 
 
 def _worker_init() -> None:

@@ -106,3 +106,14 @@ def test_idle_cores_sees_cores_that_others_keep_busy() -> None:
         for hog in hogs:
             hog.kill()
             hog.wait()
+
+
+@pytest.mark.parametrize(("runs", "idle", "jobs"), [
+    (1, 2, 1), (2, 2, 2), (3, 2, 3), (4, 2, 2), (5, 2, 3), (6, 2, 2), (7, 2, 4),
+    (13, 2, 2),  # no count up to 2x the cores fills every round: one per core
+    (3, 1, 1), (9, 1, 1), (5, 4, 5), (8, 4, 4), (9, 4, 5), (0, 2, 1), (3, 0, 1),
+])
+def test_runs_are_spread_so_that_no_round_leaves_a_core_idle(runs, idle, jobs) -> None:
+    from hilbench.run_pool import spread
+
+    assert spread(runs, idle) == jobs

@@ -37,7 +37,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="runs at once (default: in lockstep, one per core idle when the "
-                        "command starts; in real time, one): lockstep runs side by side give "
+                        "command starts, or a few more where that would leave a core idle in "
+                        "the last round; in real time, one): lockstep runs side by side give "
                         "the recordings they give one at a time")
     options.add_can_backend(p)
     options.add_clock(p)

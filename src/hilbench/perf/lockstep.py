@@ -130,11 +130,11 @@ def _hilbench(*args: str) -> float:
     return wall
 
 
-def whole_command(suite: str, out: Path, *extra: str) -> tuple[float, float]:
-    """`hilbench run SUITE --clock lockstep` end to end: (wall s, simulated s)."""
+def whole_command(suite: str, out: Path, *extra: str) -> tuple[float, float, int]:
+    """`hilbench run SUITE --clock lockstep` end to end: (wall s, simulated s, runs)."""
     wall = _hilbench("run", suite, "--clock", "lockstep", "--out", str(out), *extra)
     runs = json.loads((out / "results.json").read_text())["runs"]
-    return wall, sum(float(r["sim_s"]) for r in runs)
+    return wall, sum(float(r["sim_s"]) for r in runs), len(runs)
 
 
 def report_time(out: Path, repeat: int = 3) -> tuple[float, float, int]:
@@ -223,19 +223,27 @@ def main(args: argparse.Namespace) -> int:
               f"{len(walls) / max(walls):.2f} runs/s; one at a time {1 / alone:.2f} runs/s "
               f"(median {alone:.2f} s)", flush=True)
         from hilbench.perf.startup import RUNS, help_s
-        from hilbench.run_pool import idle_cores
+        from hilbench.run_pool import idle_cores, spread
 
         print(f"start-up, in each command below (hilbench --help, best of {RUNS}): "
               f"{min(help_s()):.3f} s (`hilbench perf startup` for where it goes)", flush=True)
         for suite, longest in (("maze", 270), ("safety", 140)):
-            jobs = idle_cores()  # what the command's default will choose, as it starts
-            wall, sim = whole_command(suite, Path(tmp) / f"{suite}-command")
-            wall1, _ = whole_command(suite, Path(tmp) / f"{suite}-command-1", "--jobs", "1")
+            idle = idle_cores()  # what the command's default sees, as it starts
+            wall, sim, runs = whole_command(suite, Path(tmp) / f"{suite}-command")
+            jobs = spread(runs, idle)
+            wall1, _, _ = whole_command(suite, Path(tmp) / f"{suite}-command-1", "--jobs", "1")
             print(f"hilbench run {suite} --clock lockstep, end to end ({jobs} run(s) at "
-                  f"once, one per idle core): {wall:.2f} s wall for {longest} s of scenarios = "
-                  f"{longest / wall:.1f}x real time (target >= 100x); {sim:.0f} s simulated "
-                  f"(runs end when decided) = {sim / wall:.1f}x; with --jobs 1 {wall1:.2f} s "
-                  f"= {longest / wall1:.1f}x ({wall1 / wall:.2f}x slower)", flush=True)
+                  f"once on {idle} idle core(s)): {wall:.2f} s wall for {longest} s of "
+                  f"scenarios = {longest / wall:.1f}x real time (target >= 100x); {sim:.0f} s "
+                  f"simulated (runs end when decided) = {sim / wall:.1f}x; with --jobs 1 "
+                  f"{wall1:.2f} s = {longest / wall1:.1f}x ({wall1 / wall:.2f}x slower)",
+                  flush=True)
+            if jobs != idle:
+                per_core, _, _ = whole_command(suite, Path(tmp) / f"{suite}-command-per-core",
+                                            "--jobs", str(idle))
+                print(f"{'':<19}one run per idle core (--jobs {idle}) instead: "
+                      f"{per_core:.2f} s = {per_core / wall:.2f}x the default's wall time",
+                      flush=True)
             if suite == "maze":
                 side, alone, workers = report_time(Path(tmp) / f"{suite}-command")
                 print(f"{'':<19}its report.html: {side:.2f} s to write with {workers} worker "
