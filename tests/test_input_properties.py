@@ -297,7 +297,7 @@ def no_runs(monkeypatch):
     monkeypatch.setattr(runner, "run_scenario", would_run)
     monkeypatch.setattr(engine, "run_campaign", would_run)
     # Lockstep runs would otherwise go to worker processes, which may not see the patch.
-    monkeypatch.setattr(run_pool, "idle_cores", lambda: 1)
+    monkeypatch.setattr(run_pool, "idle_cores", lambda **_: 1)
 
 
 @PROPERTY

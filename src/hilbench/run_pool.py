@@ -23,7 +23,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 from hilbench.errors import BadInput
 
@@ -64,37 +64,58 @@ def why_one_at_a_time(clock: str, controller: str | None, live: bool, remote_nod
 IDLE_SAMPLE_S = 0.1
 
 
-def _cpu_times() -> tuple[int, int] | None:
-    """(idle, total) jiffies of all CPUs from /proc/stat, or None where there is none."""
+class CpuSample(NamedTuple):
+    """One look at the machine: idle and total jiffies of all CPUs (/proc/stat), this
+    process's own CPU seconds, and when."""
+
+    idle: int
+    total: int
+    own_s: float
+    at: float
+
+
+def cpu_sample() -> CpuSample | None:
+    """The machine now, or None where there is no /proc/stat. A command takes one as it
+    starts, so that `idle_cores` looks at the machine while the command starts up."""
     try:
         with open("/proc/stat") as f:
             fields = [int(v) for v in f.readline().split()[1:]]
     except (OSError, ValueError):
         return None
-    return fields[3] + (fields[4] if len(fields) > 4 else 0), sum(fields)
+    times = os.times()
+    return CpuSample(fields[3] + (fields[4] if len(fields) > 4 else 0), sum(fields),
+                     times.user + times.system, time.monotonic())
 
 
-def idle_cores(sample_s: float = IDLE_SAMPLE_S) -> int:
-    """Cores nobody is using now (at least 1), seen over `sample_s`.
+def idle_cores(sample_s: float = IDLE_SAMPLE_S, since: CpuSample | None = None) -> int:
+    """Cores nobody else is using now (at least 1), seen over at least `sample_s`: from
+    `since` (a `cpu_sample()` the command took as it started), or from now.
 
     Side by side, lockstep runs hand work to each other's processes thousands of times a
     second; a core that someone else keeps busy turns each hand-over into a wait for a time
     slice. On this 2-core VM with an emulated guest holding one core, two maze trials side
     by side took 11.4 s each against 4.0 s one at a time; on the idle machine, 5.0 s each.
     The load average would say the same a minute late (a suite's previous command still
-    counts in it); a tenth of a second of /proc/stat says it now."""
-    before = _cpu_times()
+    counts in it); a tenth of a second of /proc/stat says it now. This process's own CPU
+    (its start-up, while it looked from `since`) is not someone else's load."""
+    before = since or cpu_sample()
     if before is None:
         try:
             return max(1, cores() - int(os.getloadavg()[0] + 0.5))
         except OSError:
             return cores()
-    time.sleep(sample_s)
-    after = _cpu_times()
-    idle, total = after[0] - before[0], after[1] - before[1]  # type: ignore[index]
+    time.sleep(max(0.0, sample_s - (time.monotonic() - before.at)))
+    after = cpu_sample()
+    idle, total = after.idle - before.idle, after.total - before.total  # type: ignore[union-attr]
     if total <= 0:
         return cores()
-    return max(1, min(cores(), int(cores() * idle / total + 0.5)))
+    own = (after.own_s - before.own_s) * _TICKS_PER_S  # type: ignore[union-attr]
+    free = idle + min(max(0.0, own), total - idle)
+    return max(1, min(cores(), int(cores() * free / total + 0.5)))
+
+
+#: /proc/stat's unit (USER_HZ).
+_TICKS_PER_S = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 
 
 def spread(runs: int, idle: int) -> int:
@@ -114,10 +135,11 @@ def spread(runs: int, idle: int) -> int:
     return idle
 
 
-def choose_jobs(requested: int | None, scenarios: int, why_not: str | None) -> int:
+def choose_jobs(requested: int | None, scenarios: int, why_not: str | None,
+                since: CpuSample | None = None) -> int:
     """How many runs go at once: `requested` (--jobs), or by default `spread` over the idle
-    cores when the runs may share the machine. A --jobs above 1 that cannot be honoured is
-    bad input."""
+    cores (seen from `since`, as in `idle_cores`) when the runs may share the machine. A
+    --jobs above 1 that cannot be honoured is bad input."""
     if requested is not None:
         if requested < 1:
             raise BadInput(f"--jobs {requested}: give 1 or more")
@@ -127,7 +149,7 @@ def choose_jobs(requested: int | None, scenarios: int, why_not: str | None) -> i
         return min(requested, max(1, scenarios))
     if why_not is not None or scenarios <= 1:
         return 1  # one run needs no look at the machine (idle_cores takes 0.1 s)
-    return spread(scenarios, idle_cores())
+    return spread(scenarios, idle_cores(since=since))
 
 
 def _worker_init() -> None:

@@ -108,6 +108,36 @@ def test_idle_cores_sees_cores_that_others_keep_busy() -> None:
             hog.wait()
 
 
+def test_idle_cores_does_not_count_the_commands_own_start_up() -> None:
+    # A command looks at the machine from its start, while it imports and reads its
+    # scenarios: that work keeps a core busy, and it is the command's own, not a load.
+    from hilbench.run_pool import cores, cpu_sample, idle_cores
+
+    def spin(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            pass
+
+    seen = []
+    for _ in range(3):  # another process may load the machine for a moment: try again
+        since = cpu_sample()
+        spin(0.4)
+        seen.append(idle_cores(since=since))
+        if seen[-1] == cores():
+            break
+    assert cores() in seen, seen
+    hogs = [subprocess.Popen(["sh", "-c", "while :; do :; done"]) for _ in range(cores())]
+    try:
+        time.sleep(0.3)
+        since = cpu_sample()
+        spin(0.4)
+        assert idle_cores(since=since) == 1  # the others' load still counts
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+
+
 @pytest.mark.parametrize(("runs", "idle", "jobs"), [
     (1, 2, 1), (2, 2, 2), (3, 2, 3), (4, 2, 2), (5, 2, 3), (6, 2, 2), (7, 2, 4),
     (13, 2, 2),  # no count up to 2x the cores fills every round: one per core

@@ -135,6 +135,9 @@ def _check_options(args: argparse.Namespace) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from hilbench.run_pool import choose_jobs, cpu_sample, why_one_at_a_time
+
+    started = cpu_sample()  # the look at idle cores overlaps the start-up below
     from rich.console import Console
 
     from hilbench.interrupt import Interrupted
@@ -160,11 +163,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         except DutCommandError as exc:
             raise BadInput(str(exc)) from None
 
-    from hilbench.run_pool import choose_jobs, why_one_at_a_time
-
     args.jobs = choose_jobs(args.jobs, len(scenarios), why_one_at_a_time(
         args.clock, controller, bool(args.live), bool(args.remote_node), args.can is not None,
-        bool(args.zenoh_listen or args.zenoh_connect), args.ultrasonic.startswith("serial:")))
+        bool(args.zenoh_listen or args.zenoh_connect), args.ultrasonic.startswith("serial:")),
+        since=started)
     options.check_out_dir(args.out)
     if args.junit is not None:
         options.check_output_file(args.junit, "--junit")
