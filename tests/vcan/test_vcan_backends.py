@@ -27,11 +27,24 @@ def setup(request: pytest.FixtureRequest) -> Iterator[CanSetup]:
         yield opened
 
 
+@pytest.fixture(params=[pytest.param("kernel", marks=pytest.mark.kernel_can), "userspace",
+                        "in-process"])
+def bench_setup(request: pytest.FixtureRequest) -> Iterator[CanSetup]:
+    """As `setup`, and the hub in this process too (a lockstep runner's): for the cases
+    where only this process's buses talk (nobody else would turn that hub)."""
+    kind = "userspace" if request.param == "in-process" else request.param
+    with open_can(kind, ("vcan0", "vcan1"),
+                  in_process_hub=request.param == "in-process") as opened:
+        assert opened.kind == kind
+        yield opened
+
+
 def _names(setup: CanSetup) -> tuple[str, str]:
     return setup.names[0], setup.names[1]
 
 
-def test_back_to_back_classic(setup: CanSetup) -> None:
+def test_back_to_back_classic(bench_setup: CanSetup) -> None:
+    setup = bench_setup
     a_name, _ = _names(setup)
     with setup.bus(a_name) as a, setup.bus(a_name) as b:
         a.send(can.Message(arbitration_id=0x101, data=bytes(range(8)), is_extended_id=False))
@@ -43,7 +56,8 @@ def test_back_to_back_classic(setup: CanSetup) -> None:
         assert a.recv(0.1) is None  # no own messages unless asked
 
 
-def test_own_messages(setup: CanSetup) -> None:
+def test_own_messages(bench_setup: CanSetup) -> None:
+    setup = bench_setup
     a_name, _ = _names(setup)
     with setup.bus(a_name, receive_own_messages=True) as a:
         a.send(can.Message(arbitration_id=0x222, data=b"me", is_extended_id=False))
@@ -51,7 +65,8 @@ def test_own_messages(setup: CanSetup) -> None:
         assert own is not None and own.arbitration_id == 0x222 and not own.is_rx
 
 
-def test_filters(setup: CanSetup) -> None:
+def test_filters(bench_setup: CanSetup) -> None:
+    setup = bench_setup
     a_name, _ = _names(setup)
     with setup.bus(a_name) as tx, setup.bus(
         a_name, can_filters=[{"can_id": 0x300, "can_mask": 0x7F0, "extended": False}]
@@ -63,7 +78,8 @@ def test_filters(setup: CanSetup) -> None:
         assert rx.recv(0.1) is None
 
 
-def test_fd(setup: CanSetup) -> None:
+def test_fd(bench_setup: CanSetup) -> None:
+    setup = bench_setup
     a_name, _ = _names(setup)
     with setup.bus(a_name, fd=True) as tx, setup.bus(a_name, fd=True) as rx:
         tx.send(can.Message(arbitration_id=0x7AB, data=bytes(range(64)), is_fd=True,
@@ -73,7 +89,8 @@ def test_fd(setup: CanSetup) -> None:
         assert bytes(got.data) == bytes(range(64))
 
 
-def test_interfaces_are_separate(setup: CanSetup) -> None:
+def test_interfaces_are_separate(bench_setup: CanSetup) -> None:
+    setup = bench_setup
     a_name, b_name = _names(setup)
     with setup.bus(a_name) as a, setup.bus(b_name) as b:
         a.send(can.Message(arbitration_id=0x1, is_extended_id=False))
@@ -114,7 +131,8 @@ def test_cangen_to_the_bench_in_order(setup: CanSetup) -> None:
     assert [m.data[0] for m in got if m is not None] == list(range(50))
 
 
-def test_python_can_send_periodic(setup: CanSetup) -> None:
+def test_python_can_send_periodic(bench_setup: CanSetup) -> None:
+    setup = bench_setup
     # On the kernel python-can opens a CAN_BCM socket for this when it is called: it must
     # open in the run's world too.
     with setup.bus("vcan0") as tx, setup.bus("vcan0") as rx:

@@ -63,13 +63,39 @@ def test_no_hub_process_and_replies_come_while_waiting(local: VcanNamespace) -> 
     with local.bus("vcan0") as tx, local.bus("vcan0") as rx:
         rx.set_filters([{"can_id": 0x50, "can_mask": 0x7FF, "extended": False}])
         assert {i.name for i in local.interfaces()} == {"vcan0", "vcan1", "vcan2"}
+        # This process's own sends are routed by a call, before send() returns.
+        assert tx.routes_in_process
         tx.send(can.Message(arbitration_id=0x51, is_extended_id=False))
         tx.send(can.Message(arbitration_id=0x50, is_extended_id=False))
-        assert rx.recv(0.05) is None  # not routed: nobody turned the hub
-        local.local_hub.pump()
-        got = rx.recv(1.0)
+        got = rx.recv(0.05)
         assert got is not None and got.arbitration_id == 0x50
         assert rx.recv(0.05) is None
+        # Another process's frame waits in its socket until this process turns the hub.
+        child = subprocess.Popen([sys.executable, "-c", CHILD_SENDER, str(local.directory)],
+                                 stdout=subprocess.PIPE, text=True)
+        try:
+            deadline = time.monotonic() + 30
+            while not select.select([child.stdout], [], [], 0.01)[0]:
+                assert time.monotonic() < deadline, "the child never bound"
+                local.local_hub.pump()  # its bind waits for the hub's reply
+            assert child.stdout.readline().strip() == "sent"
+            time.sleep(0.05)
+            assert rx.recv(0.05) is None  # not routed: nobody turned the hub
+            local.local_hub.pump()
+            got = rx.recv(1.0)
+            assert got is not None and got.arbitration_id == 0x50 and got.data == b"\x01"
+        finally:
+            child.kill()
+            child.wait()
+
+
+CHILD_SENDER = """
+import sys, time, can
+bus = can.Bus(interface="hilvcan", channel="vcan0", namespace=sys.argv[1])
+bus.send(can.Message(arbitration_id=0x50, is_extended_id=False, data=b"\\x01"))
+print("sent", flush=True)
+time.sleep(60)  # the socket stays open until the test kills this process
+"""
 
 
 CHILD_READER = """

@@ -175,13 +175,18 @@ class LockstepClock(Clock):
         """Count the frames sent on this bench bus, so a settle with nothing new is free;
         and let the DUT take each frame before the next one goes out (`before_input`)."""
         send = can_bus.send
-
-        def counted(msg: Any, timeout: float | None = None) -> None:
-            self.before_input()
-            self.sent += 1
-            send(msg, timeout)
-            if self._pump is not None:
-                self._pump()  # route it now: the DUT wakes to it while the step goes on
+        if getattr(can_bus, "routes_in_process", False):
+            def counted(msg: Any, timeout: float | None = None) -> None:
+                self.before_input()
+                self.sent += 1
+                send(msg, timeout)  # routed as it returns: the DUT wakes to it now
+        else:
+            def counted(msg: Any, timeout: float | None = None) -> None:
+                self.before_input()
+                self.sent += 1
+                send(msg, timeout)
+                if self._pump is not None:
+                    self._pump()  # route it now: the DUT wakes to it while the step goes on
 
         can_bus.send = counted
 

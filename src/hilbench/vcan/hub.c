@@ -1057,14 +1057,20 @@ int main(int argc, char **argv)
  * spins a core to answer within microseconds, and a settle asks no other process.
  * One per process (the hub's state is this file's).
  */
+#include <pthread.h>
+
 #define HV_EXPORT __attribute__((visibility("default")))
 
 /* The last pump found nothing left to read (every SIOCINQ is 0). */
 static bool pumped_idle;
 
+/* ctypes lets go of the GIL during a call, so two threads of the runner (a bind waiting
+ * for its reply, a send) may be in here at once: one at a time through the hub's state. */
+static pthread_mutex_t hub_lock = PTHREAD_MUTEX_INITIALIZER;
+
 /* Open a hub in `dir` (made if missing) with `bitrate`. 0, or an errno value with `err`
  * saying what failed. */
-HV_EXPORT int hv_inproc_open(const char *dir, uint32_t bitrate, char *err, size_t errlen)
+static int open_locked(const char *dir, uint32_t bitrate, char *err, size_t errlen)
 {
     if (epfd >= 0) {
         snprintf(err, errlen, "a hub already runs in this process");
@@ -1099,6 +1105,14 @@ HV_EXPORT int hv_inproc_open(const char *dir, uint32_t bitrate, char *err, size_
     return 0;
 }
 
+HV_EXPORT int hv_inproc_open(const char *dir, uint32_t bitrate, char *err, size_t errlen)
+{
+    pthread_mutex_lock(&hub_lock);
+    int e = open_locked(dir, bitrate, err, errlen);
+    pthread_mutex_unlock(&hub_lock);
+    return e;
+}
+
 /* Readable when the hub has something to do (an epoll descriptor): wait on it, then pump. */
 HV_EXPORT int hv_inproc_fd(void)
 {
@@ -1107,7 +1121,7 @@ HV_EXPORT int hv_inproc_fd(void)
 
 /* Route everything readable now, pass after pass, until nothing is left (or
  * HV_SETTLE_PASSES passes: a client that never stops sending). Returns the events taken. */
-HV_EXPORT int hv_inproc_pump(void)
+static int pump_locked(void)
 {
     struct epoll_event events[64];
     int taken = 0;
@@ -1131,19 +1145,51 @@ HV_EXPORT int hv_inproc_pump(void)
     return taken;
 }
 
+HV_EXPORT int hv_inproc_pump(void)
+{
+    pthread_mutex_lock(&hub_lock);
+    int taken = pump_locked();
+    pthread_mutex_unlock(&hub_lock);
+    return taken;
+}
+
+/* Route one datagram `buf` (a frame, or a send-to header and a frame) as if the CAN_RAW
+ * client bound with `token` had just sent it and the hub had read it: the bench's own
+ * sends skip their socket (a send, an epoll_wait and a recv fewer a frame). 0, or -ENOTCONN
+ * when no live client has that token. */
+HV_EXPORT int32_t hv_inproc_send(uint64_t token, const void *buf, size_t len)
+{
+    int32_t err = -ENOTCONN;
+    pthread_mutex_lock(&hub_lock);
+    for (size_t i = 0; i < n_can; i++) {
+        struct client *c = can_clients[i];
+        if (c->token == token && !c->dead && c->kind == CLIENT_CAN) {
+            handle_frame(c, buf, len);
+            if (reap_needed) /* a receiver that failed while routing */
+                reap_dead();
+            err = 0;
+            break;
+        }
+    }
+    pthread_mutex_unlock(&hub_lock);
+    return err;
+}
+
 /* As HV_OP_QUIET_SETTLED for this process: pump, then the connections with a frame in
  * flight, not counting frames queued to this process's own sockets (it drains them). */
 HV_EXPORT int32_t hv_inproc_settled_busy(void)
 {
-    int taken = hv_inproc_pump();
-    if (taken < 0)
-        return taken;
-    return busy_connections(NULL, getpid(), pumped_idle);
+    pthread_mutex_lock(&hub_lock);
+    int32_t busy = pump_locked();
+    if (busy >= 0)
+        busy = busy_connections(NULL, getpid(), pumped_idle);
+    pthread_mutex_unlock(&hub_lock);
+    return busy;
 }
 
 /* Close every connection and the listener, remove the socket, release the lock; the
  * process may open a hub again afterwards. */
-HV_EXPORT void hv_inproc_close(void)
+static void close_locked(void)
 {
     if (epfd < 0)
         return;
@@ -1166,5 +1212,12 @@ HV_EXPORT void hv_inproc_close(void)
     close(epfd);
     release_lock();
     listen_fd = epfd = -1;
+}
+
+HV_EXPORT void hv_inproc_close(void)
+{
+    pthread_mutex_lock(&hub_lock);
+    close_locked();
+    pthread_mutex_unlock(&hub_lock);
 }
 #endif /* HV_INPROC */

@@ -43,6 +43,8 @@ def _library() -> ctypes.CDLL:
     for name in ("hv_inproc_fd", "hv_inproc_pump", "hv_inproc_settled_busy"):
         getattr(lib, name).argtypes = []
         getattr(lib, name).restype = ctypes.c_int32
+    lib.hv_inproc_send.argtypes = [ctypes.c_uint64, ctypes.c_char_p, ctypes.c_size_t]
+    lib.hv_inproc_send.restype = ctypes.c_int32
     lib.hv_inproc_close.restype = None
     return lib
 
@@ -63,12 +65,20 @@ class InProcessHub:
         self._fd = lib.hv_inproc_fd()
         self.pump = lib.hv_inproc_pump  # bound once: the hot path calls it per frame
         self._settled_busy = lib.hv_inproc_settled_busy
+        self._send = lib.hv_inproc_send
         self._open = True
         protocol.LOCAL_HUBS.append(self)
 
     def fileno(self) -> int:
         """Readable when the hub has work (an epoll descriptor): wait on it, then pump."""
         return self._fd
+
+    def send_as(self, token: int, datagram: bytes) -> None:
+        """Route `datagram` as the bus bound with `token` sending it on its socket would,
+        without the socket: the hub reads nothing, and the frame is routed now."""
+        err = self._send(token, datagram, len(datagram))
+        if err:
+            raise protocol.HubError(-err, f"in-process hub: {os.strerror(-err)}")
 
     def settled_busy(self) -> int:
         """Connections with a frame in flight once everything readable has been routed, not

@@ -57,6 +57,14 @@ def frame_bytes(msg: can.Message) -> bytes:
     return _CLASSIC_HEAD.pack(can_id, len(data), flags, msg.dlc) + data.ljust(8, b"\0")
 
 
+def _local_hub(directory: Path) -> Any:
+    """The hub of `directory` if this process runs it (an InProcessHub), else None."""
+    for hub in protocol.LOCAL_HUBS:
+        if hub.directory == directory or os.path.samefile(hub.directory, directory):
+            return hub
+    return None
+
+
 class HilVcanBus(can.BusABC):
     """A CAN bus on a hilvcan namespace (see the module docstring)."""
 
@@ -86,7 +94,15 @@ class HilVcanBus(can.BusABC):
         self._sock: socket.socket | None = None
         self._can_protocol = can.CanProtocol.CAN_FD if fd else can.CanProtocol.CAN_20
         self._sock = self._open()
+        #: The hub when this process runs it (inproc.py): sends are routed by a call then.
+        self._local_hub = _local_hub(self._directory)
         super().__init__(channel=self.channel, can_filters=can_filters, **kwargs)
+
+    @property
+    def routes_in_process(self) -> bool:
+        """Whether a send is routed before it returns (the hub runs in this process), so
+        nothing is left for the hub to read."""
+        return self._local_hub is not None
 
     # -- connection --
 
@@ -310,6 +326,13 @@ class HilVcanBus(can.BusABC):
         if target != self.channel:
             ifindex = self._ifindex_of(str(target))
             frame = protocol.SENDTO_HDR.pack(ifindex, protocol.MAGIC) + frame
+        if self._local_hub is not None:
+            try:
+                self._local_hub.send_as(self._token, frame)
+            except OSError as exc:
+                raise can.CanOperationError(f"hilvcan: send failed: {exc.strerror}",
+                                            exc.errno) from exc
+            return
         try:
             sock.send(frame, socket.MSG_DONTWAIT)  # room in the queue: no select() needed
             return
