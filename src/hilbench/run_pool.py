@@ -23,7 +23,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from hilbench.errors import BadInput
 
@@ -106,12 +106,18 @@ def idle_cores(sample_s: float = IDLE_SAMPLE_S, since: CpuSample | None = None) 
             return cores()
     time.sleep(max(0.0, sample_s - (time.monotonic() - before.at)))
     after = cpu_sample()
-    idle, total = after.idle - before.idle, after.total - before.total  # type: ignore[union-attr]
+    return free_cores(before, after, cores()) if after is not None else cores()
+
+
+def free_cores(before: CpuSample, after: CpuSample, of: int) -> int:
+    """Of `of` cores, how many nobody but this process used between the two samples (at
+    least 1): the idle share, with this process's own CPU counted as idle."""
+    idle, total = after.idle - before.idle, after.total - before.total
     if total <= 0:
-        return cores()
-    own = (after.own_s - before.own_s) * _TICKS_PER_S  # type: ignore[union-attr]
+        return of
+    own = (after.own_s - before.own_s) * _TICKS_PER_S
     free = idle + min(max(0.0, own), total - idle)
-    return max(1, min(cores(), int(cores() * free / total + 0.5)))
+    return max(1, min(of, int(of * free / total + 0.5)))
 
 
 #: /proc/stat's unit (USER_HZ).
@@ -193,6 +199,8 @@ class RunPool:
             max_workers=jobs, mp_context=multiprocessing.get_context(method),
             initializer=_worker_init)
         self._futures: list[concurrent.futures.Future[RunResult]] = []
+        #: Every run has been handed to a worker (submit_after_runs may go).
+        self.all_started = False
 
     def submit_all(self, work: Sequence[tuple[Scenario, RunOptions]]
                    ) -> Iterator[Callable[[], RunResult]]:
@@ -205,6 +213,7 @@ class RunPool:
         def fill() -> None:
             while len(futures) < len(work) and sum(not f.done() for f in futures) < self.jobs:
                 futures.append(self._pool.submit(_run_in_worker, *work[len(futures)]))
+            self.all_started = len(futures) == len(work)
 
         def waiter(i: int) -> Callable[[], RunResult]:
             def wait() -> RunResult:
@@ -218,6 +227,14 @@ class RunPool:
 
         for i in range(len(work)):
             yield waiter(i)
+
+    def submit_after_runs(self, fn: Callable[..., Any], *args: Any
+                          ) -> concurrent.futures.Future[Any] | None:
+        """Run `fn(*args)` in a worker that a run has left free, once every run has been
+        handed out (no run waits for it); None before then."""
+        if not self.all_started:
+            return None
+        return self._pool.submit(fn, *args)
 
     def stop(self) -> None:
         """Stop the running runs cleanly (SIGTERM each worker: its run ends as a stopped

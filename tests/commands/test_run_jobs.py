@@ -33,9 +33,11 @@ def _runs(out: Path) -> dict[str, dict]:
 @pytest.mark.slow
 def test_lockstep_runs_side_by_side_record_what_they_record_alone(bench_built,
                                                                  tmp_path) -> None:
-    folder = _scenarios(tmp_path / "s", {"a_one": 12.0, "b_two": 12.0, "c_three": 4.0})
+    # The last run is the longest: the first two end, and their workers are free, while it
+    # goes on.
+    folder = _scenarios(tmp_path / "s", {"a_one": 6.0, "b_two": 6.0, "c_three": 40.0})
     for jobs in ("1", "2"):
-        done = hilbench("run", str(folder), "--clock", "lockstep", "--jobs", jobs,
+        done = hilbench("run", str(folder), "--clock", "lockstep", "--jobs", jobs, "--mcap",
                         "--out", str(tmp_path / f"jobs{jobs}"), timeout=600)
         assert done.returncode == 0, done.stderr
     alone, together = tmp_path / "jobs1", tmp_path / "jobs2"
@@ -50,6 +52,14 @@ def test_lockstep_runs_side_by_side_record_what_they_record_alone(bench_built,
     # They did run at once: the second DUT started before the first one's run ended.
     first, second = (together / "runs" / f"{n}-seed1" for n in ("a_one", "b_two"))
     assert (second / "dut.cmd").stat().st_mtime < (first / "dut.exit").stat().st_mtime
+    # The workers the first two runs left free exported their MCAP (and drew their report
+    # sections) while the last run went on; the page is the one drawn afresh from the folder.
+    last = together / "runs" / "c_three-seed1"
+    assert (first / "bus.mcap").stat().st_mtime < (last / "dut.exit").stat().st_mtime
+    page = (together / "report.html").read_bytes()
+    from hilbench.reports.outdir import finish_out_dir
+
+    assert finish_out_dir(together, mcap=True).read_bytes() == page
 
 
 @pytest.mark.parametrize(("extra", "why"), [
@@ -111,27 +121,26 @@ def test_idle_cores_sees_cores_that_others_keep_busy() -> None:
 def test_idle_cores_does_not_count_the_commands_own_start_up() -> None:
     # A command looks at the machine from its start, while it imports and reads its
     # scenarios: that work keeps a core busy, and it is the command's own, not a load.
-    from hilbench.run_pool import cores, cpu_sample, idle_cores
+    from hilbench.run_pool import CpuSample, cores, cpu_sample, free_cores, idle_cores
 
-    def spin(seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            pass
-
-    seen = []
-    for _ in range(3):  # another process may load the machine for a moment: try again
-        since = cpu_sample()
-        spin(0.4)
-        seen.append(idle_cores(since=since))
-        if seen[-1] == cores():
-            break
-    assert cores() in seen, seen
+    start = CpuSample(idle=1000, total=2000, own_s=0.0, at=0.0)
+    # 2 cores for 0.5 s (100 jiffies): the command kept one busy, the other idled.
+    assert free_cores(start, CpuSample(1050, 2100, 0.5, 0.5), 2) == 2
+    # Both busy, one of them by the command: one is someone else's.
+    assert free_cores(start, CpuSample(1000, 2100, 0.5, 0.5), 2) == 1
+    # Both busy by others while the command waited.
+    assert free_cores(start, CpuSample(1000, 2100, 0.0, 0.5), 2) == 1
+    # A process's own CPU above the busy time (clock ticks) counts no more than that.
+    assert free_cores(start, CpuSample(1000, 2100, 9.0, 0.5), 4) == 4
+    # On the machine: the others' load still counts while the command is busy itself.
     hogs = [subprocess.Popen(["sh", "-c", "while :; do :; done"]) for _ in range(cores())]
     try:
         time.sleep(0.3)
         since = cpu_sample()
-        spin(0.4)
-        assert idle_cores(since=since) == 1  # the others' load still counts
+        end = time.monotonic() + 0.4
+        while time.monotonic() < end:
+            pass
+        assert idle_cores(since=since) == 1
     finally:
         for hog in hogs:
             hog.kill()

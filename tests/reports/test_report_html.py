@@ -126,6 +126,35 @@ def test_a_report_built_by_worker_processes_is_the_serial_one_byte_for_byte(
     assert len(pids) == len(records(out)) == 2 and str(os.getpid()) not in pids
 
 
+def test_sections_drawn_where_the_runs_ran_make_the_same_page(
+        runs_out: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from hilbench.reports.outdir import finish_run
+    from hilbench.reports.run_data import load_results
+
+    out = tmp_path / "out"
+    shutil.copytree(runs_out, out)
+    serial = write_report(out, jobs=1).read_bytes()
+    built = dict(finish_run(r, out) for r in load_results(out))
+    assert len(built) == len(records(out)) == 2
+    drawn_here = []
+    build = html_module._build_run
+
+    def noting(record: dict, out_dir: Path) -> tuple:
+        drawn_here.append(record["scenario"])
+        return build(record, out_dir)
+
+    monkeypatch.setattr(html_module, "_build_run", noting)
+    assert write_report(out, jobs=1, built=built).read_bytes() == serial
+    assert drawn_here == []
+    # A record that is not the one a section was drawn from is drawn afresh.
+    first = load_results(out)[0]
+    stale = {k: v for k, v in built.items() if json.loads(k)["scenario"] != first["scenario"]}
+    stale[html_module.record_key({**first, "passed": not first["passed"]})] = built[
+        html_module.record_key(first)]
+    assert write_report(out, jobs=1, built=stale).read_bytes() == serial
+    assert drawn_here == [first["scenario"]]
+
+
 def test_a_process_with_other_threads_builds_the_report_itself(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     out = _two_runs_without_recordings(tmp_path)

@@ -177,10 +177,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     # The build's identity as it was when the runs started (`hilbench compare`, `history`).
     dut_digest = binary_sha256(controller)
     records: list[dict[str, Any]] = []
+    built: dict[str, Any] = {}  # report sections already drawn (write_report's `built`)
     live = options.open_live(args.live, args.zenoh_listen)
     try:
         _run_all(args, scenarios, controller, extra_faults, limits, console, records,
-                 dut_digest, live)
+                 dut_digest, live, built)
     except Interrupted as exc:
         # The stopped run's DUT and hub were ended on the way out; what finished is kept.
         stopped = {"signal": exc.name, "scenario": exc.detail,
@@ -198,7 +199,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         write_junit(args.junit, records)
     from hilbench.reports.outdir import finish_out_dir  # report.html (+ MCAP with --mcap)
 
-    finish_out_dir(args.out, mcap=args.mcap)
+    finish_out_dir(args.out, mcap=args.mcap, built=built)
     failed = sum(1 for r in records if not r["passed"])
     console.print(f"{len(records) - failed} passed, {failed} failed; results in "
                   f"{args.out / 'results.json'}")
@@ -233,7 +234,10 @@ class BenchSetupError(BadInput):
 
 def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
              extra_faults: list, limits: Any, console: Console,
-             records: list[dict[str, Any]], dut_digest: Any, live: Any) -> None:
+             records: list[dict[str, Any]], dut_digest: Any, live: Any,
+             built: dict[str, Any]) -> None:
+    """Run the scenarios, one at a time or in worker processes, keeping each record; the
+    workers the runs leave free draw the runs' report sections into `built`."""
     from hilbench.interrupt import Interrupted
     from hilbench.run_pool import RunPool
     from hilbench.runner import RunOptions, run_scenario
@@ -247,13 +251,22 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
                       live=live, pace=args.pace, tls_dir=args.tls, limits=limits)
     n = len(scenarios)
     if args.jobs > 1:
+        from hilbench.reports.outdir import finish_run
+
         pool = RunPool(args.jobs)
+        # Each run's recordings exported and its report section drawn by a worker the runs
+        # leave free (records[:len(drawing)]), rather than all of them after the last run.
+        drawing: list[Any] = []
         try:
             waits = pool.submit_all([(s, opts) for s in scenarios])
             for i, (scenario, wait) in enumerate(zip(scenarios, waits, strict=True), 1):
                 with console.status(f"[{i}/{n}] {scenario.name} ({args.jobs} at a time)"):
                     result = _attempt(args, scenario, records, wait)
                 _record(args, result, records, dut_digest, [], console, scenario)
+                while len(drawing) < len(records) and (future := pool.submit_after_runs(
+                        finish_run, records[len(drawing)], args.out, args.mcap)) is not None:
+                    drawing.append(future)
+            built.update(_drawn(drawing))
         except Interrupted as exc:
             pool.stop()
             raise Interrupted(exc.signum, exc.detail) from None
@@ -278,6 +291,21 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
                           f"real time (max {discarded[-1]['max_ms']:.0f} ms late); repeating "
                           f"({len(discarded)}/{repeats})")
         _record(args, result, records, dut_digest, discarded, console, scenario)
+
+
+def _drawn(futures: list[Any]) -> dict[str, Any]:
+    """The report sections the workers drew (by record key); one that failed is left for
+    write_report to draw, which says what went wrong if it fails again."""
+    out = {}
+    for future in futures:
+        if future is None:
+            continue
+        try:
+            key, section = future.result()
+        except Exception:  # any failure there: the report draws that run itself
+            continue
+        out[key] = section
+    return out
 
 
 class _RunProgress:

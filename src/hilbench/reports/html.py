@@ -16,12 +16,13 @@ import concurrent.futures
 import contextlib
 import gc
 import itertools
+import json
 import math
 import multiprocessing
 import signal
 import sys
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from html import escape
 from pathlib import Path
@@ -65,17 +66,24 @@ svg .goal{fill:none;stroke:#2e9d3a;stroke-dasharray:4 3}
 """
 
 
-def write_report(out_dir: Path, jobs: int | None = None) -> Path:
+def write_report(out_dir: Path, jobs: int | None = None,
+                 built: Mapping[str, tuple[RunView, str]] | None = None) -> Path:
     """Read out_dir/results.json and the run recordings; write out_dir/report.html.
 
     The runs' recordings are read and their sections drawn by `jobs` worker processes, one
     run at a time each (default: one per core, never more than the runs; 1, or a single
-    run: all in this process). The page is the same, byte for byte, however many there are.
+    run: all in this process). `built`: sections `build_run_section` already made, by
+    `record_key`; a run whose record is not among them is drawn here. The page is the
+    same, byte for byte, however and wherever its sections were drawn.
     """
     out_dir = Path(out_dir)
     records = load_results(out_dir)
     with _no_cyclic_gc():
-        runs = _build_runs(records, out_dir, jobs)
+        ready = {i: built[key] for i, r in enumerate(records)
+                 if built and (key := record_key(r)) in built}
+        rest = [r for i, r in enumerate(records) if i not in ready]
+        drawn = iter(_build_runs(rest, out_dir, jobs))
+        runs = [ready[i] if i in ready else next(drawn) for i in range(len(records))]
         html = render([view for view, _ in runs],
                       title=f"hilbench report: {out_dir.resolve().name}",
                       sections=[section for _, section in runs])
@@ -145,6 +153,20 @@ def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     gc.disable()  # as in the main process; and a worker lives for one report
+
+
+def record_key(record: dict[str, Any]) -> str:
+    """What identifies a run record as results.json holds it (its JSON, keys sorted)."""
+    return json.dumps(record, sort_keys=True)
+
+
+def build_run_section(record: dict[str, Any], out_dir: Path) -> tuple[str, tuple[RunView, str]]:
+    """(record_key, (view, section HTML)) of one run, drawn as write_report draws it, from
+    the record as results.json holds it: made where the run ran, as soon as it ended, while
+    other runs still go (`hilbench run` in worker processes)."""
+    record = json.loads(json.dumps(record))
+    with _no_cyclic_gc():
+        return record_key(record), _build_run(record, Path(out_dir))
 
 
 def _build_run_in_worker(record: dict[str, Any], out_dir: Path) -> tuple[RunView, str]:
