@@ -137,6 +137,13 @@ def whole_command(suite: str, out: Path, *extra: str) -> tuple[float, float, int
     return wall, sum(float(r["sim_s"]) for r in runs), len(runs)
 
 
+def command_tail(out: Path) -> float:
+    """Seconds from the last DUT's exit (its dut.exit written) to report.html written: what
+    a `hilbench run` still did after its last run's DUT was done."""
+    exits = [p.stat().st_mtime for p in (out / "runs").glob("*/dut.exit")]
+    return (out / "report.html").stat().st_mtime - max(exits)
+
+
 def report_time(out: Path, repeat: int = 3) -> tuple[float, float, int]:
     """Wall seconds to write out/report.html as `hilbench run` does (the runs read and drawn
     by worker processes, one per core) and with every run in this process, each the fastest
@@ -245,9 +252,12 @@ def main(args: argparse.Namespace) -> int:
                       f"{per_core:.2f} s = {per_core / wall:.2f}x the default's wall time",
                       flush=True)
             if suite == "maze":
+                tail = command_tail(Path(tmp) / f"{suite}-command")
                 side, alone, workers = report_time(Path(tmp) / f"{suite}-command")
-                print(f"{'':<19}its report.html: {side:.2f} s to write with {workers} worker "
-                      f"process(es) ({100 * side / wall:.0f}% of the command's wall time), "
+                print(f"{'':<19}after its last DUT exited the command took {tail:.2f} s more "
+                      f"(that run's end and report section, the page: the other runs' "
+                      f"sections were drawn as they ended); its report.html drawn afresh "
+                      f"(`hilbench report`): {side:.2f} s with {workers} worker process(es), "
                       f"{alone:.2f} s in one process = {alone / side:.2f}x", flush=True)
         for seeds in (6, 24):
             one, two = (scaling := campaign_scaling(Path(tmp), seeds))[1], scaling[2]
