@@ -188,6 +188,11 @@ def cmd_run(args: argparse.Namespace) -> int:
                    "finished_runs": len(records)}
         _write_or_fail(args.out / "results.json", records, stopped)
         write_junit(args.out / "junit.xml", records)
+        if len(records) == len(scenarios):  # stopped while the workers drew the report
+            raise Interrupted(exc.signum, f"every run had finished; results.json holds them "
+                                          f"all ({args.out / 'results.json'}); report.html "
+                                          f"was not written (`hilbench report {args.out}` "
+                                          "writes it)") from None
         raise Interrupted(exc.signum, f"the run of {exc.detail or 'the first scenario'} was "
                                       f"stopped; results.json holds the {len(records)} that "
                                       f"finished ({args.out / 'results.json'})") from None

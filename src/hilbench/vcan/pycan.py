@@ -11,6 +11,7 @@ and CAN_RAW_LOOPBACK, and ``fd=True`` enables CAN FD frames. ``channel="any"``
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import select
@@ -60,8 +61,9 @@ def frame_bytes(msg: can.Message) -> bytes:
 def _local_hub(directory: Path) -> Any:
     """The hub of `directory` if this process runs it (an InProcessHub), else None."""
     for hub in protocol.LOCAL_HUBS:
-        if hub.directory == directory or os.path.samefile(hub.directory, directory):
-            return hub
+        with contextlib.suppress(OSError):  # a directory gone: not this bus's hub
+            if hub.directory == directory or os.path.samefile(hub.directory, directory):
+                return hub
     return None
 
 
