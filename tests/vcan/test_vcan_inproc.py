@@ -166,3 +166,39 @@ def test_a_failed_open_releases_the_directory(tmp_path: Path) -> None:
         assert (directory / protocol.SOCK_NAME).exists()
     finally:
         hub.close()
+
+
+def test_a_kept_bus_takes_its_frames_by_a_call_in_order(local: VcanNamespace) -> None:
+    # What lockstep drains use: the hub keeps the bus's frames instead of writing them to
+    # its socket. Frames already in the socket come first; filters still apply.
+    with local.bus("vcan0") as tx, local.bus(
+            "vcan0", can_filters=[{"can_id": 0x100, "can_mask": 0x700, "extended": False}]
+    ) as rx:
+        for can_id in (0x101, 0x202, 0x103):
+            tx.send(can.Message(arbitration_id=can_id, is_extended_id=False, data=b"s"))
+        assert rx.keep_received()
+        for can_id in (0x104, 0x205):
+            tx.send(can.Message(arbitration_id=can_id, is_extended_id=False, data=b"k"))
+        assert rx.recv(0.05) is None  # nothing goes to the socket any more
+        got = rx.take_received(10)
+        assert [(m.arbitration_id, bytes(m.data)) for m in got] == [
+            (0x101, b"s"), (0x103, b"s"), (0x104, b"k")]
+        assert all(m.is_rx and m.channel == "vcan0" for m in got)
+        assert rx.take_received(10) == []
+        for can_id in range(0x110, 0x118):
+            tx.send(can.Message(arbitration_id=can_id, is_extended_id=False))
+        first, rest = rx.take_received(3), rx.take_received(10)  # the rest waits its turn
+        assert [m.arbitration_id for m in first + rest] == list(range(0x110, 0x118))
+        local.shutdown()
+        with pytest.raises(can.CanOperationError, match="gone"):
+            rx.take_received(10)
+
+
+def test_a_bus_of_another_namespace_is_not_kept(tmp_path: Path, local: VcanNamespace) -> None:
+    other = VcanNamespace(tmp_path / "other")  # a hub process: nothing to keep frames in
+    other.up("vcan0")
+    try:
+        with other.bus("vcan0") as bus:
+            assert not bus.routes_in_process and not bus.keep_received()
+    finally:
+        other.shutdown()

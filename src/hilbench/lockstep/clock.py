@@ -142,7 +142,13 @@ class LockstepClock(Clock):
         """No listener thread: the bus is drained in the stepping thread at each settle, and
         a frame's time is the virtual now (the same stamps on every run)."""
         calls = list(handlers)
-        self.add_drain(lambda: drain_on_virtual_time(bus, self, calls), bus.fileno())
+        keep = getattr(bus, "keep_received", None)
+        if keep is not None and keep():
+            # The hub in this process keeps the bus's frames: taking them is one call a
+            # settle, no poll() and no receive system call a frame.
+            self.add_drain(lambda: drain_kept(bus, self, calls))
+        else:
+            self.add_drain(lambda: drain_on_virtual_time(bus, self, calls), bus.fileno())
         self._listened.add(id(bus))
         return Listening(lambda: None)
 
@@ -495,6 +501,20 @@ def _fifo_bytes(fd: int) -> int:
 #: Frames one drain takes at most: a DUT that floods the bus without ever blocking would
 #: otherwise keep the drain (and the run) in one instant for ever.
 DRAIN_MAX = 20_000
+
+
+def drain_kept(can_bus: Any, clock: LockstepClock, handlers: Sequence[Any]) -> int:
+    """`drain_on_virtual_time` for a bus whose frames the in-process hub keeps for it."""
+    msgs = can_bus.take_received(DRAIN_MAX)
+    if not msgs:
+        return 0
+    calls = [getattr(h, "on_message_received", h) for h in handlers]
+    stamp = clock.stamp()  # handlers never move time: one instant for the whole drain
+    for msg in msgs:
+        msg.timestamp = stamp
+        for call in calls:
+            call(msg)
+    return len(msgs)
 
 
 def drain_on_virtual_time(can_bus: Any, clock: LockstepClock, handlers: Sequence[Any]) -> int:

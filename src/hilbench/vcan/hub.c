@@ -298,6 +298,9 @@ static void client_close(struct client *c)
     by_fd[c->fd] = NULL;
     free(c->filters);
     free(c->raw_filters);
+    if (c->local)
+        free(c->local->buf);
+    free(c->local);
     free(c);
 }
 
@@ -352,6 +355,43 @@ static int make_can_client(struct client *c)
 
 /* ---- routing ---- */
 
+/* Datagrams a local queue holds at most: a reader that stopped taking loses frames, as a
+ * socket whose receive buffer is full does (never reached by a lockstep run, which takes
+ * them at every settle). */
+#define HV_LOCAL_QUEUE_MAX 65536
+
+/* Append one datagram (the iovecs, concatenated) to `q`; -1 when it is full. */
+static int local_put(struct local_queue *q, const struct iovec *iov, int n)
+{
+    size_t size = 0;
+    for (int i = 0; i < n; i++)
+        size += iov[i].iov_len;
+    if (q->count >= HV_LOCAL_QUEUE_MAX)
+        return -1;
+    if (q->head && q->head == q->len)
+        q->head = q->len = 0; /* all taken: start again at the front */
+    size_t need = q->len + sizeof(uint32_t) + size;
+    if (need > q->cap) {
+        size_t cap = q->cap ? q->cap : 4096;
+        while (cap < need)
+            cap *= 2;
+        unsigned char *buf = realloc(q->buf, cap);
+        if (!buf)
+            return -1;
+        q->buf = buf;
+        q->cap = cap;
+    }
+    uint32_t len = (uint32_t)size;
+    memcpy(q->buf + q->len, &len, sizeof(len));
+    q->len += sizeof(len);
+    for (int i = 0; i < n; i++) {
+        memcpy(q->buf + q->len, iov[i].iov_base, iov[i].iov_len);
+        q->len += iov[i].iov_len;
+    }
+    q->count++;
+    return 0;
+}
+
 void route(struct iface *it, const struct canfd_frame *frame, size_t size,
            const struct client *sender)
 {
@@ -382,6 +422,13 @@ void route(struct iface *it, const struct canfd_frame *frame, size_t size,
             continue;
         tr.flags = (sender ? MSG_DONTROUTE : 0) | (r == sender ? MSG_CONFIRM : 0);
         tr.drops = r->drops;
+        if (r->local) {
+            if (local_put(r->local, iov, 2) < 0) {
+                it->drops++;
+                r->drops++;
+            }
+            continue;
+        }
         if (sendmsg(r->fd, &mh, MSG_DONTWAIT | MSG_NOSIGNAL) < 0) {
             if (errno == EAGAIN || errno == ENOBUFS) {
                 /* A slow reader loses frames, as with a full rcvbuf. */
@@ -1153,6 +1200,17 @@ HV_EXPORT int hv_inproc_pump(void)
     return taken;
 }
 
+/* The client bound with `token`, alive and a CAN_RAW one; NULL if none. */
+static struct client *can_client_by_token(uint64_t token)
+{
+    for (size_t i = 0; i < n_can; i++) {
+        struct client *c = can_clients[i];
+        if (c->token == token && !c->dead && c->kind == CLIENT_CAN)
+            return c;
+    }
+    return NULL;
+}
+
 /* Route one datagram `buf` (a frame, or a send-to header and a frame) as if the CAN_RAW
  * client bound with `token` had just sent it and the hub had read it: the bench's own
  * sends skip their socket (a send, an epoll_wait and a recv fewer a frame). 0, or -ENOTCONN
@@ -1161,18 +1219,59 @@ HV_EXPORT int32_t hv_inproc_send(uint64_t token, const void *buf, size_t len)
 {
     int32_t err = -ENOTCONN;
     pthread_mutex_lock(&hub_lock);
-    for (size_t i = 0; i < n_can; i++) {
-        struct client *c = can_clients[i];
-        if (c->token == token && !c->dead && c->kind == CLIENT_CAN) {
-            handle_frame(c, buf, len);
-            if (reap_needed) /* a receiver that failed while routing */
-                reap_dead();
-            err = 0;
-            break;
-        }
+    struct client *c = can_client_by_token(token);
+    if (c) {
+        handle_frame(c, buf, len);
+        if (reap_needed) /* a receiver that failed while routing */
+            reap_dead();
+        err = 0;
     }
     pthread_mutex_unlock(&hub_lock);
     return err;
+}
+
+/* From now on, frames routed to the client bound with `token` are kept for
+ * hv_inproc_take rather than sent to its socket (what its socket already holds stays
+ * there, older than anything kept). 0, -ENOTCONN, or -ENOMEM. */
+HV_EXPORT int32_t hv_inproc_keep(uint64_t token)
+{
+    int32_t err = 0;
+    pthread_mutex_lock(&hub_lock);
+    struct client *c = can_client_by_token(token);
+    if (!c)
+        err = -ENOTCONN;
+    else if (!c->local && !(c->local = calloc(1, sizeof(*c->local))))
+        err = -ENOMEM;
+    pthread_mutex_unlock(&hub_lock);
+    return err;
+}
+
+/* Move whole datagrams kept for `token` into `out` (each a uint32_t length, then the
+ * datagram), oldest first, as many as fit in `cap` bytes. The bytes written (0: none
+ * kept), or -ENOTCONN when the client is gone (the hub closed, or it was never kept). */
+HV_EXPORT int32_t hv_inproc_take(uint64_t token, unsigned char *out, size_t cap)
+{
+    int32_t got = -ENOTCONN;
+    pthread_mutex_lock(&hub_lock);
+    struct client *c = can_client_by_token(token);
+    if (c && c->local) {
+        struct local_queue *q = c->local;
+        size_t n = 0;
+        while (q->head + n < q->len) {
+            uint32_t len;
+            memcpy(&len, q->buf + q->head + n, sizeof(len));
+            if (n + sizeof(len) + len > cap)
+                break;
+            n += sizeof(len) + len;
+            q->count--;
+        }
+        if (n)
+            memcpy(out, q->buf + q->head, n);
+        q->head += n;
+        got = (int32_t)n;
+    }
+    pthread_mutex_unlock(&hub_lock);
+    return got;
 }
 
 /* As HV_OP_QUIET_SETTLED for this process: pump, then the connections with a frame in

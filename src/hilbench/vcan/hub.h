@@ -37,6 +37,15 @@ enum client_kind { CLIENT_PENDING, CLIENT_CAN, CLIENT_BCM };
 
 struct bcm_task;
 
+/* Datagrams routed to a client of the hub's own process that takes them by a call instead
+ * of reading its socket (libhilvcanhub.so, hv_inproc_take): each is a uint32_t length and
+ * what the socket would have delivered (the frame, then struct hv_rx_trailer). */
+struct local_queue {
+    unsigned char *buf;
+    size_t len, cap, head; /* bytes held, allocated, already taken */
+    uint32_t count;        /* datagrams held */
+};
+
 struct client {
     int fd;
     enum client_kind kind;
@@ -53,9 +62,10 @@ struct client {
     size_t can_slot;
     struct bcm_task *tasks; /* CLIENT_BCM: its cyclic transmissions */
     bool dead;
-    bool asks_quiet;     /* a lockstep runner: while one is connected the hub stays hot */
-    bool settle_pending; /* asked HV_OP_QUIET_SETTLED, not answered yet */
-    pid_t pid;           /* the peer's process (SO_PEERCRED), 0 until asked for */
+    bool asks_quiet;           /* a lockstep runner: while one is connected the hub stays hot */
+    bool settle_pending;       /* asked HV_OP_QUIET_SETTLED, not answered yet */
+    pid_t pid;                 /* the peer's process (SO_PEERCRED), 0 until asked for */
+    struct local_queue *local; /* set: routed frames go here, not to the socket */
 };
 
 extern int epfd;

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import struct
 from pathlib import Path
 
 from hilbench.vcan import protocol
@@ -20,6 +21,12 @@ from hilbench.vcan.hubproc import BUILD_DIR, VcanError, ensure_built
 
 LIBRARY = BUILD_DIR / "libhilvcanhub.so"
 
+
+#: What one `take` call moves at most (a settle's frames fit many times over).
+TAKE_BYTES = 1 << 18
+#: A kept datagram's length prefix, and the biggest datagram (CAN FD and the trailer).
+_LEN = struct.Struct("=I")
+_BIGGEST = 4 + protocol.CANFD_MTU + protocol.RX_TRAILER.size
 
 _loaded: ctypes.CDLL | None = None
 
@@ -45,6 +52,10 @@ def _library() -> ctypes.CDLL:
         getattr(lib, name).restype = ctypes.c_int32
     lib.hv_inproc_send.argtypes = [ctypes.c_uint64, ctypes.c_char_p, ctypes.c_size_t]
     lib.hv_inproc_send.restype = ctypes.c_int32
+    lib.hv_inproc_keep.argtypes = [ctypes.c_uint64]
+    lib.hv_inproc_keep.restype = ctypes.c_int32
+    lib.hv_inproc_take.argtypes = [ctypes.c_uint64, ctypes.c_void_p, ctypes.c_size_t]
+    lib.hv_inproc_take.restype = ctypes.c_int32
     lib.hv_inproc_close.restype = None
     return lib
 
@@ -66,6 +77,8 @@ class InProcessHub:
         self.pump = lib.hv_inproc_pump  # bound once: the hot path calls it per frame
         self._settled_busy = lib.hv_inproc_settled_busy
         self._send = lib.hv_inproc_send
+        self._take = lib.hv_inproc_take
+        self._take_buf = ctypes.create_string_buffer(TAKE_BYTES)
         self._open = True
         protocol.LOCAL_HUBS.append(self)
 
@@ -79,6 +92,32 @@ class InProcessHub:
         err = self._send(token, datagram, len(datagram))
         if err:
             raise protocol.HubError(-err, f"in-process hub: {os.strerror(-err)}")
+
+    def keep_for(self, token: int) -> None:
+        """From now on keep the frames routed to the bus bound with `token` for `take`,
+        instead of sending them to its socket (what the socket holds already stays)."""
+        err = self._lib.hv_inproc_keep(token)
+        if err:
+            raise protocol.HubError(-err, f"in-process hub: {os.strerror(-err)}")
+
+    def take(self, token: int) -> list[bytes]:
+        """The datagrams kept for `token` (as its socket would have delivered them), oldest
+        first; [] when there are none."""
+        out: list[bytes] = []
+        while True:
+            got = self._take(token, self._take_buf, TAKE_BYTES)
+            if got < 0:
+                raise protocol.HubError(-got, f"in-process hub: {os.strerror(-got)}")
+            if got == 0:
+                return out
+            raw = ctypes.string_at(self._take_buf, got)
+            at = 0
+            while at < got:
+                (size,) = _LEN.unpack_from(raw, at)
+                out.append(raw[at + 4:at + 4 + size])
+                at += 4 + size
+            if got < TAKE_BYTES - _BIGGEST:
+                return out  # it all fitted: nothing is left
 
     def settled_busy(self) -> int:
         """Connections with a frame in flight once everything readable has been routed, not

@@ -98,6 +98,8 @@ class HilVcanBus(can.BusABC):
         self._sock = self._open()
         #: The hub when this process runs it (inproc.py): sends are routed by a call then.
         self._local_hub = _local_hub(self._directory)
+        #: Datagrams taken from the hub (keep_received) and not yet handed out.
+        self._kept: list[bytes] = []
         super().__init__(channel=self.channel, can_filters=can_filters, **kwargs)
 
     @property
@@ -249,6 +251,50 @@ class HilVcanBus(can.BusABC):
             return msg
         return None
 
+    def keep_received(self) -> bool:
+        """Have the hub keep this bus's frames for `take_received` instead of sending them
+        to its socket, so that taking them costs no system call (a lockstep drain at every
+        settle); False, and nothing changed, when the hub does not run in this process.
+        `recv` no longer sees frames afterwards."""
+        if self._local_hub is None or self._sock is None:
+            return False
+        self._local_hub.keep_for(self._token)
+        # What the socket already held is older than anything kept from now on.
+        while True:
+            try:
+                data = self._sock.recv(_RX_SIZE, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                break
+            self._kept.append(data)
+            if not data:
+                break  # the hub is gone: take_received says so
+        return True
+
+    def take_received(self, limit: int) -> list[can.Message]:
+        """Up to `limit` of the frames kept for this bus (`keep_received`), oldest first;
+        the rest stay for the next call."""
+        kept = self._kept
+        if len(kept) < limit:
+            if self._local_hub is None:
+                raise can.CanOperationError("hilvcan bus is shut down")
+            try:
+                kept += self._local_hub.take(self._token)
+            except OSError as exc:
+                raise can.CanOperationError(
+                    f"hilvcan: interface {self.channel!r} is gone (the hub stopped)",
+                    errno.ENODEV) from exc
+        if not kept:
+            return []
+        batch, self._kept = (kept, []) if len(kept) <= limit else (kept[:limit], kept[limit:])
+        size, filtered = _CLASSIC_RX.size, self._is_filtered
+        out = []
+        for data in batch:
+            msg = (self._classic_message(data) if len(data) == size
+                   else self._message_or_raise(data))
+            if filtered or self._matches_filters(msg):
+                out.append(msg)
+        return out
+
     def _classic_message(self, data: bytes) -> can.Message:
         """`_to_message(data)` for a classic frame (CAN_MTU bytes and the trailer)."""
         can_id, length, len8_dlc, ts_ns, ifindex, flags = _CLASSIC_RX.unpack(data)
@@ -372,6 +418,7 @@ class HilVcanBus(can.BusABC):
         if self._sock is not None:
             self._sock.close()
             self._sock = None
+        self._local_hub = None
         super().shutdown()
 
     @staticmethod
