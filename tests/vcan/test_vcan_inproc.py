@@ -180,7 +180,9 @@ def test_a_kept_bus_takes_its_frames_by_a_call_in_order(local: VcanNamespace) ->
         for can_id in (0x104, 0x205):
             tx.send(can.Message(arbitration_id=can_id, is_extended_id=False, data=b"k"))
         assert rx.recv(0.05) is None  # nothing goes to the socket any more
+        assert local.local_hub.kept() == 1  # 0x205 did not pass the filter
         got = rx.take_received(10)
+        assert local.local_hub.kept() == 0
         assert [(m.arbitration_id, bytes(m.data)) for m in got] == [
             (0x101, b"s"), (0x103, b"s"), (0x104, b"k")]
         assert all(m.is_rx and m.channel == "vcan0" for m in got)

@@ -96,6 +96,8 @@ class LockstepClock(Clock):
         self._listened: set[int] = set()  # ids of the buses `listen` drains
         self._drain_poll = select.poll()
         self._drain_fds = 0
+        self._kept_buses: list[Any] = []  # buses whose frames the in-process hub keeps
+        self._kept_count: Callable[[], int] = lambda: 0
         self._wake_unread = False  # a wake byte was written that the DUT may not have read
         self._serial: tuple[int, Callable[[], int]] | None = None
         self._dut: subprocess.Popen[bytes] | None = None
@@ -145,8 +147,11 @@ class LockstepClock(Clock):
         keep = getattr(bus, "keep_received", None)
         if keep is not None and keep():
             # The hub in this process keeps the bus's frames: taking them is one call a
-            # settle, no poll() and no receive system call a frame.
-            self.add_drain(lambda: drain_kept(bus, self, calls))
+            # settle, no poll() and no receive system call a frame; and none at all when
+            # the hub says it keeps nothing for any bus.
+            self._kept_buses.append(bus)
+            self._kept_count = bus.kept_by.kept
+            self.add_drain(lambda: drain_kept(bus, self, calls), KEPT)
         else:
             self.add_drain(lambda: drain_on_virtual_time(bus, self, calls), bus.fileno())
         self._listened.add(id(bus))
@@ -220,13 +225,16 @@ class LockstepClock(Clock):
         """A bench-side receive hook (returns how much it took), run in order at each settle;
         with `fileno`, only when that socket is readable (one poll() for all of them)."""
         self._drains.append((drain, fileno))
-        if fileno is not None:
+        if fileno is not None and fileno != KEPT:
             self._drain_poll.register(fileno, select.POLLIN)
             self._drain_fds += 1
 
     def _drain(self) -> int:
         t0 = time.perf_counter()
         ready = {fd for fd, _ev in self._drain_poll.poll(0)} if self._drain_fds else set()
+        if self._kept_buses and (self._kept_count() or any(
+                b.holds_taken for b in self._kept_buses)):
+            ready.add(KEPT)
         # Registration order, whatever poll() returned: the same order on every run.
         taken = sum([d() for d, fd in self._drains if fd is None or fd in ready])
         self.figures["drain_s"] += time.perf_counter() - t0
@@ -497,6 +505,9 @@ def _fifo_bytes(fd: int) -> int:
     fcntl.ioctl(fd, termios.FIONREAD, buf)
     return int.from_bytes(buf, "little")
 
+
+#: The "descriptor" of a drain of kept frames (listen): due when the hub keeps any.
+KEPT = -1
 
 #: Frames one drain takes at most: a DUT that floods the bus without ever blocking would
 #: otherwise keep the drain (and the run) in one instant for ever.

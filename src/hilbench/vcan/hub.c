@@ -52,7 +52,8 @@ static int32_t next_ifindex = HV_IFINDEX_BASE;
 static uint64_t next_token;
 int epfd = -1;
 static bool running = true;
-static bool reap_needed; /* some client is marked dead */
+static bool reap_needed;    /* some client is marked dead */
+static uint32_t kept_total; /* datagrams held in every local queue together */
 static char sock_path[PATH_MAX], pid_path[PATH_MAX];
 /* The listening socket, the namespace lock, and (the hub process only) its signals and
  * the pidfd of the process it exits with. */
@@ -298,8 +299,10 @@ static void client_close(struct client *c)
     by_fd[c->fd] = NULL;
     free(c->filters);
     free(c->raw_filters);
-    if (c->local)
+    if (c->local) {
+        kept_total -= c->local->count;
         free(c->local->buf);
+    }
     free(c->local);
     free(c);
 }
@@ -389,6 +392,7 @@ static int local_put(struct local_queue *q, const struct iovec *iov, int n)
         q->len += iov[i].iov_len;
     }
     q->count++;
+    kept_total++;
     return 0;
 }
 
@@ -1264,6 +1268,7 @@ HV_EXPORT int32_t hv_inproc_take(uint64_t token, unsigned char *out, size_t cap)
                 break;
             n += sizeof(len) + len;
             q->count--;
+            kept_total--;
         }
         if (n)
             memcpy(out, q->buf + q->head, n);
@@ -1272,6 +1277,16 @@ HV_EXPORT int32_t hv_inproc_take(uint64_t token, unsigned char *out, size_t cap)
     }
     pthread_mutex_unlock(&hub_lock);
     return got;
+}
+
+/* Datagrams kept for all of this process's buses together, not taken yet: 0 lets a
+ * settle skip asking each bus. */
+HV_EXPORT uint32_t hv_inproc_kept(void)
+{
+    pthread_mutex_lock(&hub_lock);
+    uint32_t n = kept_total;
+    pthread_mutex_unlock(&hub_lock);
+    return n;
 }
 
 /* As HV_OP_QUIET_SETTLED for this process: pump, then the connections with a frame in

@@ -56,6 +56,8 @@ def _library() -> ctypes.CDLL:
     lib.hv_inproc_keep.restype = ctypes.c_int32
     lib.hv_inproc_take.argtypes = [ctypes.c_uint64, ctypes.c_void_p, ctypes.c_size_t]
     lib.hv_inproc_take.restype = ctypes.c_int32
+    lib.hv_inproc_kept.argtypes = []
+    lib.hv_inproc_kept.restype = ctypes.c_uint32
     lib.hv_inproc_close.restype = None
     return lib
 
@@ -78,6 +80,8 @@ class InProcessHub:
         self._settled_busy = lib.hv_inproc_settled_busy
         self._send = lib.hv_inproc_send
         self._take = lib.hv_inproc_take
+        #: Frames kept for this process's buses and not taken yet (0: no bus need ask).
+        self.kept = lib.hv_inproc_kept
         self._take_buf = ctypes.create_string_buffer(TAKE_BYTES)
         self._open = True
         protocol.LOCAL_HUBS.append(self)

@@ -100,6 +100,7 @@ class HilVcanBus(can.BusABC):
         self._local_hub = _local_hub(self._directory)
         #: Datagrams taken from the hub (keep_received) and not yet handed out.
         self._kept: list[bytes] = []
+        self._keeping = False
         super().__init__(channel=self.channel, can_filters=can_filters, **kwargs)
 
     @property
@@ -259,6 +260,7 @@ class HilVcanBus(can.BusABC):
         if self._local_hub is None or self._sock is None:
             return False
         self._local_hub.keep_for(self._token)
+        self._keeping = True
         # What the socket already held is older than anything kept from now on.
         while True:
             try:
@@ -269,6 +271,16 @@ class HilVcanBus(can.BusABC):
             if not data:
                 break  # the hub is gone: take_received says so
         return True
+
+    @property
+    def kept_by(self) -> Any:
+        """The in-process hub that keeps this bus's frames (`keep_received`), else None."""
+        return self._local_hub if self._keeping else None
+
+    @property
+    def holds_taken(self) -> bool:
+        """Frames taken from the hub and not handed out yet (they come before the hub's)."""
+        return bool(self._kept)
 
     def take_received(self, limit: int) -> list[can.Message]:
         """Up to `limit` of the frames kept for this bus (`keep_received`), oldest first;
