@@ -8,6 +8,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 import uuid
 from pathlib import Path
@@ -102,6 +103,54 @@ def test_sigterm_stops_every_worker_run_cleanly(bench_built, tmp_path) -> None:
     assert doc["runs"] == [] and doc["interrupted"]["signal"] == "SIGTERM"
     assert not (out / "runs" / "c_never-seed1").exists()  # never started
     assert tagged_processes(tag) == []
+
+
+# `hilbench run` whose workers take their time over drawing the report sections, so that
+# a stop lands after every run has ended but before report.html is written.
+SLOW_DRAWING = """
+import sys, time
+import hilbench.reports.outdir as outdir
+from hilbench.cli import main
+
+draw = outdir.finish_run
+
+def slow_finish_run(*args, **kwargs):
+    time.sleep(60)
+    return draw(*args, **kwargs)
+
+outdir.finish_run = slow_finish_run
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.slow
+def test_a_stop_while_the_workers_draw_the_report_keeps_every_run(bench_built,
+                                                                  tmp_path) -> None:
+    folder = _scenarios(tmp_path / "s", {"a_one": 2.0, "b_two": 2.0})
+    out, tag = tmp_path / "out", uuid.uuid4().hex
+    proc = subprocess.Popen([sys.executable, "-c", SLOW_DRAWING, "run", str(folder),
+                             "--clock", "lockstep", "--jobs", "2", "--out", str(out)],
+                            cwd=REPO_ROOT, text=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env={**os.environ, TAG: tag})
+    deadline = time.monotonic() + 120
+    while not all((out / "runs" / f"{n}-seed1" / "dut.exit").exists()
+                  for n in ("a_one", "b_two")):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.1)
+    time.sleep(1.0)  # both records taken; the workers are in their slow drawing
+    proc.send_signal(signal.SIGTERM)
+    _out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "every run had finished" in err and "Traceback" not in err, err
+    assert f"hilbench report {out}" in err, err
+    doc = json.loads((out / "results.json").read_text())
+    assert [r["scenario"] for r in doc["runs"]] == ["a_one", "b_two"]
+    assert doc["interrupted"]["finished_runs"] == 2
+    assert not (out / "report.html").exists()
+    assert tagged_processes(tag) == []
+    # What the message says to do writes the page.
+    done = hilbench("report", str(out))
+    assert done.returncode == 0 and (out / "report.html").exists(), done.stderr
 
 
 def test_idle_cores_sees_cores_that_others_keep_busy() -> None:
