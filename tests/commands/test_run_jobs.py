@@ -133,11 +133,10 @@ def test_a_stop_while_the_workers_draw_the_report_keeps_every_run(bench_built,
                             cwd=REPO_ROOT, text=True, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, env={**os.environ, TAG: tag})
     deadline = time.monotonic() + 120
-    while not all((out / "runs" / f"{n}-seed1" / "dut.exit").exists()
-                  for n in ("a_one", "b_two")):
+    # results.json (replaced whole after every run) holding both: the workers are drawing.
+    while not ((out / "results.json").exists() and len(_runs(out)) == 2):
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
         time.sleep(0.1)
-    time.sleep(1.0)  # both records taken; the workers are in their slow drawing
     proc.send_signal(signal.SIGTERM)
     _out, err = proc.communicate(timeout=60)
     assert proc.returncode == 128 + signal.SIGTERM, err
