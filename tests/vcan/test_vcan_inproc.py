@@ -4,6 +4,7 @@ and a clean reopen."""
 
 from __future__ import annotations
 
+import ctypes
 import select
 import subprocess
 import sys
@@ -194,6 +195,33 @@ def test_a_kept_bus_takes_its_frames_by_a_call_in_order(local: VcanNamespace) ->
         local.shutdown()
         with pytest.raises(can.CanOperationError, match="gone"):
             rx.take_received(10)
+
+
+def test_a_partly_taken_queue_keeps_its_order_as_it_grows(local: VcanNamespace) -> None:
+    # A take that finds more than fits leaves the rest; frames kept after it go behind the
+    # rest, also when the queue moves what is left to its front to make room.
+    lib, take_buf = local.local_hub._lib, ctypes.create_string_buffer(64)
+    with local.bus("vcan0") as tx, local.bus("vcan0") as rx:
+        assert rx.keep_received()
+        sent = 0
+
+        def send(n: int) -> None:
+            nonlocal sent
+            for _ in range(n):
+                tx.send(can.Message(arbitration_id=sent & 0x7FF, is_extended_id=False,
+                                    data=sent.to_bytes(4, "little")))
+                sent += 1
+
+        got: list[int] = []
+        for _ in range(40):  # each round leaves one more frame behind than it takes
+            send(3)
+            n = lib.hv_inproc_take(rx._token, take_buf, len(take_buf))  # one frame fits
+            assert n > 0
+            got.append(int.from_bytes(take_buf.raw[4 + 8:4 + 12], "little"))
+        assert local.local_hub.kept() == 3 * 40 - 40
+        got += [int.from_bytes(bytes(m.data), "little") for m in rx.take_received(1000)]
+        assert got == list(range(sent))
+        assert local.local_hub.kept() == 0
 
 
 def test_a_bus_of_another_namespace_is_not_kept(tmp_path: Path, local: VcanNamespace) -> None:

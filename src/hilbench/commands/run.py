@@ -303,8 +303,6 @@ def _drawn(futures: list[Any]) -> dict[str, Any]:
     write_report to draw, which says what went wrong if it fails again."""
     out = {}
     for future in futures:
-        if future is None:
-            continue
         try:
             key, section = future.result()
         except Exception:  # any failure there: the report draws that run itself

@@ -371,9 +371,15 @@ static int local_put(struct local_queue *q, const struct iovec *iov, int n)
         size += iov[i].iov_len;
     if (q->count >= HV_LOCAL_QUEUE_MAX)
         return -1;
-    if (q->head && q->head == q->len)
-        q->head = q->len = 0; /* all taken: start again at the front */
     size_t need = q->len + sizeof(uint32_t) + size;
+    if (q->head && (q->head == q->len || need > q->cap)) {
+        /* What was taken is given back before the buffer grows: a reader that always
+         * leaves some behind must not make it grow for ever. */
+        memmove(q->buf, q->buf + q->head, q->len - q->head);
+        q->len -= q->head;
+        need -= q->head;
+        q->head = 0;
+    }
     if (need > q->cap) {
         size_t cap = q->cap ? q->cap : 4096;
         while (cap < need)

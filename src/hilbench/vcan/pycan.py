@@ -244,10 +244,7 @@ class HilVcanBus(can.BusABC):
             raise can.CanOperationError(
                 f"hilvcan: receive failed: {exc.strerror}", exc.errno
             ) from exc
-        if len(data) == _CLASSIC_RX.size:
-            msg = self._classic_message(data)
-        else:  # CAN FD, a removed interface, the hub gone: the general path says which
-            msg = self._message_or_raise(data)
+        msg = self._message_of(data)
         if msg is not None and (self._is_filtered or self._matches_filters(msg)):
             return msg
         return None
@@ -298,14 +295,20 @@ class HilVcanBus(can.BusABC):
         if not kept:
             return []
         batch, self._kept = (kept, []) if len(kept) <= limit else (kept[:limit], kept[limit:])
-        size, filtered = _CLASSIC_RX.size, self._is_filtered
+        message_of, filtered = self._message_of, self._is_filtered
         out = []
         for data in batch:
-            msg = (self._classic_message(data) if len(data) == size
-                   else self._message_or_raise(data))
+            msg = message_of(data)
             if filtered or self._matches_filters(msg):
                 out.append(msg)
         return out
+
+    def _message_of(self, data: bytes) -> can.Message:
+        """The frame in a datagram the hub delivered: a classic one by the short path; CAN
+        FD, a removed interface or the hub gone by the general one, which says which."""
+        if len(data) == _CLASSIC_RX.size:
+            return self._classic_message(data)
+        return self._message_or_raise(data)
 
     def _classic_message(self, data: bytes) -> can.Message:
         """`_to_message(data)` for a classic frame (CAN_MTU bytes and the trailer)."""
