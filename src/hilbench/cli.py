@@ -4,9 +4,10 @@ Each subcommand is one module of `hilbench.commands` with an
 `add_subparser(subparsers)` that adds its parser and sets `func`. Exit codes:
 0 all passed, 1 a verdict failed, 2 bad input (`hilbench.errors`).
 
-Every start builds the whole parser, so a command module imports at its top only what
-argparse needs (the standard library and hilbench's light modules); the function that
-runs the command imports what it runs with (tests/commands/test_cli_startup.py).
+A start builds the parser of the command it names (`--help` and a mistyped command: the
+whole parser), so a command module imports at its top only what argparse needs (the
+standard library and hilbench's light modules); the function that runs the command
+imports what it runs with (tests/commands/test_cli_startup.py).
 """
 
 from __future__ import annotations
@@ -40,12 +41,14 @@ def one_line(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the full `hilbench` parser from the command modules."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """Build the `hilbench` parser from the command modules: all of them, or only
+    `command`'s when it names one (what parsing that command's arguments needs)."""
     parser = _Parser(prog="hilbench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).add_subparser(sub)
+    names = [command] if command in _COMMANDS else _COMMANDS
+    for name in names:
+        importlib.import_module(f"hilbench.commands.{name}").add_subparser(sub)
     return parser
 
 
@@ -53,7 +56,10 @@ def main(argv: list[str] | None = None) -> int:
     """Run `hilbench` with `argv` and return its exit status."""
     from hilbench.interrupt import Interrupted, stop_on_signals
 
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    # Only the named command's module: the others' imports (~25 ms) would delay every
+    # start, a campaign's fork server and a suite's first DUT among them.
+    args = build_parser(argv[0] if argv else None).parse_args(argv)
     try:
         with stop_on_signals():
             status = args.func(args)

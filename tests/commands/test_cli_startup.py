@@ -63,6 +63,17 @@ def test_building_the_parser_imports_nothing_heavy(code: str) -> None:
     assert not outside, f"the parser's imports pull in {', '.join(outside)}"
 
 
+def test_a_command_builds_only_its_own_parser() -> None:
+    """`hilbench run ...` imports the run command's module, not the thirteen others
+    (~25 ms of every start); `hilbench --help` lists them all."""
+    run = _imported_by(_MAIN.format(argv=["run", "--help"]))
+    others = sorted(m for m in run if m.startswith("hilbench.commands.")
+                    and m not in ("hilbench.commands.run", "hilbench.commands.options"))
+    assert "hilbench.commands.run" in run and not others, others
+    every = _imported_by(_MAIN.format(argv=["--help"]))
+    assert {f"hilbench.commands.{n}" for n in ("run", "campaign", "board")} <= set(every)
+
+
 def test_a_run_imports_no_cryptography() -> None:
     """Only `hilbench certs` makes certificates: a run (with --tls too) needs the roles'
     names and files, not the library (80 ms of every run's start)."""

@@ -229,11 +229,17 @@ def main(args: argparse.Namespace) -> int:
               f"{' and '.join(f'{w:.2f}' for w in walls)} s wall, "
               f"{len(walls) / max(walls):.2f} runs/s; one at a time {1 / alone:.2f} runs/s "
               f"(median {alone:.2f} s)", flush=True)
-        from hilbench.perf.startup import RUNS, help_s
+        from hilbench.perf.startup import RUNS, compiled_modules, help_s
         from hilbench.run_pool import idle_cores, spread
 
+        # Every command below and every fork server pays for compiling what has no bytecode
+        # (~0.15 s for the imports of a run): a condition of the figures, like the load.
+        fresh, total = compiled_modules()
+        stale = "" if fresh == total else (
+            " (slower than installed: `python -m compileall src` or scripts/setup.sh)")
         print(f"start-up, in each command below (hilbench --help, best of {RUNS}): "
-              f"{min(help_s()):.3f} s (`hilbench perf startup` for where it goes)", flush=True)
+              f"{min(help_s()):.3f} s (`hilbench perf startup` for where it goes); bytecode "
+              f"up to date for {fresh} of the package's {total} modules{stale}", flush=True)
         for suite, longest in (("maze", 270), ("safety", 140)):
             idle = idle_cores()  # what the command's default sees, as it starts
             wall, sim, runs = whole_command(suite, Path(tmp) / f"{suite}-command")
