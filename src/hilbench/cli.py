@@ -21,7 +21,13 @@ from hilbench.errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput
 # Modules that contribute subcommands, in the order `--help` lists them.
 _COMMANDS = ("run", "list", "init", "node", "certs", "perf", "vcan", "report", "replay",
              "campaign", "faults", "compare", "history", "board")
-COMMAND_MODULES: tuple[str, ...] = tuple(f"hilbench.commands.{name}" for name in _COMMANDS)
+
+
+def _module(command: str) -> str:
+    return f"hilbench.commands.{command}"
+
+
+COMMAND_MODULES: tuple[str, ...] = tuple(_module(name) for name in _COMMANDS)
 
 __all__ = ["COMMAND_MODULES", "EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_OK", "BadInput",
            "build_parser", "main"]
@@ -46,9 +52,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     `command`'s when it names one (what parsing that command's arguments needs)."""
     parser = _Parser(prog="hilbench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    names = [command] if command in _COMMANDS else _COMMANDS
-    for name in names:
-        importlib.import_module(f"hilbench.commands.{name}").add_subparser(sub)
+    modules = [_module(command)] if command in _COMMANDS else COMMAND_MODULES
+    for name in modules:
+        importlib.import_module(name).add_subparser(sub)
     return parser
 
 
