@@ -24,6 +24,10 @@ from hilbench.protocol import can_codec
 
 scenario, out, report = sys.argv[1:]
 warm = {"fmu": len(fmu._unpacked), "dbc": can_codec._load.cache_info().currsize}
+# Only the run command is warmed: the other commands' modules would only slow the server.
+commands = sorted(m for m in sys.modules if m.startswith("hilbench.commands."))
+import gc
+frozen = gc.get_freeze_count()
 before = set(sys.modules)
 misses = can_codec._load.cache_info().misses
 pid = os.fork()
@@ -39,7 +43,8 @@ if pid == 0:
                  if m.split(".")[0] not in sys.stdlib_module_names)
     with open(report, "w") as f:
         json.dump({"status": status, "warm": warm, "new": new, "fmu": len(fmu._unpacked),
-                   "dbc_parsed": can_codec._load.cache_info().misses - misses}, f)
+                   "dbc_parsed": can_codec._load.cache_info().misses - misses,
+                   "commands": commands, "frozen": frozen}, f)
     os._exit(0)
 os.waitpid(pid, 0)
 """
@@ -60,6 +65,11 @@ def test_a_run_after_the_warm_up_loads_nothing_of_its_own(bench_built: Path,
     # A module listed here is imported by every forked run: add it to warm.RUN_MODULES.
     assert seen["new"] == []
     assert seen["fmu"] == 1 and seen["dbc_parsed"] == 0
+    # The server holds the run command's modules and no other command's (cli.build_parser),
+    # with its preload frozen (long_lived.py) so that runs forked from it never walk it.
+    assert [m for m in seen["commands"] if m != "hilbench.commands.options"] == [
+        "hilbench.commands.run"]
+    assert seen["frozen"] > 10_000
 
 
 def test_a_forked_campaign_leaves_nothing_in_the_temporary_folder(bench_built: Path,

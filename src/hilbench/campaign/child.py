@@ -21,7 +21,7 @@ def run_forked(args: list[str], log_path: str, campaign_pid: int) -> None:
     """The fork server's entry: `hilbench run ARGS` with output to `log_path`."""
     import os
 
-    from hilbench.campaign.execute import die_with_parent
+    from hilbench.campaign.orphan import die_with_parent
 
     # Our parent is the fork server, which exits when the campaign does.
     die_with_parent(campaign_pid)

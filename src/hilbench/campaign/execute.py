@@ -9,13 +9,11 @@ inputs); the outcome carries the results.json record back.
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import fcntl
 import functools
 import json
 import os
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -29,6 +27,7 @@ import tomli_w
 
 from hilbench.campaign.design import PlannedRun, fault_arg
 from hilbench.campaign.fork_server import EXEC, FORK, fork_context
+from hilbench.campaign.orphan import die_with_parent
 from hilbench.campaign.spec import Campaign
 from hilbench.containment.limits import limit_args
 
@@ -42,15 +41,6 @@ TERM_GRACE_S = 10.0
 JUDGED_EXITS = (0, 1)
 
 DONE, CRASHED = "done", "crashed"
-#: Exit status of a run process that found its campaign gone before it started.
-EXIT_ORPHANED = 75
-_PR_SET_PDEATHSIG = 1
-try:
-    # Resolved now, not in the forked child: loading libc there could deadlock on a lock
-    # another thread held at fork time.
-    _prctl = ctypes.CDLL(None, use_errno=True).prctl
-except (OSError, AttributeError):  # not Linux: runs then outlive a SIGKILLed campaign
-    _prctl = None
 
 
 @dataclass
@@ -134,18 +124,6 @@ def run_command(task: RunTask, scenario_path: Path) -> list[str]:
     if task.clock != "realtime":
         args += ["--clock", task.clock]
     return args + list(task.limit_args)
-
-
-def die_with_parent(campaign_pid: int) -> None:
-    """SIGTERM this process when its parent dies; exit now if the campaign already has."""
-    if _prctl is None:
-        return
-    _prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    # The campaign may have died between our fork and the prctl: then no signal will come.
-    try:
-        os.kill(campaign_pid, 0)
-    except ProcessLookupError:
-        os._exit(EXIT_ORPHANED)
 
 
 def _env() -> dict[str, str]:

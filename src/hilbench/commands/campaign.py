@@ -257,6 +257,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
                 if store.finished_keys():
                     raise BadInput(f"{out} already holds campaign runs; pass --resume to "
                                    f"continue it or choose another --out")
+        from hilbench.long_lived import freeze_long_lived
+
+        freeze_long_lived()  # the imports and the campaign: they last as long as the command
         try:
             _run(campaign, args, out, console)
         except Interrupted as exc:
