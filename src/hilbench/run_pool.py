@@ -26,7 +26,6 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from hilbench.errors import BadInput
-from hilbench.long_lived import freeze_long_lived
 
 if TYPE_CHECKING:
     from hilbench.runner import RunOptions, RunResult
@@ -195,8 +194,6 @@ class RunPool:
         # Fork while this process has one thread (nothing started yet): the workers then
         # share the bench's imports instead of paying ~1 s each to import them again.
         method = "fork" if threading.active_count() == 1 else "spawn"
-        if method == "fork":
-            freeze_long_lived()  # what exists now (imports, scenarios) lives as long as this
         self.jobs = jobs
         self._pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=jobs, mp_context=multiprocessing.get_context(method),

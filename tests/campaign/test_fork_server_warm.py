@@ -17,7 +17,7 @@ SCENARIO = REPO_ROOT / "src/hilbench/campaigns/scenarios/cylinder_near.toml"
 #: through the campaign's own entry (child.run_forked); the child writes down what it had
 #: to load for itself.
 PROBE = """
-import json, os, sys
+import gc, json, os, sys
 import hilbench.campaign.warm
 from hilbench.plant import fmu
 from hilbench.protocol import can_codec
@@ -26,7 +26,6 @@ scenario, out, report = sys.argv[1:]
 warm = {"fmu": len(fmu._unpacked), "dbc": can_codec._load.cache_info().currsize}
 # Only the run command is warmed: the other commands' modules would only slow the server.
 commands = sorted(m for m in sys.modules if m.startswith("hilbench.commands."))
-import gc
 frozen = gc.get_freeze_count()
 before = set(sys.modules)
 misses = can_codec._load.cache_info().misses

@@ -256,9 +256,11 @@ def _run_all(args: argparse.Namespace, scenarios: list, controller: str | None,
                       live=live, pace=args.pace, tls_dir=args.tls, limits=limits)
     n = len(scenarios)
     if args.jobs > 1:
+        from hilbench.long_lived import freeze_long_lived
         from hilbench.reports.outdir import finish_run
 
-        pool = RunPool(args.jobs)
+        freeze_long_lived()  # the imports and the scenarios: they last as long as the command
+        pool = RunPool(args.jobs)  # and its workers, forked after, never walk them
         # Each run's recordings exported and its report section drawn by a worker the runs
         # leave free (records[:len(drawing)]), rather than all of them after the last run.
         drawing: list[Any] = []
